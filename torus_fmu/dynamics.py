@@ -1,0 +1,288 @@
+"""Reduced dynamics, kinematics, contact force and energy of the driven rolling torus.
+
+Hauser & Saccon, "The driven rolling torus", IFAC 2007. Notation of the paper:
+``phi`` roll (lean, positive leaned right), ``theta`` pitch (spin about the axle,
+decreasing with forward motion), ``psi`` heading (increasing in a right turn);
+north-east-down spatial frame (z down, gravity +g e3); ``s = sin phi``, ``c = cos phi``.
+
+Equations implemented here (one source of truth each):
+
+* generalized inertia ``Ibar(phi) = I(phi) + m Jcwh^T Jcwh``  (below eq. (6))::
+
+      [[Ix + m (c2^2 + c3^2), 0, 0],
+       [0, Iy + m c4^2, Iy s - m c2 c4],
+       [0, Iy s - m c2 c4, Ix c^2 + Iy s^2 + m c2^2]]
+
+* reduced dynamics (6): ``Ibar phi_ddot + Nbar + Gbar = Bbar u`` with
+  ``Gbar = m g c2 e1``, ``Bbar = [[0, sin th_st], [1, 0], [s, cos th_st c]]`` and
+  Nbar from the paper's printed components (section "Structure and detail")::
+
+      Nbar1 = m rho c2 phid^2 - (Iy c + m c3 c4) thd psid + ((Ix - Iy) c s + m c2 c3) psid^2
+      Nbar23 = phid C(phi) (thd, psid)
+      C = [[-m rho s c4,        Iy c + m (2 c3 - rho) c4],
+           [Iy c + m rho s c2,  2 (Iy - Ix) c s - m (2 c3 - rho) c2]]
+
+  Ibar has a zero first row/column off the diagonal: phi_ddot from row 1, and
+  (theta_ddot, psi_ddot) from a closed-form 2x2 solve of rows 2-3.
+
+* kinematics (7), rolling without slipping: ``xdot = -Rz(psi) Jcwh(phi) phidot``,
+  i.e. the centre-of-mass velocity in the heading frame is
+  ``(psid c2 - thd c4, c3 phid, -c2 phid)``; holonomic height ``z = -c3``.
+
+* contact force (tire on road, heading frame):
+  ``f_h = m g e3 + m (Jcwh phi_ddot + Jtilde phidot)``.
+
+* energy ``E = 1/2 phidot^T Ibar phidot + m g c3``; supplied power ``phidot^T Bbar u``.
+
+The hot path (:meth:`TorusModel.make_rhs`) uses plain floats and :mod:`math`:
+on a 4- or 8-element state numpy costs about 10x per call. An independent
+matrix form written with numpy lives in :mod:`torus_fmu.matrix_form` for the
+tests to cross-check this one. This module uses only the standard library.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+from .profiles import Profile, ProfileError, StandardTorus
+
+__all__ = [
+    "STATE_NAMES",
+    "TorusModel",
+    "TorusParameters",
+    "paper_wheel",
+]
+
+#: order of the full state vector used for time stepping (pose + rates)
+STATE_NAMES = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
+
+
+@dataclass(frozen=True)
+class TorusParameters:
+    """Inertial parameters of the wheel and its profile (SI units).
+
+    ``Ix`` diametral and ``Iy`` axle moment of inertia (kg m^2), mass ``m`` (kg),
+    gravity ``g`` (m/s^2), ``castor_angle`` theta_st of the steer axis (rad).
+    """
+
+    m: float = 14.7
+    Ix: float = 0.38
+    Iy: float = 0.64
+    g: float = 9.81
+    castor_angle: float = 0.0
+    profile: Profile = field(default_factory=lambda: StandardTorus(0.2, 0.1))
+
+    def problems(self, phi_max: float = 0.5 * math.pi - 1e-6) -> list[str]:
+        """List what is wrong with these parameters (empty when valid)."""
+        out = []
+        for name in ("m", "Ix", "Iy"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0.0):
+                out.append(f"{name} = {val!r} must be finite and > 0")
+        if not (math.isfinite(self.g) and self.g >= 0.0):
+            out.append(f"g = {self.g!r} must be finite and >= 0")
+        if not (math.isfinite(self.castor_angle) and abs(self.castor_angle) < 0.5 * math.pi):
+            out.append(f"castor_angle = {self.castor_angle!r} rad must be finite, |.| < pi/2")
+        out.extend(self.profile.problems(phi_max))
+        return out
+
+
+def paper_wheel(**overrides: float) -> "TorusModel":
+    """The paper's motorcycle wheel: r 0.2, rho 0.1, m 14.7, Ix 0.38, Iy 0.64, g 9.81."""
+    r = overrides.pop("r", 0.2)
+    rho = overrides.pop("rho", 0.1)
+    return TorusModel(TorusParameters(profile=StandardTorus(r, rho), **overrides))
+
+
+class TorusModel:
+    """The driven rolling torus: right-hand side and derived quantities.
+
+    All methods take plain floats. The rate state is ``(phi, phi_dot,
+    theta_dot, psi_dot)`` (the paper's reduced 4-state system (6)); the full
+    state for time stepping is :data:`STATE_NAMES` (adds theta, psi, x, y from (7)).
+    """
+
+    def __init__(self, params: TorusParameters | None = None, phi_max: float | None = None):
+        self.params = params if params is not None else TorusParameters()
+        found = self.params.problems(phi_max if phi_max is not None else 0.5 * math.pi - 1e-6)
+        if found:
+            raise ProfileError("invalid torus parameters: " + "; ".join(found))
+        self.accelerations = self._make_accelerations()
+
+    # ------------------------------------------------------------------ hot path
+    def _make_accelerations(self) -> Callable[..., tuple[float, float, float]]:
+        """Build the closed-form solve of (6) for (phi_ddot, theta_ddot, psi_ddot)."""
+        p = self.params
+        m, Ix, Iy, g = p.m, p.Ix, p.Iy, p.g
+        sst, cst = math.sin(p.castor_angle), math.cos(p.castor_angle)
+        geometry = p.profile.geometry
+        sin, cos = math.sin, math.cos
+        dI = Ix - Iy
+        mg = m * g
+
+        def accelerations(phi, phid, thd, psid, tau_dr=0.0, tau_st=0.0):
+            """(phi_ddot, theta_ddot, psi_ddot) from (6), closed-form 2x2 solve."""
+            rho, c2, c3 = geometry(phi)
+            s = sin(phi)
+            c = cos(phi)
+            c4 = c * c3 - s * c2
+            # Ibar (6)
+            i11 = Ix + m * (c2 * c2 + c3 * c3)
+            i22 = Iy + m * c4 * c4
+            i23 = Iy * s - m * c2 * c4
+            i33 = Ix * c * c + Iy * s * s + m * c2 * c2
+            # Nbar components
+            k = 2.0 * c3 - rho
+            n1 = (
+                m * rho * c2 * phid * phid
+                - (Iy * c + m * c3 * c4) * thd * psid
+                + (dI * c * s + m * c2 * c3) * psid * psid
+            )
+            n2 = phid * (-m * rho * s * c4 * thd + (Iy * c + m * k * c4) * psid)
+            n3 = phid * ((Iy * c + m * rho * s * c2) * thd + (-2.0 * dI * c * s - m * k * c2) * psid)
+            # Bbar u - Nbar - Gbar
+            r1 = sst * tau_st - n1 - mg * c2
+            r2 = tau_dr - n2
+            r3 = s * tau_dr + cst * c * tau_st - n3
+            det = i22 * i33 - i23 * i23
+            return (
+                r1 / i11,
+                (i33 * r2 - i23 * r3) / det,
+                (i22 * r3 - i23 * r2) / det,
+            )
+
+        return accelerations
+
+    def make_rhs(self) -> Callable[[list, float, float], list]:
+        """Right-hand side ``f(y, tau_dr, tau_st)`` of the full 8-state system.
+
+        ``y = (phi, theta, psi, x, y, phi_dot, theta_dot, psi_dot)``; returns the
+        list of derivatives: rates, kinematics (7) for x and y, and (6).
+        """
+        accel = self.accelerations
+        geometry = self.params.profile.geometry
+        sin, cos = math.sin, math.cos
+
+        def rhs(y, tau_dr, tau_st):
+            phi, psi, phid, thd, psid = y[0], y[2], y[5], y[6], y[7]
+            _, c2, c3 = geometry(phi)
+            s, c = sin(phi), cos(phi)
+            vx = psid * c2 - thd * (c * c3 - s * c2)  # forward: -(thd c4 - psid c2)
+            vy = c3 * phid
+            sp, cp = sin(psi), cos(psi)
+            a = accel(phi, phid, thd, psid, tau_dr, tau_st)
+            return [phid, thd, psid, cp * vx - sp * vy, sp * vx + cp * vy, a[0], a[1], a[2]]
+
+        return rhs
+
+    def rhs4(self, x4: tuple[float, float, float, float], tau_dr: float = 0.0,
+             tau_st: float = 0.0) -> tuple[float, float, float, float]:
+        """The paper's reduced 4-state system (6): d/dt (phi, phi_dot, theta_dot, psi_dot)."""
+        phi, phid, thd, psid = x4
+        a = self.accelerations(phi, phid, thd, psid, tau_dr, tau_st)
+        return (phid, a[0], a[1], a[2])
+
+    # ------------------------------------------------------------- derived output
+    def geometry(self, phi: float) -> tuple[float, float, float, float]:
+        """``(rho, c2, c3, c4)`` at roll angle phi (m)."""
+        rho, c2, c3 = self.params.profile.geometry(phi)
+        return rho, c2, c3, math.cos(phi) * c3 - math.sin(phi) * c2
+
+    def inertia(self, phi: float) -> tuple[float, float, float, float]:
+        """The non-zero entries ``(I11, I22, I23, I33)`` of Ibar(phi)."""
+        p = self.params
+        _, c2, c3, c4 = self.geometry(phi)
+        s, c = math.sin(phi), math.cos(phi)
+        return (
+            p.Ix + p.m * (c2 * c2 + c3 * c3),
+            p.Iy + p.m * c4 * c4,
+            p.Iy * s - p.m * c2 * c4,
+            p.Ix * c * c + p.Iy * s * s + p.m * c2 * c2,
+        )
+
+    def kinetic_energy(self, phi: float, phid: float, thd: float, psid: float) -> float:
+        """``T = 1/2 phidot^T Ibar phidot`` (J)."""
+        i11, i22, i23, i33 = self.inertia(phi)
+        return 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid
+                      + i33 * psid * psid)
+
+    def potential_energy(self, phi: float) -> float:
+        """``V = m g c3`` (J), zero level at the ground."""
+        return self.params.m * self.params.g * self.params.profile.geometry(phi)[2]
+
+    def energy(self, phi: float, phid: float, thd: float, psid: float) -> float:
+        """Total energy ``E = T + V`` (J), conserved when u = 0."""
+        return self.kinetic_energy(phi, phid, thd, psid) + self.potential_energy(phi)
+
+    def power(self, phi: float, phid: float, thd: float, psid: float,
+              tau_dr: float, tau_st: float) -> float:
+        """Supplied power ``dE/dt = phidot^T Bbar(phi) u`` (W)."""
+        th_st = self.params.castor_angle
+        return (phid * math.sin(th_st) * tau_st + thd * tau_dr
+                + psid * (math.sin(phi) * tau_dr + math.cos(th_st) * math.cos(phi) * tau_st))
+
+    def speed(self, phi: float, thd: float, psid: float) -> float:
+        """Forward speed of the centre of mass ``v = psid c2 - thd c4`` (m/s), (7)."""
+        _, c2, _, c4 = self.geometry(phi)
+        return psid * c2 - thd * c4
+
+    def height(self, phi: float) -> float:
+        """Holonomic z of the centre of mass, ``z = -c3(phi)`` (m, NED: negative above ground)."""
+        return -self.params.profile.geometry(phi)[2]
+
+    def contact_point(self, x: float, y: float, psi: float, phi: float) -> tuple[float, float]:
+        """Ground contact point ``x + Rz(psi) c_h(phi)`` (its x, y; m)."""
+        c2 = self.params.profile.geometry(phi)[1]
+        return x - math.sin(psi) * c2, y + math.cos(psi) * c2
+
+    def contact_force(self, phi: float, phid: float, thd: float, psid: float,
+                      tau_dr: float = 0.0, tau_st: float = 0.0) -> tuple[float, float, float]:
+        """Force of the tire on the road in the heading frame ``(F_long, F_lat, F_normal)`` (N).
+
+        ``f_h = m g e3 + m (Jcwh phi_ddot + Jtilde phidot)`` with
+        ``Jtilde = psid hat(e3) Jcwh + phid Jcwh'``; F_normal > 0 while pressing on the road.
+        """
+        p = self.params
+        rho, c2, c3, c4 = self.geometry(phi)
+        s = math.sin(phi)
+        phidd, thdd, psidd = self.accelerations(phi, phid, thd, psid, tau_dr, tau_st)
+        # Jcwh phi_ddot
+        a1 = c4 * thdd - c2 * psidd
+        a2 = -c3 * phidd
+        a3 = c2 * phidd
+        # Jtilde phidot: psid * hat(e3) Jcwh phidot + phid * Jcwh' phidot
+        b1 = psid * c3 * phid + phid * (-rho * s * thd - (rho - c3) * psid)
+        b2 = psid * (c4 * thd - c2 * psid) - phid * c2 * phid
+        b3 = phid * (rho - c3) * phid
+        return (p.m * (a1 + b1), p.m * (a2 + b2), p.m * p.g + p.m * (a3 + b3))
+
+    def mu_required(self, phi: float, phid: float, thd: float, psid: float,
+                    tau_dr: float = 0.0, tau_st: float = 0.0) -> float:
+        """Friction coefficient the no-slip assumption needs, |tangential| / normal (1).
+
+        ``inf`` when the normal load is zero or negative.
+        """
+        fl, ft, fn = self.contact_force(phi, phid, thd, psid, tau_dr, tau_st)
+        if fn <= 0.0:
+            return math.inf
+        return math.hypot(fl, ft) / fn
+
+    def outputs(self, y: list, tau_dr: float = 0.0, tau_st: float = 0.0) -> dict[str, float]:
+        """Every derived output at the full state ``y`` (see :data:`STATE_NAMES`)."""
+        phi, theta, psi, x, yy, phid, thd, psid = y
+        fl, ft, fn = self.contact_force(phi, phid, thd, psid, tau_dr, tau_st)
+        xc, yc = self.contact_point(x, yy, psi, phi)
+        return {
+            "z": self.height(phi),
+            "speed": self.speed(phi, thd, psid),
+            "x_contact": xc,
+            "y_contact": yc,
+            "F_long": fl,
+            "F_lat": ft,
+            "F_normal": fn,
+            "mu_required": math.hypot(fl, ft) / fn if fn > 0.0 else math.inf,
+            "energy": self.energy(phi, phid, thd, psid),
+            "power": self.power(phi, phid, thd, psid, tau_dr, tau_st),
+        }
