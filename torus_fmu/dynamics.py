@@ -43,8 +43,8 @@ tests to cross-check this one. This module uses only the standard library.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from .profiles import Profile, ProfileError, StandardTorus
 
@@ -89,7 +89,7 @@ class TorusParameters:
         return out
 
 
-def paper_wheel(**overrides: float) -> "TorusModel":
+def paper_wheel(**overrides: float) -> TorusModel:
     """The paper's motorcycle wheel: r 0.2, rho 0.1, m 14.7, Ix 0.38, Iy 0.64, g 9.81."""
     r = overrides.pop("r", 0.2)
     rho = overrides.pop("rho", 0.1)
@@ -122,11 +122,8 @@ class TorusModel:
         dI = Ix - Iy
         mg = m * g
 
-        def accelerations(phi, phid, thd, psid, tau_dr=0.0, tau_st=0.0):
-            """(phi_ddot, theta_ddot, psi_ddot) from (6), closed-form 2x2 solve."""
-            rho, c2, c3 = geometry(phi)
-            s = sin(phi)
-            c = cos(phi)
+        def core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st):
+            """(6) given the geometry at phi: closed-form solve, see module docstring."""
             c4 = c * c3 - s * c2
             # Ibar (6)
             i11 = Ix + m * (c2 * c2 + c3 * c3)
@@ -141,7 +138,8 @@ class TorusModel:
                 + (dI * c * s + m * c2 * c3) * psid * psid
             )
             n2 = phid * (-m * rho * s * c4 * thd + (Iy * c + m * k * c4) * psid)
-            n3 = phid * ((Iy * c + m * rho * s * c2) * thd + (-2.0 * dI * c * s - m * k * c2) * psid)
+            n3 = phid * ((Iy * c + m * rho * s * c2) * thd
+                         + (-2.0 * dI * c * s - m * k * c2) * psid)
             # Bbar u - Nbar - Gbar
             r1 = sst * tau_st - n1 - mg * c2
             r2 = tau_dr - n2
@@ -153,6 +151,12 @@ class TorusModel:
                 (i22 * r3 - i23 * r2) / det,
             )
 
+        def accelerations(phi, phid, thd, psid, tau_dr=0.0, tau_st=0.0):
+            """(phi_ddot, theta_ddot, psi_ddot) from (6), closed-form 2x2 solve."""
+            rho, c2, c3 = geometry(phi)
+            return core(sin(phi), cos(phi), rho, c2, c3, phid, thd, psid, tau_dr, tau_st)
+
+        self._core = core
         return accelerations
 
     def make_rhs(self) -> Callable[[list, float, float], list]:
@@ -161,18 +165,18 @@ class TorusModel:
         ``y = (phi, theta, psi, x, y, phi_dot, theta_dot, psi_dot)``; returns the
         list of derivatives: rates, kinematics (7) for x and y, and (6).
         """
-        accel = self.accelerations
+        core = self._core
         geometry = self.params.profile.geometry
         sin, cos = math.sin, math.cos
 
         def rhs(y, tau_dr, tau_st):
             phi, psi, phid, thd, psid = y[0], y[2], y[5], y[6], y[7]
-            _, c2, c3 = geometry(phi)
+            rho, c2, c3 = geometry(phi)
             s, c = sin(phi), cos(phi)
             vx = psid * c2 - thd * (c * c3 - s * c2)  # forward: -(thd c4 - psid c2)
             vy = c3 * phid
             sp, cp = sin(psi), cos(psi)
-            a = accel(phi, phid, thd, psid, tau_dr, tau_st)
+            a = core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st)
             return [phid, thd, psid, cp * vx - sp * vy, sp * vx + cp * vy, a[0], a[1], a[2]]
 
         return rhs

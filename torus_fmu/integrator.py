@@ -19,7 +19,7 @@ save/restore and reproduces a continuation bit for bit.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 __all__ = ["DormandPrince45", "Event", "Stepper", "StepFailure"]
 

@@ -38,7 +38,7 @@ default grid and keeps the identities the energy balance relies on.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 HALF_PI = 0.5 * math.pi
 

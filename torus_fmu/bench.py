@@ -1,0 +1,365 @@
+"""Benchmarks: cost per step against the FMI floor, accuracy against cost, scaling.
+
+Run ``torus-fmu bench`` (or ``python bench/run.py``); ``--size tiny`` is the CI
+smoke test (not timed there). Everything is measured in one run and reported
+as ratios, since this machine is small and noisy: medians of repeats.
+
+Sections (issue 6):
+
+* ``floor``: an empty pythonfmu slave with the same number of inputs and
+  outputs as RollingTorus, stepped through fmpy's FMU2Slave with the same
+  set/get pattern, against RollingTorus at 1, 10 and 100 ms (inputs constant,
+  and inputs changing every step as in a closed loop);
+* ``physics``: one right-hand-side call, one internal step, our stepper against
+  scipy's ``solve_ivp`` (RK45, DOP853) on the same right-hand side and span;
+* ``accuracy``: error in phi after 5 s against a tight reference versus wall
+  time, for each communication step and tolerance;
+* ``coupled``: the closed-loop scenario (torus + controller) at 1 ms;
+* ``scaling``: wall time against simulated time and against the number of
+  instances stepped in one process; peak memory;
+* ``stability_chart``: the physics core's Fig. 3 computation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+__all__ = ["main", "run_benchmarks"]
+
+ROLLING_TORUS_OUTPUTS = (
+    "phi", "theta", "psi", "phi_dot", "theta_dot", "psi_dot", "x", "y", "z", "speed",
+    "x_contact", "y_contact", "F_long", "F_lat", "F_normal", "mu_required", "energy", "power",
+)
+INPUTS = ("tau_drive", "tau_steer")
+
+_EMPTY_SLAVE = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class BenchEmpty(Fmi2Slave):
+    """Empty slave: 2 inputs, {n_out} outputs, a doStep that does nothing."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+{fields}
+{registrations}
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+SIZES = {
+    # name: (sim seconds at 1 ms, repeats, accuracy tolerances, scaling spans, instances)
+    "tiny": dict(span_1ms=0.05, repeats=1, tolerances=(1e-6,), spans=(0.1,),
+                 instances=(1, 2), coupled=0.05, chart=(3, 20), acc_span=0.2),
+    "full": dict(span_1ms=2.0, repeats=5, tolerances=(1e-6, 1e-7, 1e-8, 1e-9, 1e-10),
+                 spans=(1.0, 10.0, 100.0), instances=(1, 4, 16), coupled=10.0,
+                 chart=(21, 400), acc_span=5.0),
+}
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        gc.collect()
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def build_empty_slave(out_dir: Path) -> Path:
+    """Build the empty reference slave (same inputs/outputs as RollingTorus)."""
+    from pythonfmu.builder import FmuBuilder
+
+    fields = "\n".join(f"        self.{n} = 0.0" for n in INPUTS + ROLLING_TORUS_OUTPUTS)
+    regs = "\n".join(
+        f"        self.register_variable(Real('{n}', causality=Fmi2Causality.input))"
+        for n in INPUTS) + "\n" + "\n".join(
+        f"        self.register_variable(Real('{n}', causality=Fmi2Causality.output))"
+        for n in ROLLING_TORUS_OUTPUTS)
+    src_dir = Path(tempfile.mkdtemp(prefix="bench_empty_"))
+    src = src_dir / "BenchEmpty.py"
+    src.write_text(_EMPTY_SLAVE.format(n_out=len(ROLLING_TORUS_OUTPUTS), fields=fields,
+                                       registrations=regs))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return Path(FmuBuilder.build_FMU(src, dest=out_dir))
+
+
+class _Slave:
+    """An instantiated, initialized FMU2Slave with pre-resolved value references."""
+
+    def __init__(self, path: Path, start: dict[str, float] | None = None,
+                 instance: str = "bench") -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.unzip = extract(str(path))
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance)
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        if start:
+            self.fmu.setReal([self.vr[k] for k in start], list(start.values()))
+        self.fmu.exitInitializationMode()
+        self.in_vr = [self.vr[n] for n in INPUTS]
+        self.out_vr = [self.vr[n] for n in ROLLING_TORUS_OUTPUTS]
+        self.t = 0.0
+
+    def run(self, n: int, dt: float, inputs: Callable[[int], Sequence[float]]) -> None:
+        fmu, in_vr, out_vr = self.fmu, self.in_vr, self.out_vr
+        t = self.t
+        for k in range(n):
+            fmu.setReal(in_vr, inputs(k))
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            fmu.getReal(out_vr)
+            t += dt
+        self.t = t
+
+    def close(self) -> None:
+        import shutil
+
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzip, ignore_errors=True)
+
+
+def _const_inputs(k: int) -> tuple[float, float]:
+    return (0.0, 0.0)
+
+
+def _varying_inputs(k: int) -> tuple[float, float]:
+    # a small, ever-changing torque like a controller's output
+    return (1e-3 * math.sin(1e-2 * k), 1e-3 * math.cos(1e-2 * k))
+
+
+def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """Microseconds per doStep: empty slave vs RollingTorus at 1, 10, 100 ms."""
+    repeats = size["repeats"]
+    span = size["span_1ms"]
+    out: dict = {"rows": []}
+    empty_slave = _Slave(empty)
+    n = int(round(span / 1e-3))
+    t_empty = _median_time(lambda: empty_slave.run(n, 1e-3, _const_inputs), repeats) / n
+    empty_slave.close()
+    out["empty_us_per_step"] = t_empty * 1e6
+    report(f"  empty slave: {t_empty * 1e6:.1f} us/doStep")
+    for label, inputs in (("constant inputs", _const_inputs), ("inputs change every step",
+                                                                _varying_inputs)):
+        for dt in (1e-3, 1e-2, 1e-1):
+            nsteps = max(2, int(round(span / 1e-3 * (1e-3 / dt) ** 0.5)))
+            slave = _Slave(torus)
+            per = _median_time(lambda s=slave, n_=nsteps, d=dt, f=inputs: s.run(n_, d, f),
+                               repeats) / nsteps
+            slave.close()
+            row = {"inputs": label, "step_s": dt, "us_per_step": per * 1e6,
+                   "ms_per_sim_s": per / dt * 1e3, "ratio_to_empty": per / t_empty}
+            out["rows"].append(row)
+            report(f"  RollingTorus dt={dt:g} s ({label}): {per * 1e6:.1f} us/doStep, "
+                   f"{per / dt * 1e3:.2f} ms per simulated s, {per / t_empty:.2f}x empty")
+    const = {r["step_s"]: r for r in out["rows"] if r["inputs"] == "constant inputs"}
+    out["ratio_1ms_to_empty"] = const[1e-3]["ratio_to_empty"]
+    out["cost_per_sim_s_100ms_over_1ms"] = const[1e-1]["ms_per_sim_s"] / const[1e-3]["ms_per_sim_s"]
+    return out
+
+
+def bench_physics(size: dict, report: Callable[[str], None]) -> dict:
+    """One RHS call, one internal step, our stepper vs scipy solve_ivp on the same RHS."""
+    from scipy.integrate import solve_ivp
+
+    from . import paper_wheel
+    from .integrator import DormandPrince45, Stepper
+
+    model = paper_wheel()
+    rhs = model.make_rhs()
+    y0 = [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, -12.0, 0.5]
+    n = 20000 if size is SIZES["full"] else 200
+    t_rhs = _median_time(lambda: [rhs(y0, 0.0, 0.0) for _ in range(n)], size["repeats"]) / n
+    solver = DormandPrince45(rhs, 0.0, y0, rtol=1e-8, atol=1e-10, args=(0.0, 0.0))
+
+    def steps() -> None:
+        for _ in range(n // 10):
+            solver.step()
+
+    t_step = _median_time(steps, size["repeats"]) / (n // 10)
+    span = size["acc_span"]
+    out = {"rhs_us": t_rhs * 1e6, "internal_step_us": t_step * 1e6, "span_s": span}
+
+    def ours() -> None:
+        st = Stepper(DormandPrince45(rhs, 0.0, y0, rtol=1e-8, atol=1e-10, args=(0.0, 0.0)))
+        st.advance(span, (0.0, 0.0))
+
+    out["stepper_ms"] = _median_time(ours, size["repeats"]) * 1e3
+    for method in ("RK45", "DOP853"):
+        def scipy_run(method=method) -> None:
+            solve_ivp(lambda t, y: rhs(y, 0.0, 0.0), (0.0, span), y0, method=method,
+                      rtol=1e-8, atol=1e-10)
+        out[f"solve_ivp_{method}_ms"] = _median_time(scipy_run, size["repeats"]) * 1e3
+    report(f"  one RHS call: {t_rhs * 1e6:.2f} us; one internal DOPRI5 step: "
+           f"{t_step * 1e6:.1f} us")
+    report(f"  {span:g} s span at rtol 1e-8: ours {out['stepper_ms']:.1f} ms, solve_ivp RK45 "
+           f"{out['solve_ivp_RK45_ms']:.1f} ms, DOP853 {out['solve_ivp_DOP853_ms']:.1f} ms")
+    return out
+
+
+def bench_accuracy(torus: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """Error in phi after the span against a tight reference, versus wall time."""
+    import numpy as np
+    from scipy.integrate import solve_ivp
+
+    from . import paper_wheel
+
+    span = size["acc_span"]
+    start = {"phi": 0.2, "theta_dot": -12.0, "psi_dot": 0.5}
+    # piecewise-constant drive (steps at multiples of 100 ms, the same for every dt)
+    def torque(t: float) -> tuple[float, float]:
+        return (0.5, 0.2) if 0.5 * span <= t < 0.8 * span else (0.0, 0.0)
+
+    model = paper_wheel()
+    rhs = model.make_rhs()
+    y = np.array([start["phi"], 0, 0, 0, 0, 0.0, start["theta_dot"], start["psi_dot"]])
+    for a, b in ((0.0, 0.5 * span), (0.5 * span, 0.8 * span), (0.8 * span, span)):
+        u = torque(a)
+        y = solve_ivp(lambda t, yy, u=u: rhs(yy, *u), (a, b), y, method="DOP853",
+                      rtol=1e-12, atol=1e-12).y[:, -1]
+    phi_ref = float(y[0])
+    rows = []
+    for tol in size["tolerances"]:
+        for dt in (1e-3, 1e-2, 1e-1):
+            n = int(round(span / dt))
+            slave = _Slave(torus, dict(start, tolerance=tol))
+            vr_phi = slave.vr["phi"]
+            t0 = time.perf_counter()
+            slave.run(n, dt, lambda k, dt=dt: torque(k * dt))
+            wall = time.perf_counter() - t0
+            err = abs(slave.fmu.getReal([vr_phi])[0] - phi_ref)
+            slave.close()
+            rows.append({"tolerance": tol, "step_s": dt, "phi_error_rad": err, "wall_s": wall})
+            report(f"  tol {tol:g} dt {dt:g}: |phi error| {err:.2e} rad, wall {wall * 1e3:.1f} ms")
+    return {"span_s": span, "rows": rows}
+
+
+def bench_scaling(torus: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """Wall time vs simulated time and vs number of instances; peak memory."""
+    rows_t, rows_n = [], []
+    dt = 1e-2
+    for span in size["spans"]:
+        slave = _Slave(torus)
+        n = int(round(span / dt))
+        t0 = time.perf_counter()
+        slave.run(n, dt, _const_inputs)
+        wall = time.perf_counter() - t0
+        slave.close()
+        rows_t.append({"sim_s": span, "wall_s": wall, "wall_per_sim_s": wall / span})
+        report(f"  {span:g} s simulated at dt {dt:g}: {wall:.3f} s wall")
+    span = size["spans"][0]
+    for count in size["instances"]:
+        slaves = [_Slave(torus, instance=f"i{i}") for i in range(count)]
+        n = int(round(span / dt))
+        t0 = time.perf_counter()
+        for _ in range(n):
+            for s in slaves:
+                s.run(1, dt, _const_inputs)
+        wall = time.perf_counter() - t0
+        for s in slaves:
+            s.close()
+        rows_n.append({"instances": count, "wall_s": wall, "wall_per_instance_s": wall / count})
+        report(f"  {count} instance(s), {span:g} s each: {wall:.3f} s wall")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    report(f"  peak resident memory of the benchmark process: {peak:.0f} MB")
+    return {"time": rows_t, "instances": rows_n, "peak_rss_mb": peak}
+
+
+def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """The closed-loop scenario at 1 ms: wall time and real-time factor."""
+    from . import cosim
+
+    span = size["coupled"]
+    t0 = time.perf_counter()
+    cosim.run_closed_loop(fmu_dir, stop_time=span, step=1e-3)
+    wall = time.perf_counter() - t0
+    rtf = span / wall
+    report(f"  closed loop {span:g} s at 1 ms: {wall:.2f} s wall, {rtf:.1f}x faster than real time")
+    return {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf}
+
+
+def bench_chart(size: dict, report: Callable[[str], None]) -> dict:
+    from . import analysis, paper_wheel
+
+    n_phi, n_speeds = size["chart"]
+    phis = [2.0 * i for i in range(n_phi)]
+    model = paper_wheel()
+    t0 = time.perf_counter()
+    analysis.stability_chart(model, phis_deg=phis, n_speeds=n_speeds)
+    wall = time.perf_counter() - t0
+    report(f"  stability chart {n_phi} roll angles x {n_speeds} speeds: {wall:.2f} s")
+    return {"roll_angles": n_phi, "speeds": n_speeds, "wall_s": wall}
+
+
+def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
+                   report: Callable[[str], None] = print) -> dict:
+    """Run every section and return the results as a JSON-able dict."""
+    size = SIZES[size_name]
+    torus = fmu_dir / "RollingTorus.fmu"
+    if not torus.exists():
+        raise FileNotFoundError(f"{torus} missing: run 'torus-fmu build' first")
+    results: dict = {"size": size_name, "python": sys.version.split()[0]}
+    with tempfile.TemporaryDirectory() as tmp:
+        report("building the empty reference slave ...")
+        empty = build_empty_slave(Path(tmp))
+        report("[floor] cost per doStep through fmpy")
+        results["floor"] = bench_floor(torus, empty, size, report)
+    report("[physics] the right-hand side and stepper alone")
+    results["physics"] = bench_physics(size, report)
+    report("[accuracy] error in phi against cost")
+    results["accuracy"] = bench_accuracy(torus, size, report)
+    report("[coupled] closed-loop co-simulation")
+    results["coupled"] = bench_coupled(fmu_dir, size, report)
+    report("[scaling] simulated time, instances, memory")
+    results["scaling"] = bench_scaling(torus, size, report)
+    report("[stability_chart]")
+    results["stability_chart"] = bench_chart(size, report)
+    results["targets"] = {
+        "doStep_1ms_at_most_2x_empty": results["floor"]["ratio_1ms_to_empty"] <= 2.0,
+        "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
+            results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
+        "coupled_at_least_10x_real_time": results["coupled"]["faster_than_real_time"] >= 10.0,
+        "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
+    }
+    return results
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="torus-fmu bench", description=__doc__.split("\n")[0])
+    parser.add_argument("--size", choices=sorted(SIZES), default="full")
+    parser.add_argument("--dist", default="dist", help="folder of the built FMUs")
+    parser.add_argument("--out", default="bench/results", help="folder for results.json")
+    args = parser.parse_args(argv)
+    results = run_benchmarks(args.size, Path(args.dist))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"bench_{args.size}.json"
+    path.write_text(json.dumps(results, indent=2))
+    print(f"\ntargets (size {args.size}):")
+    for name, ok in results["targets"].items():
+        print(f"  {'met   ' if ok else 'MISSED'} {name}")
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
