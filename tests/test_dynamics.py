@@ -46,12 +46,9 @@ Y0 = {
     "tabulated": [0.3, 0.0, 0.0, 0.0, 0.0, 0.5, -8.0, 1.0],
 }
 
-#: relative energy drift bound over 10 s at DOP853 rtol 1e-12. The tabulated profile's
-#: rho is only C1 (monotone cubic): its second derivative jumps at the table's
-#: breakpoints, which costs the 8th-order integrator accuracy at every crossing
-#: (measured drift ~1.4e-10 at rtol 1e-12; ~4e-11 at rtol 1e-13); the energy balance
-#: of the model itself is checked pointwise for it in test_energy_rate_equals_power.
-DRIFT_BOUND = {"torus": 1e-10, "disk": 1e-10, "polynomial": 1e-10, "tabulated": 1e-9}
+#: relative energy drift bound over 10 s at DOP853 rtol 1e-12 (the issue's target for
+#: every profile; the tabulated rho is a C2 clamped spline, see TabulatedProfile).
+DRIFT_BOUND = {"torus": 1e-10, "disk": 1e-10, "polynomial": 1e-10, "tabulated": 1e-10}
 
 
 def _random_states(rng, n):

@@ -148,3 +148,17 @@ def test_c4_crossing_the_axle_is_rejected_in_the_working_range():
     with pytest.raises(ProfileError, match="c4"):
         TorusModel(TorusParameters(profile=prof))
     TorusModel(TorusParameters(profile=prof), phi_max=0.3)  # fine on |phi| <= 0.3
+
+
+def test_tabulated_rho_is_the_clamped_cubic_spline():
+    """The table interpolant equals scipy's clamped CubicSpline (an independent C2 spline)."""
+    from scipy.interpolate import CubicSpline
+
+    phis = [0.0, 0.3, 0.7, 1.0, 1.6]
+    rhos = [0.1, 0.12, 0.09, 0.11, 0.1]
+    tab = TabulatedProfile(phis, rhos, h0=0.3)
+    spline = CubicSpline(phis, rhos, bc_type="clamped")
+    for p in np.linspace(0.0, 1.6, 97):
+        assert tab.rho(p) == pytest.approx(float(spline(p)), abs=1e-14)
+        assert tab.rho(-p) == tab.rho(p)
+    assert tab.rho(1.7) == rhos[-1]

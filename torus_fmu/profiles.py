@@ -38,6 +38,7 @@ default grid and keeps the identities the energy balance relies on.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right as _bisect_right
 from collections.abc import Callable, Sequence
 
 HALF_PI = 0.5 * math.pi
@@ -162,21 +163,28 @@ class CurvatureProfile(Profile):
     h0:
         crown radius (m), the distance from the axle (centre of mass) to the crown.
     n:
-        number of grid intervals on [0, pi/2] for the quadrature/interpolation.
+        number of uniform grid intervals on [0, pi/2] for the quadrature/interpolation.
+    breakpoints:
+        roll angles where rho is not smooth (e.g. a table's entries); they become
+        grid nodes, so that every interval sees a smooth rho and the Hermite
+        interpolation keeps its 4th-order accuracy.
     """
 
-    def __init__(self, rho_func: Callable[[float], float], h0: float, n: int = 1024) -> None:
+    def __init__(self, rho_func: Callable[[float], float], h0: float, n: int = 1024,
+                 breakpoints: Sequence[float] = ()) -> None:
         if not (math.isfinite(h0) and h0 > 0.0):
             raise ProfileError(f"crown radius h0 = {h0!r} m must be finite and > 0")
         self._rho_func = rho_func
         self.h0 = float(h0)
         self.rho0 = float(rho_func(0.0))
-        self._n = int(n)
-        self._dx = HALF_PI / self._n
-        self._inv_dx = 1.0 / self._dx
+        n = int(n)
+        nodes = {HALF_PI * i / n for i in range(n)} | {HALF_PI}
+        nodes |= {float(b) for b in breakpoints if 0.0 < b < HALF_PI}
+        self._nodes = sorted(nodes)
+        self._n = len(self._nodes) - 1
         # rho >= 0 is an assumption of the whole construction: check it on a fine grid.
-        for i in range(4 * self._n + 1):
-            phi = HALF_PI * i / (4 * self._n)
+        for i in range(4 * n + 1):
+            phi = HALF_PI * i / (4 * n)
             val = rho_func(phi)
             if not (math.isfinite(val) and val >= 0.0):
                 raise ProfileError(
@@ -185,17 +193,19 @@ class CurvatureProfile(Profile):
         self._tabulate()
 
     def _tabulate(self) -> None:
-        n, dx, rho_func, h0 = self._n, self._dx, self._rho_func, self.h0
+        nodes, rho_func, h0 = self._nodes, self._rho_func, self.h0
         w = h = 0.0
         c2s, c3s, rhos = [], [], []
-        for i in range(n + 1):
-            phi = i * dx
+        for i, phi in enumerate(nodes):
             s, c = math.sin(phi), math.cos(phi)
             c2s.append(c * w + s * (h - h0))
             c3s.append(s * w - c * (h - h0))
             rhos.append(rho_func(phi))
-            # integrate w, h over [phi, phi + dx]
-            mid, half = phi + 0.5 * dx, 0.5 * dx
+            if i == self._n:
+                break
+            # integrate w, h over [phi, next node] (5-point Gauss-Legendre)
+            half = 0.5 * (nodes[i + 1] - phi)
+            mid = phi + half
             for xg, wg in zip(_GL_X, _GL_W):
                 z = mid + half * xg
                 rz = rho_func(z) * wg * half
@@ -203,9 +213,15 @@ class CurvatureProfile(Profile):
                 h += rz * math.sin(z)
         self._c2 = c2s
         self._c3 = c3s
-        # exact derivatives at the nodes, scaled by dx for the Hermite basis
-        self._d2 = [(rhos[i] - c3s[i]) * dx for i in range(n + 1)]
-        self._d3 = [c2s[i] * dx for i in range(n + 1)]
+        # exact derivatives at the nodes, scaled by the interval width for the
+        # Hermite basis on the interval to the right of each node:
+        # (value_i, value_{i+1}, slope_i * dx_i, slope_{i+1} * dx_i)
+        self._dx = [nodes[i + 1] - nodes[i] for i in range(self._n)]
+        self._inv_dx = [1.0 / d for d in self._dx]
+        self._d2l = [(rhos[i] - c3s[i]) * self._dx[i] for i in range(self._n)]
+        self._d2r = [(rhos[i + 1] - c3s[i + 1]) * self._dx[i] for i in range(self._n)]
+        self._d3l = [c2s[i] * self._dx[i] for i in range(self._n)]
+        self._d3r = [c2s[i + 1] * self._dx[i] for i in range(self._n)]
 
     def rho(self, phi: float) -> float:
         """Curvature radius at roll angle phi (m), even in phi."""
@@ -213,20 +229,19 @@ class CurvatureProfile(Profile):
 
     def geometry(self, phi: float) -> tuple[float, float, float]:
         a = -phi if phi < 0.0 else phi
-        u = a * self._inv_dx
-        i = int(u)
+        i = _bisect_right(self._nodes, a) - 1
         if i >= self._n:
             i = self._n - 1
-        t = u - i
+        t = (a - self._nodes[i]) * self._inv_dx[i]
         t2 = t * t
         t3 = t2 * t
         h00 = 2.0 * t3 - 3.0 * t2 + 1.0
         h10 = t3 - 2.0 * t2 + t
         h01 = 3.0 * t2 - 2.0 * t3
         h11 = t3 - t2
-        c2t, c3t, d2, d3 = self._c2, self._c3, self._d2, self._d3
-        c2 = h00 * c2t[i] + h10 * d2[i] + h01 * c2t[i + 1] + h11 * d2[i + 1]
-        c3 = h00 * c3t[i] + h10 * d3[i] + h01 * c3t[i + 1] + h11 * d3[i + 1]
+        c2t, c3t = self._c2, self._c3
+        c2 = h00 * c2t[i] + h10 * self._d2l[i] + h01 * c2t[i + 1] + h11 * self._d2r[i]
+        c3 = h00 * c3t[i] + h10 * self._d3l[i] + h01 * c3t[i + 1] + h11 * self._d3r[i]
         if phi < 0.0:
             c2 = -c2
         return (self._rho_func(a), c2, c3)
@@ -263,9 +278,13 @@ class PolynomialProfile(CurvatureProfile):
 class TabulatedProfile(CurvatureProfile):
     """rho given as a table against phi >= 0 (rad), crown radius h0 (m).
 
-    The table starts at phi = 0; rho is interpolated by a monotone C1 cubic
-    (Fritsch-Carlson) with zero slope at phi = 0 (so the even extension is C1)
-    and held constant beyond the last entry.
+    The table starts at phi = 0; rho is interpolated by a clamped cubic spline
+    (C2, zero slope at both ends, so the even extension is smooth at phi = 0 and
+    the constant hold beyond the last entry is C1). A C2 rho keeps the
+    right-hand side smooth enough for high-order integrators (with a C1 monotone
+    cubic the energy drift of an 8th-order integration at rtol 1e-12 was 1.2e-10,
+    dominated by the breakpoints). The spline may overshoot between entries; a
+    negative rho anywhere is rejected.
     """
 
     def __init__(
@@ -282,20 +301,13 @@ class TabulatedProfile(CurvatureProfile):
         if any(not math.isfinite(v) for v in xs + ys):
             raise ProfileError("the rho table must hold finite numbers")
         self.table = (tuple(xs), tuple(ys))
-        slopes = _pchip_slopes(xs, ys)
-        slopes[0] = 0.0
+        slopes = _clamped_spline_slopes(xs, ys)
 
         def rho_func(p: float) -> float:
             if p >= xs[-1]:
                 return ys[-1]
-            # binary search for the interval
-            lo, hi = 0, len(xs) - 1
-            while hi - lo > 1:
-                mid = (lo + hi) >> 1
-                if xs[mid] <= p:
-                    lo = mid
-                else:
-                    hi = mid
+            hi = _bisect_right(xs, p)
+            lo = hi - 1
             dx = xs[hi] - xs[lo]
             t = (p - xs[lo]) / dx
             t2, t3 = t * t, t * t * t
@@ -306,22 +318,32 @@ class TabulatedProfile(CurvatureProfile):
                 + (t3 - t2) * dx * slopes[hi]
             )
 
-        super().__init__(rho_func, h0, n)
+        super().__init__(rho_func, h0, n, breakpoints=xs)
 
 
-def _pchip_slopes(xs: list[float], ys: list[float]) -> list[float]:
-    """Fritsch-Carlson monotone slopes (shape preserving, C1)."""
+def _clamped_spline_slopes(xs: list[float], ys: list[float]) -> list[float]:
+    """Node slopes of the C2 cubic spline with zero end slopes (Thomas algorithm)."""
     n = len(xs)
-    delta = [(ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i]) for i in range(n - 1)]
     d = [0.0] * n
-    d[0], d[-1] = delta[0], delta[-1]
-    for i in range(1, n - 1):
-        if delta[i - 1] * delta[i] <= 0.0:
-            d[i] = 0.0
-        else:
-            h1, h2 = xs[i] - xs[i - 1], xs[i + 1] - xs[i]
-            w1, w2 = 2 * h2 + h1, h2 + 2 * h1
-            d[i] = (w1 + w2) / (w1 / delta[i - 1] + w2 / delta[i])
+    if n < 3:
+        return d
+    h = [xs[i + 1] - xs[i] for i in range(n - 1)]
+    delta = [(ys[i + 1] - ys[i]) / h[i] for i in range(n - 1)]
+    # interior rows i = 1..n-2: h_i d_{i-1} + 2 (h_{i-1} + h_i) d_i + h_{i-1} d_{i+1} = rhs_i
+    sub = [h[i] for i in range(1, n - 1)]
+    diag = [2.0 * (h[i - 1] + h[i]) for i in range(1, n - 1)]
+    sup = [h[i - 1] for i in range(1, n - 1)]
+    rhs = [3.0 * (h[i] * delta[i - 1] + h[i - 1] * delta[i]) for i in range(1, n - 1)]
+    m = n - 2
+    for k in range(1, m):
+        w = sub[k] / diag[k - 1]
+        diag[k] -= w * sup[k - 1]
+        rhs[k] -= w * rhs[k - 1]
+    sol = [0.0] * m
+    sol[-1] = rhs[-1] / diag[-1]
+    for k in range(m - 2, -1, -1):
+        sol[k] = (rhs[k] - sup[k] * sol[k + 1]) / diag[k]
+    d[1:-1] = sol
     return d
 
 
