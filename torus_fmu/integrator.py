@@ -88,7 +88,8 @@ class DormandPrince45:
         self.t_old = self.t
         self.y_old = list(self.y)
         self.h_used = 0.0
-        self.K: list | None = None
+        self.K: tuple | None = None
+        self._Q: list | None = None
         if getattr(self, "h", 0.0) <= 0.0:
             self.h = self._initial_step()
 
@@ -99,6 +100,7 @@ class DormandPrince45:
             self.args = args
             self.f = self._eval(self.y)
             self.K = None
+            self._Q = None
 
     def _eval(self, y: list) -> list:
         self.n_evals += 1
@@ -137,27 +139,40 @@ class DormandPrince45:
         h = h_limit if truncated else h_prop
         rtol, atol = self.rtol, self.atol
         h_min = 16.0 * math.ulp(max(abs(t), 1.0))
+        inv_n = 1.0 / len(y)
         while True:
             if h < h_min:
                 raise StepFailure(f"step size underflow at t = {t!r} (h = {h!r})")
-            k2 = fun([a + h * _A21 * b for a, b in zip(y, k1)], *args)
-            k3 = fun([a + h * (_A31 * b + _A32 * c) for a, b, c in zip(y, k1, k2)], *args)
-            k4 = fun([a + h * (_A41 * b + _A42 * c + _A43 * d)
+            # coefficients times h as locals: module globals cost a dict lookup per element
+            a21 = h * _A21
+            a31, a32 = h * _A31, h * _A32
+            a41, a42, a43 = h * _A41, h * _A42, h * _A43
+            a51, a52, a53, a54 = h * _A51, h * _A52, h * _A53, h * _A54
+            a61, a62, a63, a64, a65 = h * _A61, h * _A62, h * _A63, h * _A64, h * _A65
+            b1, b3, b4, b5, b6 = h * _B1, h * _B3, h * _B4, h * _B5, h * _B6
+            e1, e3, e4, e5, e6, e7 = h * _E1, h * _E3, h * _E4, h * _E5, h * _E6, h * _E7
+            k2 = fun([a + a21 * b for a, b in zip(y, k1)], *args)
+            k3 = fun([a + a31 * b + a32 * c for a, b, c in zip(y, k1, k2)], *args)
+            k4 = fun([a + a41 * b + a42 * c + a43 * d
                       for a, b, c, d in zip(y, k1, k2, k3)], *args)
-            k5 = fun([a + h * (_A51 * b + _A52 * c + _A53 * d + _A54 * e)
+            k5 = fun([a + a51 * b + a52 * c + a53 * d + a54 * e
                       for a, b, c, d, e in zip(y, k1, k2, k3, k4)], *args)
-            k6 = fun([a + h * (_A61 * b + _A62 * c + _A63 * d + _A64 * e + _A65 * g)
+            k6 = fun([a + a61 * b + a62 * c + a63 * d + a64 * e + a65 * g
                       for a, b, c, d, e, g in zip(y, k1, k2, k3, k4, k5)], *args)
-            y_new = [a + h * (_B1 * b + _B3 * d + _B4 * e + _B5 * g + _B6 * q)
+            y_new = [a + b1 * b + b3 * d + b4 * e + b5 * g + b6 * q
                      for a, b, d, e, g, q in zip(y, k1, k3, k4, k5, k6)]
             k7 = fun(y_new, *args)
             self.n_evals += 6
             acc = 0.0
             for a, b, c, d, e, g, q, w in zip(y, y_new, k1, k3, k4, k5, k6, k7):
-                sc = atol + rtol * max(abs(a), abs(b))
-                err = h * (_E1 * c + _E3 * d + _E4 * e + _E5 * g + _E6 * q + _E7 * w) / sc
+                if a < 0.0:
+                    a = -a
+                if b < 0.0:
+                    b = -b
+                err = (e1 * c + e3 * d + e4 * e + e5 * g + e6 * q + e7 * w) / (
+                    atol + rtol * (a if a > b else b))
                 acc += err * err
-            err_norm = math.sqrt(acc / len(y))
+            err_norm = math.sqrt(acc * inv_n)
             if err_norm <= 1.0:  # accepted (NaN compares False and is rejected)
                 if err_norm == 0.0:
                     factor = _MAX_FACTOR
@@ -177,6 +192,7 @@ class DormandPrince45:
         self.n_steps += 1
         self.t_old, self.y_old, self.h_used = t, y, h
         self.K = (k1, k2, k3, k4, k5, k6, k7)
+        self._Q = None
         self.t = t + h
         self.y = y_new
         self.f = k7
@@ -185,14 +201,22 @@ class DormandPrince45:
         """Interpolated state at ``t`` inside the last step (4th order, Shampine)."""
         if self.K is None or self.h_used == 0.0:
             return list(self.y)
+        q = self._Q
+        if q is None:
+            # q_j = h sum_k P_kj K_k, computed once per step (Horner evaluation below)
+            h = self.h_used
+            k1, _, k3, k4, k5, k6, k7 = self.K
+            cols = []
+            for j in range(4):
+                p1, p3, p4, p5, p6, p7 = (h * _P[0][j], h * _P[2][j], h * _P[3][j],
+                                          h * _P[4][j], h * _P[5][j], h * _P[6][j])
+                cols.append([p1 * b + p3 * d + p4 * e + p5 * g + p6 * r + p7 * z
+                             for b, d, e, g, r, z in zip(k1, k3, k4, k5, k6, k7)])
+            q = self._Q = cols
         s = (t - self.t_old) / self.h_used
-        s2 = s * s
-        ws = [h * (p1 * s + p2 * s2 + p3 * s2 * s + p4 * s2 * s2)
-              for h, (p1, p2, p3, p4) in zip((self.h_used,) * 7, _P)]
-        k1, k2, k3, k4, k5, k6, k7 = self.K
-        w1, w2, w3, w4, w5, w6, w7 = ws
-        return [a + w1 * b + w3 * d + w4 * e + w5 * g + w6 * q + w7 * z
-                for a, b, d, e, g, q, z in zip(self.y_old, k1, k3, k4, k5, k6, k7)]
+        q1, q2, q3, q4 = q
+        return [a + s * (b + s * (c + s * (d + s * e)))
+                for a, b, c, d, e in zip(self.y_old, q1, q2, q3, q4)]
 
     # -------------------------------------------------------------- state
     def get_state(self) -> dict:
@@ -216,6 +240,7 @@ class DormandPrince45:
         self.y_old = [float(v) for v in st["y_old"]]
         self.h_used = float(st["h_used"])
         self.K = None if st["K"] is None else tuple([float(v) for v in k] for k in st["K"])
+        self._Q = None
         self.args = tuple(float(v) for v in st["args"])
         self.rtol, self.atol, self.h_max = float(st["rtol"]), float(st["atol"]), float(st["h_max"])
         self.n_steps, self.n_rejected = int(st["n_steps"]), int(st["n_rejected"])
