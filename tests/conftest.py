@@ -1,0 +1,29 @@
+"""Shared fixtures: the project's FMUs, built once per test session.
+
+``built_fmus`` builds every registered FMU whose slave module exists (see
+:data:`torus_fmu.fmu.build.REGISTRY`) into a session temp dir, with the
+cross-check sets; it maps model name -> :class:`torus_fmu.fmu.build.BuildResult`.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from torus_fmu.fmu.build import build_all
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory):
+    dest = tmp_path_factory.mktemp("dist")
+    results = build_all(dest)
+    return {r.spec.model_name: r for r in results}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``slow`` run only when asked for with ``-m slow`` (pyproject markers)."""
+    if "slow" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="slow reliability run: use -m slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

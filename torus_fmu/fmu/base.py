@@ -1,0 +1,584 @@
+"""The shared FMI 2.0 co-simulation layer of the project's pythonfmu slaves.
+
+Every FMU of the project (``RollingTorus``, ``SteeringController``) derives from
+:class:`FmuSlaveBase` and declares its interface once, as a tuple of :class:`Var`
+in the class attribute ``VARIABLES`` (name, causality, unit, description, start,
+...). This module then does everything FMI-specific that is not physics:
+
+* registers the variables with pythonfmu and keeps their values as plain instance
+  attributes (``self.<name>``), with fast list-based ``get_real``/``set_real``;
+* the lifecycle: instantiated -> initialization -> stepping -> terminated, with the
+  rules of which variable may be set when (FMI 2.0 section 4.2.4);
+* validation at the call that brings a bad value (non-finite reals, the ``check``
+  of a :class:`Var`, wrong-phase sets, wrong time or step in ``do_step``);
+* never lets a Python exception escape into pythonfmu's C wrapper (that would be
+  fmi2Fatal and leaves the instance in a state where freeing it can crash the host);
+* logging in the categories FMI tools expect (:data:`LOG_CATEGORIES`);
+* the FMU state (get/set/serialize) as a JSON-safe dict: all variables, the
+  lifecycle, and the model's own internals from :meth:`FmuSlaveBase.get_model_state`.
+
+What FMI status each failure gives (pythonfmu 0.7.0's wrapper can only return
+fmi2OK, fmi2Discard -- ``do_step`` returned False, the FMU then reports
+terminated -- or fmi2Fatal for an escaping exception, which we never allow):
+
+=============================================  ==================================
+bad input                                      what happens
+=============================================  ==================================
+non-finite real, value failing ``Var.check``,  refused (old value kept), logged
+set of a fixed parameter after initialization  with fmi2Error in logStatusError;
+or of a calculated output                      the set call itself returns fmi2OK
+                                               (wrapper limitation). A refused
+                                               *input* blocks the next do_step
+                                               (fmi2Discard, state kept) until a
+                                               valid value is set; a refused
+                                               *parameter/start value* makes
+                                               exit_initialization_mode log an
+                                               error and every do_step discard.
+invalid parameter combination                  exit_initialization_mode logs
+(:meth:`FmuSlaveBase.setup_model` problems)    fmi2Error; every do_step returns
+                                               fmi2Discard, nothing integrated.
+do_step with step_size <= 0 / non-finite, or   logged fmi2Error, fmi2Discard,
+current_time != last communication point       state unchanged (a corrected call
+                                               continues normally).
+terminal event in :meth:`advance`              state/outputs at the event, logged
+                                               (logEvents + logStatusDiscard),
+                                               fmi2Discard, terminated.
+exception in the model (solver failure)        logged fmi2Error, fmi2Discard,
+                                               outputs at the last communication
+                                               point, terminated.
+=============================================  ==================================
+
+A subclass implements (all optional except :meth:`advance`):
+
+``setup_model(start_time, tolerance) -> list[str]``
+    called by exit_initialization_mode: build the model from the parameter and
+    start-value attributes; return the list of problems (empty = valid).
+``advance(t0, t1) -> str | None``
+    integrate over ``[t0, t1]`` with the current inputs and write the outputs'
+    attributes; return None, or a message when a terminal event stopped it
+    (state/outputs then at the event). May raise: the base catches and logs.
+``compute_outputs()``
+    set the attributes of the ``lazy`` outputs (computed at most once per step,
+    only when a host reads one of them).
+``get_model_state() -> dict`` / ``set_model_state(dict)``
+    JSON-safe internals (e.g. ``Stepper.get_state()``) for FMU state save/restore.
+``on_failure()``
+    restore the model to the last communication point after an exception.
+
+This module imports only the standard library and pythonfmu: the build copies it
+into each FMU (under a content-hashed package name) next to the physics core.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+__all__ = [
+    "LOG_CATEGORIES",
+    "FmuSlaveBase",
+    "Var",
+    "finite",
+    "positive",
+    "non_negative",
+]
+
+#: Log categories of every FMU of the project (name -> description).
+LOG_CATEGORIES: dict[str, str] = {
+    "logEvents": "Terminal events (falling over, losing contact) and lifecycle changes.",
+    "logStatusWarning": "Messages with status fmi2Warning.",
+    "logStatusDiscard": "Messages with status fmi2Discard (a step that was not completed).",
+    "logStatusError": "Messages with status fmi2Error (refused values, invalid parameters).",
+    "logStatusFatal": "Messages with status fmi2Fatal.",
+    "logAll": "All messages.",
+}
+
+# lifecycle phases
+INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, INVALID = (
+    "instantiated", "initialization", "stepping", "terminated", "invalid")
+
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+_INITIAL = {i.name: i for i in Fmi2Initial}
+
+
+def finite(value: float) -> str | None:
+    """``Var.check`` helper: None when finite (non-finite reals are always refused)."""
+    return None if math.isfinite(value) else "must be finite"
+
+
+def positive(value: float) -> str | None:
+    """``Var.check`` helper: the value must be > 0."""
+    return None if value > 0.0 else "must be > 0"
+
+
+def non_negative(value: float) -> str | None:
+    """``Var.check`` helper: the value must be >= 0."""
+    return None if value >= 0.0 else "must be >= 0"
+
+
+@dataclass(frozen=True)
+class Var:
+    """One scalar variable of an FMU interface.
+
+    Parameters
+    ----------
+    name:
+        FMI name, also the instance attribute holding the value.
+    causality:
+        ``"parameter"``, ``"input"``, ``"output"`` or ``"local"``.
+    unit:
+        unit name of the model description's UnitDefinitions (see
+        :data:`torus_fmu.fmu.model_description.UNITS`), e.g. ``"rad"``, ``"N.m"``;
+        ``"1"`` for dimensionless; ignored for Integer/Boolean.
+    description:
+        one line for the model description and the HTML documentation.
+    start:
+        start value (parameters, inputs, outputs with ``initial="exact"``); for
+        calculated outputs the value before the first step.
+    variability:
+        default: ``"fixed"`` for parameters, ``"continuous"`` for real inputs and
+        outputs, ``"discrete"`` for Integer/Boolean inputs and outputs.
+    initial:
+        ``"exact"`` for outputs whose start value is the initial condition (then
+        settable before exit_initialization_mode); default None (pythonfmu /
+        FMI default: exact for parameters, calculated for outputs).
+    type:
+        ``"Real"``, ``"Integer"`` or ``"Boolean"``.
+    check:
+        optional ``f(value) -> message | None``; a message refuses the value.
+    lazy:
+        output computed by ``compute_outputs()`` on demand (at most once per step).
+    depends_on_inputs:
+        output with direct feedthrough from the inputs (model structure).
+    min, max:
+        optional bounds written into the model description.
+    """
+
+    name: str
+    causality: str
+    unit: str = "1"
+    description: str = ""
+    start: float = 0.0
+    variability: str | None = None
+    initial: str | None = None
+    type: str = "Real"
+    check: Callable[[float], str | None] | None = None
+    lazy: bool = False
+    depends_on_inputs: bool = False
+    min: float | None = None
+    max: float | None = None
+
+    @property
+    def fmi_variability(self) -> str:
+        """The variability written to the model description."""
+        if self.variability is not None:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+    @property
+    def settable_before_init_only(self) -> bool:
+        """Fixed parameters and exact outputs: settable only before initialization ends."""
+        return (self.causality == "parameter" and self.fmi_variability == "fixed") or (
+            self.causality == "output" and self.initial == "exact")
+
+
+class FmuSlaveBase(Fmi2Slave):
+    """Base of the project's pythonfmu co-simulation slaves (see the module doc).
+
+    Subclasses set ``VARIABLES`` (tuple of :class:`Var`) and optionally
+    ``DESCRIPTION``, ``AUTHOR``, ``VERSION``, ``LICENSE``, ``DEFAULT_EXPERIMENT``
+    (``dict(start_time=, stop_time=, step_size=, tolerance=)``) and implement
+    :meth:`advance`. Values live in ``self.<name>``; a subclass writes its outputs
+    there. ``self.time`` is the last communication point.
+    """
+
+    VARIABLES: ClassVar[tuple[Var, ...]] = ()
+    DESCRIPTION: ClassVar[str] = ""
+    AUTHOR: ClassVar[str] = "torus_fmu developers"
+    VERSION: ClassVar[str] = "0.1.0"
+    LICENSE: ClassVar[str] = "MIT"
+    DEFAULT_EXPERIMENT: ClassVar[dict[str, float] | None] = None
+    #: relative tolerance on ``current_time`` matching the last communication point
+    TIME_RTOL: ClassVar[float] = 1e-9
+
+    log_categories = dict(LOG_CATEGORIES)
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        cls = type(self)
+        self.author = cls.AUTHOR
+        self.version = cls.VERSION
+        self.license = cls.LICENSE
+        if cls.DESCRIPTION:
+            self.description = cls.DESCRIPTION
+        if cls.DEFAULT_EXPERIMENT:
+            from pythonfmu.default_experiment import DefaultExperiment
+
+            self.default_experiment = DefaultExperiment(**cls.DEFAULT_EXPERIMENT)
+        self._specs: list[Var] = []
+        self._attr: list[str] = []
+        self._kind: list[str] = []
+        self._lazy_vr: set[int] = set()
+        self._input_vr: set[int] = set()
+        for spec in cls.VARIABLES:
+            setattr(self, spec.name, _typed(spec.type, spec.start))
+            kwargs_v = dict(causality=_CAUSALITY[spec.causality],
+                            variability=_VARIABILITY[spec.fmi_variability],
+                            description=spec.description or None)
+            if spec.initial is not None:
+                kwargs_v["initial"] = _INITIAL[spec.initial]
+            var_cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[spec.type]
+            self.register_variable(var_cls(spec.name, **kwargs_v))
+            self._specs.append(spec)
+            self._attr.append(spec.name)
+            self._kind.append(spec.type)
+            if spec.lazy:
+                self._lazy_vr.add(len(self._specs) - 1)
+            if spec.causality == "input":
+                self._input_vr.add(len(self._specs) - 1)
+        self._by_name = {s.name: i for i, s in enumerate(self._specs)}
+        self._fast_inputs = {i: s.name for i, s in enumerate(self._specs)
+                             if s.causality == "input" and s.type == "Real" and s.check is None}
+        self.phase = INSTANTIATED
+        self.time = 0.0
+        self.start_time = 0.0
+        self.stop_time: float | None = None
+        self.experiment_tolerance: float | None = None
+        self._outputs_dirty = bool(self._lazy_vr)
+        #: names refused at a set call and not corrected since -> message
+        self._refused: dict[str, str] = {}
+
+    # ------------------------------------------------------------------ logging
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None,
+            debug: Any = None) -> None:
+        """pythonfmu's log, with ``%`` escaped: the wrapper passes the text to the FMI
+        logger callback as a printf format string."""
+        super().log(str(msg).replace("%", "%%"), status, category)
+
+    def log_error(self, msg: str) -> None:
+        """Log with status fmi2Error in logStatusError."""
+        self.log(msg, Fmi2Status.error, "logStatusError")
+
+    def log_warning(self, msg: str) -> None:
+        """Log with status fmi2Warning in logStatusWarning."""
+        self.log(msg, Fmi2Status.warning, "logStatusWarning")
+
+    def log_event(self, msg: str, status: Fmi2Status = Fmi2Status.ok) -> None:
+        """Log in logEvents; a discard-status event is also logged in logStatusDiscard."""
+        self.log(msg, status, "logEvents")
+        if status == Fmi2Status.discard:
+            self.log(msg, status, "logStatusDiscard")
+
+    # ------------------------------------------------------------------ hooks
+    def setup_model(self, start_time: float, tolerance: float | None) -> list[str]:
+        """Build the model from the current attribute values; return problems."""
+        return []
+
+    def advance(self, t0: float, t1: float) -> str | None:  # pragma: no cover - abstract
+        """Integrate over ``[t0, t1]``; None, or the message of a terminal event."""
+        raise NotImplementedError
+
+    def compute_outputs(self) -> None:
+        """Set the attributes of the lazy outputs from the current state and inputs."""
+
+    def get_model_state(self) -> dict:
+        """JSON-safe internals beyond the registered variables."""
+        return {}
+
+    def set_model_state(self, state: dict) -> None:
+        """Restore what :meth:`get_model_state` returned."""
+
+    def on_failure(self) -> None:
+        """Called after :meth:`advance` raised: return to the last communication point."""
+
+    # ------------------------------------------------------------------ helpers
+    def spec(self, name: str) -> Var:
+        """The :class:`Var` of a variable name."""
+        return self._specs[self._by_name[name]]
+
+    def mark_outputs_dirty(self) -> None:
+        """The lazy outputs must be recomputed before the next read."""
+        self._outputs_dirty = True
+
+    def _safe_compute_outputs(self) -> None:
+        self._outputs_dirty = False
+        try:
+            self.compute_outputs()
+        except Exception as exc:  # noqa: BLE001 - never escape into the C wrapper
+            self.log_error(f"computing the outputs failed: {exc!r}")
+
+    # ------------------------------------------------------------------ lifecycle
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        try:
+            if not math.isfinite(start_time):
+                self.log_error(f"fmi2SetupExperiment: start time {start_time!r} is not finite;"
+                               " keeping 0")
+                self._refused["startTime"] = "start time not finite"
+                return
+            self.start_time = float(start_time)
+            self.time = float(start_time)
+            self.stop_time = stop_time
+            if tolerance is not None:
+                if math.isfinite(tolerance) and 0.0 < tolerance < 1.0:
+                    self.experiment_tolerance = float(tolerance)
+                else:
+                    self.log_warning(f"fmi2SetupExperiment: tolerance {tolerance!r} ignored"
+                                     " (must be in (0, 1)); using the tolerance parameter")
+        except Exception as exc:  # noqa: BLE001
+            self.log_error(f"fmi2SetupExperiment failed: {exc!r}")
+
+    def enter_initialization_mode(self) -> None:
+        self.phase = INITIALIZATION
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            problems = [f"{name}: {msg}" for name, msg in self._refused.items()]
+            if not problems:
+                problems = list(self.setup_model(self.start_time, self.experiment_tolerance))
+        except Exception as exc:  # noqa: BLE001
+            problems = [f"setting up the model failed: {exc!r}"]
+        if problems:
+            self.phase = INVALID
+            self.log_error("fmi2ExitInitializationMode: invalid configuration, the FMU will "
+                           "not step: " + "; ".join(problems))
+            return
+        self.phase = STEPPING
+        self._outputs_dirty = bool(self._lazy_vr)
+
+    def terminate(self) -> None:
+        if self.phase != INVALID:
+            self.phase = TERMINATED
+
+    # ------------------------------------------------------------------ stepping
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step; False = fmi2Discard (see the module doc table)."""
+        phase = self.phase
+        if phase != STEPPING:
+            if phase == INVALID:
+                self.log_error(f"fmi2DoStep at t = {current_time!r}: refused, the "
+                               "configuration is invalid (see the error at initialization)")
+            elif phase == TERMINATED:
+                self.log_error(f"fmi2DoStep at t = {current_time!r}: refused, the FMU has "
+                               f"terminated at t = {self.time!r}")
+            else:
+                self.log_error(f"fmi2DoStep at t = {current_time!r}: refused, "
+                               "initialization mode has not been exited")
+            return False
+        t_last = self.time
+        if not (step_size > 0.0 and step_size < math.inf):
+            self.log_error(f"fmi2DoStep at t = {current_time!r}: step size {step_size!r} must be"
+                           " finite and > 0; step refused, state kept")
+            return False
+        if current_time != t_last and not (
+                abs(current_time - t_last) <= self.TIME_RTOL * max(1.0, abs(t_last))):
+            self.log_error(f"fmi2DoStep: current time {current_time!r} is not the last "
+                           f"communication point {t_last!r}; step refused, state kept")
+            return False
+        if self._refused:
+            self.log_error(f"fmi2DoStep at t = {t_last!r}: refused, invalid input(s) "
+                           + "; ".join(f"{k}: {v}" for k, v in self._refused.items())
+                           + "; state kept, set valid values to continue")
+            return False
+        t_end = current_time + step_size
+        try:
+            event = self.advance(t_last, t_end)
+        except Exception as exc:  # noqa: BLE001 - never escape into the C wrapper
+            try:
+                self.on_failure()
+            except Exception as exc2:  # noqa: BLE001
+                self.log_error(f"restoring after a failure failed: {exc2!r}")
+            self.phase = TERMINATED
+            self.log_error(f"fmi2DoStep from t = {t_last!r} to {t_end!r} failed: {exc!r}; "
+                           "outputs kept at the last communication point, FMU terminated")
+            return False
+        if self._lazy_vr:
+            self._outputs_dirty = True
+        if event is not None:
+            self.phase = TERMINATED
+            self.log_event(event, Fmi2Status.discard)
+            return False
+        self.time = t_end
+        return True
+
+    # ------------------------------------------------------------------ get / set
+    def get_real(self, vrs: list[int]) -> list[float]:
+        if self._outputs_dirty and not self._lazy_vr.isdisjoint(vrs):
+            self._safe_compute_outputs()
+        attr = self._attr
+        try:
+            return [getattr(self, attr[vr]) for vr in vrs]
+        except (IndexError, AttributeError, TypeError):
+            out = []
+            for vr in vrs:
+                if 0 <= vr < len(attr) and self._kind[vr] == "Real":
+                    out.append(float(getattr(self, attr[vr])))
+                else:
+                    self.log_error(f"fmi2GetReal: no Real variable with value reference {vr!r}")
+                    out.append(math.nan)
+            return out
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return [int(v) for v in self._get_typed(vrs, "Integer", 0)]
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return [bool(v) for v in self._get_typed(vrs, "Boolean", False)]
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        for vr in vrs:
+            self.log_error(f"fmi2GetString: no String variable with value reference {vr!r}")
+        return ["" for _ in vrs]
+
+    def _get_typed(self, vrs: list[int], kind: str, dummy: Any) -> list:
+        out = []
+        for vr in vrs:
+            if 0 <= vr < len(self._attr) and self._kind[vr] == kind:
+                out.append(getattr(self, self._attr[vr]))
+            else:
+                self.log_error(f"fmi2Get{kind}: no {kind} variable with value reference {vr!r}")
+                out.append(dummy)
+        return out
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        # fast path (every step of a co-simulation): finite values for Real inputs
+        # without a check, nothing refused pending
+        fast = self._fast_inputs
+        if not self._refused:
+            for vr, v in zip(vrs, values):
+                if vr not in fast or v - v != 0.0:  # v - v is NaN for NaN and +-inf
+                    break
+            else:
+                for vr, v in zip(vrs, values):
+                    setattr(self, fast[vr], v)
+                if self._lazy_vr:
+                    self._outputs_dirty = True
+                return
+        self._set_typed(vrs, values, "Real")
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set_typed(vrs, values, "Integer")
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        self._set_typed(vrs, values, "Boolean")
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        for vr in vrs:
+            self.log_error(f"fmi2SetString: no String variable with value reference {vr!r}")
+
+    def _set_typed(self, vrs: list[int], values: list, kind: str) -> None:
+        try:
+            for vr, value in zip(vrs, values):
+                msg = self._set_one(vr, value, kind)
+                if msg is not None:
+                    self.log_error(msg)
+        except Exception as exc:  # noqa: BLE001
+            self.log_error(f"fmi2Set{kind} failed: {exc!r}")
+
+    def _set_one(self, vr: int, value: Any, kind: str) -> str | None:
+        """Set one value; return the error message when refused (old value kept)."""
+        if not (0 <= vr < len(self._attr)) or self._kind[vr] != kind:
+            return f"fmi2Set{kind}: no {kind} variable with value reference {vr!r}"
+        spec = self._specs[vr]
+        name = spec.name
+        phase = self.phase
+        if spec.causality == "output" and spec.initial != "exact" or spec.causality == "local":
+            return f"fmi2Set{kind}: {name} is a calculated {spec.causality} and cannot be set"
+        if spec.settable_before_init_only and phase not in (INSTANTIATED, INITIALIZATION):
+            return (f"fmi2Set{kind}: {name} can only be set before fmi2ExitInitializationMode"
+                    f" (now {phase}); value {value!r} refused")
+        if kind == "Real":
+            value = float(value)
+            if not math.isfinite(value):
+                self._refused[name] = f"value {value!r} is not finite"
+                return (f"fmi2SetReal: {name} = {value!r} refused: must be finite; keeping "
+                        f"{getattr(self, name)!r}")
+        elif kind == "Integer":
+            value = int(value)
+        else:
+            value = bool(value)
+        if spec.check is not None:
+            problem = spec.check(value)
+            if problem:
+                self._refused[name] = f"value {value!r} {problem}"
+                return (f"fmi2Set{kind}: {name} = {value!r} refused: {problem}; keeping "
+                        f"{getattr(self, name)!r}")
+        self._refused.pop(name, None)
+        setattr(self, name, value)
+        if self._lazy_vr:  # inputs (feedthrough), or start values/parameters before init
+            self._outputs_dirty = True
+        return None
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        try:
+            return {
+                "vars": {name: getattr(self, name) for name in self._attr},
+                "phase": self.phase, "time": self.time, "start_time": self.start_time,
+                "stop_time": self.stop_time, "experiment_tolerance": self.experiment_tolerance,
+                "outputs_dirty": self._outputs_dirty, "refused": dict(self._refused),
+                "model": self.get_model_state(),
+            }
+        except Exception as exc:  # noqa: BLE001
+            self.log_error(f"fmi2GetFMUstate failed: {exc!r}")
+            return {}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if not isinstance(state, dict) or not state:
+            self.log_error("fmi2SetFMUstate: empty or unreadable state (its get or "
+                           "deserialization had failed); ignored, state kept")
+            return
+        backup = self._get_fmu_state()
+        try:
+            self._apply_fmu_state(state)
+        except Exception as exc:  # noqa: BLE001
+            self.log_error(f"fmi2SetFMUstate failed: {exc!r}; previous state kept")
+            try:
+                self._apply_fmu_state(backup)
+            except Exception as exc2:  # noqa: BLE001
+                self.log_error(f"restoring the previous state failed too: {exc2!r}")
+
+    def _apply_fmu_state(self, state: dict[str, Any]) -> None:
+        for name, value in state["vars"].items():
+            if name in self._by_name:
+                setattr(self, name, value)
+        self.phase = state["phase"]
+        self.time = float(state["time"])
+        self.start_time = float(state["start_time"])
+        self.stop_time = state["stop_time"]
+        self.experiment_tolerance = state["experiment_tolerance"]
+        self._outputs_dirty = bool(state["outputs_dirty"])
+        self._refused = dict(state["refused"])
+        self.set_model_state(state["model"])
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        try:
+            return json.dumps(state).encode("utf-8")
+        except Exception:  # noqa: BLE001 - an exception here would be fmi2Fatal
+            return b"{}"
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
+        try:
+            out = json.loads(bytes(state).decode("utf-8"))
+            return out if isinstance(out, dict) else {}
+        except Exception:  # noqa: BLE001 - unreadable bytes: fmi2SetFMUstate logs it
+            return {}
+
+
+def _typed(kind: str, value: Any) -> Any:
+    if kind == "Real":
+        return float(value)
+    if kind == "Integer":
+        return int(value)
+    return bool(value)

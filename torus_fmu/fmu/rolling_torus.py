@@ -1,0 +1,295 @@
+"""RollingTorus: the driven rolling torus (Hauser & Saccon, IFAC 2007) as an FMI 2.0 CS slave.
+
+The physics is the project's core: :class:`TorusModel` (reduced dynamics (6),
+kinematics (7), contact force, energy) stepped by :class:`DormandPrince45` +
+:class:`Stepper` with error control, so the accuracy does not depend on the
+communication step. The inputs ``(tau_drive, tau_steer)`` are held constant over
+each communication step (they are the right-hand side's ``args``).
+
+Two terminal events end the run with fmi2Discard at the last valid state:
+``|phi|`` reaching ``phi_max`` (the wheel falls) and the normal load
+``F_normal = m (g + c2 phi_ddot + (rho - c3) phi_dot^2)`` reaching zero (the
+wheel leaves the road), ``phi_ddot`` being the derivative the event sees.
+
+This file is the slave *source*. The build (:mod:`torus_fmu.fmu.build`) rewrites
+its ``torus_fmu.*`` imports to the FMU's own content-hashed copy of the core, so
+the FMU never imports the host's ``torus_fmu``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+from torus_fmu.dynamics import TorusModel, TorusParameters
+from torus_fmu.fmu.base import FmuSlaveBase, Var, non_negative, positive
+from torus_fmu.integrator import DormandPrince45, Event, Stepper
+from torus_fmu.profiles import profile_from_parameters
+
+__all__ = ["RollingTorus", "DEFAULT_THETA_DOT", "PARAMETER_NAMES", "STATE_OUTPUTS",
+           "DERIVED_OUTPUTS"]
+
+#: default initial pitch rate (rad/s): 3 m/s straight upright with the paper's wheel,
+#: well above the upright stability threshold (about 2.95 rad/s for that wheel)
+DEFAULT_THETA_DOT = -10.0
+
+_HALF_PI = 0.5 * math.pi
+
+
+def _castor(value: float) -> str | None:
+    return None if abs(value) < _HALF_PI else "must satisfy |castor_angle| < pi/2"
+
+
+def _phi_max(value: float) -> str | None:
+    return None if 0.0 < value < _HALF_PI else "must be in (0, pi/2)"
+
+
+def _tolerance(value: float) -> str | None:
+    return None if 1e-14 <= value < 1.0 else "must be in [1e-14, 1)"
+
+
+#: order of the integrator state (= torus_fmu.dynamics.STATE_NAMES)
+STATE_OUTPUTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
+PARAMETER_NAMES = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle", "k2", "k4",
+                   "phi_max", "tolerance", "max_step")
+DERIVED_OUTPUTS = ("z", "speed", "x_contact", "y_contact", "F_long", "F_lat", "F_normal",
+                   "mu_required", "energy", "power")
+
+
+def _param(name: str, unit: str, start: float, description: str, check=None,
+           min: float | None = None, max: float | None = None) -> Var:
+    return Var(name, "parameter", unit, description, start, check=check, min=min, max=max)
+
+
+def _state(name: str, unit: str, start: float, description: str) -> Var:
+    return Var(name, "output", unit, description + " (start value = initial condition)",
+               start, initial="exact")
+
+
+def _derived(name: str, unit: str, description: str, feedthrough: bool = False) -> Var:
+    return Var(name, "output", unit, description, 0.0, lazy=True,
+               depends_on_inputs=feedthrough)
+
+
+class RollingTorus(FmuSlaveBase):
+    """The driven rolling torus, FMI 2.0 co-simulation slave (see the module doc)."""
+
+    DESCRIPTION: ClassVar[str] = (
+        "Driven rolling torus (Hauser & Saccon, IFAC 2007): a wheel with a toroidal or "
+        "general contact profile rolling without slipping on flat ground, driven by an "
+        "axle torque and a steer torque")
+    DEFAULT_EXPERIMENT: ClassVar[dict] = dict(start_time=0.0, stop_time=10.0, step_size=0.01)
+
+    VARIABLES: ClassVar[tuple[Var, ...]] = (
+        Var("tau_drive", "input", "N.m", "Drive torque about the axle", 0.0),
+        Var("tau_steer", "input", "N.m", "Steer torque about the steer axis", 0.0),
+        _param("r", "m", 0.2, "Tube-centre radius r of the torus (wheel-plane radius r + rho)",
+               non_negative, min=0.0),
+        _param("rho", "m", 0.1, "Tube (crown curvature) radius rho of the tire profile",
+               non_negative, min=0.0),
+        _param("m", "kg", 14.7, "Mass of the wheel", positive, min=0.0),
+        _param("Ix", "kg.m2", 0.38, "Diametral moment of inertia about the centre of mass",
+               positive, min=0.0),
+        _param("Iy", "kg.m2", 0.64, "Moment of inertia about the axle", positive, min=0.0),
+        _param("g", "m/s2", 9.81, "Gravitational acceleration", non_negative, min=0.0),
+        _param("castor_angle", "rad", 0.0, "Castor angle theta_st of the steer axis", _castor),
+        _param("k2", "1", 0.0, "Profile coefficient (per rad^2): "
+               "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)"),
+        _param("k4", "1", 0.0, "Profile coefficient (per rad^4): "
+               "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)"),
+        _param("phi_max", "rad", 1.2, "Roll angle limit: |phi| reaching it ends the run "
+               "(the wheel falls), fmi2Discard", _phi_max, min=0.0, max=_HALF_PI),
+        _param("tolerance", "1", 1e-8, "Relative tolerance of the internal integrator "
+               "(absolute = 1e-2 x relative); fmi2SetupExperiment's tolerance overrides",
+               _tolerance),
+        _param("max_step", "s", 0.05, "Largest internal integration step", positive, min=0.0),
+        _state("phi", "rad", 0.0, "Roll (lean) angle, positive leaned right"),
+        _state("theta", "rad", 0.0, "Pitch (spin) angle about the axle, decreasing forward"),
+        _state("psi", "rad", 0.0, "Heading (yaw) angle, increasing in a right turn"),
+        _state("x", "m", 0.0, "North position of the centre of mass"),
+        _state("y", "m", 0.0, "East position of the centre of mass"),
+        _state("phi_dot", "rad/s", 0.0, "Roll rate"),
+        _state("theta_dot", "rad/s", DEFAULT_THETA_DOT,
+               "Pitch rate (negative = forward rolling)"),
+        _state("psi_dot", "rad/s", 0.0, "Yaw rate"),
+        _derived("z", "m", "Down position of the centre of mass (NED: negative above ground)"),
+        _derived("speed", "m/s", "Forward speed of the centre of mass, positive forward"),
+        _derived("x_contact", "m", "North position of the ground contact point"),
+        _derived("y_contact", "m", "East position of the ground contact point"),
+        _derived("F_long", "N", "Longitudinal force of the tire on the road (heading frame)",
+                 True),
+        _derived("F_lat", "N", "Lateral force of the tire on the road (heading frame)", True),
+        _derived("F_normal", "N", "Normal force of the road on the tire, > 0 while in contact",
+                 True),
+        _derived("mu_required", "1", "Friction coefficient the no-slip assumption needs, "
+                 "|tangential| / normal force", True),
+        _derived("energy", "J", "Total mechanical energy (kinetic + potential, zero at ground)"),
+        _derived("power", "W", "Power supplied by the drive and steer torques", True),
+    )
+
+    DOC_NOTES: ClassVar[str] = """
+<h2>Equations</h2>
+<p>Source: J. Hauser and A. Saccon, <i>The driven rolling torus</i>, IFAC World
+Congress 2007. The FMU integrates the paper's reduced dynamics (6)
+<code>Ibar(phi) phi_ddot + Nbar + Gbar = Bbar u</code> for the rates
+(phi_dot, theta_dot, psi_dot), the roll angle, and the rolling-without-slipping
+kinematics (7) for theta, psi, x, y. The contact point follows the profile equation (1);
+the contact force is <code>f_h = m g e3 + m (Jcwh phi_ddot + Jtilde phi_dot)</code>,
+the energy <code>E = 1/2 phi_dot' Ibar phi_dot + m g c3</code>, the supplied power
+<code>phi_dot' Bbar u</code>. Frame: north-east-down, z down.</p>
+<p>Numerics: adaptive Dormand-Prince 5(4) with dense output (relative tolerance
+<code>tolerance</code>, absolute 1e-2 x tolerance, steps at most <code>max_step</code>);
+inputs are held constant over a communication step. The accuracy does not depend on the
+communication step (measured: about 3e-9 rad in phi after 5 s of a driven manoeuvre
+at communication steps of 1, 10 and 100 ms, against a DOP853 reference at rtol 1e-12).</p>
+<h2>Limits of validity</h2>
+<ul>
+<li>Rigid wheel, point contact, rolling <b>without slipping</b> on flat horizontal ground:
+check <code>mu_required</code> against the friction coefficient of the road.</li>
+<li>|phi| &lt; pi/2. The run ends with fmi2Discard (FMU terminated, outputs at the last
+valid state) when |phi| reaches <code>phi_max</code> (default 1.2 rad) or the normal
+load <code>F_normal</code> reaches zero (the wheel would leave the road).</li>
+<li>Profile: rho(phi) &gt;= 0 and the contact point on the same side of the axle
+(c4 &gt; 0) for |phi| &lt;= phi_max; otherwise initialization fails.</li>
+<li>Straight upright rolling is stable above a pitch rate of
+<code>theta_dot^2 &gt; m g r Ix / (Iy (Iy + m R^2))</code>, R = r + rho (about 2.95 rad/s
+for the default wheel); the default start (theta_dot = -10 rad/s, 3 m/s) is stable.</li>
+</ul>
+<h2>Status codes</h2>
+<p>pythonfmu's wrapper returns fmi2OK from every set call: a refused value (non-finite,
+out of range, wrong phase) is logged with fmi2Error (category logStatusError) and the old
+value kept. Invalid parameters make fmi2ExitInitializationMode log an error; every
+fmi2DoStep then returns fmi2Discard. A non-finite torque blocks fmi2DoStep (fmi2Discard,
+state kept) until a finite value is set. A wrong step size or communication point gives
+fmi2Discard with the state kept.</p>
+"""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.model: TorusModel | None = None
+        self.stepper: Stepper | None = None
+        self._model_key: tuple | None = None
+        self._geometry = None
+
+    # ------------------------------------------------------------------ set-up
+    def _parameter_key(self) -> tuple:
+        return tuple(getattr(self, n) for n in PARAMETER_NAMES)
+
+    def _build(self) -> list[str]:
+        """Build model and stepper from the parameter attributes (no start state)."""
+        problems: list[str] = []
+        if self.r + self.rho <= 0.0:
+            return ["r + rho must be > 0: the wheel has no size"]
+        try:
+            profile = profile_from_parameters(self.r, self.rho, self.k2, self.k4)
+            params = TorusParameters(m=self.m, Ix=self.Ix, Iy=self.Iy, g=self.g,
+                                     castor_angle=self.castor_angle, profile=profile)
+            problems = params.problems(self.phi_max)
+            if problems:
+                return problems
+            model = TorusModel(params, phi_max=self.phi_max)
+        except Exception as exc:  # noqa: BLE001 - a ProfileError or bad numbers
+            return [str(exc)]
+        self.model = model
+        geometry = profile.geometry
+        self._geometry = geometry
+        m, g, phi_max = self.m, self.g, self.phi_max
+
+        def g_fall(y, f):
+            return phi_max - abs(y[0])
+
+        def g_contact(y, f):
+            rho, c2, c3 = geometry(y[0])
+            phid = y[5]
+            return m * (g + c2 * f[5] + (rho - c3) * phid * phid)
+
+        self._events = [
+            Event("fall", g_fall, f"the wheel fell over: |phi| reached phi_max = {phi_max!r} rad"),
+            Event("lift_off", g_contact, "the wheel leaves the road: the normal load F_normal "
+                  "reached zero"),
+        ]
+        self._model_key = self._parameter_key()
+        return problems
+
+    def normal_load(self, y: list, f: list) -> float:
+        """The contact event's function: F_normal from the state and its derivative (N)."""
+        return self._events[1].g(y, f)
+
+    def _tolerances(self) -> tuple[float, float]:
+        rtol = self.experiment_tolerance if self.experiment_tolerance is not None \
+            else self.tolerance
+        return rtol, rtol * 1e-2
+
+    def setup_model(self, start_time: float, tolerance: float | None) -> list[str]:
+        problems = self._build()
+        if problems:
+            return problems
+        y0 = [getattr(self, n) for n in STATE_OUTPUTS]
+        if not abs(y0[0]) < self.phi_max:
+            return [f"initial roll angle |phi| = {abs(y0[0])!r} rad is at or beyond "
+                    f"phi_max = {self.phi_max!r} rad"]
+        args = (self.tau_drive, self.tau_steer)
+        rtol, atol = self._tolerances()
+        rhs = self.model.make_rhs()
+        f0 = rhs(y0, *args)
+        fn = self.normal_load(y0, f0)
+        if not fn > 0.0:
+            return [f"the initial state has no normal load (F_normal = {fn!r} N): the wheel "
+                    "would leave the road at once"]
+        try:
+            solver = DormandPrince45(rhs, start_time, y0, rtol=rtol, atol=atol,
+                                     h_max=self.max_step, args=args)
+        except Exception as exc:  # noqa: BLE001
+            return [f"the integrator could not start: {exc!r}"]
+        self.stepper = Stepper(solver, self._events)
+        self.log_event(f"initialized at t = {start_time!r} s with rtol = {rtol!r}, "
+                       f"atol = {atol!r}, max_step = {self.max_step!r} s")
+        return []
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, t0: float, t1: float) -> str | None:
+        st = self.stepper
+        ev = st.advance(t1, (self.tau_drive, self.tau_steer))
+        (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
+         self.psi_dot) = st.y_comm
+        if ev is None:
+            return None
+        self.time = st.t_comm
+        return (f"{ev.message} at t = {st.t_comm!r} s (phi = {self.phi!r} rad); the FMU "
+                "terminated: the outputs hold this last valid state")
+
+    def on_failure(self) -> None:
+        st = self.stepper
+        st.reset(st.t_comm, st.y_comm, (self.tau_drive, self.tau_steer))
+        (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
+         self.psi_dot) = st.y_comm
+
+    def compute_outputs(self) -> None:
+        if self.model is None or self._model_key != self._parameter_key():
+            # before initialization ends: the outputs of the start values, when valid
+            if self.stepper is not None or self._build():
+                return
+        out = self.model.outputs([getattr(self, n) for n in STATE_OUTPUTS],
+                                 self.tau_drive, self.tau_steer)
+        for name, value in out.items():
+            setattr(self, name, value)
+
+    # ------------------------------------------------------------------ state
+    def get_model_state(self) -> dict:
+        return {"stepper": None if self.stepper is None else self.stepper.get_state()}
+
+    def set_model_state(self, state: dict) -> None:
+        st = state.get("stepper")
+        if st is None:
+            self.stepper = None
+            return
+        if self.stepper is None or self._model_key != self._parameter_key():
+            problems = self._build()
+            if problems:
+                raise ValueError("the saved parameters are invalid: " + "; ".join(problems))
+            rtol, atol = self._tolerances()
+            solver = DormandPrince45(self.model.make_rhs(), st["t_comm"], st["y_comm"],
+                                     rtol=rtol, atol=atol, h_max=self.max_step,
+                                     args=tuple(st["solver"]["args"]))
+            self.stepper = Stepper(solver, self._events)
+        self.stepper.set_state(st)
