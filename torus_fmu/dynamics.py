@@ -96,6 +96,41 @@ def paper_wheel(**overrides: float) -> TorusModel:
     return TorusModel(TorusParameters(profile=StandardTorus(r, rho), **overrides))
 
 
+# --------------------------------------------------------------------------------
+# The formulas shared by the hot path and the derived outputs (one source each).
+def _inertia_entries(m: float, Ix: float, Iy: float, s: float, c: float, c2: float,
+                     c3: float, c4: float) -> tuple[float, float, float, float]:
+    """Non-zero entries ``(I11, I22, I23, I33)`` of ``Ibar(phi)`` (below (6))."""
+    return (Ix + m * (c2 * c2 + c3 * c3), Iy + m * c4 * c4, Iy * s - m * c2 * c4,
+            Ix * c * c + Iy * s * s + m * c2 * c2)
+
+
+def _normal_load(m: float, g: float, rho: float, c2: float, c3: float, phid: float,
+                 phidd: float) -> float:
+    """Third component of ``f_h``: ``m g + m (c2 phi_ddot + (rho - c3) phi_dot^2)`` (N)."""
+    return m * g + m * (c2 * phidd + (rho - c3) * phid * phid)
+
+
+def _contact_force(m: float, g: float, rho: float, s: float, c2: float, c3: float, c4: float,
+                   phid: float, thd: float, psid: float, phidd: float, thdd: float,
+                   psidd: float) -> tuple[float, float, float]:
+    """``f_h = m g e3 + m (Jcwh phi_ddot + Jtilde phidot)``, heading frame (N).
+
+    ``Jtilde = psid hat(e3) Jcwh + phid Jcwh'`` with ``Jcwh' `` from the profile
+    identities c2' = rho - c3, c3' = c2, c4' = -rho s.
+    """
+    # Jcwh phi_ddot + Jtilde phidot, first two rows (the third is _normal_load)
+    f1 = (c4 * thdd - c2 * psidd) + psid * c3 * phid + phid * (-rho * s * thd - (rho - c3) * psid)
+    f2 = -c3 * phidd + psid * (c4 * thd - c2 * psid) - phid * c2 * phid
+    return (m * f1, m * f2, _normal_load(m, g, rho, c2, c3, phid, phidd))
+
+
+def _power(sst: float, cst: float, s: float, c: float, phid: float, thd: float, psid: float,
+           tau_dr: float, tau_st: float) -> float:
+    """Supplied power ``phidot^T Bbar(phi) u`` (W)."""
+    return phid * sst * tau_st + thd * tau_dr + psid * (s * tau_dr + cst * c * tau_st)
+
+
 class TorusModel:
     """The driven rolling torus: right-hand side and derived quantities.
 
@@ -109,6 +144,8 @@ class TorusModel:
         found = self.params.problems(phi_max if phi_max is not None else 0.5 * math.pi - 1e-6)
         if found:
             raise ProfileError("invalid torus parameters: " + "; ".join(found))
+        self._sst = math.sin(self.params.castor_angle)
+        self._cst = math.cos(self.params.castor_angle)
         self.accelerations = self._make_accelerations()
 
     # ------------------------------------------------------------------ hot path
@@ -121,15 +158,12 @@ class TorusModel:
         sin, cos = math.sin, math.cos
         dI = Ix - Iy
         mg = m * g
+        inertia = _inertia_entries
 
         def core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st):
             """(6) given the geometry at phi: closed-form solve, see module docstring."""
             c4 = c * c3 - s * c2
-            # Ibar (6)
-            i11 = Ix + m * (c2 * c2 + c3 * c3)
-            i22 = Iy + m * c4 * c4
-            i23 = Iy * s - m * c2 * c4
-            i33 = Ix * c * c + Iy * s * s + m * c2 * c2
+            i11, i22, i23, i33 = inertia(m, Ix, Iy, s, c, c2, c3, c4)
             # Nbar components
             k = 2.0 * c3 - rho
             n1 = (
@@ -198,13 +232,7 @@ class TorusModel:
         """The non-zero entries ``(I11, I22, I23, I33)`` of Ibar(phi)."""
         p = self.params
         _, c2, c3, c4 = self.geometry(phi)
-        s, c = math.sin(phi), math.cos(phi)
-        return (
-            p.Ix + p.m * (c2 * c2 + c3 * c3),
-            p.Iy + p.m * c4 * c4,
-            p.Iy * s - p.m * c2 * c4,
-            p.Ix * c * c + p.Iy * s * s + p.m * c2 * c2,
-        )
+        return _inertia_entries(p.m, p.Ix, p.Iy, math.sin(phi), math.cos(phi), c2, c3, c4)
 
     def kinetic_energy(self, phi: float, phid: float, thd: float, psid: float) -> float:
         """``T = 1/2 phidot^T Ibar phidot`` (J)."""
@@ -224,8 +252,8 @@ class TorusModel:
               tau_dr: float, tau_st: float) -> float:
         """Supplied power ``dE/dt = phidot^T Bbar(phi) u`` (W)."""
         th_st = self.params.castor_angle
-        return (phid * math.sin(th_st) * tau_st + thd * tau_dr
-                + psid * (math.sin(phi) * tau_dr + math.cos(th_st) * math.cos(phi) * tau_st))
+        return _power(math.sin(th_st), math.cos(th_st), math.sin(phi), math.cos(phi),
+                      phid, thd, psid, tau_dr, tau_st)
 
     def speed(self, phi: float, thd: float, psid: float) -> float:
         """Forward speed of the centre of mass ``v = psid c2 - thd c4`` (m/s), (7)."""
@@ -250,17 +278,19 @@ class TorusModel:
         """
         p = self.params
         rho, c2, c3, c4 = self.geometry(phi)
-        s = math.sin(phi)
         phidd, thdd, psidd = self.accelerations(phi, phid, thd, psid, tau_dr, tau_st)
-        # Jcwh phi_ddot
-        a1 = c4 * thdd - c2 * psidd
-        a2 = -c3 * phidd
-        a3 = c2 * phidd
-        # Jtilde phidot: psid * hat(e3) Jcwh phidot + phid * Jcwh' phidot
-        b1 = psid * c3 * phid + phid * (-rho * s * thd - (rho - c3) * psid)
-        b2 = psid * (c4 * thd - c2 * psid) - phid * c2 * phid
-        b3 = phid * (rho - c3) * phid
-        return (p.m * (a1 + b1), p.m * (a2 + b2), p.m * p.g + p.m * (a3 + b3))
+        return _contact_force(p.m, p.g, rho, math.sin(phi), c2, c3, c4, phid, thd, psid,
+                              phidd, thdd, psidd)
+
+    def normal_load(self, phi: float, phid: float, phidd: float) -> float:
+        """Normal load F_normal (N) from roll, roll rate and roll acceleration.
+
+        The third component of the contact force; cheap when phi_ddot is already known
+        (e.g. from the right-hand side), which is how the FMU's lift-off event uses it.
+        """
+        p = self.params
+        rho, c2, c3 = p.profile.geometry(phi)
+        return _normal_load(p.m, p.g, rho, c2, c3, phid, phidd)
 
     def mu_required(self, phi: float, phid: float, thd: float, psid: float,
                     tau_dr: float = 0.0, tau_st: float = 0.0) -> float:
@@ -274,19 +304,33 @@ class TorusModel:
         return math.hypot(fl, ft) / fn
 
     def outputs(self, y: list, tau_dr: float = 0.0, tau_st: float = 0.0) -> dict[str, float]:
-        """Every derived output at the full state ``y`` (see :data:`STATE_NAMES`)."""
-        phi, theta, psi, x, yy, phid, thd, psid = y
-        fl, ft, fn = self.contact_force(phi, phid, thd, psid, tau_dr, tau_st)
-        xc, yc = self.contact_point(x, yy, psi, phi)
+        """Every derived output at the full state ``y`` (see :data:`STATE_NAMES`).
+
+        z, speed, x_contact, y_contact, F_long, F_lat, F_normal, mu_required, energy,
+        power -- in one pass (one geometry evaluation, one solve of (6)), built on the
+        same formulas as the single-quantity methods above.
+        """
+        p = self.params
+        m = p.m
+        phi, _, psi, x, yy, phid, thd, psid = y
+        rho, c2, c3 = p.profile.geometry(phi)
+        s, c = math.sin(phi), math.cos(phi)
+        c4 = c * c3 - s * c2
+        phidd, thdd, psidd = self._core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st)
+        fl, ft, fn = _contact_force(m, p.g, rho, s, c2, c3, c4, phid, thd, psid,
+                                    phidd, thdd, psidd)
+        i11, i22, i23, i33 = _inertia_entries(m, p.Ix, p.Iy, s, c, c2, c3, c4)
+        sp, cp = math.sin(psi), math.cos(psi)
         return {
-            "z": self.height(phi),
-            "speed": self.speed(phi, thd, psid),
-            "x_contact": xc,
-            "y_contact": yc,
+            "z": -c3,
+            "speed": psid * c2 - thd * c4,
+            "x_contact": x - sp * c2,
+            "y_contact": yy + cp * c2,
             "F_long": fl,
             "F_lat": ft,
             "F_normal": fn,
             "mu_required": math.hypot(fl, ft) / fn if fn > 0.0 else math.inf,
-            "energy": self.energy(phi, phid, thd, psid),
-            "power": self.power(phi, phid, thd, psid, tau_dr, tau_st),
+            "energy": 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid
+                             + i33 * psid * psid) + m * p.g * c3,
+            "power": _power(self._sst, self._cst, s, c, phid, thd, psid, tau_dr, tau_st),
         }

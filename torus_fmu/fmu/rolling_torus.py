@@ -193,15 +193,15 @@ fmi2Discard with the state kept.</p>
         self.model = model
         geometry = profile.geometry
         self._geometry = geometry
-        m, g, phi_max = self.m, self.g, self.phi_max
+        phi_max = self.phi_max
+        normal_load = model.normal_load
 
         def g_fall(y, f):
             return phi_max - abs(y[0])
 
         def g_contact(y, f):
-            rho, c2, c3 = geometry(y[0])
-            phid = y[5]
-            return m * (g + c2 * f[5] + (rho - c3) * phid * phid)
+            # F_normal from the state and its derivative (phi_ddot = f[5])
+            return normal_load(y[0], y[5], f[5])
 
         self._events = [
             Event("fall", g_fall, f"the wheel fell over: |phi| reached phi_max = {phi_max!r} rad"),
