@@ -1,0 +1,163 @@
+"""Scenario 4 -- a lean manoeuvre in closed loop: roll-reference steps (or a slalom).
+
+RollingTorus + SteeringController (Gauss-Seidel, 5 ms). The wheel starts upright running
+straight at ``speed`` (default 1.5 m/s); the roll reference is an input signal of the
+co-simulation (``controller.phi_ref``), the speed reference a constant start value.
+
+* ``pattern="steps"`` (default): 0 -> 15 -> -15 -> 0 deg at t = 1, 6, 11 s (issue 5's
+  manoeuvre); per step the settling time into a band of 2 % of the step, the overshoot
+  (:func:`torus_fmu.control.step_metrics`), and the largest speed error;
+* ``pattern="slalom"``: ``phi_ref = 15 deg sin(2 pi t / period)`` after 1 s; the roll
+  tracking error (largest, and RMS after the first period) and the speed error.
+
+The ground track (centre of mass and contact path) shows the S-shaped path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from torus_fmu import control, paper_wheel
+
+from . import _common as C
+
+NAME = "lean_manoeuvre"
+DEG = math.pi / 180.0
+#: (time s, roll reference deg) of the step pattern
+STEPS = ((0.0, 0.0), (1.0, 15.0), (6.0, -15.0), (11.0, 0.0))
+
+
+def roll_reference(pattern: str, amplitude: float, period: float,
+                   duration: float) -> tuple[Callable[[float], float], list[tuple[float, float]]]:
+    """``(phi_ref(t), levels)``; ``levels`` are the step times/levels (rad) for ``steps``."""
+    if pattern == "steps":
+        scale = amplitude / (15.0 * DEG)
+        levels = [(t, lv * DEG * scale) for t, lv in STEPS if t < duration]
+
+        def ref(t: float) -> float:
+            val = 0.0
+            for ts, lv in levels:
+                if t >= ts - 1e-12:
+                    val = lv
+            return val
+
+        return ref, levels
+    if pattern == "slalom":
+        def ref(t: float) -> float:
+            return amplitude * math.sin(2.0 * math.pi * (t - 1.0) / period) if t >= 1.0 else 0.0
+
+        return ref, []
+    raise ValueError(f"pattern must be 'steps' or 'slalom', got {pattern!r}")
+
+
+def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "dist",
+        duration: float = 16.0, step_size: float = 0.005, speed: float = 1.5,
+        pattern: str = "steps", amplitude: float = 15.0 * DEG, period: float = 4.0,
+        quiet: bool = False) -> dict[str, Any]:
+    """Run the manoeuvre; write ``lean_manoeuvre.csv`` and ``.png``; return the summary."""
+    ref, levels = roll_reference(pattern, amplitude, period, duration)
+    thd0 = control.steady_turn_at_speed(paper_wheel(), 0.0, speed)[0]
+    torus = C.torus_unit(fmu_dir, theta_dot=thd0)
+    ctrl = C.controller_unit(fmu_dir, phi_ref=0.0, speed_ref=speed)
+    res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,
+                inputs={"controller.phi_ref": ref})
+    t, phi = res.time, res["torus.phi"]
+    speed_err = np.abs(res["torus.speed"] - speed) / speed
+    summary: dict[str, Any] = {
+        "scenario": NAME, "pattern": pattern, "speed_ref_m_s": speed,
+        "step_size_s": step_size, "status": res.status, "message": res.message,
+        "t_end_s": float(t[-1]), "max_speed_error_rel": float(speed_err.max()),
+        "peak_tau_steer_Nm": float(np.abs(res["controller.tau_steer"]).max()),
+        "peak_tau_drive_Nm": float(np.abs(res["controller.tau_drive"]).max())}
+    steps = []
+    if pattern == "steps":
+        for (_, a), (tb, b) in zip(levels[:-1], levels[1:]):
+            nxt = [ts for ts, _ in levels if ts > tb]
+            t_end = min(nxt[0] if nxt else duration, duration)
+            met = control.step_metrics(t, phi, tb, t_end, a, b, 0.02 * abs(b - a))
+            steps.append({"from_deg": math.degrees(a), "to_deg": math.degrees(b), "at_s": tb,
+                          "settling_time_2pct_s": met["settling_time"],
+                          "overshoot_pct": 100.0 * met["overshoot"],
+                          "final_error_deg": math.degrees(met["final_error"])})
+        summary["steps"] = steps
+    else:
+        ref_v = np.array([ref(x) for x in t])
+        err = np.abs(phi - ref_v)
+        late = t >= 1.0 + period
+        summary["max_roll_error_deg"] = float(np.degrees(err.max()))
+        summary["rms_roll_error_after_first_period_deg"] = (
+            float(np.degrees(np.sqrt(np.mean(err[late] ** 2)))) if late.any() else math.nan)
+        if "controller.phi_ref_filtered" in res.names:
+            # the part of the error that is not the controller's reference filter's lag
+            summary["max_roll_error_vs_filtered_ref_deg"] = float(
+                np.degrees(np.max(np.abs(phi - res["controller.phi_ref_filtered"]))))
+
+    csv = C.write_result(res, out_dir, NAME)
+    fig, ax = C.figure(2, 2, figsize=(12, 8))
+    ax[0, 0].plot(t, C.deg(res["controller.phi_ref"]), "k--", lw=0.9, label="phi_ref")
+    if "controller.phi_ref_filtered" in res.names:
+        ax[0, 0].plot(t, C.deg(res["controller.phi_ref_filtered"]), ":", color="gray",
+                      label="filtered reference")
+    ax[0, 0].plot(t, C.deg(phi), label="phi")
+    ax[0, 0].set_ylabel("roll (deg)")
+    ax[0, 0].legend(fontsize=7)
+    if steps:
+        ax[0, 0].set_title("; ".join(f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f}: "
+                                     f"{s['settling_time_2pct_s']:.2f} s, "
+                                     f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
+    ax[1, 0].plot(t, 100.0 * (res["torus.speed"] - speed) / speed)
+    ax[1, 0].set_ylabel("speed error (% of speed_ref)")
+    ax[1, 0].set_title(f"speed_ref = {speed:g} m/s, max |error| "
+                       f"{100 * summary['max_speed_error_rel']:.3f} %", fontsize=8)
+    ax[0, 1].plot(t, res["controller.tau_steer"], label="tau_steer")
+    ax[0, 1].plot(t, res["controller.tau_drive"], label="tau_drive")
+    ax[0, 1].set_ylabel("torque (N m)")
+    ax[0, 1].legend(fontsize=7)
+    for a in (ax[0, 0], ax[1, 0], ax[0, 1]):
+        a.set_xlabel("time (s)")
+        a.grid(True)
+    C.ground_track(ax[1, 1], res)
+    ax[1, 1].set_title("ground track", fontsize=9)
+    fig.suptitle(f"Lean manoeuvre ({pattern}) at {speed:g} m/s: RollingTorus + "
+                 "SteeringController", fontsize=10)
+    png = C.save_figure(fig, out_dir, NAME)
+    summary["csv"] = str(csv)
+    summary["png"] = [str(png)]
+    if not quiet:
+        if steps:
+            body = "; ".join(f"{s['from_deg']:+.0f} -> {s['to_deg']:+.0f} deg settles (2 %) in "
+                             f"{s['settling_time_2pct_s']:.3f} s, overshoot "
+                             f"{s['overshoot_pct']:.2f} %" for s in steps)
+        else:
+            body = (f"slalom +-{math.degrees(amplitude):.0f} deg, period {period:g} s: max roll "
+                    f"error {summary['max_roll_error_deg']:.2f} deg, RMS after the first period "
+                    f"{summary['rms_roll_error_after_first_period_deg']:.2f} deg (against the "
+                    f"controller's filtered reference: max "
+                    f"{summary.get('max_roll_error_vs_filtered_ref_deg', math.nan):.3f} deg)")
+        print(f"[{NAME}] at {speed:g} m/s: {body}; max speed error "
+              f"{100 * summary['max_speed_error_rel']:.3f} %"
+              + (f"; {res.message}" if res.message else ""))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``python -m scenarios.lean_manoeuvre [--pattern steps|slalom] ...``."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results")
+    p.add_argument("--dist", default="dist")
+    p.add_argument("--duration", type=float, default=16.0)
+    p.add_argument("--speed", type=float, default=1.5, help="speed reference (m/s)")
+    p.add_argument("--pattern", choices=("steps", "slalom"), default="steps")
+    a = p.parse_args(argv)
+    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, speed=a.speed, pattern=a.pattern)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
