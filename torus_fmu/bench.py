@@ -42,6 +42,11 @@ ROLLING_TORUS_OUTPUTS = (
 )
 INPUTS = ("tau_drive", "tau_steer")
 
+#: a representative motion: leaned, rolling and turning, oscillating in roll (undriven it
+#: is periodic, see analysis.period_by_events); the default start (straight upright
+#: rolling) is an equilibrium the integrator crosses in a few huge steps
+START = {"phi": 0.2, "theta_dot": -12.0, "psi_dot": 0.5}
+
 _EMPTY_SLAVE = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
@@ -61,7 +66,7 @@ class BenchEmpty(Fmi2Slave):
 SIZES = {
     # name: (sim seconds at 1 ms, repeats, accuracy tolerances, scaling spans, instances)
     "tiny": dict(span_1ms=0.05, repeats=1, tolerances=(1e-6,), spans=(0.1,),
-                 instances=(1, 2), coupled=0.05, chart=(3, 20), acc_span=0.2),
+                 instances=(1, 2), coupled=0.05, chart=(3, 20), acc_span=1.0),
     "full": dict(span_1ms=2.0, repeats=5, tolerances=(1e-6, 1e-7, 1e-8, 1e-9, 1e-10),
                  spans=(1.0, 10.0, 100.0), instances=(1, 4, 16), coupled=10.0,
                  chart=(21, 400), acc_span=5.0),
@@ -162,7 +167,7 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
                                                                 _varying_inputs)):
         for dt in (1e-3, 1e-2, 1e-1):
             nsteps = max(2, int(round(span / 1e-3 * (1e-3 / dt) ** 0.5)))
-            slave = _Slave(torus)
+            slave = _Slave(torus, START)
             per = _median_time(lambda s=slave, n_=nsteps, d=dt, f=inputs: s.run(n_, d, f),
                                repeats) / nsteps
             slave.close()
@@ -224,7 +229,7 @@ def bench_accuracy(torus: Path, size: dict, report: Callable[[str], None]) -> di
     from . import paper_wheel
 
     span = size["acc_span"]
-    start = {"phi": 0.2, "theta_dot": -12.0, "psi_dot": 0.5}
+    start = START
     # piecewise-constant drive (steps at multiples of 100 ms, the same for every dt)
     def torque(t: float) -> tuple[float, float]:
         return (0.5, 0.2) if 0.5 * span <= t < 0.8 * span else (0.0, 0.0)
@@ -258,7 +263,7 @@ def bench_scaling(torus: Path, size: dict, report: Callable[[str], None]) -> dic
     rows_t, rows_n = [], []
     dt = 1e-2
     for span in size["spans"]:
-        slave = _Slave(torus)
+        slave = _Slave(torus, START)
         n = int(round(span / dt))
         t0 = time.perf_counter()
         slave.run(n, dt, _const_inputs)
@@ -268,7 +273,7 @@ def bench_scaling(torus: Path, size: dict, report: Callable[[str], None]) -> dic
         report(f"  {span:g} s simulated at dt {dt:g}: {wall:.3f} s wall")
     span = size["spans"][0]
     for count in size["instances"]:
-        slaves = [_Slave(torus, instance=f"i{i}") for i in range(count)]
+        slaves = [_Slave(torus, START, instance=f"i{i}") for i in range(count)]
         n = int(round(span / dt))
         t0 = time.perf_counter()
         for _ in range(n):
@@ -285,16 +290,24 @@ def bench_scaling(torus: Path, size: dict, report: Callable[[str], None]) -> dic
 
 
 def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
-    """The closed-loop scenario at 1 ms: wall time and real-time factor."""
-    from . import cosim
+    """The flagship closed loop (torus + controller, Gauss-Seidel) at 1 ms: wall time, RTF."""
+    import math as _math
+
+    from scenarios import _common as C
+    from scenarios import stabilized_turn as S
 
     span = size["coupled"]
+    op = S.operating_point()
+    torus = C.torus_unit(fmu_dir, phi=S.PHI + _math.radians(1.0), theta_dot=S.THETA_DOT,
+                         psi_dot=op["psi_dot"])
+    ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
     t0 = time.perf_counter()
-    cosim.run_closed_loop(fmu_dir, stop_time=span, step=1e-3)
+    res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 1e-3)
     wall = time.perf_counter() - t0
     rtf = span / wall
-    report(f"  closed loop {span:g} s at 1 ms: {wall:.2f} s wall, {rtf:.1f}x faster than real time")
-    return {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf}
+    report(f"  closed loop {span:g} s at 1 ms ({res.status}): {wall:.2f} s wall, "
+           f"{rtf:.1f}x faster than real time")
+    return {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf, "status": res.status}
 
 
 def bench_chart(size: dict, report: Callable[[str], None]) -> dict:

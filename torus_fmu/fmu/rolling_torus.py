@@ -22,7 +22,7 @@ import math
 from typing import ClassVar
 
 from torus_fmu.dynamics import TorusModel, TorusParameters
-from torus_fmu.fmu.base import FmuSlaveBase, Var, non_negative, positive
+from torus_fmu.fmu.base import STEPPING, FmuSlaveBase, Var, non_negative, positive
 from torus_fmu.integrator import DormandPrince45, Event, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
@@ -265,14 +265,16 @@ fmi2Discard with the state kept.</p>
          self.psi_dot) = st.y_comm
 
     def compute_outputs(self) -> None:
-        if self.model is None or self._model_key != self._parameter_key():
+        # While stepping the parameters are fixed and the model matches them (a restored
+        # FMU state rebuilds it), so the parameter comparison is skipped on the hot path.
+        if self.phase != STEPPING and (self.model is None
+                                       or self._model_key != self._parameter_key()):
             # before initialization ends: the outputs of the start values, when valid
             if self.stepper is not None or self._build():
                 return
-        out = self.model.outputs([getattr(self, n) for n in STATE_OUTPUTS],
-                                 self.tau_drive, self.tau_steer)
-        for name, value in out.items():
-            setattr(self, name, value)
+        self.__dict__.update(self.model.outputs(
+            [self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
+             self.psi_dot], self.tau_drive, self.tau_steer))
 
     # ------------------------------------------------------------------ state
     def get_model_state(self) -> dict:
