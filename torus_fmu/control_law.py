@@ -8,16 +8,30 @@ The design (:mod:`torus_fmu.control`) linearizes the paper's reduced 4-state sys
 turn (10) that has the reference roll angle ``phi_ref`` and the reference forward speed
 ``v_ref = psi_dot c2 - theta_dot c4`` (7) on the usual ("green") branch, augments it with
 the integrals of the roll error and of the speed error, and solves an LQR problem there.
-It stores, on a grid of ``(v_ref, phi_ref)``, the equilibrium ``(theta_dot*, psi_dot*)``
-and the 2x6 gain matrix ``K``. This module interpolates that table bilinearly and
-applies::
+It stores, on a grid of ``(v_ref, phi_ref)``, the equilibrium ``(theta_dot*, psi_dot*)``,
+the 2x6 gain matrix ``K`` and the 4x4 feedforward map ``F``. This module interpolates
+that table bilinearly and applies, with ``phi_f``, ``v_f`` the references after
+third-order filters (a roll step becomes a smooth path through steady turns) and
+``d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f)``::
 
-    e = (phi - phi_ref, phi_dot, theta_dot - theta_dot*, psi_dot - psi_dot*, z_phi, z_v)
-    (tau_drive, tau_steer) = sat(-K e)
-    dz_phi/dt = phi - phi_ref,   dz_v/dt = speed - v_ref   (frozen while saturated)
+    (dthd, dpsid, tau_dr_ff, tau_st_ff) = F d
+    e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot - theta_dot* - dthd,
+         psi_dot - psi_dot* - dpsid, z_phi, z_v)
+    (tau_drive, tau_steer) = sat((tau_dr_ff, tau_st_ff) - K e)
+    dz_phi/dt = phi - phi_f,   dz_v/dt = speed - v_f   (frozen while saturated)
+
+with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``.
 
 At the equilibrium the control is zero, as it must be: a steady motion of (6) needs
 ``u = 0`` (with ``theta_st = 0``: rows 2-3 of (6) at ``phi_dot = 0``).
+
+The second half of the module (:func:`design_schedule_stdlib`) repeats the design of
+:mod:`torus_fmu.control` in plain floats -- steady turns from evaluations of the model's
+``rhs4``, Jacobians by Richardson central differences, the Riccati equation by the
+matrix sign function, the feedforward map -- so that the FMU can redesign at
+initialization for wheel parameters other than the packaged schedule's. It takes the
+model as an argument (any object with the :class:`torus_fmu.dynamics.TorusModel`
+interface) and imports nothing.
 """
 
 from __future__ import annotations
@@ -25,7 +39,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "MEASUREMENTS", "N_STATES"]
+__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "MEASUREMENTS", "N_STATES",
+           "care", "design_point_stdlib", "design_schedule_stdlib", "slowest_turn_stdlib",
+           "steady_turn_at_speed_stdlib"]
 
 #: the measured torus outputs the law uses, named as the RollingTorus outputs
 MEASUREMENTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
@@ -75,6 +91,8 @@ class GainSchedule:
             self.psi_dot = [[float(v) for v in row] for row in data["psi_dot"]]
             self.K = [[[[float(v) for v in krow] for krow in k] for k in row]
                       for row in data["K"]]
+            self.F = [[[[float(v) for v in frow] for frow in f] for f in row]
+                      for row in data["F"]]
             self.phi_max = [float(v) for v in data["phi_max"]]
             self.params = {str(k): float(v) for k, v in data["params"].items()}
         except (KeyError, TypeError, ValueError) as exc:
@@ -94,11 +112,14 @@ class GainSchedule:
             and all(len(r) == n_phi for r in self.psi_dot)
             and all(len(r) == n_phi and all(len(k) == 2 and all(len(kr) == N_STATES for kr in k)
                                             for k in r) for r in self.K)
+            and len(self.F) == n_v
+            and all(len(r) == n_phi and all(len(f) == 4 and all(len(fr) == 4 for fr in f)
+                                            for f in r) for r in self.F)
         )
         if not shapes_ok:
             raise ScheduleError("gain schedule arrays do not match the grids")
         values = [v for r in self.theta_dot + self.psi_dot for v in r] + self.phi_max
-        values += [g for r in self.K for k in r for kr in k for g in kr]
+        values += [g for tab in (self.K, self.F) for r in tab for k in r for kr in k for g in kr]
         if not all(math.isfinite(v) for v in values):
             raise ScheduleError("gain schedule contains non-finite values")
 
@@ -121,8 +142,9 @@ class GainSchedule:
         lim = (1.0 - w) * self.phi_max[i] + w * self.phi_max[i + 1]
         return min(lim, self.phi_grid[-1], -self.phi_grid[0])
 
-    def lookup(self, phi_ref: float, v_ref: float) -> tuple[float, float, list[list[float]]]:
-        """``(theta_dot*, psi_dot*, K)`` at the reference, bilinear in (v_ref, phi_ref).
+    def lookup(self, phi_ref: float, v_ref: float
+               ) -> tuple[float, float, list[list[float]], list[list[float]]]:
+        """``(theta_dot*, psi_dot*, K, F)`` at the reference, bilinear in (v_ref, phi_ref).
 
         The caller clamps the references to :meth:`speed_range` and :meth:`roll_limit`.
         """
@@ -137,30 +159,69 @@ class GainSchedule:
             return (w00 * tab[i][j] + w01 * tab[i][j + 1]
                     + w10 * tab[i + 1][j] + w11 * tab[i + 1][j + 1])
 
-        k00, k01, k10, k11 = self.K[i][j], self.K[i][j + 1], self.K[i + 1][j], self.K[i + 1][j + 1]
-        gains = [[w00 * k00[r][c] + w01 * k01[r][c] + w10 * k10[r][c] + w11 * k11[r][c]
-                  for c in range(N_STATES)] for r in range(2)]
-        return blend(self.theta_dot), blend(self.psi_dot), gains
+        def blend_matrix(tab: list) -> list[list[float]]:
+            m00, m01, m10, m11 = tab[i][j], tab[i][j + 1], tab[i + 1][j], tab[i + 1][j + 1]
+            return [[w00 * m00[r][c] + w01 * m01[r][c] + w10 * m10[r][c] + w11 * m11[r][c]
+                     for c in range(len(m00[0]))] for r in range(len(m00))]
+
+        return (blend(self.theta_dot), blend(self.psi_dot), blend_matrix(self.K),
+                blend_matrix(self.F))
+
+
+def _filter3(x: float, xd: float, xdd: float, target: float, omega: float,
+             dt: float) -> tuple[float, float, float]:
+    """Exact step of the filter ``omega^3 / (s + omega)^3`` (triple real pole) towards ``target``.
+
+    With ``e = x - target``: ``e(t) = (a + b t + c t^2) exp(-omega t)``, ``a = e0``,
+    ``b = e0' + omega a``, ``c = (e0'' + 2 omega b - omega^2 a) / 2``; returns
+    ``(x, x', x'')`` at ``dt``. Unconditionally stable, smooth (continuous acceleration).
+    """
+    a = x - target
+    b = xd + omega * a
+    c = 0.5 * (xdd + 2.0 * omega * b - omega * omega * a)
+    decay = math.exp(-omega * dt)
+    p = a + (b + c * dt) * dt
+    dp = b + 2.0 * c * dt
+    return (target + p * decay,
+            (dp - omega * p) * decay,
+            (2.0 * c - 2.0 * omega * dp + omega * omega * p) * decay)
 
 
 class SteeringLaw:
-    """The scheduled LQR law with integral action, saturation and anti-windup.
+    """The scheduled LQR law with reference filters, integral action, saturation, anti-windup.
 
-    Direct feedthrough: :meth:`output` is a pure function of the measurements, the
-    references and the integrator state ``(z_phi, z_v)``; :meth:`advance` integrates the
-    integrators over one communication step with the inputs held (zero-order hold).
+    The references pass through third-order filters ``omega^3 / (s + omega)^3``
+    (``roll_omega``, ``speed_omega``, rad/s): a step of ``phi_ref`` becomes a smooth path
+    through the scheduled steady turns, along which the law is scheduled and whose rate is the
+    roll-rate reference. Direct feedthrough: :meth:`output` is a pure function of the
+    measurements and the internal state (filter states, ``z_phi``, ``z_v``);
+    :meth:`advance` moves that state over one communication step with the inputs held
+    (zero-order hold). Call :meth:`reset` with the references before the first step.
     """
 
-    def __init__(self, schedule: GainSchedule, tau_steer_max: float, tau_drive_max: float) -> None:
-        if not (tau_steer_max > 0.0 and tau_drive_max > 0.0):
-            raise ValueError("torque limits must be > 0")
-        if not (math.isfinite(tau_steer_max) and math.isfinite(tau_drive_max)):
-            raise ValueError("torque limits must be finite")
+    def __init__(self, schedule: GainSchedule, tau_steer_max: float, tau_drive_max: float,
+                 roll_omega: float = 4.0, speed_omega: float = 2.0) -> None:
+        for name, val in (("tau_steer_max", tau_steer_max), ("tau_drive_max", tau_drive_max),
+                          ("roll_omega", roll_omega), ("speed_omega", speed_omega)):
+            if not (math.isfinite(val) and val > 0.0):
+                raise ValueError(f"{name} = {val!r} must be finite and > 0")
         self.schedule = schedule
         self.tau_steer_max = float(tau_steer_max)
         self.tau_drive_max = float(tau_drive_max)
+        self.roll_omega = float(roll_omega)
+        self.speed_omega = float(speed_omega)
+        self.phi_f = self.phi_dot_f = self.phi_ddot_f = 0.0
+        self.v_f = self.schedule.speed_range()[0]
+        self.v_dot_f = self.v_ddot_f = 0.0
         self.z_phi = 0.0
         self.z_v = 0.0
+        self.phi_target = 0.0
+        self.v_target = self.v_f
+
+    def set_references(self, phi_ref: float, v_ref: float) -> None:
+        """New reference inputs (the filters' targets), held until changed."""
+        self.phi_target = float(phi_ref)
+        self.v_target = float(v_ref)
 
     def references(self, phi_ref: float, v_ref: float) -> tuple[float, float]:
         """The references clamped to the scheduled region (speed range, roll limit)."""
@@ -169,55 +230,393 @@ class SteeringLaw:
         lim = self.schedule.roll_limit(v)
         return min(max(phi_ref, -lim), lim), v
 
-    def _raw(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float,
-             phi_ref: float, v_ref: float) -> tuple[float, float, float, float]:
-        """Unsaturated (tau_drive, tau_steer) and the clamped references."""
-        phi_r, v_r = self.references(phi_ref, v_ref)
-        thd_eq, psid_eq, K = self.schedule.lookup(phi_r, v_r)
-        e = (phi - phi_r, phi_dot, theta_dot - thd_eq, psi_dot - psid_eq, self.z_phi, self.z_v)
-        k0, k1 = K
-        u_dr = -sum(k * x for k, x in zip(k0, e))
-        u_st = -sum(k * x for k, x in zip(k1, e))
-        return u_dr, u_st, phi_r, v_r
+    def reset(self, phi_ref: float, v_ref: float) -> None:
+        """Start the filters at rest at the (clamped) references; zero the integrators."""
+        self.set_references(phi_ref, v_ref)
+        self.phi_f, self.v_f = self.references(phi_ref, v_ref)
+        self.phi_dot_f = self.phi_ddot_f = self.v_dot_f = self.v_ddot_f = 0.0
+        self.z_phi = self.z_v = 0.0
 
-    def output(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float,
-               phi_ref: float, v_ref: float) -> tuple[float, float]:
+    def _raw(self, phi: float, phi_dot: float, theta_dot: float,
+             psi_dot: float) -> tuple[float, float]:
+        """Unsaturated ``(tau_drive, tau_steer)`` at the filtered references."""
+        phi_r, v_r = self.references(self.phi_f, self.v_f)
+        thd_eq, psid_eq, K, F = self.schedule.lookup(phi_r, v_r)
+        d = (self.phi_dot_f, self.phi_ddot_f, self._phi_dddot_f(), self.v_dot_f)
+        ff = [sum(f * x for f, x in zip(row, d)) for row in F]
+        e = (phi - phi_r, phi_dot - self.phi_dot_f, theta_dot - thd_eq - ff[0],
+             psi_dot - psid_eq - ff[1], self.z_phi, self.z_v)
+        k0, k1 = K
+        return (ff[2] - sum(k * x for k, x in zip(k0, e)),
+                ff[3] - sum(k * x for k, x in zip(k1, e)))
+
+    def _phi_dddot_f(self) -> float:
+        """Third derivative of the filtered roll reference, from the filter's own equation."""
+        w = self.roll_omega
+        phi_t, _ = self.references(self.phi_target, self.v_target)
+        return (w * w * w * (phi_t - self.phi_f) - 3.0 * w * w * self.phi_dot_f
+                - 3.0 * w * self.phi_ddot_f)
+
+    def output(self, phi: float, phi_dot: float, theta_dot: float,
+               psi_dot: float) -> tuple[float, float]:
         """``(tau_steer, tau_drive)`` (N m), each saturated at its limit."""
-        u_dr, u_st, _, _ = self._raw(phi, phi_dot, theta_dot, psi_dot, phi_ref, v_ref)
+        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)
         return (min(max(u_st, -self.tau_steer_max), self.tau_steer_max),
                 min(max(u_dr, -self.tau_drive_max), self.tau_drive_max))
 
-    def saturated(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float,
-                  phi_ref: float, v_ref: float) -> bool:
+    def saturated(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float) -> bool:
         """True when either torque is at its limit."""
-        u_dr, u_st, _, _ = self._raw(phi, phi_dot, theta_dot, psi_dot, phi_ref, v_ref)
-        return abs(u_st) > self.tau_steer_max or abs(u_dr) > self.tau_drive_max
+        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)
+        return abs(u_st) >= self.tau_steer_max or abs(u_dr) >= self.tau_drive_max
 
     def advance(self, dt: float, phi: float, phi_dot: float, theta_dot: float, psi_dot: float,
-                speed: float, phi_ref: float, v_ref: float) -> None:
-        """Integrate ``z_phi``, ``z_v`` over ``dt`` (explicit Euler, inputs held).
+                speed: float) -> None:
+        """Move the internal state over ``dt`` with the inputs (and references) held.
 
-        Anti-windup by conditional integration: the integrators are frozen while a
-        torque is saturated.
+        The integrators (explicit Euler) use the errors at the start of the step and are
+        frozen while a torque is saturated (conditional-integration anti-windup); the
+        filters step exactly towards the clamped references.
         """
-        if self.saturated(phi, phi_dot, theta_dot, psi_dot, phi_ref, v_ref):
-            return
-        phi_r, v_r = self.references(phi_ref, v_ref)
-        self.z_phi += dt * (phi - phi_r)
-        self.z_v += dt * (speed - v_r)
+        if not self.saturated(phi, phi_dot, theta_dot, psi_dot):
+            phi_r, v_r = self.references(self.phi_f, self.v_f)
+            self.z_phi += dt * (phi - phi_r)
+            self.z_v += dt * (speed - v_r)
+        phi_t, v_t = self.references(self.phi_target, self.v_target)
+        self.phi_f, self.phi_dot_f, self.phi_ddot_f = _filter3(
+            self.phi_f, self.phi_dot_f, self.phi_ddot_f, phi_t, self.roll_omega, dt)
+        self.v_f, self.v_dot_f, self.v_ddot_f = _filter3(
+            self.v_f, self.v_dot_f, self.v_ddot_f, v_t, self.speed_omega, dt)
 
-    def reset(self) -> None:
-        """Zero the integrators."""
-        self.z_phi = 0.0
-        self.z_v = 0.0
+    _STATE = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f", "z_phi", "z_v",
+              "phi_target", "v_target")
 
     def get_state(self) -> dict[str, float]:
         """The internal state (JSON-safe)."""
-        return {"z_phi": self.z_phi, "z_v": self.z_v}
+        return {name: getattr(self, name) for name in self._STATE}
 
     def set_state(self, state: dict[str, float]) -> None:
         """Restore what :meth:`get_state` returned."""
-        z_phi, z_v = float(state["z_phi"]), float(state["z_v"])
-        if not (math.isfinite(z_phi) and math.isfinite(z_v)):
-            raise ValueError("non-finite integrator state")
-        self.z_phi, self.z_v = z_phi, z_v
+        vals = {name: float(state[name]) for name in self._STATE}
+        if not all(math.isfinite(v) for v in vals.values()):
+            raise ValueError("non-finite controller state")
+        for name, val in vals.items():
+            setattr(self, name, val)
+
+
+# =====================================================================================
+# Design at initialization, standard library only
+# =====================================================================================
+# The FMU ships a schedule designed by torus_fmu.control (numpy/scipy) for the paper's
+# wheel. For other wheel parameters it redesigns at initialization with the functions
+# below: the same design (operating points, linearization of (6), LQR, feedforward), in
+# plain floats. They take a model object with the interface of
+# torus_fmu.dynamics.TorusModel (rhs4, speed, geometry); tests/test_control.py checks
+# them against torus_fmu.control.
+
+Matrix = list[list[float]]
+
+
+def _zeros(n: int, m: int) -> Matrix:
+    return [[0.0] * m for _ in range(n)]
+
+
+def _eye(n: int) -> Matrix:
+    return [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)]
+
+
+def _matmul(a: Matrix, b: Matrix) -> Matrix:
+    bt = list(zip(*b))
+    return [[sum(x * y for x, y in zip(row, col)) for col in bt] for row in a]
+
+
+def _transpose(a: Matrix) -> Matrix:
+    return [list(r) for r in zip(*a)]
+
+
+def _inverse(a: Matrix) -> Matrix:
+    """Gauss-Jordan inverse with partial pivoting; raises ValueError if singular."""
+    n = len(a)
+    m = [list(row) + [1.0 if i == j else 0.0 for j in range(n)] for i, row in enumerate(a)]
+    for col in range(n):
+        piv = max(range(col, n), key=lambda r: abs(m[r][col]))
+        if m[piv][col] == 0.0 or not math.isfinite(m[piv][col]):
+            raise ValueError("singular matrix")
+        m[col], m[piv] = m[piv], m[col]
+        p = m[col]
+        inv_p = 1.0 / p[col]
+        for k in range(2 * n):
+            p[k] *= inv_p
+        for r in range(n):
+            if r != col:
+                row = m[r]
+                f = row[col]
+                if f != 0.0:
+                    for k in range(col, 2 * n):
+                        row[k] -= f * p[k]
+    return [row[n:] for row in m]
+
+
+def _det_abs_log(a: Matrix) -> float:
+    """log |det a| by LU with partial pivoting."""
+    n = len(a)
+    m = [list(r) for r in a]
+    acc = 0.0
+    for col in range(n):
+        piv = max(range(col, n), key=lambda r: abs(m[r][col]))
+        if m[piv][col] == 0.0:
+            return -math.inf
+        m[col], m[piv] = m[piv], m[col]
+        p = m[col]
+        acc += math.log(abs(p[col]))
+        for r in range(col + 1, n):
+            f = m[r][col] / p[col]
+            if f != 0.0:
+                row = m[r]
+                for k in range(col, n):
+                    row[k] -= f * p[k]
+    return acc
+
+
+def _solve2(a11: float, a12: float, a21: float, a22: float, b1: float,
+            b2: float) -> tuple[float, float]:
+    det = a11 * a22 - a12 * a21
+    if det == 0.0 or not math.isfinite(det):
+        raise ValueError("singular 2x2 system")
+    return (a22 * b1 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
+
+
+def care(A: Matrix, B: Matrix, Q: Matrix, R: Matrix, tol: float = 1e-13,
+         max_iter: int = 100) -> Matrix:
+    """Stabilizing solution X of ``A^T X + X A - X B R^-1 B^T X + Q = 0``.
+
+    Matrix sign function of the Hamiltonian ``H = [[A, -G], [-Q, -A^T]]``,
+    ``G = B R^-1 B^T``, by the scaled Newton iteration ``Z <- (Z / c + c Z^-1) / 2``,
+    ``c = |det Z|^(1/2n)``; then ``[W12; W22 + I] X = -[W11 + I; W21]`` (least squares).
+    Raises ValueError when it does not converge (e.g. not stabilizable).
+    """
+    n = len(A)
+    G = _matmul(_matmul(B, _inverse(R)), _transpose(B))
+    Z = [A[i] + [-g for g in G[i]] for i in range(n)]
+    Z += [[-q for q in Q[i]] + [-A[j][i] for j in range(n)] for i in range(n)]
+    N = 2 * n
+    for _ in range(max_iter):
+        Zi = _inverse(Z)
+        c = math.exp(_det_abs_log(Z) / N)
+        Zn = [[0.5 * (Z[i][j] / c + c * Zi[i][j]) for j in range(N)] for i in range(N)]
+        diff = math.sqrt(sum((Zn[i][j] - Z[i][j]) ** 2 for i in range(N) for j in range(N)))
+        norm = math.sqrt(sum(v * v for row in Zn for v in row))
+        Z = Zn
+        if diff <= tol * norm:
+            break
+    else:
+        raise ValueError("CARE: the sign iteration did not converge")
+    M = [Z[i][n:] for i in range(n)] + [[Z[n + i][n + j] + (1.0 if i == j else 0.0)
+                                         for j in range(n)] for i in range(n)]
+    Nm = [[-(Z[i][j] + (1.0 if i == j else 0.0)) for j in range(n)] for i in range(n)]
+    Nm += [[-Z[n + i][j] for j in range(n)] for i in range(n)]
+    Mt = _transpose(M)
+    X = _matmul(_inverse(_matmul(Mt, M)), _matmul(Mt, Nm))
+    X = [[0.5 * (X[i][j] + X[j][i]) for j in range(n)] for i in range(n)]
+    if not all(math.isfinite(v) for row in X for v in row):
+        raise ValueError("CARE: non-finite solution")
+    return X
+
+
+def _green_rates(model: Any, phi: float, thd: float) -> tuple[float, float, float]:
+    """``(psi_dot_green, discriminant, b)`` of the steady-turn condition at (phi, thd).
+
+    phi_ddot of (6) at phi_dot = 0, u = 0 is exactly quadratic in psi_dot (the equation
+    (10) scaled by -1/Ibar11); its coefficients come from three evaluations of
+    ``model.rhs4`` (no formula re-derived here).
+    """
+    g0 = model.rhs4((phi, 0.0, thd, 0.0))[1]
+    g1 = model.rhs4((phi, 0.0, thd, 1.0))[1]
+    gm = model.rhs4((phi, 0.0, thd, -1.0))[1]
+    a = g0 - 0.5 * (g1 + gm)  # a psid^2 - bt psid + k = 0 (all / Ibar11)
+    bt = 0.5 * (g1 - gm)
+    k = -g0
+    disc = bt * bt - 4.0 * a * k
+    if disc < 0.0:
+        return math.nan, disc, bt
+    sq = math.sqrt(disc)
+    q = 0.5 * (bt + math.copysign(sq, bt)) if bt != 0.0 else 0.5 * sq
+    roots = [r for r in ((q / a) if a != 0.0 else math.nan, (k / q) if q != 0.0 else math.nan)
+             if math.isfinite(r)]
+    return min(roots, key=abs), disc, bt
+
+
+def _critical_pitch_rate(model: Any, phi: float) -> float:
+    """Smallest |theta_dot| with a steady turn at phi (the discriminant's zero)."""
+    g0 = model.rhs4((phi, 0.0, -1.0, 0.0))[1]
+    g1 = model.rhs4((phi, 0.0, -1.0, 1.0))[1]
+    gm = model.rhs4((phi, 0.0, -1.0, -1.0))[1]
+    a = g0 - 0.5 * (g1 + gm)
+    b = -0.5 * (g1 - gm)  # bt = b * thd, here thd = -1
+    k = -g0
+    return math.sqrt(4.0 * a * k) / abs(b) if a * k > 0.0 else 0.0
+
+
+def slowest_turn_stdlib(model: Any, phi: float) -> float:
+    """Speed of the green steady turn at the critical pitch rate (stdlib)."""
+    if phi == 0.0:
+        return 0.0
+    thd = -_critical_pitch_rate(model, phi) * (1.0 + 1e-9) - 1e-12
+    return model.speed(phi, thd, _green_rates(model, phi, thd)[0])
+
+
+def steady_turn_at_speed_stdlib(model: Any, phi: float, v: float) -> tuple[float, float]:
+    """``(theta_dot, psi_dot)`` of the green steady turn at roll phi and speed v > 0.
+
+    Same result as :func:`torus_fmu.control.steady_turn_at_speed`, in plain floats
+    (Illinois regula falsi on theta_dot). Raises ValueError if it does not exist.
+    """
+    if not v > 0.0:
+        raise ValueError("the design covers forward motion, v > 0")
+    if phi == 0.0:
+        return -v / model.geometry(0.0)[3], 0.0
+
+    def err(thd: float) -> float:
+        return model.speed(phi, thd, _green_rates(model, phi, thd)[0]) - v
+
+    t_lo = -_critical_pitch_rate(model, phi) * (1.0 + 1e-9) - 1e-12
+    f_lo = err(t_lo)
+    if f_lo >= 0.0:
+        raise ValueError(f"no green steady turn at phi = {phi!r} rad as slow as {v!r} m/s")
+    t_hi = 2.0 * t_lo - 1.0
+    f_hi = err(t_hi)
+    while f_hi < 0.0:
+        t_hi *= 2.0
+        f_hi = err(t_hi)
+        if abs(t_hi) > 1e6:
+            raise ValueError("steady turn search diverged")
+    side = 0
+    t = t_hi
+    for _ in range(200):
+        t = (t_lo * f_hi - t_hi * f_lo) / (f_hi - f_lo)
+        f = err(t)
+        if f == 0.0 or abs(t_hi - t_lo) <= 1e-15 * abs(t):
+            break
+        if (f > 0.0) == (f_hi > 0.0):
+            t_hi, f_hi = t, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+        else:
+            t_lo, f_lo = t, f
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+        if abs(f) <= 1e-15 * v:
+            break
+    return t, _green_rates(model, phi, t)[0]
+
+
+def _linearize(model: Any, x: tuple[float, float, float, float]) -> tuple[Matrix, Matrix]:
+    """Jacobians (A 4x4, B 4x2) of (6) at (x, u = 0): central differences, Richardson."""
+    z0 = list(x) + [0.0, 0.0]
+
+    def f(z: list[float]) -> tuple[float, ...]:
+        return model.rhs4((z[0], z[1], z[2], z[3]), z[4], z[5])
+
+    cols = []
+    for j in range(6):
+        h = 1e-3 * max(1.0, abs(z0[j]))
+
+        def at(d: float, j: int = j) -> tuple[float, ...]:
+            z = list(z0)
+            z[j] += d
+            return f(z)
+
+        fp, fm, fp2, fm2 = at(h), at(-h), at(0.5 * h), at(-0.5 * h)
+        cols.append([(4.0 * (a2 - b2) / h - (a1 - b1) / (2 * h)) / 3.0
+                     for a1, b1, a2, b2 in zip(fp, fm, fp2, fm2)])
+    A = [[cols[j][i] for j in range(4)] for i in range(4)]
+    B = [[cols[4 + j][i] for j in range(2)] for i in range(4)]
+    return A, B
+
+
+def _speed_gradient(model: Any, x4: tuple[float, float, float, float]) -> list[float]:
+    phi, _, thd, psid = x4
+    h = 1e-6
+    return [(model.speed(phi + h, thd, psid) - model.speed(phi - h, thd, psid)) / (2 * h), 0.0,
+            (model.speed(phi, thd + h, psid) - model.speed(phi, thd - h, psid)) / (2 * h),
+            (model.speed(phi, thd, psid + h) - model.speed(phi, thd, psid - h)) / (2 * h)]
+
+
+def design_point_stdlib(model: Any, phi: float, v: float,
+                        weights: dict[str, float]) -> tuple[float, float, Matrix, Matrix]:
+    """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): the design of
+    :func:`torus_fmu.control.design_point` (LQR on the augmented linearization of (6),
+    Bryson weights) and :func:`torus_fmu.control.feedforward_map`, in plain floats.
+    """
+    thd, psid = steady_turn_at_speed_stdlib(model, phi, v)
+    x4 = (phi, 0.0, thd, psid)
+    A, B = _linearize(model, x4)
+    cv = _speed_gradient(model, x4)
+    Aa = _zeros(6, 6)
+    for i in range(4):
+        Aa[i][:4] = A[i]
+    Aa[4][0] = 1.0
+    Aa[5][:4] = cv
+    Ba = [list(B[i]) for i in range(4)] + [[0.0, 0.0], [0.0, 0.0]]
+    w = weights
+    diag = [1 / w["phi"] ** 2, 1 / w["phi_dot"] ** 2, 0.0, 1 / w["psi_dot"] ** 2,
+            1 / w["int_phi"] ** 2, 1 / w["int_speed"] ** 2]
+    cva = cv + [0.0, 0.0]
+    Q = [[(diag[i] if i == j else 0.0) + cva[i] * cva[j] / w["speed"] ** 2 for j in range(6)]
+         for i in range(6)]
+    R = [[1 / w["tau_drive"] ** 2, 0.0], [0.0, 1 / w["tau_steer"] ** 2]]
+    X = care(Aa, Ba, Q, R)
+    K = _matmul(_matmul(_inverse(R), _transpose(Ba)), X)
+    # feedforward (see torus_fmu.control.feedforward_map)
+    g_t, g_p = _solve2(A[1][2], A[1][3], cv[2], cv[3], 1.0, 0.0)
+    h = 1e-5
+    tp, pp = steady_turn_at_speed_stdlib(model, phi + h, v)
+    tm, pm = steady_turn_at_speed_stdlib(model, phi - h, v)
+    thd_phi, psid_phi = (tp - tm) / (2 * h), (pp - pm) / (2 * h)
+    hv = 1e-6 * max(1.0, v)
+    tp, pp = steady_turn_at_speed_stdlib(model, phi, v + hv)
+    tm, pm = steady_turn_at_speed_stdlib(model, phi, v - hv)
+    thd_v, psid_v = (tp - tm) / (2 * hv), (pp - pm) / (2 * hv)
+    need = [[thd_phi - A[2][1], 0.0, g_t, thd_v], [psid_phi - A[3][1], 0.0, g_p, psid_v]]
+    F = _zeros(4, 4)
+    F[0][1], F[1][1] = g_t, g_p
+    for c in range(4):
+        F[2][c], F[3][c] = _solve2(B[2][0], B[2][1], B[3][0], B[3][1], need[0][c], need[1][c])
+    return thd, psid, K, F
+
+
+def design_schedule_stdlib(model: Any, phi_grid: list[float], speed_grid: list[float],
+                           weights: dict[str, float], params: dict[str, float],
+                           margin: float = 1.15) -> dict[str, Any]:
+    """The gain schedule of :func:`torus_fmu.control.design_schedule`, in plain floats.
+
+    Same layout (usable by :class:`GainSchedule`), without the closed loop eigenvalues.
+    Raises ValueError if the design fails at a grid point (e.g. not stabilizable).
+    """
+    if 0.0 not in phi_grid:
+        raise ValueError("the roll grid must contain 0 (straight running)")
+    j0 = phi_grid.index(0.0)
+    out: dict[str, Any] = {"format": SCHEDULE_FORMAT, "params": dict(params),
+                           "weights": dict(weights), "phi_grid": list(phi_grid),
+                           "speed_grid": list(speed_grid), "phi_max": [], "theta_dot": [],
+                           "psi_dot": [], "K": [], "F": [],
+                           "description": "redesigned at initialization (control_law, stdlib)"}
+    for v in speed_grid:
+        row: dict[int, tuple] = {}
+        for j, phi in enumerate(phi_grid):
+            if phi != 0.0 and slowest_turn_stdlib(model, phi) * margin >= v:
+                continue
+            row[j] = design_point_stdlib(model, phi, v, weights)
+        lo = hi = j0
+        while lo - 1 in row:
+            lo -= 1
+        while hi + 1 in row:
+            hi += 1
+        out["phi_max"].append(min(-phi_grid[lo], phi_grid[hi]))
+        pts = [row[min(max(j, lo), hi)] for j in range(len(phi_grid))]
+        out["theta_dot"].append([p[0] for p in pts])
+        out["psi_dot"].append([p[1] for p in pts])
+        out["K"].append([p[2] for p in pts])
+        out["F"].append([p[3] for p in pts])
+    return out

@@ -1,0 +1,359 @@
+"""SteeringController design (torus_fmu.control) and run-time law (torus_fmu.control_law).
+
+Closed loop here is the run-time law driving the physics core directly (TorusModel +
+the project's DOPRI5 stepper) at a fixed communication step with zero-order hold; the
+same manoeuvres through the FMUs are in tests/fmu/test_steering_controller.py.
+
+Requirements of issue 5, on the paper's wheel:
+* steady turn phi = 18 deg, |theta_dot| = 135 deg/s (green branch, unstable open loop),
+  1 deg roll disturbance: |phi - 18 deg| <= 0.2 deg within 5 s and for 30 s after;
+* roll steps 0 -> 15 -> -15 -> 0 deg at constant speed: settling (2 % band) < 2 s,
+  overshoot < 20 %, speed within 1 % of speed_ref throughout.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import torus_fmu
+from torus_fmu import analysis, control, paper_wheel
+from torus_fmu.control_law import GainSchedule, ScheduleError, SteeringLaw
+
+DEG = math.pi / 180.0
+PHI18 = 18.0 * DEG
+THD135 = -135.0 * DEG  # forward rolling: theta_dot < 0
+
+
+@pytest.fixture(scope="module")
+def wheel():
+    return paper_wheel()
+
+
+@pytest.fixture(scope="module")
+def schedule(wheel):
+    return control.default_schedule(wheel)
+
+
+@pytest.fixture(scope="module")
+def turn(wheel):
+    """The green steady turn at 18 deg, 135 deg/s: (psi_dot, speed)."""
+    psid = analysis.steady_yaw_rates(wheel, PHI18, THD135)[0]
+    return psid, wheel.speed(PHI18, THD135, psid)
+
+
+def law_on(schedule, **kw) -> SteeringLaw:
+    return control.make_law(json.loads(json.dumps(schedule)), **kw)
+
+
+def roll_steps(v_ref):
+    """0 -> 15 -> -15 -> 0 deg at t = 1, 6, 11 s, constant speed."""
+    levels = [(0.0, 0.0), (1.0, 15.0), (6.0, -15.0), (11.0, 0.0)]
+
+    def refs(t):
+        ref = 0.0
+        for ts, lv in levels:
+            if t >= ts - 1e-12:
+                ref = lv
+        return ref * DEG, v_ref
+
+    return levels, refs
+
+
+# ----------------------------------------------------------------------- design
+def test_operating_point_is_the_green_steady_turn_at_the_speed(wheel, turn):
+    psid, v = turn
+    thd, psid2 = control.steady_turn_at_speed(wheel, PHI18, v)
+    assert thd == pytest.approx(THD135, rel=1e-10)
+    assert psid2 == pytest.approx(psid, rel=1e-10)
+    # an equilibrium of (6) with u = 0, on the smaller-|psi_dot| root of (10)
+    assert max(abs(a) for a in wheel.rhs4((PHI18, 0.0, thd, psid2))) < 1e-10
+    green, blue = analysis.steady_yaw_rates(wheel, PHI18, thd)
+    assert abs(psid2) < abs(blue)
+    # upright: straight running
+    thd0, psid0 = control.steady_turn_at_speed(wheel, 0.0, v)
+    assert psid0 == 0.0 and wheel.speed(0.0, thd0, 0.0) == pytest.approx(v, rel=1e-14)
+
+
+def test_no_operating_point_below_the_slowest_turn(wheel):
+    v_min = control.slowest_turn(wheel, 25 * DEG)
+    assert v_min > 0.0
+    with pytest.raises(ValueError, match="no green steady turn"):
+        control.steady_turn_at_speed(wheel, 25 * DEG, 0.9 * v_min)
+    with pytest.raises(ValueError):
+        control.steady_turn_at_speed(wheel, 0.0, -1.0)
+
+
+def test_open_loop_unstable_and_lqr_stabilizes_it(wheel, turn):
+    _, v = turn
+    dp = control.design_point(wheel, PHI18, v)
+    ol = dp.open_loop_eigs
+    # the paper's structure: two zero eigenvalues and a real pair +-lambda (unstable)
+    assert np.sum(np.abs(ol) < 1e-6) == 2
+    assert np.max(ol.real) > 0.5
+    assert dp.extra["pbh_margin"] > 1e-4  # stabilizable, also with castor_angle = 0
+    assert np.all(dp.closed_loop_eigs.real < -0.1)
+    # the gains are those of the Riccati solution: K = R^-1 B^T P with P >= 0
+    Aa, Ba = control.augmented_model(wheel, (PHI18, 0.0, dp.theta_dot, dp.psi_dot))
+    Q, R = control.lqr_weights(wheel, (PHI18, 0.0, dp.theta_dot, dp.psi_dot),
+                               control.DesignWeights())
+    import scipy.linalg
+    P = scipy.linalg.solve_continuous_are(Aa, Ba, Q, R)
+    assert np.allclose(dp.K, np.linalg.solve(R, Ba.T @ P), rtol=1e-9)
+    assert np.min(np.linalg.eigvalsh(0.5 * (P + P.T))) > 0.0
+
+
+def test_steer_torque_reaches_roll_only_through_the_coupling(wheel, turn):
+    """castor 0: B's roll row is zero; the full-rank controllability comes from A."""
+    _, v = turn
+    dp = control.design_point(wheel, PHI18, v)
+    assert np.all(np.abs(dp.B[:2]) < 1e-9)
+    ctrb = np.hstack([np.linalg.matrix_power(dp.A, k) @ dp.B for k in range(4)])
+    assert np.linalg.matrix_rank(ctrb) == 4
+
+
+def test_schedule_gains_vary_with_speed_and_roll(schedule):
+    sch = GainSchedule(schedule)
+    k_slow = sch.lookup(18 * DEG, 0.6)[2]
+    k_fast = sch.lookup(18 * DEG, 2.5)[2]
+    k_up = sch.lookup(0.0, 0.6)[2]
+    assert not np.allclose(k_slow, k_fast, rtol=0.05)
+    assert not np.allclose(k_slow, k_up, rtol=0.05)
+    assert max(max(r) for r in schedule["closed_loop_abscissa"]) < 0.0
+
+
+def test_schedule_roll_limit_follows_the_existence_of_steady_turns(wheel, schedule):
+    for v, lim in zip(schedule["speed_grid"], schedule["phi_max"]):
+        if lim > 0.0:
+            assert control.slowest_turn(wheel, lim) < v
+        nxt = lim + 2 * DEG
+        if nxt <= 30 * DEG + 1e-12:
+            assert control.slowest_turn(wheel, nxt) * 1.15 >= v
+
+
+def test_packaged_schedule_module_matches_a_fresh_design(schedule):
+    """torus_fmu/control_schedule.py (carried by the FMU) is not stale."""
+    from torus_fmu import control_schedule
+
+    shipped = control_schedule.schedule()
+    assert shipped["params"] == control.wheel_parameters(paper_wheel())
+    assert shipped["phi_grid"] == pytest.approx(schedule["phi_grid"], rel=1e-11)
+    assert shipped["speed_grid"] == pytest.approx(schedule["speed_grid"], rel=1e-11)
+    for key in ("theta_dot", "psi_dot", "phi_max"):
+        assert np.allclose(shipped[key], schedule[key], rtol=1e-8, atol=1e-10), key
+    for key in ("K", "F"):
+        a, b = np.array(shipped[key]), np.array(schedule[key])
+        assert np.allclose(a, b, rtol=1e-6, atol=1e-6 * np.max(np.abs(b))), key
+
+
+@pytest.mark.parametrize("change", [{}, {"m": 20.0}, {"castor_angle": 0.1},
+                                    {"r": 0.25, "rho": 0.05, "Ix": 0.5}])
+def test_stdlib_design_equals_the_scipy_design(change):
+    """control_law.design_schedule_stdlib (the FMU's initialization-time redesign)."""
+    from torus_fmu.control_law import design_schedule_stdlib
+
+    model = paper_wheel(**change)
+    phi_grid = [math.radians(d) for d in (-24, -12, -4, 0, 6, 18)]
+    speed_grid = [0.3, 0.7, 1.9]
+    ref = control.design_schedule(model, phi_grid, speed_grid)
+    got = design_schedule_stdlib(model, phi_grid, speed_grid, ref["weights"], ref["params"])
+    assert got["phi_max"] == ref["phi_max"]
+    for key in ("theta_dot", "psi_dot"):
+        assert np.allclose(got[key], ref[key], rtol=1e-12, atol=1e-13), key
+    for key in ("K", "F"):
+        a, b = np.array(got[key]), np.array(ref[key])
+        assert np.allclose(a, b, rtol=1e-7, atol=1e-7 * np.max(np.abs(b))), key
+    GainSchedule(got)  # usable by the run-time law
+
+
+def test_stdlib_riccati_solver_against_scipy():
+    import scipy.linalg
+
+    from torus_fmu.control_law import care
+
+    rng = np.random.default_rng(5)
+    for n, m in ((2, 1), (4, 2), (6, 2)):
+        A = rng.normal(size=(n, n)) + 0.5 * np.eye(n)  # unstable
+        B = rng.normal(size=(n, m))
+        Q = np.diag(rng.uniform(0.5, 2.0, n))
+        R = np.diag(rng.uniform(0.5, 2.0, m))
+        X = np.array(care(A.tolist(), B.tolist(), Q.tolist(), R.tolist()))
+        assert np.allclose(X, scipy.linalg.solve_continuous_are(A, B, Q, R), rtol=1e-8)
+    with pytest.raises(ValueError):  # an unstable mode that no input reaches
+        care([[1.0, 0.0], [0.0, -1.0]], [[0.0], [1.0]], [[1.0, 0.0], [0.0, 1.0]], [[1.0]])
+
+
+# -------------------------------------------------------------------- run-time law
+def test_control_law_and_schedule_module_import_only_the_standard_library():
+    import sys
+
+    pkg = Path(torus_fmu.__file__).parent
+    for name in ("control_law.py", "control_schedule.py"):
+        tree = ast.parse((pkg / name).read_text())
+        for node in ast.walk(tree):
+            mods = []
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                assert node.level == 0, f"{name}: relative import"
+                mods = [node.module]
+            for mod in mods:
+                assert mod.split(".")[0] in sys.stdlib_module_names, f"{name} imports {mod}"
+
+
+def test_schedule_interpolation_is_exact_at_the_nodes_and_clamped_outside(schedule):
+    sch = GainSchedule(schedule)
+    i, j = 5, 20
+    v, phi = schedule["speed_grid"][i], schedule["phi_grid"][j]
+    thd, psid, K, F = sch.lookup(phi, v)
+    assert thd == schedule["theta_dot"][i][j] and psid == schedule["psi_dot"][i][j]
+    assert K == schedule["K"][i][j] and F == schedule["F"][i][j]
+    # midway: the mean of the neighbours
+    thd_mid = sch.lookup(phi, 0.5 * (v + schedule["speed_grid"][i + 1]))[0]
+    assert thd_mid == pytest.approx(0.5 * (schedule["theta_dot"][i][j]
+                                           + schedule["theta_dot"][i + 1][j]), rel=1e-12)
+    law = SteeringLaw(sch, 20.0, 20.0)
+    assert law.references(1.0, 100.0) == (sch.roll_limit(sch.speed_range()[1]),
+                                          sch.speed_range()[1])
+    assert law.references(-1.0, 0.0)[1] == sch.speed_range()[0]
+    assert law.references(-1.0, 0.2)[0] == -sch.roll_limit(0.2)
+
+
+def test_zero_torque_at_a_scheduled_operating_point(wheel, schedule):
+    """At a grid node the stored point is a steady turn: zero torque, as (6) requires."""
+    v = schedule["speed_grid"][8]
+    thd, psid = control.steady_turn_at_speed(wheel, PHI18, v)
+    law = law_on(schedule)
+    law.reset(PHI18, v)
+    tau_st, tau_dr = law.output(PHI18, 0.0, thd, psid)
+    assert abs(tau_st) < 1e-8 and abs(tau_dr) < 1e-8
+    # off the operating point the law pushes back (roll too large -> nonzero steer)
+    assert abs(law.output(PHI18 + DEG, 0.0, thd, psid)[0]) > 0.1
+
+
+def test_malformed_schedules_are_refused(schedule):
+    bad = copy.deepcopy(schedule)
+    bad["K"][0][0][0][0] = math.nan
+    with pytest.raises(ScheduleError, match="non-finite"):
+        GainSchedule(bad)
+    bad = copy.deepcopy(schedule)
+    bad["theta_dot"].pop()
+    with pytest.raises(ScheduleError, match="do not match"):
+        GainSchedule(bad)
+    with pytest.raises(ScheduleError, match="format"):
+        GainSchedule({**schedule, "format": "other"})
+    with pytest.raises(ValueError):
+        SteeringLaw(GainSchedule(schedule), 0.0, 1.0)
+    assert GainSchedule(schedule).mismatch({"m": 14.7, "r": 0.2}) == []
+    assert GainSchedule(schedule).mismatch({"m": 20.0})
+
+
+def test_law_state_round_trip_continues_bit_for_bit(schedule, turn):
+    psid, v = turn
+    law = law_on(schedule)
+    law.reset(PHI18, v)
+    meas = (PHI18 + DEG, 0.1, THD135, psid)
+    for _ in range(10):
+        law.advance(0.005, *meas, v * 1.01)
+    saved = json.loads(json.dumps(law.get_state()))
+    a = [law.output(*meas)]
+    law.advance(0.005, *meas, v)
+    a.append(law.output(*meas))
+    law.set_state(saved)
+    b = [law.output(*meas)]
+    law.advance(0.005, *meas, v)
+    b.append(law.output(*meas))
+    assert a == b
+    with pytest.raises(ValueError):
+        law.set_state({**saved, "z_v": math.nan})
+
+
+# ------------------------------------------------------------- closed loop, core
+def test_steady_turn_held_after_disturbance_while_open_loop_diverges(wheel, schedule, turn):
+    psid, v = turn
+    y0 = [PHI18 + 1.0 * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, THD135, psid]
+    cl = control.simulate_closed_loop(wheel, law_on(schedule), y0, 35.0, 0.005,
+                                      lambda t: (PHI18, v))
+    met = control.step_metrics(cl["t"], cl["phi"], 0.0, 35.0, y0[0], PHI18, 0.2 * DEG)
+    assert met["settling_time"] <= 5.0
+    assert cl["t"][-1] == pytest.approx(35.0)
+    late = cl["t"] >= 5.0
+    assert np.max(np.abs(cl["phi"][late] - PHI18)) <= 0.2 * DEG
+    assert np.max(np.abs(cl["speed"][late] - v)) <= 0.01 * v
+    assert np.max(np.abs(cl["tau_steer"])) <= control.DEFAULT_TAU_STEER_MAX
+    ol = control.simulate_closed_loop(wheel, None, y0, 35.0, 0.005, lambda t: (PHI18, v))
+    dev = np.abs(ol["phi"] - PHI18)
+    assert np.max(dev) > 5.0 * DEG  # leaves the 0.2 deg band by far
+    # the divergence is the linearized instability of (6): x(t) ~ expm(A t) dx0 early on
+    import scipy.linalg
+
+    A, _ = analysis.linearize(wheel, (PHI18, 0.0, THD135, psid))
+    assert np.max(np.linalg.eigvals(A).real) > 1.0
+    k = int(np.argmax(ol["t"] >= 0.5))
+    lin = scipy.linalg.expm(A * ol["t"][k]) @ np.array([DEG, 0.0, 0.0, 0.0])
+    assert dev[k] == pytest.approx(abs(lin[0]), rel=0.05)
+    assert dev[k] > 3.0 * DEG
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.005])
+def test_roll_steps_settle_fast_without_overshoot_at_constant_speed(wheel, schedule, turn, dt):
+    _, v = turn
+    levels, refs = roll_steps(v)
+    thd0, _ = control.steady_turn_at_speed(wheel, 0.0, v)
+    r = control.simulate_closed_loop(wheel, law_on(schedule), [0, 0, 0, 0, 0, 0, thd0, 0.0],
+                                     16.0, dt, refs)
+    assert r["t"][-1] == pytest.approx(16.0)
+    for (_, a), (tb, b) in zip(levels[:-1], levels[1:]):
+        t_end = tb + 5.0 if tb < 11.0 else 16.0
+        met = control.step_metrics(r["t"], r["phi"], tb, t_end, a * DEG, b * DEG,
+                                   0.02 * abs(b - a) * DEG)
+        assert met["settling_time"] < 2.0, (a, b, met)
+        assert met["overshoot"] < 0.20, (a, b, met)
+    assert np.max(np.abs(r["speed"] - v)) < 0.01 * v
+    assert np.max(np.abs(r["tau_steer"])) < control.DEFAULT_TAU_STEER_MAX
+
+
+def test_torque_limits_hold_and_integrators_do_not_wind_up(wheel, schedule, turn):
+    psid, v = turn
+    y0 = [PHI18 + 1.0 * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, THD135, psid]
+    law = law_on(schedule, tau_steer_max=6.0, tau_drive_max=3.0)
+    r = control.simulate_closed_loop(wheel, law, y0, 10.0, 0.005, lambda t: (PHI18, v))
+    assert np.max(np.abs(r["tau_steer"])) <= 6.0
+    assert np.max(np.abs(r["tau_drive"])) <= 3.0
+    assert np.any(np.abs(r["tau_steer"]) == 6.0)  # the limit was active
+    assert abs(r["phi"][-1] - PHI18) < 0.2 * DEG  # and the loop still recovered
+
+
+def test_speed_reference_step_through_the_unstable_window(wheel, schedule):
+    """18 deg roll; speed from the stable low-speed branch through the unstable window."""
+    v_lo = control.slowest_turn(wheel, PHI18) * 1.5
+    v_hi = 1.2
+    thd, psid = control.steady_turn_at_speed(wheel, PHI18, v_lo)
+    r = control.simulate_closed_loop(wheel, law_on(schedule), [PHI18, 0, 0, 0, 0, 0, thd, psid],
+                                     15.0, 0.005, lambda t: (PHI18, v_lo if t < 1.0 else v_hi))
+    assert r["t"][-1] == pytest.approx(15.0)
+    assert np.max(np.abs(r["phi"] - PHI18)) < 1.0 * DEG
+    assert abs(r["speed"][-1] - v_hi) < 0.01 * v_hi
+    # it passed the open-loop unstable pitch rates 118..152 deg/s
+    assert np.min(r["theta_dot"]) < -152 * DEG and np.max(r["theta_dot"]) > -118 * DEG
+
+
+@pytest.mark.parametrize("plant_change", [{"m": 14.7 * 1.1}, {"m": 14.7 * 0.9, "Iy": 0.64 * 1.1},
+                                          {"Ix": 0.38 * 1.2, "rho": 0.11}])
+def test_integral_action_holds_the_turn_on_a_mismatched_wheel(schedule, turn, plant_change):
+    """Designed for the paper's wheel, run on a wheel with 10-20 % different parameters."""
+    psid, v = turn
+    plant = paper_wheel(**plant_change)
+    y0 = [PHI18 + 1.0 * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, THD135, psid]
+    r = control.simulate_closed_loop(plant, law_on(schedule), y0, 20.0, 0.005,
+                                     lambda t: (PHI18, v))
+    late = r["t"] >= 5.0
+    assert r["t"][-1] == pytest.approx(20.0)
+    assert np.max(np.abs(r["phi"][late] - PHI18)) < 0.2 * DEG
+    assert np.max(np.abs(r["speed"][late] - v)) < 0.01 * v
