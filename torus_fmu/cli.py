@@ -84,10 +84,10 @@ def cmd_build(args: argparse.Namespace) -> int:
     from .fmu import build
 
     t0 = time.perf_counter()
-    paths = build.build_all(Path(args.dist), progress=_progress)
-    for p in paths:
-        print(p)
-    _progress(f"built {len(paths)} FMU(s) in {time.perf_counter() - t0:.1f} s")
+    results = build.build_all(Path(args.dist), log=_progress)
+    for r in results:
+        print(r.fmu)
+    _progress(f"built {len(results)} FMU(s) in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -165,29 +165,30 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         overlap = set(const) & set(signal.dtype.names[1:])
         if overlap:
             raise CLIError(f"{sorted(overlap)} given both as --input and in --input-csv")
-    if const:
-        # constant inputs as a two-row table, merged with the tabulated ones
-        names = list(const)
+    if const or signal is not None:
+        # constant inputs (and inputs not given: their start values) as columns of one
+        # table, merged with the tabulated ones; fmpy then sees every input
         if signal is None:
             times = np.array([0.0, args.stop_time])
-            cols = {}
+            cols: dict = {}
         else:
             times = signal["time"]
             cols = {n: signal[n] for n in signal.dtype.names[1:]}
-        for n in names:
-            cols[n] = np.full(times.shape, const[n])
+        for n in sorted(inputs):
+            if n not in cols:
+                value = const.get(n, float(variables[n].start or 0.0))
+                cols[n] = np.full(times.shape, value)
         dtype = [("time", float)] + [(n, float) for n in cols]
         signal = np.array(list(zip(times, *cols.values())), dtype=dtype)
 
-    n_steps = max(1, round(args.stop_time / args.step))
-    report_every = max(1, n_steps // 10)
-    count = {"n": 0}
     t0 = time.perf_counter()
+    last = {"wall": t0}
 
     def step_finished(time_: float, recorder) -> bool:
-        count["n"] += 1
-        if count["n"] % report_every == 0:
-            _progress(f"  t = {time_:.3f} s ({100.0 * count['n'] / n_steps:.0f} %)")
+        now = time.perf_counter()
+        if now - last["wall"] > 2.0:  # progress every 2 s of wall time
+            last["wall"] = now
+            _progress(f"  t = {time_:.3f} s ({100.0 * time_ / args.stop_time:.0f} %)")
         return True
 
     _progress(f"simulating {fmu.name} for {args.stop_time} s, communication step {args.step} s")
@@ -208,47 +209,66 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: plot panels of ``simulate``: (title, variables, unit label, scale from SI)
+_PANELS = (
+    ("roll and heading", ("phi", "psi"), "deg", 180.0 / math.pi),
+    ("roll and yaw rate", ("phi_dot", "psi_dot"), "deg/s", 180.0 / math.pi),
+    ("pitch rate", ("theta_dot",), "deg/s", 180.0 / math.pi),
+    ("speed", ("speed",), "m/s", 1.0),
+    ("contact force (tire on road)", ("F_long", "F_lat", "F_normal"), "N", 1.0),
+    ("energy", ("energy",), "J", 1.0),
+    ("supplied power", ("power",), "W", 1.0),
+    ("friction needed", ("mu_required",), "1", 1.0),
+)
+
+
 def _plot_result(result, png: Path) -> None:
+    """Time histories by quantity (degrees for angles) and the ground track."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
-    names = [n for n in result.dtype.names if n != "time"]
-    angles = {"phi", "theta", "psi"}
-    rates = {"phi_dot", "theta_dot", "psi_dot"}
-    panels = [[n for n in names if n in angles], [n for n in names if n in rates],
-              [n for n in names if n not in angles | rates | {"x", "y", "x_contact", "y_contact"}]]
-    panels = [p for p in panels if p]
-    has_track = {"x", "y"} <= set(names)
-    ncols = 2 if has_track else 1
-    fig, axes = plt.subplots(max(1, len(panels)), ncols, figsize=(11, 3 * max(1, len(panels))),
-                             squeeze=False)
+    names = set(result.dtype.names) - {"time"}
+    panels = [(title, [n for n in vs if n in names], unit, scale)
+              for title, vs, unit, scale in _PANELS if any(n in names for n in vs)]
+    known = {n for _, vs, _, _ in _PANELS for n in vs} | {"x", "y", "x_contact", "y_contact",
+                                                          "theta", "z"}
+    panels += [(n, [n], "", 1.0) for n in sorted(names - known)]
+    has_track = {"x", "y"} <= names
+    n_plots = len(panels) + (1 if has_track else 0)
+    ncols = 2
+    nrows = max(1, (n_plots + 1) // 2)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(11, 2.6 * nrows), squeeze=False)
+    flat = [ax for row in axes for ax in row]
     t = result["time"]
-    for i, panel in enumerate(panels):
-        ax = axes[i][0]
-        for n in panel:
-            scale = 180.0 / np.pi if n in angles | rates else 1.0
-            ax.plot(t, result[n] * scale, label=n + (" (deg)" if n in angles else
-                                                    " (deg/s)" if n in rates else ""))
+    for ax, (title, vs, unit, scale) in zip(flat, panels):
+        for n in vs:
+            ax.plot(t, result[n] * scale, label=n)
+        ax.set_title(title, fontsize=9)
         ax.set_xlabel("time (s)")
+        if unit:
+            ax.set_ylabel(unit)
         ax.grid(True)
-        ax.legend(fontsize=8)
+        if len(vs) > 1:
+            ax.legend(fontsize=7)
+    used = len(panels)
     if has_track:
-        ax = axes[0][1]
+        ax = flat[used]
+        used += 1
         ax.plot(result["y"], result["x"], label="centre of mass")
-        if {"x_contact", "y_contact"} <= set(names):
+        if {"x_contact", "y_contact"} <= names:
             ax.plot(result["y_contact"], result["x_contact"], "--", label="contact path")
+        ax.set_title("ground track", fontsize=9)
         ax.set_xlabel("y east (m)")
         ax.set_ylabel("x north (m)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True)
-        ax.legend(fontsize=8)
-        for i in range(1, len(panels)):
-            axes[i][1].axis("off")
+        ax.legend(fontsize=7)
+    for ax in flat[used:]:
+        ax.axis("off")
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    fig.savefig(png, dpi=100)
     plt.close(fig)
 
 
@@ -300,7 +320,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     dist, out = Path(args.dist), Path(args.out)
     with _Stage(1, 4, "building the FMUs"):
-        paths = build.build_all(dist, progress=_progress)
+        paths = [r.fmu for r in build.build_all(dist, log=_progress)]
     with _Stage(2, 4, "validating the FMUs"):
         status = _validate(paths)
     if status:

@@ -1,0 +1,144 @@
+"""The ``torus-fmu`` command as a user runs it: help, errors, build/validate/simulate/...
+
+Runs the console entry point in a subprocess (``python -m torus_fmu.cli``, the same
+function the installed ``torus-fmu`` script calls) from a scratch working directory.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench")
+
+
+def cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "torus_fmu.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    """A scratch folder with both FMUs built by ``torus-fmu build``."""
+    d = tmp_path_factory.mktemp("cli")
+    res = cli("build", "--dist", "dist", cwd=d)
+    assert res.returncode == 0, res.stderr
+    return d
+
+
+def test_help_lists_every_subcommand(tmp_path):
+    res = cli("--help", cwd=tmp_path)
+    assert res.returncode == 0
+    for name in SUBCOMMANDS:
+        assert name in res.stdout
+
+
+@pytest.mark.parametrize("name", SUBCOMMANDS)
+def test_each_subcommand_has_help(tmp_path, name):
+    res = cli(name, "--help", cwd=tmp_path)
+    assert res.returncode == 0
+    assert f"torus-fmu {name}" in res.stdout
+
+
+def test_build_writes_both_fmus_and_validate_finds_no_problems(work):
+    assert (work / "dist" / "RollingTorus.fmu").is_file()
+    assert (work / "dist" / "SteeringController.fmu").is_file()
+    res = cli("validate", "--dist", "dist", cwd=work)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert res.stdout.count("No problems found") == 2
+
+
+@pytest.mark.parametrize("args, message", [
+    (("simulate", "--start", "phi=abc"), "is not a number"),
+    (("simulate", "--start", "phi"), "NAME=VALUE"),
+    (("simulate", "--start", "nosuch=1"), "no such variable"),
+    (("simulate", "--start", "tau_drive=1"), "is an input"),
+    (("simulate", "--input", "phi=1"), "not an input"),
+    (("simulate", "--input", "tau_drive=nan"), "must be finite"),
+    (("simulate", "--input-csv", "missing.csv"), "does not exist"),
+    (("scenario", "nosuch"), "unknown scenario"),
+    (("validate", "missing.fmu"), "does not exist"),
+])
+def test_bad_arguments_give_a_clear_error(work, args, message):
+    res = cli(*args, cwd=work)
+    assert res.returncode == 2
+    assert message in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_argparse_rejects_non_positive_step(work):
+    res = cli("simulate", "--step", "-1", cwd=work)
+    assert res.returncode == 2
+    assert "must be a positive number" in res.stderr
+
+
+def test_missing_fmus_point_to_build(tmp_path):
+    res = cli("simulate", cwd=tmp_path)
+    assert res.returncode == 2
+    assert "torus-fmu build" in res.stderr
+
+
+def test_simulate_with_start_values_and_constant_input(work):
+    res = cli("simulate", "--dist", "dist", "--stop-time", "1", "--step", "0.01",
+              "--start", "phi=5deg", "--start", "theta_dot=-12", "--input", "tau_drive=-0.5",
+              "--out", "sim1", cwd=work)
+    assert res.returncode == 0, res.stderr
+    data = np.genfromtxt(work / "sim1" / "RollingTorus_simulate.csv", delimiter=",",
+                         names=True)
+    assert data["time"][-1] == pytest.approx(1.0)
+    assert data["phi"][0] == pytest.approx(math.radians(5.0), rel=1e-12)
+    assert data["theta_dot"][0] == -12.0
+    # a negative drive torque (about the axle) accelerates forward rolling: power > 0
+    assert np.all(data["power"] > 0.0)
+    assert data["speed"][-1] > data["speed"][0]
+    assert (work / "sim1" / "RollingTorus_simulate.png").stat().st_size > 10_000
+
+
+def test_simulate_with_tabulated_input(work):
+    table = work / "inputs.csv"
+    table.write_text("time,tau_steer\n0,0\n0.5,0\n0.5,0.2\n1,0.2\n")
+    res = cli("simulate", "--dist", "dist", "--stop-time", "1", "--step", "0.01",
+              "--input-csv", str(table), "--out", "sim2", cwd=work)
+    assert res.returncode == 0, res.stderr
+    data = np.genfromtxt(work / "sim2" / "RollingTorus_simulate.csv", delimiter=",",
+                         names=True)
+    # the steer torque acts only after 0.5 s: no yaw before, yaw after
+    before = data["time"] < 0.5
+    assert np.max(np.abs(data["psi_dot"][before])) < 1e-12
+    assert np.max(np.abs(data["psi_dot"][~before])) > 1e-3
+
+
+def test_scenario_list(tmp_path):
+    res = cli("scenario", "--list", cwd=tmp_path)
+    assert res.returncode == 0
+    assert res.stdout.split() == ["free_rolling", "steady_turns", "stabilized_turn",
+                                  "lean_manoeuvre", "acceleration"]
+
+
+def test_stability_writes_csv_and_png(tmp_path):
+    res = cli("stability", "--out", "chart", "--n-speeds", "40", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    csv = tmp_path / "chart" / "stability_chart.csv"
+    assert csv.is_file() and (tmp_path / "chart" / "stability_chart.png").is_file()
+    header = csv.read_text().splitlines()[0]
+    assert header.split(",")[:3] == ["phi_deg", "branch", "theta_dot_deg_s"]
+
+
+def test_bench_smoke_tiny(work):
+    """The benchmark runs end to end at its tiny size (smoke test: nothing timed here)."""
+    res = cli("bench", "--size", "tiny", "--dist", "dist", "--out", "bench", cwd=work,
+              timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    out = json.loads((work / "bench" / "bench_tiny.json").read_text())
+    for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart"):
+        assert section in out
+    assert out["floor"]["empty_us_per_step"] > 0.0
+    assert set(out["targets"]) == {
+        "doStep_1ms_at_most_2x_empty", "cost_per_sim_s_100ms_at_most_1/20_of_1ms",
+        "coupled_at_least_10x_real_time", "stability_chart_under_5s"}
