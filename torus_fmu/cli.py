@@ -295,9 +295,13 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary) -> None:
+    """The files a scenario wrote (its measured summary it prints itself)."""
     if isinstance(summary, dict):
-        for key, value in summary.items():
-            print(f"{key}: {value}")
+        for key in ("csv", "png", "ssp"):
+            value = summary.get(key)
+            for path in value if isinstance(value, (list, tuple)) else [value]:
+                if path:
+                    print(path)
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
