@@ -203,20 +203,21 @@ class DormandPrince45:
             return list(self.y)
         q = self._Q
         if q is None:
-            # q_j = h sum_k P_kj K_k, computed once per step (Horner evaluation below)
+            # per component (q1, q2, q3, q4) with q_j = h sum_k P_kj K_k, once per step;
+            # then each evaluation is a Horner polynomial in s
             h = self.h_used
             k1, _, k3, k4, k5, k6, k7 = self.K
-            cols = []
-            for j in range(4):
-                p1, p3, p4, p5, p6, p7 = (h * _P[0][j], h * _P[2][j], h * _P[3][j],
-                                          h * _P[4][j], h * _P[5][j], h * _P[6][j])
-                cols.append([p1 * b + p3 * d + p4 * e + p5 * g + p6 * r + p7 * z
-                             for b, d, e, g, r, z in zip(k1, k3, k4, k5, k6, k7)])
-            q = self._Q = cols
+            (a1, a2, a3, a4), _, (c1, c2, c3, c4), (d1, d2, d3, d4), (e1, e2, e3, e4), \
+                (f1, f2, f3, f4), (g1, g2, g3, g4) = [[h * p for p in row] for row in _P]
+            q = self._Q = [
+                (a1 * b + c1 * d + d1 * e + e1 * g + f1 * r + g1 * z,
+                 a2 * b + c2 * d + d2 * e + e2 * g + f2 * r + g2 * z,
+                 a3 * b + c3 * d + d3 * e + e3 * g + f3 * r + g3 * z,
+                 a4 * b + c4 * d + d4 * e + e4 * g + f4 * r + g4 * z)
+                for b, d, e, g, r, z in zip(k1, k3, k4, k5, k6, k7)]
         s = (t - self.t_old) / self.h_used
-        q1, q2, q3, q4 = q
-        return [a + s * (b + s * (c + s * (d + s * e)))
-                for a, b, c, d, e in zip(self.y_old, q1, q2, q3, q4)]
+        return [a + s * (q1 + s * (q2 + s * (q3 + s * q4)))
+                for a, (q1, q2, q3, q4) in zip(self.y_old, q)]
 
     # -------------------------------------------------------------- state
     def get_state(self) -> dict:
