@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from torus_fmu import paper_wheel
-from torus_fmu.integrator import DormandPrince45, Event, Stepper
+from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.reference import simulate
 
 
@@ -175,3 +175,84 @@ def test_results_independent_of_the_communication_step(piecewise):
     for dt, y in finals.items():
         assert np.max(np.abs(y - ref) / scale) < 1e-7, dt
     assert np.max(np.abs(finals[0.001] - finals[0.1]) / scale) < 1e-7
+
+
+# ------------------------------------------------------------------ extrapolation (GBS)
+@pytest.mark.parametrize("k, big_h", [(4, 0.8), (6, 1.6), (8, 3.2)])
+def test_extrapolation_is_of_order_2k(k, big_h):
+    """One GBS step on y' = -y: the error falls like H^(2k+1) (halving H: / 2^(2k+1)).
+
+    H is chosen per k so that both errors stay well above round-off."""
+    errs = []
+    for step in (big_h, 0.5 * big_h):
+        ex = Extrapolation(decay, rtol=1.0, atol=1.0, k=k)  # no rejection: fixed H
+        t, y, _ = ex.step(0.0, [1.0], [-1.0], (), step, h_guess=step)
+        assert t == step
+        errs.append(abs(y[0] - math.exp(-step)))
+    order = math.log2(errs[0] / errs[1])
+    assert order == pytest.approx(2 * k + 1, abs=0.6)
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-9, 1e-12])
+def test_extrapolation_meets_the_tolerance_on_the_oscillator(rtol):
+    ex = Extrapolation(oscillator, rtol=rtol, atol=rtol * 1e-2)
+    t, y = 0.0, [1.0, 0.0]
+    while t < 10.0:
+        t, y, _ = ex.step(t, y, oscillator(y), (), 10.0 - t, h_guess=0.1)
+    assert t == 10.0
+    assert abs(y[0] - math.cos(10.0)) < 50 * rtol
+    assert abs(y[1] + math.sin(10.0)) < 50 * rtol
+    assert ex.n_steps < 60 and ex.n_evals == ex.n_steps * 49 + ex.n_rejected * 49
+
+
+def test_long_communication_steps_use_extrapolation_and_agree():
+    """100 ms steps are done by extrapolation, 10 ms by Dormand-Prince: same answer."""
+    finals = {}
+    for dt, use_ex in ((0.01, False), (0.1, True)):
+        model, y0, st = _torus_stepper()
+        ex = Extrapolation(st.solver.fun, rtol=1e-9, atol=1e-11) if use_ex else None
+        st.extrapolation = ex
+        for k in range(round(2.0 / dt)):
+            st.advance((k + 1) * dt, (0.3, -0.2))
+        finals[dt] = np.array(st.y_comm)
+        if use_ex:
+            assert ex.n_steps >= 20  # one or more per 100 ms interval
+    ref = simulate(model, y0, (0.0, 2.0), u=(0.3, -0.2)).y[:, -1]
+    scale = np.maximum(1.0, np.abs(ref))
+    for y in finals.values():
+        assert np.max(np.abs(y - ref) / scale) < 1e-7
+
+
+def test_event_inside_an_extrapolation_step_is_found():
+    """g dips below zero and back inside one long step: the inner look finds it."""
+    def line(y):
+        return [1.0]
+
+    dip = Event("dip", lambda y, f: (y[0] - 0.5) ** 2 - 0.01)  # < 0 on (0.4, 0.6)
+    sv = DormandPrince45(line, 0.0, [0.0], rtol=1e-9, atol=1e-12, h_max=0.05)
+    ex = Extrapolation(line, rtol=1e-9, atol=1e-12)
+    ex.h = 1.0  # propose one step over the whole interval
+    st = Stepper(sv, [dip], extrapolation=ex, long_interval=0.5)
+    assert dip.g([0.0], [1.0]) > 0.0 and dip.g([1.0], [1.0]) > 0.0  # same sign at the ends
+    hit = st.advance(1.0, ())
+    assert st.extrapolation.n_steps == 1  # one step over [0, 1]; only its inner look sees g < 0
+    assert hit is dip
+    assert st.t_comm == pytest.approx(0.4, abs=1e-9)
+
+
+def test_state_round_trip_with_extrapolation_bit_for_bit():
+    def make():
+        _, _, st = _torus_stepper()
+        st.extrapolation = Extrapolation(st.solver.fun, rtol=1e-9, atol=1e-11)
+        return st
+
+    a = make()
+    for k in range(7):
+        a.advance((k + 1) * 0.1, _inputs(10 * k))
+    saved = json.loads(json.dumps(a.get_state()))
+    b = make()
+    b.set_state(saved)
+    for st in (a, b):
+        for k in range(7, 15):
+            st.advance((k + 1) * 0.1, _inputs(10 * k))
+    assert a.y_comm == b.y_comm and a.get_state() == b.get_state()

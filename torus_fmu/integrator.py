@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-__all__ = ["DormandPrince45", "Event", "Stepper", "StepFailure"]
+__all__ = ["DormandPrince45", "Event", "Extrapolation", "Stepper", "StepFailure"]
 
 # Dormand & Prince (1980) 5(4) tableau.
 _C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
@@ -78,13 +78,15 @@ class DormandPrince45:
         self.restart(t0, y0, args)
 
     # -------------------------------------------------------------- lifecycle
-    def restart(self, t: float, y: Sequence[float], args: tuple | None = None) -> None:
-        """Start afresh at ``(t, y)`` (e.g. after the inputs changed)."""
+    def restart(self, t: float, y: Sequence[float], args: tuple | None = None,
+                f: list | None = None) -> None:
+        """Start afresh at ``(t, y)`` (e.g. after the inputs changed); ``f`` is
+        ``fun(y, *args)`` when the caller has it already."""
         if args is not None:
             self.args = tuple(args)
         self.t = float(t)
         self.y = [float(v) for v in y]
-        self.f = self._eval(self.y)
+        self.f = list(f) if f is not None else self._eval(self.y)
         self.t_old = self.t
         self.y_old = list(self.y)
         self.h_used = 0.0
@@ -135,7 +137,9 @@ class DormandPrince45:
         fun, args, y, k1 = self.fun, self.args, self.y, self.f
         t = self.t
         h_prop = min(self.h, self.h_max)
-        truncated = h_limit < h_prop
+        # a step that would leave a sliver (< 5 %) before h_limit is stretched to it
+        # (even past h_max): the sliver would cost a whole step, or underflow
+        truncated = h_limit < 1.05 * h_prop
         h = h_limit if truncated else h_prop
         rtol, atol = self.rtol, self.atol
         h_min = 16.0 * math.ulp(max(abs(t), 1.0))
@@ -267,6 +271,96 @@ class Event:
         self.message = message or name
 
 
+class Extrapolation:
+    """Gragg-Bulirsch-Stoer extrapolation of the explicit midpoint rule (order ``2 k``).
+
+    For a step H the midpoint rule runs with ``n_j = 2 j`` substeps (j = 1..k), and
+    Aitken-Neville extrapolation in ``h^2`` of the end values gives ``T_kk`` (order
+    2k); ``T_kk - T_k,k-1`` estimates the error. Costs ``k^2 + 1`` evaluations per
+    step (50 at the default k = 7) but takes steps of the order of the motion's own
+    time scale: for long communication intervals it is several times cheaper than
+    :class:`DormandPrince45` at the same tolerance. It has no dense output, so the
+    :class:`Stepper` uses it only for intervals it integrates to their end.
+    """
+
+    def __init__(self, fun: Callable[..., list], rtol: float = 1e-8, atol: float = 1e-10,
+                 h_max: float = math.inf, k: int = 7) -> None:
+        if not (rtol > 0.0 and atol > 0.0 and h_max > 0.0 and k >= 2):
+            raise ValueError("rtol, atol, h_max must be > 0 and k >= 2")
+        self.fun = fun
+        self.rtol, self.atol, self.h_max, self.k = float(rtol), float(atol), float(h_max), k
+        self.h = 0.0  # proposed step (0: none yet)
+        self.n_steps = self.n_rejected = self.n_evals = 0
+        seq = [2 * (j + 1) for j in range(k)]
+        self._seq = seq
+        # Aitken-Neville factors 1 / ((n_j / n_{j-l})^2 - 1)
+        self._fac = [[1.0 / ((seq[j] / seq[j - l]) ** 2 - 1.0) for l in range(1, j + 1)]
+                     for j in range(k)]
+
+    def step(self, t: float, y: list, f0: list, args: tuple, h_limit: float,
+             h_guess: float, watch: Callable[[list, list], bool] | None = None
+             ) -> tuple[float, list, bool]:
+        """One accepted step from ``(t, y)`` (``f0 = fun(y)``) of size ``<= h_limit``.
+
+        ``h_guess`` is used when no step was proposed yet. ``watch(z, f(z))`` is called
+        at the ``2 k - 1`` inner points of the finest midpoint sequence of the accepted
+        step (a coarse look inside the step, e.g. for a sign change of an event
+        function that returns before the step's end). Returns ``(t_new, y_new,
+        flagged)``, ``flagged`` when ``watch`` returned True at an inner point.
+        """
+        fun, rtol, atol = self.fun, self.rtol, self.atol
+        h_prop = min(self.h if self.h > 0.0 else h_guess, self.h_max)
+        # no sliver before h_limit (see DormandPrince45)
+        truncated = h_limit < 1.05 * h_prop
+        H = h_limit if truncated else h_prop
+        h_min = 16.0 * math.ulp(max(abs(t), 1.0))
+        inv_n = 1.0 / len(y)
+        expo = 1.0 / (2 * self.k - 1)
+        while True:
+            if H < h_min:
+                raise StepFailure(f"step size underflow at t = {t!r} (h = {H!r})")
+            table: list[list] = []
+            flagged = False
+            last = len(self._seq) - 1
+            for j, n in enumerate(self._seq):
+                h = H / n
+                h2 = 2.0 * h
+                z0 = y
+                z1 = [a + h * b for a, b in zip(y, f0)]
+                look = watch is not None and j == last
+                for _ in range(n - 1):
+                    fz = fun(z1, *args)
+                    if look and not flagged:
+                        flagged = watch(z1, fz)
+                    z0, z1 = z1, [a + h2 * b for a, b in zip(z0, fz)]
+                self.n_evals += n - 1
+                row = [z1]
+                prev = table[j - 1] if j else None
+                for l, c in enumerate(self._fac[j]):
+                    tl = row[l]
+                    row.append([a + (a - b) * c for a, b in zip(tl, prev[l])])
+                table.append(row)
+            y_new, y_low = table[-1][-1], table[-1][-2]
+            acc = 0.0
+            for a, b, c in zip(y, y_new, y_low):
+                sc = atol + rtol * max(abs(a), abs(b))
+                e = (b - c) / sc
+                acc += e * e
+            err = math.sqrt(acc * inv_n)
+            if err <= 1.0:
+                factor = 4.0 if err == 0.0 else min(4.0, 0.94 * (0.65 / err) ** expo)
+                h_next = H * factor
+                self.h = max(h_next, h_prop) if truncated else h_next
+                self.n_steps += 1
+                return t + H, y_new, flagged
+            self.n_rejected += 1
+            factor = 0.25 if err != err or math.isinf(err) else max(
+                0.25, 0.94 * (0.65 / err) ** expo)
+            H *= factor
+            truncated = False
+            h_prop = H
+
+
 class Stepper:
     """Advance a :class:`DormandPrince45` from communication point to point.
 
@@ -279,11 +373,21 @@ class Stepper:
     (look-ahead: cost independent of the communication step). When ``args``
     changes, the solver restarts from the state at ``t_comm``, and steps are
     cut at ``t_end`` until the inputs settle again.
+
+    With an :class:`Extrapolation` solver, a communication interval of at least
+    ``long_interval`` seconds (and longer than two Dormand-Prince steps) is
+    integrated by extrapolation to its end instead: fewer, larger steps. When an
+    event function changes sign in such a step, that step's interval is redone with
+    Dormand-Prince to locate the event on its dense output.
     """
 
-    def __init__(self, solver: DormandPrince45, events: Sequence[Event] = ()) -> None:
+    def __init__(self, solver: DormandPrince45, events: Sequence[Event] = (),
+                 extrapolation: Extrapolation | None = None,
+                 long_interval: float = 0.05) -> None:
         self.solver = solver
         self.events = list(events)
+        self.extrapolation = extrapolation
+        self.long_interval = float(long_interval)
         self.t_comm = solver.t
         self.y_comm = list(solver.y)
         self.lookahead = False
@@ -292,6 +396,8 @@ class Stepper:
     def reset(self, t: float, y: Sequence[float], args: tuple) -> None:
         self.solver.h = 0.0
         self.solver.restart(t, y, args)
+        if self.extrapolation is not None:
+            self.extrapolation.h = 0.0
         self.t_comm = self.solver.t
         self.y_comm = list(self.solver.y)
         self.lookahead = False
@@ -301,8 +407,15 @@ class Stepper:
         return ev.g(y, self.solver.fun(y, *self.solver.args))
 
     def advance(self, t_end: float, args: tuple) -> Event | None:
-        sv = self.solver
         args = tuple(args)
+        span = t_end - self.t_comm
+        if (self.extrapolation is not None and self.event_pending is None
+                and span >= self.long_interval and span > 2.0 * self.solver.h):
+            return self._advance_long(t_end, args)
+        return self._advance_dopri(t_end, args, allow_lookahead=True)
+
+    def _advance_dopri(self, t_end: float, args: tuple, allow_lookahead: bool) -> Event | None:
+        sv = self.solver
         if args != sv.args:
             if sv.t != self.t_comm:  # a look-ahead step ran past t_comm: cut it there
                 sv.restart(self.t_comm, self.y_comm, args)
@@ -311,7 +424,7 @@ class Stepper:
             self.event_pending = None
             self.lookahead = False
         else:
-            self.lookahead = True
+            self.lookahead = allow_lookahead
         events = self.events
         g_old = [ev.g(sv.y, sv.f) for ev in events] if events else []
         while True:
@@ -338,6 +451,43 @@ class Stepper:
         self.t_comm = t_end
         return None
 
+    def _advance_long(self, t_end: float, args: tuple) -> Event | None:
+        """``[t_comm, t_end]`` by extrapolation steps cut at ``t_end`` (no look-ahead)."""
+        sv, ex, events = self.solver, self.extrapolation, self.events
+        fun = sv.fun
+        t, y = self.t_comm, list(self.y_comm)
+        f = sv.f if (sv.t == t and sv.args == args) else fun(y, *args)
+        g_old = [ev.g(y, f) for ev in events]
+        signs = [g > 0.0 for g in g_old]
+
+        def watch(z: list, fz: list) -> bool:
+            # an event function with another sign than at the step's start
+            return any((ev.g(z, fz) > 0.0) != sg for ev, sg in zip(events, signs))
+
+        while t < t_end:
+            t_new, y_new, flagged = ex.step(t, y, f, args, t_end - t, h_guess=10.0 * sv.h,
+                                            watch=watch if events else None)
+            f_new = fun(y_new, *args)
+            g_new = [ev.g(y_new, f_new) for ev in events]
+            if flagged or any((a > 0.0) != (b > 0.0) or b != b for a, b in zip(g_old, g_new)):
+                # an event in this step (or a sign change inside it): redo the step's
+                # interval with Dormand-Prince to locate the event on its dense output
+                sv.restart(t, y, args, f)
+                self.t_comm, self.y_comm = t, y
+                self.event_pending = None
+                hit = self._advance_dopri(t_new, args, allow_lookahead=False)
+                if hit is not None:
+                    return hit
+                t_new, y_new, f_new = self.t_comm, self.y_comm, sv.f
+                g_new = [ev.g(y_new, f_new) for ev in events]
+            t, y, f, g_old = t_new, y_new, f_new, g_new
+            signs[:] = [g > 0.0 for g in g_old]
+        sv.restart(t_end, y, args, f)
+        self.t_comm, self.y_comm = t_end, list(y)
+        self.lookahead = False
+        self.event_pending = None
+        return None
+
     def _locate(self, ev: Event, g_a: float, ta: float, tb: float) -> float:
         """Earliest sign change of ``ev.g`` in ``[ta, tb]`` by bisection on the dense output.
 
@@ -359,10 +509,13 @@ class Stepper:
 
     def get_state(self) -> dict:
         pend = self.event_pending
+        ex = self.extrapolation
         return {
             "solver": self.solver.get_state(), "t_comm": self.t_comm,
             "y_comm": list(self.y_comm), "lookahead": self.lookahead,
             "event_pending": None if pend is None else [pend[0], pend[1], list(pend[2])],
+            "extrapolation": None if ex is None else [ex.h, ex.n_steps, ex.n_rejected,
+                                                       ex.n_evals],
         }
 
     def set_state(self, st: dict) -> None:
@@ -373,3 +526,7 @@ class Stepper:
         pend = st["event_pending"]
         self.event_pending = None if pend is None else (
             int(pend[0]), float(pend[1]), [float(v) for v in pend[2]])
+        ex, saved = self.extrapolation, st.get("extrapolation")
+        if ex is not None and saved is not None:
+            ex.h = float(saved[0])
+            ex.n_steps, ex.n_rejected, ex.n_evals = (int(v) for v in saved[1:])

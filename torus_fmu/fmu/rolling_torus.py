@@ -23,7 +23,7 @@ from typing import ClassVar
 
 from torus_fmu.dynamics import TorusModel, TorusParameters
 from torus_fmu.fmu.base import STEPPING, FmuSlaveBase, Var, non_negative, positive
-from torus_fmu.integrator import DormandPrince45, Event, Stepper
+from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
 __all__ = ["RollingTorus", "DEFAULT_THETA_DOT", "PARAMETER_NAMES", "STATE_OUTPUTS",
@@ -34,6 +34,14 @@ __all__ = ["RollingTorus", "DEFAULT_THETA_DOT", "PARAMETER_NAMES", "STATE_OUTPUT
 DEFAULT_THETA_DOT = -10.0
 
 _HALF_PI = 0.5 * math.pi
+
+#: most internal integrator steps one fmi2DoStep may take (seconds of computing); a step
+#: that needs more is refused up front (step_size > this x max_step) or fails (terminated)
+MAX_STEPS_PER_DOSTEP = 1_000_000
+#: state and input magnitude above which every step's derived outputs are computed and
+#: checked for overflow (below it, and with a wheel of ordinary size, they cannot overflow)
+_SCREEN = 1e6
+# (no classes besides the slave here: see the pythonfmu notes in torus_fmu.fmu.base)
 
 
 def _castor(value: float) -> str | None:
@@ -79,6 +87,8 @@ class RollingTorus(FmuSlaveBase):
         "general contact profile rolling without slipping on flat ground, driven by an "
         "axle torque and a steer torque")
     DEFAULT_EXPERIMENT: ClassVar[dict] = dict(start_time=0.0, stop_time=10.0, step_size=0.01)
+    #: outputs are checked in :meth:`advance`, only when magnitudes make overflow possible
+    VALIDATE_OUTPUTS: ClassVar[bool] = False
 
     VARIABLES: ClassVar[tuple[Var, ...]] = (
         Var("tau_drive", "input", "N.m", "Drive torque about the axle", 0.0),
@@ -102,7 +112,7 @@ class RollingTorus(FmuSlaveBase):
         _param("tolerance", "1", 1e-8, "Relative tolerance of the internal integrator "
                "(absolute = 1e-2 x relative); fmi2SetupExperiment's tolerance overrides",
                _tolerance),
-        _param("max_step", "s", 0.05, "Largest internal integration step", positive, min=0.0),
+        _param("max_step", "s", 0.1, "Largest internal integration step", positive, min=0.0),
         _state("phi", "rad", 0.0, "Roll (lean) angle, positive leaned right"),
         _state("theta", "rad", 0.0, "Pitch (spin) angle about the axle, decreasing forward"),
         _state("psi", "rad", 0.0, "Heading (yaw) angle, increasing in a right turn"),
@@ -139,7 +149,11 @@ the energy <code>E = 1/2 phi_dot' Ibar phi_dot + m g c3</code>, the supplied pow
 <code>phi_dot' Bbar u</code>. Frame: north-east-down, z down.</p>
 <p>Numerics: adaptive Dormand-Prince 5(4) with dense output (relative tolerance
 <code>tolerance</code>, absolute 1e-2 x tolerance, steps at most <code>max_step</code>);
-inputs are held constant over a communication step. The accuracy does not depend on the
+while the inputs stay unchanged its steps run past communication points and the outputs
+are interpolated. Communication steps of 50 ms or more are integrated by
+Gragg-Bulirsch-Stoer extrapolation (order 14) to their end, with the same tolerances;
+an event inside such a step is located with Dormand-Prince.
+Inputs are held constant over a communication step. The accuracy does not depend on the
 communication step (measured: about 3e-9 rad in phi after 5 s of a driven manoeuvre
 at communication steps of 1, 10 and 100 ms, against a DOP853 reference at rtol 1e-12).</p>
 <h2>Limits of validity</h2>
@@ -170,6 +184,8 @@ fmi2Discard with the state kept.</p>
         self.stepper: Stepper | None = None
         self._model_key: tuple | None = None
         self._geometry = None
+        self._work = [0]  # internal steps of the current doStep (counted by the fall event)
+        self._check_all = False  # wheel parameters of unusual size: check every step
 
     # ------------------------------------------------------------------ set-up
     def _parameter_key(self) -> tuple:
@@ -195,8 +211,16 @@ fmi2Discard with the state kept.</p>
         self._geometry = geometry
         phi_max = self.phi_max
         normal_load = model.normal_load
+        work = self._work = [0]
+        budget = MAX_STEPS_PER_DOSTEP
 
         def g_fall(y, f):
+            # evaluated once per internal step (and per bisection step of an event): the
+            # work budget of a doStep, so that no call can hang the host
+            n = work[0] = work[0] + 1
+            if n > budget:
+                raise RuntimeError(f"more than {budget} internal integration steps "
+                                         "in one communication step")
             return phi_max - abs(y[0])
 
         def g_contact(y, f):
@@ -209,6 +233,9 @@ fmi2Discard with the state kept.</p>
                   "reached zero"),
         ]
         self._model_key = self._parameter_key()
+        sizes = (self.r + self.rho, self.m, self.Ix, self.Iy)
+        self._check_all = not (all(1e-6 <= v <= 1e6 for v in sizes) and self.g <= 1e6
+                               and abs(self.k2) <= 1e6 and abs(self.k4) <= 1e6)
         return problems
 
     def normal_load(self, y: list, f: list) -> float:
@@ -237,21 +264,56 @@ fmi2Discard with the state kept.</p>
             return [f"the initial state has no normal load (F_normal = {fn!r} N): the wheel "
                     "would leave the road at once"]
         try:
-            solver = DormandPrince45(rhs, start_time, y0, rtol=rtol, atol=atol,
-                                     h_max=self.max_step, args=args)
+            self.stepper = self._make_stepper(rhs, start_time, y0, args)
         except Exception as exc:  # noqa: BLE001
             return [f"the integrator could not start: {exc!r}"]
-        self.stepper = Stepper(solver, self._events)
         self.log_event(f"initialized at t = {start_time!r} s with rtol = {rtol!r}, "
                        f"atol = {atol!r}, max_step = {self.max_step!r} s")
         return []
 
+    def _make_stepper(self, rhs, t0: float, y0: list, args: tuple) -> Stepper:
+        """Dormand-Prince 5(4) with dense output for short communication steps and
+        look-ahead, extrapolation (GBS, order 14) for long ones (>= 50 ms); events."""
+        rtol, atol = self._tolerances()
+        solver = DormandPrince45(rhs, t0, y0, rtol=rtol, atol=atol, h_max=self.max_step,
+                                 args=args)
+        return Stepper(solver, self._events,
+                       extrapolation=Extrapolation(rhs, rtol=rtol, atol=atol,
+                                                   h_max=self.max_step))
+
     # ------------------------------------------------------------------ stepping
+    def check_step(self, t0: float, t1: float) -> str | None:
+        if not math.isfinite(t1):
+            return f"the end time {t1!r} is not finite"
+        if (t1 - t0) > MAX_STEPS_PER_DOSTEP * self.max_step:
+            return (f"it needs more than {MAX_STEPS_PER_DOSTEP} internal steps of at most "
+                    f"max_step = {self.max_step!r} s (split it into shorter steps)")
+        return None
+
     def advance(self, t0: float, t1: float) -> str | None:
         st = self.stepper
+        t_prev, y_prev = st.t_comm, st.y_comm
+        self._work[0] = 0
         ev = st.advance(t1, (self.tau_drive, self.tau_steer))
+        y = st.y_comm
+        big = self._check_all
+        for v in y:
+            if v - v != 0.0:  # NaN or inf (an accepted step can overflow)
+                st.t_comm, st.y_comm = t_prev, y_prev
+                raise FloatingPointError(f"the state became non-finite: {y!r}")
+            if v > _SCREEN or v < -_SCREEN:
+                big = True
         (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
-         self.psi_dot) = st.y_comm
+         self.psi_dot) = y
+        if big or not (-_SCREEN <= self.tau_drive <= _SCREEN
+                       and -_SCREEN <= self.tau_steer <= _SCREEN):
+            # magnitudes where a derived output may overflow: check them now (fmi2OK must
+            # never come with a NaN/inf output)
+            self.mark_outputs_dirty()
+            bad = self.non_finite_outputs()
+            if bad and ev is None:
+                st.t_comm, st.y_comm = t_prev, y_prev
+                raise FloatingPointError("the outputs are not finite: " + ", ".join(bad))
         if ev is None:
             return None
         self.time = st.t_comm
@@ -260,9 +322,10 @@ fmi2Discard with the state kept.</p>
 
     def on_failure(self) -> None:
         st = self.stepper
-        st.reset(st.t_comm, st.y_comm, (self.tau_drive, self.tau_steer))
+        # the outputs first: restarting the solver evaluates the model and may fail too
         (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
          self.psi_dot) = st.y_comm
+        st.reset(st.t_comm, st.y_comm, (self.tau_drive, self.tau_steer))
 
     def compute_outputs(self) -> None:
         # While stepping the parameters are fixed and the model matches them (a restored
@@ -283,15 +346,14 @@ fmi2Discard with the state kept.</p>
     def set_model_state(self, state: dict) -> None:
         st = state.get("stepper")
         if st is None:
+            if self.phase == STEPPING:
+                raise ValueError("the state is stepping but has no integrator state")
             self.stepper = None
             return
         if self.stepper is None or self._model_key != self._parameter_key():
             problems = self._build()
             if problems:
                 raise ValueError("the saved parameters are invalid: " + "; ".join(problems))
-            rtol, atol = self._tolerances()
-            solver = DormandPrince45(self.model.make_rhs(), st["t_comm"], st["y_comm"],
-                                     rtol=rtol, atol=atol, h_max=self.max_step,
-                                     args=tuple(st["solver"]["args"]))
-            self.stepper = Stepper(solver, self._events)
+            self.stepper = self._make_stepper(self.model.make_rhs(), st["t_comm"],
+                                              st["y_comm"], tuple(st["solver"]["args"]))
         self.stepper.set_state(st)
