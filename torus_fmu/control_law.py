@@ -148,6 +148,10 @@ class GainSchedule:
 
         The caller clamps the references to :meth:`speed_range` and :meth:`roll_limit`.
         """
+        key = (phi_ref, v_ref)
+        cached = self.__dict__.get("_lookup_cache")
+        if cached is not None and cached[0] == key:
+            return cached[1]  # steady references: the same point every step
         i, wv = _locate(self.speed_grid, v_ref)
         j, wp = _locate(self.phi_grid, phi_ref)
         w00 = (1.0 - wv) * (1.0 - wp)
@@ -164,8 +168,10 @@ class GainSchedule:
             return [[w00 * m00[r][c] + w01 * m01[r][c] + w10 * m10[r][c] + w11 * m11[r][c]
                      for c in range(len(m00[0]))] for r in range(len(m00))]
 
-        return (blend(self.theta_dot), blend(self.psi_dot), blend_matrix(self.K),
-                blend_matrix(self.F))
+        out = (blend(self.theta_dot), blend(self.psi_dot), blend_matrix(self.K),
+               blend_matrix(self.F))
+        self._lookup_cache = (key, out)
+        return out
 
 
 def _filter3(x: float, xd: float, xdd: float, target: float, omega: float,
@@ -217,6 +223,9 @@ class SteeringLaw:
         self.z_v = 0.0
         self.phi_target = 0.0
         self.v_target = self.v_f
+        self._raw_key: tuple | None = None
+        self._raw_val = (0.0, 0.0)
+        self._ref_cache: dict[tuple[float, float], tuple[float, float]] = {}
 
     def set_references(self, phi_ref: float, v_ref: float) -> None:
         """New reference inputs (the filters' targets), held until changed."""
@@ -225,10 +234,18 @@ class SteeringLaw:
 
     def references(self, phi_ref: float, v_ref: float) -> tuple[float, float]:
         """The references clamped to the scheduled region (speed range, roll limit)."""
+        cache = self._ref_cache
+        out = cache.get((phi_ref, v_ref))
+        if out is not None:
+            return out
         v_lo, v_hi = self.schedule.speed_range()
         v = min(max(v_ref, v_lo), v_hi)
         lim = self.schedule.roll_limit(v)
-        return min(max(phi_ref, -lim), lim), v
+        out = (min(max(phi_ref, -lim), lim), v)
+        if len(cache) > 16:  # a few pairs recur within a step; keep the cache small
+            cache.clear()
+        cache[(phi_ref, v_ref)] = out
+        return out
 
     def reset(self, phi_ref: float, v_ref: float) -> None:
         """Start the filters at rest at the (clamped) references; zero the integrators."""
@@ -239,7 +256,22 @@ class SteeringLaw:
 
     def _raw(self, phi: float, phi_dot: float, theta_dot: float,
              psi_dot: float) -> tuple[float, float]:
-        """Unsaturated ``(tau_drive, tau_steer)`` at the filtered references."""
+        """Unsaturated ``(tau_drive, tau_steer)`` at the filtered references.
+
+        A pure function of the measurements and the internal state: a co-simulation step
+        asks for it twice with the same arguments (the torques read after the inputs are
+        set, then :meth:`advance`'s anti-windup test), so the last result is kept.
+        """
+        key = (phi, phi_dot, theta_dot, psi_dot, self.phi_f, self.phi_dot_f, self.phi_ddot_f,
+               self.v_f, self.v_dot_f, self.z_phi, self.z_v, self.phi_target, self.v_target)
+        if key == self._raw_key:
+            return self._raw_val
+        self._raw_val = val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
+        self._raw_key = key
+        return val
+
+    def _raw_uncached(self, phi: float, phi_dot: float, theta_dot: float,
+                      psi_dot: float) -> tuple[float, float]:
         phi_r, v_r = self.references(self.phi_f, self.v_f)
         thd_eq, psid_eq, K, F = self.schedule.lookup(phi_r, v_r)
         d = (self.phi_dot_f, self.phi_ddot_f, self._phi_dddot_f(), self.v_dot_f)
