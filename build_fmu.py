@@ -32,4 +32,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from torus_fmu.process import exit_process
+
+    exit_process(main())  # not sys.exit: the cross-check run loads the FMU (torus_fmu.process)

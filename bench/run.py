@@ -1,8 +1,7 @@
 """Run the benchmarks: ``python bench/run.py [--size tiny|full]`` (same as ``torus-fmu bench``)."""
 
-import sys
-
 from torus_fmu.bench import main
+from torus_fmu.process import exit_process
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())  # not sys.exit: see torus_fmu.process

@@ -247,4 +247,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from torus_fmu.process import exit_process
+
+    exit_process(main())  # not sys.exit: see torus_fmu.process

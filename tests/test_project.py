@@ -44,3 +44,13 @@ def test_readme_interface_table_lists_every_fmu_variable(built_fmus):
 
 def test_stability_picture_is_committed():
     assert (ROOT / "docs" / "stability_chart.png").stat().st_size > 20_000
+
+
+def test_ruff_is_clean():
+    """The lint configuration in pyproject.toml holds for the whole repository."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "ruff", "check", str(ROOT)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr

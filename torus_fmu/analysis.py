@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -215,7 +216,7 @@ class IntegrabilityMap:
         out = out.reshape(-1, 2, 2)
         return out[0] if arr.ndim == 0 else out
 
-    def rates(self, phi: float | np.ndarray, phi0: float, w0) -> np.ndarray:
+    def rates(self, phi: float | np.ndarray, phi0: float, w0: Sequence[float]) -> np.ndarray:
         """``(theta_dot, psi_dot)`` at roll ``phi`` on the undriven motion through
         ``(phi0, w0)``: ``W(phi) W(phi0)^{-1} w0`` (shape (2,) or (n, 2))."""
         c = np.linalg.solve(self(phi0), np.asarray(w0, dtype=float))
@@ -234,7 +235,8 @@ def integrability_map(model: TorusModel, phi: float | np.ndarray,
     return IntegrabilityMap(model, phi_max=pm)(phi)
 
 
-def rates_from_roll(model: TorusModel, phi: float | np.ndarray, phi0: float, w0) -> np.ndarray:
+def rates_from_roll(model: TorusModel, phi: float | np.ndarray, phi0: float,
+                    w0: Sequence[float]) -> np.ndarray:
     """Pitch and yaw rates ``w = (theta_dot, psi_dot)`` as functions of roll on an
     undriven motion: ``w(phi) = W(phi) W(phi0)^{-1} w0`` (the paper's w-bar, (9))."""
     big = max(float(np.max(np.abs(phi))), abs(phi0))
@@ -254,7 +256,8 @@ class ReducedRollSystem:
     the first integral that makes almost every motion periodic.
     """
 
-    def __init__(self, model: TorusModel, x0, phi_max: float = PHI_MAX_DEFAULT) -> None:
+    def __init__(self, model: TorusModel, x0: Sequence[float],
+                 phi_max: float = PHI_MAX_DEFAULT) -> None:
         self.model = model
         self.x0 = tuple(float(v) for v in x0)
         if abs(self.x0[0]) >= phi_max:
@@ -363,13 +366,14 @@ class ReducedRollSystem:
         return float(2.0 * np.sum(wts * integrand))
 
 
-def period_by_energy(model: TorusModel, x0, n: int = 200) -> float:
+def period_by_energy(model: TorusModel, x0: Sequence[float], n: int = 200) -> float:
     """Period (s) of the undriven roll motion through ``x0 = (phi, phid, thd, psid)``,
     from the energy first integral of the reduced system (9) (:class:`ReducedRollSystem`)."""
     return ReducedRollSystem(model, x0).period(n)
 
 
-def period_by_events(model: TorusModel, x0, n_periods: int = 2, t_max: float = 60.0,
+def period_by_events(model: TorusModel, x0: Sequence[float], n_periods: int = 2,
+                     t_max: float = 60.0,
                      rtol: float = 1e-12, atol: float = 1e-13) -> float:
     """Period (s) of the undriven roll motion through ``x0``, measured in a DOP853
     integration of (6) as the mean time between successive downward zero crossings of
@@ -524,7 +528,7 @@ class StabilityChart:
     frequency: dict[str, np.ndarray]
     critical: np.ndarray
 
-    def rows(self):
+    def rows(self) -> list[tuple[float, str, float, float, float]]:
         """Long-format rows ``(phi_deg, branch, theta_dot_deg_s, psi_dot, signed_frequency)``
         for every existing equilibrium."""
         for i, phi_deg in enumerate(self.phis_deg):
@@ -536,7 +540,8 @@ class StabilityChart:
                                float(self.psi_dot[branch][i, j]), float(f))
 
 
-def stability_chart(model: TorusModel, phis_deg=range(0, 41, 2), n_speeds: int = 400,
+def stability_chart(model: TorusModel, phis_deg: Iterable[float] = range(0, 41, 2),
+                    n_speeds: int = 400,
                     theta_dot_max_deg: float = 350.0, method: str = "reduced"
                     ) -> StabilityChart:
     """Compute the stability chart of the paper's Fig. 3 (both branches of (10)).
@@ -585,8 +590,9 @@ def stability_chart(model: TorusModel, phis_deg=range(0, 41, 2), n_speeds: int =
     return StabilityChart(phis, speeds, psi, freq, critical)
 
 
-def write_stability_chart(model: TorusModel, out_dir, n_speeds: int = 400,
-                          phis_deg=range(0, 41, 2), theta_dot_max_deg: float = 350.0,
+def write_stability_chart(model: TorusModel, out_dir: str | Path, n_speeds: int = 400,
+                          phis_deg: Iterable[float] = range(0, 41, 2),
+                          theta_dot_max_deg: float = 350.0,
                           chart: StabilityChart | None = None) -> tuple[Path, Path]:
     """Compute (unless ``chart`` is given) and write the Fig. 3 chart to ``out_dir``.
 
@@ -612,7 +618,7 @@ def write_stability_chart(model: TorusModel, out_dir, n_speeds: int = 400,
     return csv_path, png_path
 
 
-def plot_stability_chart(chart: StabilityChart, path,
+def plot_stability_chart(chart: StabilityChart, path: str | Path,
                          ylim: tuple[float, float] | None = (-5.0, 12.0)) -> Path:
     """Draw ``chart`` like the paper's Fig. 3 (matplotlib, Agg backend) into ``path``.
 

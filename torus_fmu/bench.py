@@ -375,4 +375,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from .process import exit_process
+
+    exit_process(main())  # not sys.exit: see torus_fmu.process

@@ -12,6 +12,10 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy is imported where it is used (fast --help)
+    import numpy
 
 __all__ = ["main"]
 
@@ -35,7 +39,7 @@ class _Stage:
         _progress(f"{self.label} ...")
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is None:
             _progress(f"{self.label}: done in {time.perf_counter() - self.t0:.1f} s")
 
@@ -184,7 +188,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     last = {"wall": t0}
 
-    def step_finished(time_: float, recorder) -> bool:
+    def step_finished(time_: float, recorder: object) -> bool:
         now = time.perf_counter()
         if now - last["wall"] > 2.0:  # progress every 2 s of wall time
             last["wall"] = now
@@ -222,7 +226,7 @@ _PANELS = (
 )
 
 
-def _plot_result(result, png: Path) -> None:
+def _plot_result(result: numpy.ndarray, png: Path) -> None:
     """Time histories by quantity (degrees for angles) and the ground track."""
     import matplotlib
 
@@ -294,7 +298,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_summary(summary) -> None:
+def _print_summary(summary: object) -> None:
     """The files a scenario wrote (its measured summary it prints itself)."""
     if isinstance(summary, dict):
         for key in ("csv", "png", "ssp"):
@@ -357,7 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    def add(name: str, func, help_: str) -> argparse.ArgumentParser:
+    def add(name: str, func: Callable[[argparse.Namespace], int],
+            help_: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_, description=help_)
         p.set_defaults(func=func)
         p.add_argument("--dist", default="dist", help="folder of the FMUs (default: dist)")
@@ -419,5 +424,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """Console-script entry point: :func:`main`, then leave without the C library's exit
+    handlers (see :mod:`torus_fmu.process`: pythonfmu's destructor can abort at exit)."""
+    from .process import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

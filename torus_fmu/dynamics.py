@@ -160,7 +160,9 @@ class TorusModel:
         mg = m * g
         inertia = _inertia_entries
 
-        def core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st):
+        def core(s: float, c: float, rho: float, c2: float, c3: float, phid: float,
+                 thd: float, psid: float, tau_dr: float,
+                 tau_st: float) -> tuple[float, float, float]:
             """(6) given the geometry at phi: closed-form solve, see module docstring."""
             c4 = c * c3 - s * c2
             i11, i22, i23, i33 = inertia(m, Ix, Iy, s, c, c2, c3, c4)
@@ -185,7 +187,8 @@ class TorusModel:
                 (i22 * r3 - i23 * r2) / det,
             )
 
-        def accelerations(phi, phid, thd, psid, tau_dr=0.0, tau_st=0.0):
+        def accelerations(phi: float, phid: float, thd: float, psid: float,
+                          tau_dr: float = 0.0, tau_st: float = 0.0) -> tuple[float, float, float]:
             """(phi_ddot, theta_ddot, psi_ddot) from (6), closed-form 2x2 solve."""
             rho, c2, c3 = geometry(phi)
             return core(sin(phi), cos(phi), rho, c2, c3, phid, thd, psid, tau_dr, tau_st)
@@ -203,7 +206,7 @@ class TorusModel:
         geometry = self.params.profile.geometry
         sin, cos = math.sin, math.cos
 
-        def rhs(y, tau_dr, tau_st):
+        def rhs(y: list, tau_dr: float, tau_st: float) -> list:
             phi, psi, phid, thd, psid = y[0], y[2], y[5], y[6], y[7]
             rho, c2, c3 = geometry(phi)
             s, c = sin(phi), cos(phi)

@@ -19,6 +19,8 @@ Slow (numpy on 3x3 matrices); for tests and analysis only.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .dynamics import TorusModel
@@ -69,7 +71,8 @@ def matrices(model: TorusModel, phi: float, phidot: np.ndarray) -> dict[str, np.
             "Nbar": nbar, "Gbar": gbar, "Bbar": bbar}
 
 
-def accelerations(model: TorusModel, phi: float, phidot, u=(0.0, 0.0)) -> np.ndarray:
+def accelerations(model: TorusModel, phi: float, phidot: Sequence[float],
+                  u: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
     """``phi_ddot`` (3-vector) from a dense solve of (6)."""
     phidot = np.asarray(phidot, dtype=float)
     mats = matrices(model, phi, phidot)
@@ -77,7 +80,8 @@ def accelerations(model: TorusModel, phi: float, phidot, u=(0.0, 0.0)) -> np.nda
     return np.linalg.solve(mats["Ibar"], rhs)
 
 
-def contact_force(model: TorusModel, phi: float, phidot, u=(0.0, 0.0)) -> np.ndarray:
+def contact_force(model: TorusModel, phi: float, phidot: Sequence[float],
+                  u: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
     """``f_h = m g e3 + m (Jcwh phi_ddot + Jtilde phidot)`` (N, heading frame)."""
     phidot = np.asarray(phidot, dtype=float)
     mats = matrices(model, phi, phidot)

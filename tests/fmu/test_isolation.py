@@ -39,6 +39,9 @@ res = fmpy.simulate_fmu({fmu!r}, stop_time=1.0, output_interval=0.01,
 print(json.dumps({{"final": [float(res[n][-1]) for n in {names!r}], "n": len(res),
                   "host": torus_fmu.__file__,
                   "core": sorted(m for m in sys.modules if m.startswith("_tfcore_"))}}))
+import os  # end like torus_fmu.process (which the fake host cannot import): pythonfmu's
+sys.stdout.flush()  # library destructor can abort a normal exit
+os._exit(0)
 """
 
 

@@ -152,7 +152,9 @@ def test_runs_with_torus_fmu_unimportable_in_the_host(ctrl_fmu, tmp_path):
         "import fmpy\n"
         f"r = fmpy.simulate_fmu({str(ctrl_fmu)!r}, stop_time=0.1, output_interval=0.01,\n"
         "    start_values={'phi': 0.02, 'speed': 2.9}, output=['tau_steer', 'tau_drive'])\n"
-        "print(float(r['tau_steer'][-1]), float(r['tau_drive'][-1]))\n")
+        "print(float(r['tau_steer'][-1]), float(r['tau_drive'][-1]))\n"
+        # end like torus_fmu.process (unimportable here): pythonfmu's destructor can abort
+        "import os; sys.stdout.flush(); os._exit(0)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
