@@ -24,6 +24,7 @@ difference beside it.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
 import os
 from typing import Any
@@ -163,6 +164,10 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     pngs = [str(C.save_figure(fig, out_dir, NAME))]
 
     # ---------------------------------------------------------------- engines
+    if engines and importlib.util.find_spec("libcosimpy") is None:
+        # libcosimpy ships wheels for x86-64 Linux and Windows only (see pyproject.toml)
+        engines = False
+        summary["engines"] = "skipped: libcosimpy (OSP libcosim) is not installed"
     if engines:
         t_eng = min(duration, engine_duration if engine_duration is not None else duration)
         torus = C.torus_unit(fmu_dir, phi=PHI + math.radians(disturbance_deg),
@@ -224,6 +229,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                 f"disturbed roll angle itself changes v = psi_dot c2 - theta_dot c4), at most "
                 f"{100 * cp['max_speed_error_after_1s_rel']:.4f} % / "
                 f"{100 * cm['max_speed_error_after_1s_rel']:.4f} % after 1 s")
+        if not engines and "engines" in summary:
+            line += f"; engine comparison {summary['engines']}"
         if engines:
             e = summary["engines"]
             line += (f". libcosim vs master (Jacobi): max |dphi| = "
