@@ -426,7 +426,7 @@ class Stepper:
         else:
             self.lookahead = allow_lookahead
         events = self.events
-        g_old = [ev.g(sv.y, sv.f) for ev in events] if events else []
+        g_old: list | None = None  # event functions at the step start, when a step is taken
         while True:
             pend = self.event_pending
             if pend is not None and pend[1] <= t_end:
@@ -436,6 +436,8 @@ class Stepper:
                 return self.events[pend[0]]
             if sv.t >= t_end or pend is not None:
                 break
+            if g_old is None:
+                g_old = [ev.g(sv.y, sv.f) for ev in events]
             sv.step(math.inf if self.lookahead else t_end - sv.t)
             for i, ev in enumerate(events):
                 g_new = ev.g(sv.y, sv.f)
