@@ -38,14 +38,24 @@ invalid parameter combination                  exit_initialization_mode logs
 (:meth:`FmuSlaveBase.setup_model` problems)    fmi2Error; every do_step returns
                                                fmi2Discard, nothing integrated.
 do_step with step_size <= 0 / non-finite, or   logged fmi2Error, fmi2Discard,
-current_time != last communication point       state unchanged (a corrected call
-                                               continues normally).
+current_time != last communication point, or   state unchanged (a corrected call
+a step :meth:`FmuSlaveBase.check_step` refuses continues normally).
+(e.g. one that would not finish)
+call in the wrong state: fmi2SetupExperiment   refused with a logged fmi2Error
+after fmi2EnterInitializationMode, enter twice (the call returns fmi2OK, wrapper
+or after initialization, exit without enter,   limitation), nothing changes; doStep
+doStep before initialization or after          before/after: fmi2Discard as above.
+terminate
+an FMU state that is unreadable, of another    fmi2SetFMUstate logs fmi2Error and
+FMU, or has wrong types (tampered bytes)       keeps the current state.
 terminal event in :meth:`advance`              state/outputs at the event, logged
                                                (logEvents + logStatusDiscard),
                                                fmi2Discard, terminated.
-exception in the model (solver failure)        logged fmi2Error, fmi2Discard,
-                                               outputs at the last communication
-                                               point, terminated.
+exception in the model (solver failure), or    logged fmi2Error, fmi2Discard,
+a step whose outputs are not finite            outputs at the last communication
+(``VALIDATE_OUTPUTS``)                         point, terminated.
+non-finite outputs at the initial state        exit_initialization_mode logs
+                                               fmi2Error; every do_step discards.
 =============================================  ==================================
 
 A subclass implements (all optional except :meth:`advance`):
@@ -64,6 +74,40 @@ A subclass implements (all optional except :meth:`advance`):
     JSON-safe internals (e.g. ``Stepper.get_state()``) for FMU state save/restore.
 ``on_failure()``
     restore the model to the last communication point after an exception.
+``check_step(t0, t1) -> str | None``
+    a message refuses the step before it starts (state kept, not terminated),
+    e.g. when it could not finish in reasonable time.
+
+With ``VALIDATE_OUTPUTS = True`` (the default) every completed step computes the
+lazy outputs and checks that all Real outputs are finite (a model may switch it
+off and check cheaper itself); exit_initialization_mode always checks them.
+
+With ``VALIDATE_OUTPUTS`` the model state is saved before each step and restored when
+the outputs fail the check. Messages of one kind (status, category, first words) are
+capped at ``MAX_REPEATED_MESSAGES`` per instance (the last one says so).
+
+Work-arounds for pythonfmu 0.7.0's C wrapper (measured, see tests/fmu/test_reliability.py
+and bench/stress.py):
+
+* on every fmi2Instantiate it inserts the resources folder into ``sys.path`` again
+  (``__init__`` removes the duplicates) and re-executes the slave module's source with
+  the module namespace as globals and a fresh dict as locals (``findClass``). That scan
+  leaks a list and two strings per MRO entry of every class in the fresh dict, so each
+  instantiation used to leak a whole new slave class (about 40 kB RSS). The metaclass of
+  :class:`FmuSlaveBase` returns the class defined the first time instead and drops the
+  other classes from that dict; about 1.5 kB per instantiation remain.
+* ``findClass`` also Py_DECREFs the borrowed module namespace once per instantiation
+  (its reference count falls by one per instance); the leaked classes used to mask
+  this, now the metaclass keeps one reference per re-execution (else the namespace is
+  freed after a few instances and the host crashes).
+* the wrapper never releases the text of a logged message (about 150 B per message),
+  hence the cap on repeated messages.
+* ``Fmi2Slave.__init__`` calls ``uuid1()``, which makes libuuid open
+  ``/var/lib/libuuid/clock.txt`` for writing, outside the FMU's folder: ``__init__``
+  sets the same attributes with ``uuid4()``.
+
+A slave module should define no classes besides its slave class (each would be
+scanned at every instantiation).
 
 This module imports only the standard library and pythonfmu: the build copies it
 into each FMU (under a content-hashed package name) next to the physics core.
@@ -73,6 +117,9 @@ from __future__ import annotations
 
 import json
 import math
+import sys
+import uuid
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -103,6 +150,10 @@ LOG_CATEGORIES: dict[str, str] = {
 # lifecycle phases
 INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, INVALID = (
     "instantiated", "initialization", "stepping", "terminated", "invalid")
+
+_PHASES = (INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, INVALID)
+#: version of the FMU state layout (``_get_fmu_state``); a state of another layout is refused
+STATE_FORMAT = 1
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
@@ -192,7 +243,48 @@ class Var:
             self.causality == "output" and self.initial == "exact")
 
 
-class FmuSlaveBase(Fmi2Slave):
+#: (id of the defining module namespace, qualname) -> slave class (see _SlaveMeta)
+_DEFINED: dict[tuple[int, str], type] = {}
+#: one reference to the module namespace per re-execution by the wrapper (see _SlaveMeta)
+_WRAPPER_REFS: list[dict] = []
+
+
+class _SlaveMeta(type(Fmi2Slave)):
+    """Metaclass of the slaves: a class statement executed again in the same module
+    namespace (pythonfmu's wrapper re-executes the slave module on every instantiation)
+    gives the class it defined the first time instead of a new, leaked class."""
+
+    def __new__(mcls, name, bases, namespace, **kwargs):
+        frame = sys._getframe(1)
+        defining = frame.f_globals
+        key = (id(defining), namespace.get("__qualname__", name))
+        old = _DEFINED.get(key)
+        if (old is not None and frame.f_locals is not defining
+                and old.__module__ == namespace.get("__module__")):
+            # the wrapper's re-execution: module namespace as globals, a fresh dict as
+            # locals. It also Py_DECREFs the borrowed module dict once per execution
+            # (measured: the dict's reference count falls by one per instantiation); the
+            # leaked classes used to hold that reference, now this list does.
+            _WRAPPER_REFS.append(defining)
+            # the wrapper then leaks a list and two strings per MRO entry of every class
+            # in that fresh locals dict: drop the imported ones (later code of the module
+            # finds them in the module namespace all the same)
+            try:
+                scope = frame.f_locals
+                for n in [n for n, v in scope.items() if isinstance(v, type)]:
+                    del scope[n]
+            except Exception:  # noqa: BLE001 - housekeeping only
+                pass
+            cell = namespace.get("__classcell__")  # zero-argument super() in the body
+            if cell is not None:
+                cell.cell_contents = old
+            return old
+        cls = super().__new__(mcls, name, bases, namespace, **kwargs)
+        _DEFINED[key] = cls
+        return cls
+
+
+class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
     """Base of the project's pythonfmu co-simulation slaves (see the module doc).
 
     Subclasses set ``VARIABLES`` (tuple of :class:`Var`) and optionally
@@ -210,11 +302,31 @@ class FmuSlaveBase(Fmi2Slave):
     DEFAULT_EXPERIMENT: ClassVar[dict[str, float] | None] = None
     #: relative tolerance on ``current_time`` matching the last communication point
     TIME_RTOL: ClassVar[float] = 1e-9
+    #: after each completed step: compute the lazy outputs, fail the step when a Real
+    #: output is not finite (never report fmi2OK with NaN/inf outputs)
+    VALIDATE_OUTPUTS: ClassVar[bool] = True
 
     log_categories = dict(LOG_CATEGORIES)
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
+        # Fmi2Slave.__init__ (pythonfmu 0.7.0), except for its ``self.guid = uuid1()``: at
+        # every instantiation uuid1 lets libuuid open /var/lib/libuuid/clock.txt with
+        # O_RDWR|O_CREAT, a file write outside the FMU's folder (seen with strace). The
+        # GUID is only used when building; uuid4 needs no file.
+        self.vars = OrderedDict()
+        self.instance_name = kwargs["instance_name"]
+        self.resources = kwargs.get("resources", None)
+        self.visible = kwargs.get("visible", False)
+        self.log_queue = []
+        self.guid = uuid.uuid4()
+        self.author: str | None = None
+        self.license: str | None = None
+        self.version: str | None = None
+        self.copyright: str | None = None
+        self.modelName: str | None = self.__class__.__name__
+        self.description: str | None = None
+        self.default_experiment = None
+        _dedupe_sys_path(kwargs.get("resources"))
         cls = type(self)
         self.author = cls.AUTHOR
         self.version = cls.VERSION
@@ -249,6 +361,8 @@ class FmuSlaveBase(Fmi2Slave):
         self._by_name = {s.name: i for i, s in enumerate(self._specs)}
         self._fast_inputs = {i: s.name for i, s in enumerate(self._specs)
                              if s.causality == "input" and s.type == "Real" and s.check is None}
+        self._real_outputs = [s.name for s in self._specs
+                              if s.causality == "output" and s.type == "Real"]
         self.phase = INSTANTIATED
         self.time = 0.0
         self.start_time = 0.0
@@ -257,13 +371,29 @@ class FmuSlaveBase(Fmi2Slave):
         self._outputs_dirty = bool(self._lazy_vr)
         #: names refused at a set call and not corrected since -> message
         self._refused: dict[str, str] = {}
+        #: message kind -> count (see log: repeated messages are capped)
+        self._log_counts: dict[tuple, int] = {}
 
     # ------------------------------------------------------------------ logging
+    #: messages of one kind (status, category, first words) logged before the rest are
+    #: suppressed: pythonfmu 0.7.0's wrapper never releases a logged message's text, so a
+    #: master repeating a refused call for ever would otherwise grow the memory for ever
+    MAX_REPEATED_MESSAGES: ClassVar[int] = 100
+
     def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None,
             debug: Any = None) -> None:
         """pythonfmu's log, with ``%`` escaped: the wrapper passes the text to the FMI
-        logger callback as a printf format string."""
-        super().log(str(msg).replace("%", "%%"), status, category)
+        logger callback as a printf format string. Repeated kinds are capped (above)."""
+        text = str(msg)
+        key = (int(status), category, text[:24])
+        n = self._log_counts.get(key, 0) + 1
+        if n > self.MAX_REPEATED_MESSAGES:
+            return
+        self._log_counts[key] = n
+        if n == self.MAX_REPEATED_MESSAGES:
+            text += (f" [message {n} of this kind: further ones are suppressed until "
+                     "fmi2Reset]")
+        super().log(text.replace("%", "%%"), status, category)
 
     def log_error(self, msg: str) -> None:
         """Log with status fmi2Error in logStatusError."""
@@ -301,6 +431,10 @@ class FmuSlaveBase(Fmi2Slave):
     def on_failure(self) -> None:
         """Called after :meth:`advance` raised: return to the last communication point."""
 
+    def check_step(self, t0: float, t1: float) -> str | None:
+        """A message refuses the step ``[t0, t1]`` before it starts (state kept)."""
+        return None
+
     # ------------------------------------------------------------------ helpers
     def spec(self, name: str) -> Var:
         """The :class:`Var` of a variable name."""
@@ -317,10 +451,26 @@ class FmuSlaveBase(Fmi2Slave):
         except Exception as exc:  # noqa: BLE001 - never escape into the C wrapper
             self.log_error(f"computing the outputs failed: {exc!r}")
 
+    def non_finite_outputs(self) -> list[str]:
+        """Names of the Real outputs that are not finite (lazy ones computed first)."""
+        if self._outputs_dirty:
+            self._safe_compute_outputs()
+        bad = []
+        for name in self._real_outputs:
+            v = getattr(self, name)
+            if not (isinstance(v, float) and v - v == 0.0):
+                bad.append(f"{name} = {v!r}")
+        return bad
+
     # ------------------------------------------------------------------ lifecycle
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
         try:
+            if self.phase != INSTANTIATED:
+                self.log_error(f"fmi2SetupExperiment(startTime = {start_time!r}): refused, only "
+                               "allowed before fmi2EnterInitializationMode (now "
+                               f"{self.phase}); nothing changed")
+                return
             if not math.isfinite(start_time):
                 self.log_error(f"fmi2SetupExperiment: start time {start_time!r} is not finite;"
                                " keeping 0")
@@ -339,13 +489,28 @@ class FmuSlaveBase(Fmi2Slave):
             self.log_error(f"fmi2SetupExperiment failed: {exc!r}")
 
     def enter_initialization_mode(self) -> None:
+        if self.phase != INSTANTIATED:
+            self.log_error("fmi2EnterInitializationMode: refused, only allowed once after "
+                           f"instantiation or fmi2Reset (now {self.phase}); nothing changed")
+            return
         self.phase = INITIALIZATION
 
     def exit_initialization_mode(self) -> None:
+        if self.phase != INITIALIZATION:
+            self.log_error("fmi2ExitInitializationMode: refused, not in initialization mode "
+                           f"(now {self.phase}; call fmi2EnterInitializationMode first); "
+                           "nothing changed")
+            return
         try:
             problems = [f"{name}: {msg}" for name, msg in self._refused.items()]
             if not problems:
                 problems = list(self.setup_model(self.start_time, self.experiment_tolerance))
+            if not problems:
+                self._outputs_dirty = bool(self._lazy_vr)
+                bad = self.non_finite_outputs()
+                if bad:
+                    problems = ["the outputs at the initial state are not finite: "
+                                + ", ".join(bad)]
         except Exception as exc:  # noqa: BLE001
             problems = [f"setting up the model failed: {exc!r}"]
         if problems:
@@ -392,17 +557,36 @@ class FmuSlaveBase(Fmi2Slave):
             return False
         t_end = current_time + step_size
         try:
+            problem = self.check_step(t_last, t_end)
+        except Exception as exc:  # noqa: BLE001
+            problem = f"checking the step failed: {exc!r}"
+        if problem:
+            self.log_error(f"fmi2DoStep from t = {t_last!r} with step size {step_size!r}: "
+                           f"refused, {problem}; state kept")
+            return False
+        snapshot = None
+        try:
+            if self.VALIDATE_OUTPUTS:  # to undo a step whose outputs are not finite
+                snapshot = self.get_model_state()
             event = self.advance(t_last, t_end)
+            if event is None and self.VALIDATE_OUTPUTS:
+                self._outputs_dirty = bool(self._lazy_vr)
+                bad = self.non_finite_outputs()
+                if bad:
+                    raise FloatingPointError("the outputs are not finite: " + ", ".join(bad))
         except Exception as exc:  # noqa: BLE001 - never escape into the C wrapper
             try:
+                if snapshot is not None:
+                    self.set_model_state(snapshot)
                 self.on_failure()
             except Exception as exc2:  # noqa: BLE001
                 self.log_error(f"restoring after a failure failed: {exc2!r}")
             self.phase = TERMINATED
+            self._outputs_dirty = bool(self._lazy_vr)
             self.log_error(f"fmi2DoStep from t = {t_last!r} to {t_end!r} failed: {exc!r}; "
                            "outputs kept at the last communication point, FMU terminated")
             return False
-        if self._lazy_vr:
+        if self._lazy_vr and not (event is None and self.VALIDATE_OUTPUTS):
             self._outputs_dirty = True
         if event is not None:
             self.phase = TERMINATED
@@ -417,8 +601,10 @@ class FmuSlaveBase(Fmi2Slave):
             self._safe_compute_outputs()
         attr = self._attr
         try:
+            if vrs and min(vrs) < 0:
+                raise IndexError
             return [getattr(self, attr[vr]) for vr in vrs]
-        except (IndexError, AttributeError, TypeError):
+        except (IndexError, AttributeError, TypeError, ValueError):
             out = []
             for vr in vrs:
                 if 0 <= vr < len(attr) and self._kind[vr] == "Real":
@@ -522,6 +708,7 @@ class FmuSlaveBase(Fmi2Slave):
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
             return {
+                "fmu": type(self).__name__, "format": STATE_FORMAT,
                 "vars": {name: getattr(self, name) for name in self._attr},
                 "phase": self.phase, "time": self.time, "start_time": self.start_time,
                 "stop_time": self.stop_time, "experiment_tolerance": self.experiment_tolerance,
@@ -548,17 +735,51 @@ class FmuSlaveBase(Fmi2Slave):
                 self.log_error(f"restoring the previous state failed too: {exc2!r}")
 
     def _apply_fmu_state(self, state: dict[str, Any]) -> None:
-        for name, value in state["vars"].items():
-            if name in self._by_name:
-                setattr(self, name, value)
-        self.phase = state["phase"]
-        self.time = float(state["time"])
-        self.start_time = float(state["start_time"])
-        self.stop_time = state["stop_time"]
-        self.experiment_tolerance = state["experiment_tolerance"]
+        # validate everything before changing anything: the bytes may come from another
+        # FMU, another version or a tampered file (a wrong type here would surface as an
+        # exception inside a later C-wrapper call)
+        fmu = state.get("fmu")
+        if fmu != type(self).__name__ or state.get("format") != STATE_FORMAT:
+            raise ValueError(f"the state is of FMU {fmu!r} (format {state.get('format')!r}), "
+                             f"not of {type(self).__name__} (format {STATE_FORMAT})")
+        values = {}
+        for name, value in dict(state["vars"]).items():
+            if name not in self._by_name:
+                raise ValueError(f"the state has an unknown variable {name!r}")
+            kind = self._kind[self._by_name[name]]
+            if kind == "Real":
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise TypeError(f"{name} = {value!r} in the state is not a number")
+                values[name] = float(value)
+            elif kind == "Integer":
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise TypeError(f"{name} = {value!r} in the state is not an integer")
+                values[name] = value
+            else:
+                if not isinstance(value, bool):
+                    raise TypeError(f"{name} = {value!r} in the state is not a boolean")
+                values[name] = value
+        phase = state["phase"]
+        if phase not in _PHASES:
+            raise ValueError(f"unknown lifecycle phase {phase!r} in the state")
+        times = [_finite_float(state[k], k) for k in ("time", "start_time")]
+        stop = state["stop_time"]
+        stop = None if stop is None else float(stop)
+        tol = state["experiment_tolerance"]
+        tol = None if tol is None else _finite_float(tol, "experiment_tolerance")
+        refused = {str(k): str(v) for k, v in dict(state["refused"]).items()}
+        model = state["model"]
+        if not isinstance(model, dict):
+            raise TypeError("the model part of the state is not a dict")
+        for name, value in values.items():
+            setattr(self, name, value)
+        self.phase = phase
+        self.time, self.start_time = times
+        self.stop_time = stop
+        self.experiment_tolerance = tol
         self._outputs_dirty = bool(state["outputs_dirty"])
-        self._refused = dict(state["refused"])
-        self.set_model_state(state["model"])
+        self._refused = refused
+        self.set_model_state(model)
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
@@ -574,6 +795,25 @@ class FmuSlaveBase(Fmi2Slave):
             return out if isinstance(out, dict) else {}
         except Exception:  # noqa: BLE001 - unreadable bytes: fmi2SetFMUstate logs it
             return {}
+
+
+def _dedupe_sys_path(entry: Any) -> None:
+    """Keep only the first ``sys.path`` occurrence of ``entry`` (the wrapper adds one per
+    instantiation)."""
+    if not isinstance(entry, str) or not entry:
+        return
+    try:
+        if sys.path.count(entry) > 1:
+            first = sys.path.index(entry)
+            sys.path[first + 1:] = [p for p in sys.path[first + 1:] if p != entry]
+    except Exception:  # noqa: BLE001 - housekeeping only, never fatal
+        pass
+
+
+def _finite_float(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{what} = {value!r} in the state is not a finite number")
+    return float(value)
 
 
 def _typed(kind: str, value: Any) -> Any:

@@ -38,9 +38,11 @@ _HALF_PI = 0.5 * math.pi
 #: most internal integrator steps one fmi2DoStep may take (seconds of computing); a step
 #: that needs more is refused up front (step_size > this x max_step) or fails (terminated)
 MAX_STEPS_PER_DOSTEP = 1_000_000
-#: state and input magnitude above which every step's derived outputs are computed and
-#: checked for overflow (below it, and with a wheel of ordinary size, they cannot overflow)
+#: size of the rates and torques (root of the sum of squares) above which every step's
+#: derived outputs are computed and checked for overflow (below it, with a wheel of
+#: ordinary size -- parameters within 1e-6..1e6 -- they cannot overflow)
 _SCREEN = 1e6
+_SCREEN2 = _SCREEN * _SCREEN
 # (no classes besides the slave here: see the pythonfmu notes in torus_fmu.fmu.base)
 
 
@@ -175,7 +177,12 @@ out of range, wrong phase) is logged with fmi2Error (category logStatusError) an
 value kept. Invalid parameters make fmi2ExitInitializationMode log an error; every
 fmi2DoStep then returns fmi2Discard. A non-finite torque blocks fmi2DoStep (fmi2Discard,
 state kept) until a finite value is set. A wrong step size or communication point gives
-fmi2Discard with the state kept.</p>
+fmi2Discard with the state kept, and so does a step that would need more than 10^6
+internal steps (step size &gt; 10^6 max_step). A step whose state or outputs overflow
+(absurd torques or rates) gives fmi2Discard, terminated, outputs of the last
+communication point. Calls in the wrong state (fmi2SetupExperiment or
+fmi2EnterInitializationMode after initialization, exit without enter) are refused with a
+logged error.</p>
 """
 
     def __init__(self, **kwargs) -> None:
@@ -185,6 +192,7 @@ fmi2Discard with the state kept.</p>
         self._model_key: tuple | None = None
         self._geometry = None
         self._work = [0]  # internal steps of the current doStep (counted by the fall event)
+        self._max_span = MAX_STEPS_PER_DOSTEP * 0.1  # longest step check_step accepts
         self._check_all = False  # wheel parameters of unusual size: check every step
 
     # ------------------------------------------------------------------ set-up
@@ -233,6 +241,7 @@ fmi2Discard with the state kept.</p>
                   "reached zero"),
         ]
         self._model_key = self._parameter_key()
+        self._max_span = MAX_STEPS_PER_DOSTEP * self.max_step
         sizes = (self.r + self.rho, self.m, self.Ix, self.Iy)
         self._check_all = not (all(1e-6 <= v <= 1e6 for v in sizes) and self.g <= 1e6
                                and abs(self.k2) <= 1e6 and abs(self.k4) <= 1e6)
@@ -283,12 +292,12 @@ fmi2Discard with the state kept.</p>
 
     # ------------------------------------------------------------------ stepping
     def check_step(self, t0: float, t1: float) -> str | None:
+        if t1 - t0 <= self._max_span:  # (False for a non-finite end time too)
+            return None
         if not math.isfinite(t1):
             return f"the end time {t1!r} is not finite"
-        if (t1 - t0) > MAX_STEPS_PER_DOSTEP * self.max_step:
-            return (f"it needs more than {MAX_STEPS_PER_DOSTEP} internal steps of at most "
-                    f"max_step = {self.max_step!r} s (split it into shorter steps)")
-        return None
+        return (f"it needs more than {MAX_STEPS_PER_DOSTEP} internal steps of at most "
+                f"max_step = {self.max_step!r} s (split it into shorter steps)")
 
     def advance(self, t0: float, t1: float) -> str | None:
         st = self.stepper
@@ -296,17 +305,19 @@ fmi2Discard with the state kept.</p>
         self._work[0] = 0
         ev = st.advance(t1, (self.tau_drive, self.tau_steer))
         y = st.y_comm
-        big = self._check_all
-        for v in y:
-            if v - v != 0.0:  # NaN or inf (an accepted step can overflow)
-                st.t_comm, st.y_comm = t_prev, y_prev
-                raise FloatingPointError(f"the state became non-finite: {y!r}")
-            if v > _SCREEN or v < -_SCREEN:
-                big = True
+        # the rates and torques decide whether a derived output can overflow; angles and
+        # positions only when near the float limit (cheap tests on the hot path)
+        a, b, c, u, w = y[5], y[6], y[7], self.tau_drive, self.tau_steer
+        big = not (a * a + b * b + c * c + u * u + w * w <= _SCREEN2)
+        if not -1e300 < sum(y) < 1e300:
+            for v in y:
+                if v - v != 0.0:  # NaN or inf (an accepted step can overflow)
+                    st.t_comm, st.y_comm = t_prev, y_prev
+                    raise FloatingPointError(f"the state became non-finite: {y!r}")
+            big = True
         (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
          self.psi_dot) = y
-        if big or not (-_SCREEN <= self.tau_drive <= _SCREEN
-                       and -_SCREEN <= self.tau_steer <= _SCREEN):
+        if big or self._check_all:
             # magnitudes where a derived output may overflow: check them now (fmi2OK must
             # never come with a NaN/inf output)
             self.mark_outputs_dirty()
