@@ -357,3 +357,21 @@ def test_integral_action_holds_the_turn_on_a_mismatched_wheel(schedule, turn, pl
     assert r["t"][-1] == pytest.approx(20.0)
     assert np.max(np.abs(r["phi"][late] - PHI18)) < 0.2 * DEG
     assert np.max(np.abs(r["speed"][late] - v)) < 0.01 * v
+
+
+def test_reference_filter_survives_absurdly_long_steps():
+    """A huge step lands the filter on its target (no inf * 0 = NaN)."""
+    from torus_fmu.control_law import _filter3
+
+    for dt in (1e3, 1e300, 1.7e308):
+        x, xd, xdd = _filter3(0.1, 0.5, -2.0, 0.3, 5.0, dt)
+        assert (x, xd, xdd) == (0.3, 0.0, 0.0)
+    # and a normal step is the exact solution of the filter (matches a fine Euler march)
+    x, xd, xdd = _filter3(0.0, 0.0, 0.0, 1.0, 5.0, 0.2)
+    s = [0.0, 0.0, 0.0]
+    h = 1e-5
+    for _ in range(20000):
+        e, ed, edd = s[0] - 1.0, s[1], s[2]
+        s = [s[0] + h * ed, s[1] + h * edd,
+             s[2] + h * (-(5.0 ** 3) * e - 3 * 25.0 * ed - 3 * 5.0 * edd)]
+    assert x == pytest.approx(s[0], abs=1e-5) and xd == pytest.approx(s[1], abs=1e-4)

@@ -182,6 +182,10 @@ def _filter3(x: float, xd: float, xdd: float, target: float, omega: float,
     ``b = e0' + omega a``, ``c = (e0'' + 2 omega b - omega^2 a) / 2``; returns
     ``(x, x', x'')`` at ``dt``. Unconditionally stable, smooth (continuous acceleration).
     """
+    if omega * dt > 700.0:
+        # exp(-700) ~ 1e-304: the filter has reached its target to double precision (and
+        # the polynomial below would overflow to inf * 0 = NaN for absurdly long steps)
+        return target, 0.0, 0.0
     a = x - target
     b = xd + omega * a
     c = 0.5 * (xdd + 2.0 * omega * b - omega * omega * a)
