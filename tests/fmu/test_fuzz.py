@@ -345,8 +345,8 @@ def test_hostile_calls_found_by_fuzzing_neither_hang_nor_report_ok_with_bad_outp
     hang fails the test instead of stopping the suite): a huge step or a tiny max_step
     used to make doStep loop for ever (now refused up front, state kept); a huge torque
     used to return OK with energy = power = inf, and a huge step of the controller (with
-    speed_ref = 0, found by the fuzzing above) OK with NaN torques (now fmi2Discard,
-    terminated, outputs of the last communication point, all finite)."""
+    speed_ref = 0, found by the fuzzing above) OK with NaN torques (the filter is fixed:
+    now OK with finite torques)."""
     import json
     import subprocess
     import sys
@@ -369,6 +369,7 @@ def test_hostile_calls_found_by_fuzzing_neither_hang_nor_report_ok_with_bad_outp
     assert "not finite" in r["errors"][0] and "terminated" in r["errors"][0], r
     assert out["rt_huge_start_time"]["status"] == [OK] and out["rt_huge_start_time"]["finite"]
     if sc:
+        # the control law's reference filter used to compute inf * 0 = NaN for such a
+        # step (the base layer then discarded it); it now lands on its target: OK, finite
         r = out["sc_step_1e300"]
-        assert r["status"] == [DISCARD] and r["finite"] and r["kept"], r
-        assert "not finite" in r["errors"][0], r
+        assert r["status"] == [OK] and r["finite"], r
