@@ -461,10 +461,15 @@ class Stepper:
         f = sv.f if (sv.t == t and sv.args == args) else fun(y, *args)
         g_old = [ev.g(y, f) for ev in events]
         signs = [g > 0.0 for g in g_old]
+        funcs = [ev.g for ev in events]
 
         def watch(z: list, fz: list) -> bool:
-            # an event function with another sign than at the step's start
-            return any((ev.g(z, fz) > 0.0) != sg for ev, sg in zip(events, signs))
+            # an event function with another sign than at the step's start (NaN counts)
+            for g, sg in zip(funcs, signs):
+                v = g(z, fz)
+                if (v > 0.0) != sg or v != v:
+                    return True
+            return False
 
         while t < t_end:
             t_new, y_new, flagged = ex.step(t, y, f, args, t_end - t, h_guess=10.0 * sv.h,
