@@ -191,20 +191,33 @@ def test_stdlib_riccati_solver_against_scipy():
 
 # -------------------------------------------------------------------- run-time law
 def test_control_law_and_schedule_module_import_only_the_standard_library():
+    """...and, relatively, only core modules the SteeringController FMU carries, which in
+    turn import only the standard library and each other."""
     import sys
 
+    from torus_fmu.fmu.build import spec_by_name
+
+    carried = set(spec_by_name("SteeringController").core_modules)
     pkg = Path(torus_fmu.__file__).parent
-    for name in ("control_law.py", "control_schedule.py"):
-        tree = ast.parse((pkg / name).read_text())
+    todo, seen = ["control_law", "control_schedule"], set()
+    while todo:
+        name = todo.pop()
+        seen.add(name)
+        tree = ast.parse((pkg / f"{name}.py").read_text())
         for node in ast.walk(tree):
             mods = []
             if isinstance(node, ast.Import):
                 mods = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom):
-                assert node.level == 0, f"{name}: relative import"
+                if node.level:
+                    assert node.level == 1 and node.module in carried, (name, node.module)
+                    if node.module not in seen:
+                        todo.append(node.module)
+                    continue
                 mods = [node.module]
             for mod in mods:
                 assert mod.split(".")[0] in sys.stdlib_module_names, f"{name} imports {mod}"
+    assert {"control_law", "steady", "dynamics", "profiles"} <= seen
 
 
 def test_schedule_interpolation_is_exact_at_the_nodes_and_clamped_outside(schedule):

@@ -60,12 +60,12 @@ from pathlib import Path
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
-from . import analysis
+from . import analysis, steady
 from .control_law import SCHEDULE_FORMAT, GainSchedule, SteeringLaw
 from .dynamics import TorusModel, paper_wheel
 from .integrator import DormandPrince45, Stepper
+from .steady import slowest_turn, steady_turn_at_speed
 
 __all__ = [
     "DEFAULT_ROLL_OMEGA",
@@ -157,48 +157,10 @@ def model_from_parameters(params: dict[str, float]) -> TorusModel:
                        Iy=params["Iy"], g=params["g"], castor_angle=params["castor_angle"])
 
 
-def steady_turn_at_speed(model: TorusModel, phi: float, v: float) -> tuple[float, float]:
-    """``(theta_dot, psi_dot)`` of the green-branch steady turn (10) at roll ``phi``, speed ``v``.
-
-    Forward motion (``v > 0``, ``theta_dot < 0``). Raises ``ValueError`` if no steady
-    turn at this roll angle is that slow (below the speed at the critical pitch rate).
-    """
-    if not v > 0.0:
-        raise ValueError("the design covers forward motion, v > 0")
-    if phi == 0.0:
-        c4 = model.geometry(0.0)[3]
-        return -v / c4, 0.0
-
-    def speed_at(thd: float) -> float:
-        return model.speed(phi, thd, analysis.steady_yaw_rates(model, phi, thd)[0])
-
-    thd_c = -analysis.critical_pitch_rate(model, phi) * (1.0 + 1e-9) - 1e-12
-    if speed_at(thd_c) >= v:
-        raise ValueError(f"no green steady turn at phi = {math.degrees(phi):.3g} deg as slow as "
-                         f"{v!r} m/s (slowest {speed_at(thd_c):.4g} m/s)")
-    hi = 2.0 * thd_c - 1.0
-    while speed_at(hi) < v:
-        hi *= 2.0
-    thd = scipy.optimize.brentq(lambda t: speed_at(t) - v, hi, thd_c, xtol=1e-14, rtol=1e-14)
-    return thd, analysis.steady_yaw_rates(model, phi, thd)[0]
-
-
-def slowest_turn(model: TorusModel, phi: float) -> float:
-    """Speed (m/s) of the green steady turn at the critical pitch rate: no slower turn exists."""
-    if phi == 0.0:
-        return 0.0
-    thd = -analysis.critical_pitch_rate(model, phi) * (1.0 + 1e-9) - 1e-12
-    return model.speed(phi, thd, analysis.steady_yaw_rates(model, phi, thd)[0])
-
-
 def speed_gradient(model: TorusModel, x4: Sequence[float]) -> np.ndarray:
-    """``C_v = d v / d x`` of ``v = psi_dot c2 - theta_dot c4`` (7) by central differences."""
-    phi, _, thd, psid = x4
-    h = 1e-6
-    dphi = (model.speed(phi + h, thd, psid) - model.speed(phi - h, thd, psid)) / (2 * h)
-    dthd = (model.speed(phi, thd + h, psid) - model.speed(phi, thd - h, psid)) / (2 * h)
-    dpsid = (model.speed(phi, thd, psid + h) - model.speed(phi, thd, psid - h)) / (2 * h)
-    return np.array([dphi, 0.0, dthd, dpsid])
+    """``C_v = d v / d x`` of ``v = psi_dot c2 - theta_dot c4`` (7): the array of
+    :func:`torus_fmu.steady.speed_gradient`."""
+    return np.array(steady.speed_gradient(model, tuple(x4)))
 
 
 def augmented_model(model: TorusModel, x4: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:

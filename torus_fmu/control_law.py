@@ -25,13 +25,12 @@ with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``.
 At the equilibrium the control is zero, as it must be: a steady motion of (6) needs
 ``u = 0`` (with ``theta_st = 0``: rows 2-3 of (6) at ``phi_dot = 0``).
 
-The second half of the module (:func:`design_schedule_stdlib`) repeats the design of
-:mod:`torus_fmu.control` in plain floats -- steady turns from evaluations of the model's
-``rhs4``, Jacobians by Richardson central differences, the Riccati equation by the
-matrix sign function, the feedforward map -- so that the FMU can redesign at
-initialization for wheel parameters other than the packaged schedule's. It takes the
-model as an argument (any object with the :class:`torus_fmu.dynamics.TorusModel`
-interface) and imports nothing.
+The second half of the module (:func:`design_schedule_stdlib`) is the design of
+:mod:`torus_fmu.control` in plain floats -- steady turns and Jacobians from
+:mod:`torus_fmu.steady`, the Riccati equation by the matrix sign function, the
+feedforward map -- so that the FMU can redesign at initialization for wheel parameters
+other than the packaged schedule's. It imports only the standard library and the core
+modules the FMU carries with it (:mod:`torus_fmu.steady`, :mod:`torus_fmu.dynamics`).
 """
 
 from __future__ import annotations
@@ -39,9 +38,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from .steady import jacobians, slowest_turn, speed_gradient, steady_turn_at_speed
+
 __all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "MEASUREMENTS", "N_STATES",
-           "care", "design_point_stdlib", "design_schedule_stdlib", "slowest_turn_stdlib",
-           "steady_turn_at_speed_stdlib"]
+           "care", "design_point_stdlib", "design_schedule_stdlib"]
 
 #: the measured torus outputs the law uses, named as the RollingTorus outputs
 MEASUREMENTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
@@ -458,137 +458,16 @@ def care(A: Matrix, B: Matrix, Q: Matrix, R: Matrix, tol: float = 1e-13,
     return X
 
 
-def _green_rates(model: Any, phi: float, thd: float) -> tuple[float, float, float]:
-    """``(psi_dot_green, discriminant, b)`` of the steady-turn condition at (phi, thd).
-
-    phi_ddot of (6) at phi_dot = 0, u = 0 is exactly quadratic in psi_dot (the equation
-    (10) scaled by -1/Ibar11); its coefficients come from three evaluations of
-    ``model.rhs4`` (no formula re-derived here).
-    """
-    g0 = model.rhs4((phi, 0.0, thd, 0.0))[1]
-    g1 = model.rhs4((phi, 0.0, thd, 1.0))[1]
-    gm = model.rhs4((phi, 0.0, thd, -1.0))[1]
-    a = g0 - 0.5 * (g1 + gm)  # a psid^2 - bt psid + k = 0 (all / Ibar11)
-    bt = 0.5 * (g1 - gm)
-    k = -g0
-    disc = bt * bt - 4.0 * a * k
-    if disc < 0.0:
-        return math.nan, disc, bt
-    sq = math.sqrt(disc)
-    q = 0.5 * (bt + math.copysign(sq, bt)) if bt != 0.0 else 0.5 * sq
-    roots = [r for r in ((q / a) if a != 0.0 else math.nan, (k / q) if q != 0.0 else math.nan)
-             if math.isfinite(r)]
-    return min(roots, key=abs), disc, bt
-
-
-def _critical_pitch_rate(model: Any, phi: float) -> float:
-    """Smallest |theta_dot| with a steady turn at phi (the discriminant's zero)."""
-    g0 = model.rhs4((phi, 0.0, -1.0, 0.0))[1]
-    g1 = model.rhs4((phi, 0.0, -1.0, 1.0))[1]
-    gm = model.rhs4((phi, 0.0, -1.0, -1.0))[1]
-    a = g0 - 0.5 * (g1 + gm)
-    b = -0.5 * (g1 - gm)  # bt = b * thd, here thd = -1
-    k = -g0
-    return math.sqrt(4.0 * a * k) / abs(b) if a * k > 0.0 else 0.0
-
-
-def slowest_turn_stdlib(model: Any, phi: float) -> float:
-    """Speed of the green steady turn at the critical pitch rate (stdlib)."""
-    if phi == 0.0:
-        return 0.0
-    thd = -_critical_pitch_rate(model, phi) * (1.0 + 1e-9) - 1e-12
-    return model.speed(phi, thd, _green_rates(model, phi, thd)[0])
-
-
-def steady_turn_at_speed_stdlib(model: Any, phi: float, v: float) -> tuple[float, float]:
-    """``(theta_dot, psi_dot)`` of the green steady turn at roll phi and speed v > 0.
-
-    Same result as :func:`torus_fmu.control.steady_turn_at_speed`, in plain floats
-    (Illinois regula falsi on theta_dot). Raises ValueError if it does not exist.
-    """
-    if not v > 0.0:
-        raise ValueError("the design covers forward motion, v > 0")
-    if phi == 0.0:
-        return -v / model.geometry(0.0)[3], 0.0
-
-    def err(thd: float) -> float:
-        return model.speed(phi, thd, _green_rates(model, phi, thd)[0]) - v
-
-    t_lo = -_critical_pitch_rate(model, phi) * (1.0 + 1e-9) - 1e-12
-    f_lo = err(t_lo)
-    if f_lo >= 0.0:
-        raise ValueError(f"no green steady turn at phi = {phi!r} rad as slow as {v!r} m/s")
-    t_hi = 2.0 * t_lo - 1.0
-    f_hi = err(t_hi)
-    while f_hi < 0.0:
-        t_hi *= 2.0
-        f_hi = err(t_hi)
-        if abs(t_hi) > 1e6:
-            raise ValueError("steady turn search diverged")
-    side = 0
-    t = t_hi
-    for _ in range(200):
-        t = (t_lo * f_hi - t_hi * f_lo) / (f_hi - f_lo)
-        f = err(t)
-        if f == 0.0 or abs(t_hi - t_lo) <= 1e-15 * abs(t):
-            break
-        if (f > 0.0) == (f_hi > 0.0):
-            t_hi, f_hi = t, f
-            if side == 1:
-                f_lo *= 0.5
-            side = 1
-        else:
-            t_lo, f_lo = t, f
-            if side == -1:
-                f_hi *= 0.5
-            side = -1
-        if abs(f) <= 1e-15 * v:
-            break
-    return t, _green_rates(model, phi, t)[0]
-
-
-def _linearize(model: Any, x: tuple[float, float, float, float]) -> tuple[Matrix, Matrix]:
-    """Jacobians (A 4x4, B 4x2) of (6) at (x, u = 0): central differences, Richardson."""
-    z0 = list(x) + [0.0, 0.0]
-
-    def f(z: list[float]) -> tuple[float, ...]:
-        return model.rhs4((z[0], z[1], z[2], z[3]), z[4], z[5])
-
-    cols = []
-    for j in range(6):
-        h = 1e-3 * max(1.0, abs(z0[j]))
-
-        def at(d: float, j: int = j) -> tuple[float, ...]:
-            z = list(z0)
-            z[j] += d
-            return f(z)
-
-        fp, fm, fp2, fm2 = at(h), at(-h), at(0.5 * h), at(-0.5 * h)
-        cols.append([(4.0 * (a2 - b2) / h - (a1 - b1) / (2 * h)) / 3.0
-                     for a1, b1, a2, b2 in zip(fp, fm, fp2, fm2)])
-    A = [[cols[j][i] for j in range(4)] for i in range(4)]
-    B = [[cols[4 + j][i] for j in range(2)] for i in range(4)]
-    return A, B
-
-
-def _speed_gradient(model: Any, x4: tuple[float, float, float, float]) -> list[float]:
-    phi, _, thd, psid = x4
-    h = 1e-6
-    return [(model.speed(phi + h, thd, psid) - model.speed(phi - h, thd, psid)) / (2 * h), 0.0,
-            (model.speed(phi, thd + h, psid) - model.speed(phi, thd - h, psid)) / (2 * h),
-            (model.speed(phi, thd, psid + h) - model.speed(phi, thd, psid - h)) / (2 * h)]
-
-
 def design_point_stdlib(model: Any, phi: float, v: float,
                         weights: dict[str, float]) -> tuple[float, float, Matrix, Matrix]:
     """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): the design of
     :func:`torus_fmu.control.design_point` (LQR on the augmented linearization of (6),
     Bryson weights) and :func:`torus_fmu.control.feedforward_map`, in plain floats.
     """
-    thd, psid = steady_turn_at_speed_stdlib(model, phi, v)
+    thd, psid = steady_turn_at_speed(model, phi, v)
     x4 = (phi, 0.0, thd, psid)
-    A, B = _linearize(model, x4)
-    cv = _speed_gradient(model, x4)
+    A, B = jacobians(model, x4)
+    cv = speed_gradient(model, x4)
     Aa = _zeros(6, 6)
     for i in range(4):
         Aa[i][:4] = A[i]
@@ -607,12 +486,12 @@ def design_point_stdlib(model: Any, phi: float, v: float,
     # feedforward (see torus_fmu.control.feedforward_map)
     g_t, g_p = _solve2(A[1][2], A[1][3], cv[2], cv[3], 1.0, 0.0)
     h = 1e-5
-    tp, pp = steady_turn_at_speed_stdlib(model, phi + h, v)
-    tm, pm = steady_turn_at_speed_stdlib(model, phi - h, v)
+    tp, pp = steady_turn_at_speed(model, phi + h, v)
+    tm, pm = steady_turn_at_speed(model, phi - h, v)
     thd_phi, psid_phi = (tp - tm) / (2 * h), (pp - pm) / (2 * h)
     hv = 1e-6 * max(1.0, v)
-    tp, pp = steady_turn_at_speed_stdlib(model, phi, v + hv)
-    tm, pm = steady_turn_at_speed_stdlib(model, phi, v - hv)
+    tp, pp = steady_turn_at_speed(model, phi, v + hv)
+    tm, pm = steady_turn_at_speed(model, phi, v - hv)
     thd_v, psid_v = (tp - tm) / (2 * hv), (pp - pm) / (2 * hv)
     need = [[thd_phi - A[2][1], 0.0, g_t, thd_v], [psid_phi - A[3][1], 0.0, g_p, psid_v]]
     F = _zeros(4, 4)
@@ -641,7 +520,7 @@ def design_schedule_stdlib(model: Any, phi_grid: list[float], speed_grid: list[f
     for v in speed_grid:
         row: dict[int, tuple] = {}
         for j, phi in enumerate(phi_grid):
-            if phi != 0.0 and slowest_turn_stdlib(model, phi) * margin >= v:
+            if phi != 0.0 and slowest_turn(model, phi) * margin >= v:
                 continue
             row[j] = design_point_stdlib(model, phi, v, weights)
         lo = hi = j0

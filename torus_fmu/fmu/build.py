@@ -139,7 +139,7 @@ REGISTRY: list[FmuSpec] = [
     FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus",
             ("profiles", "dynamics", "integrator"), _rolling_torus_manoeuvre()),
     FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller",
-            ("profiles", "dynamics", "control_law", "control_schedule"), None),
+            ("profiles", "dynamics", "steady", "control_law", "control_schedule"), None),
 ]
 
 
