@@ -11,7 +11,7 @@ speed reference ``v_ref`` the design picks the steady turn on the usual ("green"
 ``theta_dot = -v / c4(0)``). Along the green branch the speed grows monotonically with
 |theta_dot| from the critical pitch rate (below (10)), so the point is unique when it exists.
 
-Linear model. :func:`torus_fmu.analysis.linearize` gives ``(A, B)`` of (6) at that point.
+Linear model. :func:`torus_fmu.steady.jacobians` gives ``(A, B)`` of (6) at that point.
 ``A`` has two zero eigenvalues (the equilibria of (6) form a two-parameter family) and
 ``+-lambda``; on the green branch between about 118 and 152 deg/s at 18 deg ``lambda`` is
 real: unstable. Regulating ``(phi, phi_dot)`` and the speed picks one equilibrium of the
@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from . import analysis, steady
+from . import control_law, steady
 from .control_law import SCHEDULE_FORMAT, GainSchedule, SteeringLaw
 from .dynamics import TorusModel, paper_wheel
 from .integrator import DormandPrince45, Stepper
@@ -164,15 +164,10 @@ def speed_gradient(model: TorusModel, x4: Sequence[float]) -> np.ndarray:
 
 
 def augmented_model(model: TorusModel, x4: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """``(A_a, B_a)``: (6) linearized at ``x4`` plus the roll and speed error integrators."""
-    A, B = analysis.linearize(model, tuple(x4), (0.0, 0.0))
-    Aa = np.zeros((6, 6))
-    Aa[:4, :4] = A
-    Aa[4, 0] = 1.0
-    Aa[5, :4] = speed_gradient(model, x4)
-    Ba = np.zeros((6, 2))
-    Ba[:4, :] = B
-    return Aa, Ba
+    """``(A_a, B_a)``: (6) linearized at ``x4`` plus the roll and speed error integrators
+    (arrays of :func:`torus_fmu.control_law.lqr_problem`)."""
+    Aa, Ba, _, _ = control_law.lqr_problem(model, tuple(x4), asdict(DesignWeights()))
+    return np.array(Aa), np.array(Ba)
 
 
 def stabilizability_margin(A: np.ndarray, B: np.ndarray) -> float:
@@ -194,43 +189,16 @@ def stabilizability_margin(A: np.ndarray, B: np.ndarray) -> float:
 def lqr_weights(model: TorusModel, x4: Sequence[float],
                 w: DesignWeights) -> tuple[np.ndarray, np.ndarray]:
     """``(Q, R)`` of the LQR problem on the augmented model (see module docstring)."""
-    cv = np.zeros(6)
-    cv[:4] = speed_gradient(model, x4)
-    Q = np.diag([1 / w.phi**2, 1 / w.phi_dot**2, 0.0, 1 / w.psi_dot**2,
-                 1 / w.int_phi**2, 1 / w.int_speed**2])
-    Q = Q + np.outer(cv, cv) / w.speed**2
-    R = np.diag([1 / w.tau_drive**2, 1 / w.tau_steer**2])
-    return Q, R
+    _, _, Q, R = control_law.lqr_problem(model, tuple(x4), asdict(w))
+    return np.array(Q), np.array(R)
 
 
-def feedforward_map(model: TorusModel, phi: float, v: float, A: np.ndarray,
-                    B: np.ndarray) -> np.ndarray:
-    """Linear feedforward along a smooth reference path, from the linearization of (6).
-
-    Maps ``d = (phi_dot_r, phi_ddot_r, phi_dddot_r, v_dot_r)`` to
-    ``(dtheta_dot, dpsi_dot, tau_drive, tau_steer)``: the rate offsets from the steady
-    turn that give the roll acceleration ``phi_ddot_r`` at constant speed (row 1 of (6)
-    with ``C_v dx = 0``), and the torques that move the rates along the path: rows 2-3 of
-    (6), ``(theta_ddot, psi_ddot) = A[2:4, 1] phi_dot + B[2:4] u``, must equal the time
-    derivative of the rate reference ``(theta_dot*, psi_dot*)(phi_r, v_r) + offsets``.
-    """
-    cv = speed_gradient(model, (phi, 0.0, *steady_turn_at_speed(model, phi, v)))
-    M = np.array([[A[1, 2], A[1, 3]], [cv[2], cv[3]]])
-    g_t, g_p = np.linalg.solve(M, [1.0, 0.0])
-    h = 1e-5
-    tp, pp = steady_turn_at_speed(model, phi + h, v)
-    tm, pm = steady_turn_at_speed(model, phi - h, v)
-    thd_phi, psid_phi = (tp - tm) / (2 * h), (pp - pm) / (2 * h)
-    hv = 1e-6 * max(1.0, v)
-    tp, pp = steady_turn_at_speed(model, phi, v + hv)
-    tm, pm = steady_turn_at_speed(model, phi, v - hv)
-    thd_v, psid_v = (tp - tm) / (2 * hv), (pp - pm) / (2 * hv)
-    need = np.array([[thd_phi - A[2, 1], 0.0, g_t, thd_v],
-                     [psid_phi - A[3, 1], 0.0, g_p, psid_v]])
-    F = np.zeros((4, 4))
-    F[0, 1], F[1, 1] = g_t, g_p
-    F[2:4, :] = np.linalg.solve(B[2:4, :], need)
-    return F
+def feedforward_map(model: TorusModel, phi: float, v: float, Aa: np.ndarray,
+                    Ba: np.ndarray) -> np.ndarray:
+    """The feedforward map of :func:`torus_fmu.control_law.feedforward` (see there), as
+    an array; ``Aa, Ba`` are the augmented matrices of :func:`augmented_model`."""
+    return np.array(control_law.feedforward(model, phi, v, np.asarray(Aa).tolist(),
+                                            np.asarray(Ba).tolist()))
 
 
 def design_point(model: TorusModel, phi_ref: float, v_ref: float,
@@ -243,18 +211,18 @@ def design_point(model: TorusModel, phi_ref: float, v_ref: float,
     w = weights or DesignWeights()
     thd, psid = steady_turn_at_speed(model, phi_ref, v_ref)
     x4 = (phi_ref, 0.0, thd, psid)
-    Aa, Ba = augmented_model(model, x4)
+    Aa, Ba, Q, R = (np.array(m) for m in control_law.lqr_problem(model, x4, asdict(w)))
     margin = stabilizability_margin(Aa, Ba)
     if not margin > 1e-10:
         raise ValueError(f"not stabilizable at phi = {phi_ref!r}, v = {v_ref!r} "
                          f"(PBH margin {margin:.3g})")
-    Q, R = lqr_weights(model, x4, w)
+    # scipy's Riccati solver: independent of control_law.care (the FMU's redesign)
     P = scipy.linalg.solve_continuous_are(Aa, Ba, Q, R)
     K = np.linalg.solve(R, Ba.T @ P)
     cl = np.linalg.eigvals(Aa - Ba @ K)
     if not np.all(cl.real < 0.0):
         raise ValueError(f"LQR closed loop not stable at phi = {phi_ref!r}, v = {v_ref!r}")
-    F = feedforward_map(model, phi_ref, v_ref, Aa[:4, :4], Ba[:4])
+    F = feedforward_map(model, phi_ref, v_ref, Aa, Ba)
     return DesignPoint(phi_ref, v_ref, thd, psid, Aa[:4, :4], Ba[:4], K,
                        np.linalg.eigvals(Aa[:4, :4]), cl, F, {"pbh_margin": margin})
 

@@ -41,7 +41,8 @@ from typing import Any
 from .steady import jacobians, slowest_turn, speed_gradient, steady_turn_at_speed
 
 __all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "MEASUREMENTS", "N_STATES",
-           "care", "design_point_stdlib", "design_schedule_stdlib"]
+           "care", "design_point_stdlib", "design_schedule_stdlib", "feedforward",
+           "lqr_problem"]
 
 #: the measured torus outputs the law uses, named as the RollingTorus outputs
 MEASUREMENTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
@@ -458,14 +459,10 @@ def care(A: Matrix, B: Matrix, Q: Matrix, R: Matrix, tol: float = 1e-13,
     return X
 
 
-def design_point_stdlib(model: Any, phi: float, v: float,
-                        weights: dict[str, float]) -> tuple[float, float, Matrix, Matrix]:
-    """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): the design of
-    :func:`torus_fmu.control.design_point` (LQR on the augmented linearization of (6),
-    Bryson weights) and :func:`torus_fmu.control.feedforward_map`, in plain floats.
-    """
-    thd, psid = steady_turn_at_speed(model, phi, v)
-    x4 = (phi, 0.0, thd, psid)
+def lqr_problem(model: Any, x4: tuple[float, float, float, float],
+                weights: dict[str, float]) -> tuple[Matrix, Matrix, Matrix, Matrix]:
+    """``(A_a 6x6, B_a 6x2, Q, R)``: (6) linearized at ``x4`` plus the roll and speed
+    error integrators, and the Bryson weights (see :mod:`torus_fmu.control`)."""
     A, B = jacobians(model, x4)
     cv = speed_gradient(model, x4)
     Aa = _zeros(6, 6)
@@ -481,9 +478,22 @@ def design_point_stdlib(model: Any, phi: float, v: float,
     Q = [[(diag[i] if i == j else 0.0) + cva[i] * cva[j] / w["speed"] ** 2 for j in range(6)]
          for i in range(6)]
     R = [[1 / w["tau_drive"] ** 2, 0.0], [0.0, 1 / w["tau_steer"] ** 2]]
-    X = care(Aa, Ba, Q, R)
-    K = _matmul(_matmul(_inverse(R), _transpose(Ba)), X)
-    # feedforward (see torus_fmu.control.feedforward_map)
+    return Aa, Ba, Q, R
+
+
+def feedforward(model: Any, phi: float, v: float, Aa: Matrix, Ba: Matrix) -> Matrix:
+    """Linear feedforward along a smooth reference path, from the linearization of (6).
+
+    Maps ``d = (phi_dot_r, phi_ddot_r, phi_dddot_r, v_dot_r)`` to
+    ``(dtheta_dot, dpsi_dot, tau_drive, tau_steer)``: the rate offsets from the steady
+    turn that give the roll acceleration ``phi_ddot_r`` at constant speed (row 1 of (6)
+    with ``C_v dx = 0``), and the torques that move the rates along the path: rows 2-3 of
+    (6), ``(theta_ddot, psi_ddot) = A[2:4, 1] phi_dot + B[2:4] u``, must equal the time
+    derivative of the rate reference ``(theta_dot*, psi_dot*)(phi_r, v_r) + offsets``.
+    ``Aa, Ba`` are the augmented matrices of :func:`lqr_problem` (rows 0-3 are (6), row 5
+    of ``Aa`` is the speed gradient).
+    """
+    A, B, cv = Aa, Ba, Aa[5]
     g_t, g_p = _solve2(A[1][2], A[1][3], cv[2], cv[3], 1.0, 0.0)
     h = 1e-5
     tp, pp = steady_turn_at_speed(model, phi + h, v)
@@ -498,7 +508,20 @@ def design_point_stdlib(model: Any, phi: float, v: float,
     F[0][1], F[1][1] = g_t, g_p
     for c in range(4):
         F[2][c], F[3][c] = _solve2(B[2][0], B[2][1], B[3][0], B[3][1], need[0][c], need[1][c])
-    return thd, psid, K, F
+    return F
+
+
+def design_point_stdlib(model: Any, phi: float, v: float,
+                        weights: dict[str, float]) -> tuple[float, float, Matrix, Matrix]:
+    """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): LQR on :func:`lqr_problem`
+    with this module's Riccati solver :func:`care`, and :func:`feedforward`.
+    (:func:`torus_fmu.control.design_point` solves the same problem with scipy.)
+    """
+    thd, psid = steady_turn_at_speed(model, phi, v)
+    Aa, Ba, Q, R = lqr_problem(model, (phi, 0.0, thd, psid), weights)
+    X = care(Aa, Ba, Q, R)
+    K = _matmul(_matmul(_inverse(R), _transpose(Ba)), X)
+    return thd, psid, K, feedforward(model, phi, v, Aa, Ba)
 
 
 def design_schedule_stdlib(model: Any, phi_grid: list[float], speed_grid: list[float],
