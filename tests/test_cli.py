@@ -142,3 +142,14 @@ def test_bench_smoke_tiny(work):
     assert set(out["targets"]) == {
         "doStep_1ms_at_most_2x_empty", "cost_per_sim_s_100ms_at_most_1/20_of_1ms",
         "coupled_at_least_10x_real_time", "stability_chart_under_5s"}
+
+
+def test_demo_builds_validates_and_runs_the_flagship(tmp_path):
+    """`torus-fmu demo` as the README's first command runs it, in a scratch folder."""
+    res = cli("demo", "--dist", "dist", "--out", "results", cwd=tmp_path, timeout=600)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert res.stdout.count("No problems found") == 2
+    for name in ("stabilized_turn.csv", "stabilized_turn.png", "stabilized_turn.ssp",
+                 "stability_chart.png"):
+        assert (tmp_path / "results" / name).stat().st_size > 1000, name
+    assert "settles into 0.2 deg" in res.stdout + res.stderr
