@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from torus_fmu import paper_wheel
+from torus_fmu.reference import simulate
 
 from .helpers import STATE_NAMES, open_fmu
 
@@ -28,26 +28,16 @@ def manoeuvre_inputs(t: float) -> tuple[float, float]:
 
 def reference_states(times, rtol: float = 1e-12, atol: float = 1e-14, y0=None,
                      inputs=manoeuvre_inputs) -> np.ndarray:
-    """States at ``times`` (sorted, from 0) by scipy's DOP853, restarted at each input change."""
-    rhs = paper_wheel().make_rhs()
-    y = np.array([(y0 or Y0).get(n, 0.0) for n in STATE_NAMES], dtype=float)
+    """States at ``times`` (sorted, from 0): :func:`torus_fmu.reference.simulate` (scipy
+    DOP853, restarted at each input change) with the manoeuvre's piecewise-constant inputs."""
     times = np.asarray(times, dtype=float)
-    out = {}
-    if times[0] == 0.0:
-        out[0] = y.copy()
+    y = [(y0 or Y0).get(n, 0.0) for n in STATE_NAMES]
     n_seg = int(round(times[-1] / SEGMENT))
-    for k in range(n_seg):
-        t0, t1 = k * SEGMENT, (k + 1) * SEGMENT
-        u = inputs(t0 + 0.5 * SEGMENT)
-        idx = [i for i, tt in enumerate(times) if t0 < tt <= t1 + 1e-12]
-        t_eval = sorted({min(times[i], t1) for i in idx} | {t1})
-        sol = solve_ivp(lambda _t, yy, u=u: rhs(list(yy), *u), (t0, t1), y, method="DOP853",
-                        rtol=rtol, atol=atol, t_eval=t_eval)
-        assert sol.success, sol.message
-        for i in idx:
-            out[i] = sol.y[:, t_eval.index(min(times[i], t1))].copy()
-        y = sol.y[:, -1].copy()
-    return np.array([out[i] for i in range(len(times))])
+    schedule = [(k * SEGMENT, inputs((k + 0.5) * SEGMENT)) for k in range(n_seg)]
+    res = simulate(paper_wheel(), y, (0.0, float(times[-1])), u=schedule, rtol=rtol,
+                   atol=atol, t_eval=times)
+    assert np.allclose(res.t, times, rtol=0.0, atol=1e-12)
+    return res.y.T.copy()
 
 
 def run_fmu_lowlevel(fmu, step: float, duration: float = DURATION, y0=None,
