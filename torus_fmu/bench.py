@@ -223,25 +223,19 @@ def bench_physics(size: dict, report: Callable[[str], None]) -> dict:
 
 def bench_accuracy(torus: Path, size: dict, report: Callable[[str], None]) -> dict:
     """Error in phi after the span against a tight reference, versus wall time."""
-    import numpy as np
-    from scipy.integrate import solve_ivp
-
     from . import paper_wheel
+    from .reference import simulate
 
     span = size["acc_span"]
     start = START
+
     # piecewise-constant drive (steps at multiples of 100 ms, the same for every dt)
     def torque(t: float) -> tuple[float, float]:
         return (0.5, 0.2) if 0.5 * span <= t < 0.8 * span else (0.0, 0.0)
 
-    model = paper_wheel()
-    rhs = model.make_rhs()
-    y = np.array([start["phi"], 0, 0, 0, 0, 0.0, start["theta_dot"], start["psi_dot"]])
-    for a, b in ((0.0, 0.5 * span), (0.5 * span, 0.8 * span), (0.8 * span, span)):
-        u = torque(a)
-        y = solve_ivp(lambda t, yy, u=u: rhs(yy, *u), (a, b), y, method="DOP853",
-                      rtol=1e-12, atol=1e-12).y[:, -1]
-    phi_ref = float(y[0])
+    y0 = [start["phi"], 0.0, 0.0, 0.0, 0.0, 0.0, start["theta_dot"], start["psi_dot"]]
+    schedule = [(t, torque(t)) for t in (0.0, 0.5 * span, 0.8 * span)]
+    phi_ref = float(simulate(paper_wheel(), y0, (0.0, span), u=schedule).y[0, -1])
     rows = []
     for tol in size["tolerances"]:
         for dt in (1e-3, 1e-2, 1e-1):
