@@ -5,6 +5,7 @@ SI units everywhere inside; degrees only on plot axes and in printed summaries.
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -17,6 +18,7 @@ from torus_fmu.cosim import CoSimResult, Master, Unit, connect_by_name, find_fmu
 
 __all__ = [
     "CONTROLLER",
+    "arg_parser",
     "TORUS",
     "closed_loop",
     "controller_unit",
@@ -54,6 +56,16 @@ def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
 def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:
     """Connections: torus outputs -> controller inputs of the same name, tau_* -> torus."""
     return connect_by_name(torus, controller) + connect_by_name(controller, torus)
+
+
+def arg_parser(doc: str | None, duration: float) -> argparse.ArgumentParser:
+    """The command line every scenario shares: ``--out``, ``--dist``, ``--duration``."""
+    p = argparse.ArgumentParser(description=(doc or "").splitlines()[0] if doc else None)
+    p.add_argument("--out", default="results", help="output folder (results)")
+    p.add_argument("--dist", default="dist", help="folder of the built FMUs (dist)")
+    p.add_argument("--duration", type=float, default=duration,
+                   help=f"simulated time in s ({duration:g})")
+    return p
 
 
 def out_path(out_dir: str | os.PathLike, name: str) -> Path:

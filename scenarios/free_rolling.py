@@ -11,7 +11,6 @@ period (mean time between roll maxima) beside the period from the energy integra
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from typing import Any
@@ -104,10 +103,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.free_rolling [--out D] [--dist D] [--duration S]``."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results")
-    p.add_argument("--dist", default="dist")
-    p.add_argument("--duration", type=float, default=10.0)
+    p = C.arg_parser(__doc__, duration=10.0)
     a = p.parse_args(argv)
     run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
     return 0

@@ -15,7 +15,6 @@ The ground track (centre of mass and contact path) shows the S-shaped path.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from collections.abc import Callable
@@ -148,10 +147,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.lean_manoeuvre [--pattern steps|slalom] ...``."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results")
-    p.add_argument("--dist", default="dist")
-    p.add_argument("--duration", type=float, default=16.0)
+    p = C.arg_parser(__doc__, duration=16.0)
     p.add_argument("--speed", type=float, default=1.5, help="speed reference (m/s)")
     p.add_argument("--pattern", choices=("steps", "slalom"), default="steps")
     a = p.parse_args(argv)

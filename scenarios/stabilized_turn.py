@@ -23,7 +23,6 @@ difference beside it.
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import math
 import os
@@ -243,10 +242,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.stabilized_turn [--out D] [--dist D] [--duration S]``."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results")
-    p.add_argument("--dist", default="dist")
-    p.add_argument("--duration", type=float, default=35.0)
+    p = C.arg_parser(__doc__, duration=35.0)
     p.add_argument("--no-engines", action="store_true", help="skip the SSP/libcosim run")
     a = p.parse_args(argv)
     run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, engines=not a.no_engines)

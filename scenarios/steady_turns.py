@@ -17,7 +17,6 @@ the linearized prediction. The unstable turn is then followed into its large exc
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from typing import Any
@@ -160,10 +159,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.steady_turns [--out D] [--dist D] [--duration S]``."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results")
-    p.add_argument("--dist", default="dist")
-    p.add_argument("--duration", type=float, default=12.0)
+    p = C.arg_parser(__doc__, duration=12.0)
     a = p.parse_args(argv)
     run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
     return 0
