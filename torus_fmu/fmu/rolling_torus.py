@@ -190,7 +190,6 @@ logged error.</p>
         self.model: TorusModel | None = None
         self.stepper: Stepper | None = None
         self._model_key: tuple | None = None
-        self._geometry = None
         self._work = [0]  # internal steps of the current doStep (counted by the fall event)
         self._max_span = MAX_STEPS_PER_DOSTEP * 0.1  # longest step check_step accepts
         self._check_all = False  # wheel parameters of unusual size: check every step
@@ -215,8 +214,6 @@ logged error.</p>
         except Exception as exc:  # noqa: BLE001 - a ProfileError or bad numbers
             return [str(exc)]
         self.model = model
-        geometry = profile.geometry
-        self._geometry = geometry
         phi_max = self.phi_max
         normal_load = model.normal_load
         work = self._work = [0]
