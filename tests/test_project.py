@@ -40,6 +40,9 @@ def test_readme_interface_table_lists_every_fmu_variable(built_fmus):
             cells = [c.strip() for c in row.strip("|").split(" | ")]
             unit = v.unit or (v.declaredType.unit if v.declaredType else "") or ""
             assert cells[1] == v.causality and cells[2] == unit, row
+            start = "" if v.start is None else str(v.start)
+            assert cells[3] == start, (row, start)
+            assert cells[4] == (v.description or "").replace("|", "\\|"), row
 
 
 def test_stability_picture_is_committed():

@@ -114,7 +114,8 @@ class RollingTorus(FmuSlaveBase):
         _param("tolerance", "1", 1e-8, "Relative tolerance of the internal integrator "
                "(absolute = 1e-2 x relative); fmi2SetupExperiment's tolerance overrides",
                _tolerance),
-        _param("max_step", "s", 0.1, "Largest internal integration step", positive, min=0.0),
+        _param("max_step", "s", 0.1, "Largest internal integration step (stretched by up to "
+               "5 % to land on a communication point)", positive, min=0.0),
         _state("phi", "rad", 0.0, "Roll (lean) angle, positive leaned right"),
         _state("theta", "rad", 0.0, "Pitch (spin) angle about the axle, decreasing forward"),
         _state("psi", "rad", 0.0, "Heading (yaw) angle, increasing in a right turn"),
