@@ -125,6 +125,30 @@ def _contact_force(m: float, g: float, rho: float, s: float, c2: float, c3: floa
     return (m * f1, m * f2, _normal_load(m, g, rho, c2, c3, phid, phidd))
 
 
+def _kinetic_energy(i11: float, i22: float, i23: float, i33: float, phid: float, thd: float,
+                    psid: float) -> float:
+    """``T = 1/2 phidot^T Ibar phidot`` from the entries of Ibar (J)."""
+    return 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid
+                  + i33 * psid * psid)
+
+
+def _speed(c2: float, c4: float, thd: float, psid: float) -> float:
+    """Forward speed of the centre of mass, ``v = psid c2 - thd c4`` (first component of
+    (7) in the heading frame, m/s)."""
+    return psid * c2 - thd * c4
+
+
+def _contact_xy(x: float, y: float, psi: float, c2: float) -> tuple[float, float]:
+    """Ground contact point ``x + Rz(psi) c_h`` (its x and y; c_h = (0, c2, c3)), m."""
+    return x - math.sin(psi) * c2, y + math.cos(psi) * c2
+
+
+def _mu(fl: float, ft: float, fn: float) -> float:
+    """Friction coefficient the no-slip assumption needs, |tangential| / normal; inf when
+    the normal load is not positive."""
+    return math.hypot(fl, ft) / fn if fn > 0.0 else math.inf
+
+
 def _power(sst: float, cst: float, s: float, c: float, phid: float, thd: float, psid: float,
            tau_dr: float, tau_st: float) -> float:
     """Supplied power ``phidot^T Bbar(phi) u`` (W)."""
@@ -205,12 +229,13 @@ class TorusModel:
         core = self._core
         geometry = self.params.profile.geometry
         sin, cos = math.sin, math.cos
+        speed = _speed
 
         def rhs(y: list, tau_dr: float, tau_st: float) -> list:
             phi, psi, phid, thd, psid = y[0], y[2], y[5], y[6], y[7]
             rho, c2, c3 = geometry(phi)
             s, c = sin(phi), cos(phi)
-            vx = psid * c2 - thd * (c * c3 - s * c2)  # forward: -(thd c4 - psid c2)
+            vx = speed(c2, c * c3 - s * c2, thd, psid)  # (7): heading-frame velocity
             vy = c3 * phid
             sp, cp = sin(psi), cos(psi)
             a = core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st)
@@ -239,9 +264,7 @@ class TorusModel:
 
     def kinetic_energy(self, phi: float, phid: float, thd: float, psid: float) -> float:
         """``T = 1/2 phidot^T Ibar phidot`` (J)."""
-        i11, i22, i23, i33 = self.inertia(phi)
-        return 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid
-                      + i33 * psid * psid)
+        return _kinetic_energy(*self.inertia(phi), phid, thd, psid)
 
     def potential_energy(self, phi: float) -> float:
         """``V = m g c3`` (J), zero level at the ground."""
@@ -254,14 +277,13 @@ class TorusModel:
     def power(self, phi: float, phid: float, thd: float, psid: float,
               tau_dr: float, tau_st: float) -> float:
         """Supplied power ``dE/dt = phidot^T Bbar(phi) u`` (W)."""
-        th_st = self.params.castor_angle
-        return _power(math.sin(th_st), math.cos(th_st), math.sin(phi), math.cos(phi),
+        return _power(self._sst, self._cst, math.sin(phi), math.cos(phi),
                       phid, thd, psid, tau_dr, tau_st)
 
     def speed(self, phi: float, thd: float, psid: float) -> float:
         """Forward speed of the centre of mass ``v = psid c2 - thd c4`` (m/s), (7)."""
         _, c2, _, c4 = self.geometry(phi)
-        return psid * c2 - thd * c4
+        return _speed(c2, c4, thd, psid)
 
     def height(self, phi: float) -> float:
         """Holonomic z of the centre of mass, ``z = -c3(phi)`` (m, NED: negative above ground)."""
@@ -269,8 +291,7 @@ class TorusModel:
 
     def contact_point(self, x: float, y: float, psi: float, phi: float) -> tuple[float, float]:
         """Ground contact point ``x + Rz(psi) c_h(phi)`` (its x, y; m)."""
-        c2 = self.params.profile.geometry(phi)[1]
-        return x - math.sin(psi) * c2, y + math.cos(psi) * c2
+        return _contact_xy(x, y, psi, self.params.profile.geometry(phi)[1])
 
     def contact_force(self, phi: float, phid: float, thd: float, psid: float,
                       tau_dr: float = 0.0, tau_st: float = 0.0) -> tuple[float, float, float]:
@@ -301,10 +322,7 @@ class TorusModel:
 
         ``inf`` when the normal load is zero or negative.
         """
-        fl, ft, fn = self.contact_force(phi, phid, thd, psid, tau_dr, tau_st)
-        if fn <= 0.0:
-            return math.inf
-        return math.hypot(fl, ft) / fn
+        return _mu(*self.contact_force(phi, phid, thd, psid, tau_dr, tau_st))
 
     def outputs(self, y: list, tau_dr: float = 0.0, tau_st: float = 0.0) -> dict[str, float]:
         """Every derived output at the full state ``y`` (see :data:`STATE_NAMES`).
@@ -323,17 +341,16 @@ class TorusModel:
         fl, ft, fn = _contact_force(m, p.g, rho, s, c2, c3, c4, phid, thd, psid,
                                     phidd, thdd, psidd)
         i11, i22, i23, i33 = _inertia_entries(m, p.Ix, p.Iy, s, c, c2, c3, c4)
-        sp, cp = math.sin(psi), math.cos(psi)
+        xc, yc = _contact_xy(x, yy, psi, c2)
         return {
             "z": -c3,
-            "speed": psid * c2 - thd * c4,
-            "x_contact": x - sp * c2,
-            "y_contact": yy + cp * c2,
+            "speed": _speed(c2, c4, thd, psid),
+            "x_contact": xc,
+            "y_contact": yc,
             "F_long": fl,
             "F_lat": ft,
             "F_normal": fn,
-            "mu_required": math.hypot(fl, ft) / fn if fn > 0.0 else math.inf,
-            "energy": 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid
-                             + i33 * psid * psid) + m * p.g * c3,
+            "mu_required": _mu(fl, ft, fn),
+            "energy": _kinetic_energy(i11, i22, i23, i33, phid, thd, psid) + m * p.g * c3,
             "power": _power(self._sst, self._cst, s, c, phid, thd, psid, tau_dr, tau_st),
         }
