@@ -770,6 +770,15 @@ class SSPContents:
     stop_time: float | None
     root: Path
 
+    def run_settings(self, step_size: float | None = None,
+                     stop_time: float | None = None) -> tuple[float, float]:
+        """``(step, stop time)``: the arguments where given, else the SSP's own."""
+        h = step_size or self.step_size
+        stop = stop_time if stop_time is not None else self.stop_time
+        if h is None or stop is None:
+            raise ValueError("step_size and stop_time are needed (not in the SSP)")
+        return h, stop
+
 
 def read_ssp(ssp_path: str | os.PathLike, extract_to: str | os.PathLike) -> SSPContents:
     """Unpack an SSP into ``extract_to`` and read it with fmpy's SSD parser (validated)."""
@@ -818,10 +827,7 @@ def run_ssp_master(ssp_path: str | os.PathLike, stop_time: float | None = None,
     """Run an SSP with :class:`Master` (its components, connections, parameter sets, step)."""
     with tempfile.TemporaryDirectory(prefix="torus_ssp_") as tmp:
         c = read_ssp(ssp_path, tmp)
-        h = step_size or c.step_size
-        stop = stop_time if stop_time is not None else c.stop_time
-        if h is None or stop is None:
-            raise ValueError("step_size and stop_time are needed (not in the SSP)")
+        h, stop = c.run_settings(step_size, stop_time)
         with Master(c.units, c.connections, h, ordering=ordering) as m:
             res = m.simulate(stop, start_time=c.start_time, record=record)
     res.engine = f"master ({ordering})"
@@ -842,10 +848,7 @@ def run_ssp_fmpy(ssp_path: str | os.PathLike, stop_time: float | None = None,
 
     with tempfile.TemporaryDirectory(prefix="torus_ssp_") as tmp:
         c = read_ssp(ssp_path, tmp)
-    h = step_size or c.step_size
-    stop = stop_time if stop_time is not None else c.stop_time
-    if h is None or stop is None:
-        raise ValueError("step_size and stop_time are needed (not in the SSP)")
+    h, stop = c.run_settings(step_size, stop_time)
     ps = ParameterSet(name="bindings")
     for u in c.units:
         for n, v in u.start_values.items():
@@ -887,10 +890,7 @@ def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None
 
     with tempfile.TemporaryDirectory(prefix="torus_ssp_") as tmp:
         c = read_ssp(ssp_path, tmp)
-    h = step_size or c.step_size
-    stop = stop_time if stop_time is not None else c.stop_time
-    if h is None or stop is None:
-        raise ValueError("step_size and stop_time are needed (not in the SSP)")
+    h, stop = c.run_settings(step_size, stop_time)
     n_steps = int(round((stop - c.start_time) / h))
     h_ns = int(round(h * 1e9))
     if abs(h_ns * 1e-9 - h) > 1e-15 * max(1.0, h):
