@@ -30,6 +30,8 @@ __all__ = [
     "save_figure",
     "torus_unit",
     "ground_track",
+    "time_axes",
+    "torque_panel",
     "run",
     "write_result",
 ]
@@ -99,6 +101,21 @@ def save_figure(fig: Any, out_dir: str | os.PathLike, name: str) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def time_axes(*axes: Any) -> None:
+    """Label the x axis as time and draw the grid on each of ``axes``."""
+    for a in axes:
+        a.set_xlabel("time (s)")
+        a.grid(True)
+
+
+def torque_panel(ax: Any, result: CoSimResult, prefix: str = CONTROLLER) -> None:
+    """The controller's steer and drive torques against time."""
+    ax.plot(result.time, result[f"{prefix}.tau_steer"], label="tau_steer")
+    ax.plot(result.time, result[f"{prefix}.tau_drive"], label="tau_drive")
+    ax.set_ylabel("torque (N m)")
+    ax.legend(fontsize=7)
 
 
 def ground_track(ax: Any, result: CoSimResult, label: str = "", prefix: str = TORUS) -> None:

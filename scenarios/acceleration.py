@@ -136,13 +136,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ax2.axhspan(math.degrees(lo), math.degrees(hi), color="red", alpha=0.1)
     ax2.set_ylabel("|theta_dot| (deg/s)", color="tab:orange")
     ax[1, 0].legend(fontsize=7, loc="upper left")
-    ax[1, 1].plot(t, res["controller.tau_steer"], label="tau_steer")
-    ax[1, 1].plot(t, res["controller.tau_drive"], label="tau_drive")
-    ax[1, 1].set_ylabel("torque (N m)")
-    ax[1, 1].legend(fontsize=7)
-    for a in (ax[0, 0], ax[1, 0], ax[1, 1]):
-        a.set_xlabel("time (s)")
-        a.grid(True)
+    C.torque_panel(ax[1, 1], res)
+    C.time_axes(ax[0, 0], ax[1, 0], ax[1, 1])
     fig.suptitle(f"Acceleration through the unstable window at phi_ref = 18 deg: speed_ref "
                  f"{v0:.3f} -> {v1:.3f} m/s over {ramp_time:g} s", fontsize=10)
     png = C.save_figure(fig, out_dir, NAME)

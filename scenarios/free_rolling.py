@@ -64,9 +64,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ax[0, 1].plot(t, energy - e0)
     ax[0, 1].set_ylabel("energy E - E(0) (J)")
     ax[0, 1].set_title(f"E(0) = {e0:.4f} J, max |E - E(0)| / E(0) = {drift:.1e}", fontsize=9)
-    for a in (ax[0, 0], ax[1, 0], ax[0, 1]):
-        a.set_xlabel("time (s)")
-        a.grid(True)
+    C.time_axes(ax[0, 0], ax[1, 0], ax[0, 1])
     C.ground_track(ax[1, 1], res)
     ax[1, 1].set_title("ground track", fontsize=9)
     fig.suptitle(f"Free rolling (undriven): phi0 = {math.degrees(phi0):.1f} deg, "

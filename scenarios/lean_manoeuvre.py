@@ -114,13 +114,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ax[1, 0].set_ylabel("speed error (% of speed_ref)")
     ax[1, 0].set_title(f"speed_ref = {speed:g} m/s, max |error| "
                        f"{100 * summary['max_speed_error_rel']:.3f} %", fontsize=8)
-    ax[0, 1].plot(t, res["controller.tau_steer"], label="tau_steer")
-    ax[0, 1].plot(t, res["controller.tau_drive"], label="tau_drive")
-    ax[0, 1].set_ylabel("torque (N m)")
-    ax[0, 1].legend(fontsize=7)
-    for a in (ax[0, 0], ax[1, 0], ax[0, 1]):
-        a.set_xlabel("time (s)")
-        a.grid(True)
+    C.torque_panel(ax[0, 1], res)
+    C.time_axes(ax[0, 0], ax[1, 0], ax[0, 1])
     C.ground_track(ax[1, 1], res)
     ax[1, 1].set_title("ground track", fontsize=9)
     fig.suptitle(f"Lean manoeuvre ({pattern}) at {speed:g} m/s: RollingTorus + "

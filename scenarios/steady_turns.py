@@ -130,9 +130,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         ax[i, 1].set_ylabel("roll phi - 18 deg (deg)")
         ax[i, 1].set_title(e["prediction"] + (f" -- {r.message}" if r.message else ""),
                            fontsize=7)
-        for a in ax[i]:
-            a.set_xlabel("time (s)")
-            a.grid(True)
+        C.time_axes(*ax[i])
     fig.suptitle(f"Steady turns at phi = 18 deg from a {delta_phi:g} rad roll perturbation "
                  "(RollingTorus FMU, undriven)", fontsize=10)
     png = C.save_figure(fig, out_dir, NAME)
