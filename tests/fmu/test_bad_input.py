@@ -54,8 +54,15 @@ def test_non_finite_torque_is_refused_and_the_run_continues(torus_fmu, name, bad
         inst.close()
 
 
-@pytest.mark.parametrize("step", [0.0, -0.01, math.nan, math.inf])
-def test_bad_step_size_is_refused_without_losing_state(torus_fmu, step):
+# (doStep arguments after 20 steps of 10 ms, i.e. at t = 0.2 s; word of the logged error)
+BAD_STEPS = [((0.2, h), "step size") for h in (0.0, -0.01, math.nan, math.inf)] + [
+    ((t, 0.01), "last communication point") for t in (0.1, 0.3, 0.2 + 1e-6)]
+
+
+@pytest.mark.parametrize("call,word", BAD_STEPS)
+def test_bad_step_is_refused_without_losing_state(torus_fmu, call, word):
+    """A non-positive/non-finite step size, or a step from another time than the last
+    communication point: fmi2Discard, logged, state kept, and the run continues."""
     ref = _undisturbed(torus_fmu)
     inst = open_fmu(torus_fmu)
     try:
@@ -63,27 +70,9 @@ def test_bad_step_size_is_refused_without_losing_state(torus_fmu, step):
         rows = _run(inst, 0, 20)
         before = inst.state()
         with pytest.raises(FMICallException) as info:
-            inst.slave.doStep(0.2, step)
+            inst.slave.doStep(*call)
         assert info.value.status == fmi2Discard
-        assert any("step size" in m for m in _errors(inst)), inst.messages
-        assert inst.state() == before
-        rows += _run(inst, 20, 20)
-        assert rows == ref
-    finally:
-        inst.close()
-
-
-@pytest.mark.parametrize("t", [0.1, 0.3, 0.2 + 1e-6])
-def test_inconsistent_communication_point_is_refused(torus_fmu, t):
-    ref = _undisturbed(torus_fmu)
-    inst = open_fmu(torus_fmu)
-    try:
-        inst.initialize(phi=0.05)
-        rows = _run(inst, 0, 20)
-        before = inst.state()
-        with pytest.raises(FMICallException):
-            inst.slave.doStep(t, 0.01)
-        assert any("last communication point" in m for m in _errors(inst)), inst.messages
+        assert any(word in m for m in _errors(inst)), inst.messages
         assert inst.state() == before
         rows += _run(inst, 20, 20)
         assert rows == ref
