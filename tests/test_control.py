@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import torus_fmu
-from torus_fmu import analysis, control, paper_wheel
+from torus_fmu import analysis, control, defaults, paper_wheel
 from torus_fmu.control_law import GainSchedule, ScheduleError, SteeringLaw
 
 DEG = math.pi / 180.0
@@ -299,7 +299,7 @@ def test_steady_turn_held_after_disturbance_while_open_loop_diverges(wheel, sche
     late = cl["t"] >= 5.0
     assert np.max(np.abs(cl["phi"][late] - PHI18)) <= 0.2 * DEG
     assert np.max(np.abs(cl["speed"][late] - v)) <= 0.01 * v
-    assert np.max(np.abs(cl["tau_steer"])) <= control.DEFAULT_TAU_STEER_MAX
+    assert np.max(np.abs(cl["tau_steer"])) <= defaults.TAU_STEER_MAX
     ol = control.simulate_closed_loop(wheel, None, y0, 35.0, 0.005, lambda t: (PHI18, v))
     dev = np.abs(ol["phi"] - PHI18)
     assert np.max(dev) > 5.0 * DEG  # leaves the 0.2 deg band by far
@@ -329,7 +329,7 @@ def test_roll_steps_settle_fast_without_overshoot_at_constant_speed(wheel, sched
         assert met["settling_time"] < 2.0, (a, b, met)
         assert met["overshoot"] < 0.20, (a, b, met)
     assert np.max(np.abs(r["speed"] - v)) < 0.01 * v
-    assert np.max(np.abs(r["tau_steer"])) < control.DEFAULT_TAU_STEER_MAX
+    assert np.max(np.abs(r["tau_steer"])) < defaults.TAU_STEER_MAX
 
 
 def test_torque_limits_hold_and_integrators_do_not_wind_up(wheel, schedule, turn):

@@ -61,17 +61,13 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from . import control_law, steady
+from . import control_law, defaults, steady
 from .control_law import SCHEDULE_FORMAT, GainSchedule, SteeringLaw
 from .dynamics import TorusModel, paper_wheel
 from .integrator import DormandPrince45, Stepper
 from .steady import slowest_turn, steady_turn_at_speed
 
 __all__ = [
-    "DEFAULT_ROLL_OMEGA",
-    "DEFAULT_SPEED_OMEGA",
-    "DEFAULT_TAU_DRIVE_MAX",
-    "DEFAULT_TAU_STEER_MAX",
     "DesignPoint",
     "DesignWeights",
     "SCHEDULE_MODULE",
@@ -96,12 +92,6 @@ __all__ = [
     "write_schedule_module",
 ]
 
-#: default torque limits (N m) of the controller FMU
-DEFAULT_TAU_STEER_MAX = 20.0
-DEFAULT_TAU_DRIVE_MAX = 20.0
-#: default bandwidths (rad/s) of the reference filters of the run-time law
-DEFAULT_ROLL_OMEGA = 5.0
-DEFAULT_SPEED_OMEGA = 2.0
 
 
 @dataclass(frozen=True)
@@ -118,8 +108,8 @@ class DesignWeights:
     speed: float = 0.02
     int_phi: float = math.radians(2.0)
     int_speed: float = 0.05
-    tau_drive: float = DEFAULT_TAU_DRIVE_MAX
-    tau_steer: float = DEFAULT_TAU_STEER_MAX
+    tau_drive: float = defaults.TAU_DRIVE_MAX
+    tau_steer: float = defaults.TAU_STEER_MAX
 
 
 @dataclass
@@ -287,9 +277,11 @@ def design_schedule(model: TorusModel, phi_grid: Sequence[float], speed_grid: Se
 
 
 def default_grids() -> tuple[list[float], list[float]]:
-    """Roll grid -30..30 deg every 2 deg (31 values), speed grid 0.2..4 m/s (geometric, 17)."""
-    phi = [math.radians(2.0 * k) for k in range(-15, 16)]
-    speed = [float(v) for v in np.geomspace(0.2, 4.0, 17)]
+    """The grids of :mod:`torus_fmu.defaults`: roll -30..30 deg every 2 deg (31 values),
+    speed 0.2..4 m/s (geometric, 17 values)."""
+    phi = [math.radians(d) for d in defaults.PHI_GRID_DEG]
+    speed = [float(v) for v in np.geomspace(*defaults.SPEED_GRID_RANGE,
+                                            defaults.SPEED_GRID_POINTS)]
     return phi, speed
 
 
@@ -350,10 +342,10 @@ def write_schedule_module(path: str | Path = SCHEDULE_MODULE,
     return path
 
 
-def make_law(schedule: dict | None = None, tau_steer_max: float = DEFAULT_TAU_STEER_MAX,
-             tau_drive_max: float = DEFAULT_TAU_DRIVE_MAX,
-             roll_omega: float = DEFAULT_ROLL_OMEGA,
-             speed_omega: float = DEFAULT_SPEED_OMEGA) -> SteeringLaw:
+def make_law(schedule: dict | None = None, tau_steer_max: float = defaults.TAU_STEER_MAX,
+             tau_drive_max: float = defaults.TAU_DRIVE_MAX,
+             roll_omega: float = defaults.ROLL_OMEGA,
+             speed_omega: float = defaults.SPEED_OMEGA) -> SteeringLaw:
     """The run-time law on a schedule (default: :func:`default_schedule` of the paper's wheel)."""
     return SteeringLaw(GainSchedule(schedule if schedule is not None else default_schedule()),
                        tau_steer_max, tau_drive_max, roll_omega, speed_omega)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from .defaults import ROLL_OMEGA, SPEED_OMEGA
 from .steady import jacobians, slowest_turn, speed_gradient, steady_turn_at_speed
 
 __all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "MEASUREMENTS", "N_STATES",
@@ -211,7 +212,7 @@ class SteeringLaw:
     """
 
     def __init__(self, schedule: GainSchedule, tau_steer_max: float, tau_drive_max: float,
-                 roll_omega: float = 4.0, speed_omega: float = 2.0) -> None:
+                 roll_omega: float = ROLL_OMEGA, speed_omega: float = SPEED_OMEGA) -> None:
         for name, val in (("tau_steer_max", tau_steer_max), ("tau_drive_max", tau_drive_max),
                           ("roll_omega", roll_omega), ("speed_omega", speed_omega)):
             if not (math.isfinite(val) and val > 0.0):

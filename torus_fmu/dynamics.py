@@ -46,6 +46,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from .defaults import PAPER_WHEEL
 from .profiles import Profile, ProfileError, StandardTorus
 
 __all__ = [
@@ -67,12 +68,13 @@ class TorusParameters:
     gravity ``g`` (m/s^2), ``castor_angle`` theta_st of the steer axis (rad).
     """
 
-    m: float = 14.7
-    Ix: float = 0.38
-    Iy: float = 0.64
-    g: float = 9.81
-    castor_angle: float = 0.0
-    profile: Profile = field(default_factory=lambda: StandardTorus(0.2, 0.1))
+    m: float = PAPER_WHEEL["m"]
+    Ix: float = PAPER_WHEEL["Ix"]
+    Iy: float = PAPER_WHEEL["Iy"]
+    g: float = PAPER_WHEEL["g"]
+    castor_angle: float = PAPER_WHEEL["castor_angle"]
+    profile: Profile = field(
+        default_factory=lambda: StandardTorus(PAPER_WHEEL["r"], PAPER_WHEEL["rho"]))
 
     def problems(self, phi_max: float = 0.5 * math.pi - 1e-6) -> list[str]:
         """List what is wrong with these parameters (empty when valid)."""
@@ -90,9 +92,9 @@ class TorusParameters:
 
 
 def paper_wheel(**overrides: float) -> TorusModel:
-    """The paper's motorcycle wheel: r 0.2, rho 0.1, m 14.7, Ix 0.38, Iy 0.64, g 9.81."""
-    r = overrides.pop("r", 0.2)
-    rho = overrides.pop("rho", 0.1)
+    """The paper's motorcycle wheel (:data:`torus_fmu.defaults.PAPER_WHEEL`), with overrides."""
+    r = overrides.pop("r", PAPER_WHEEL["r"])
+    rho = overrides.pop("rho", PAPER_WHEEL["rho"])
     return TorusModel(TorusParameters(profile=StandardTorus(r, rho), **overrides))
 
 

@@ -93,7 +93,7 @@ class FmuSpec:
 
     model_name: str
     slave_module: str
-    core_modules: tuple[str, ...] = ("profiles", "dynamics", "integrator")
+    core_modules: tuple[str, ...] = ("defaults", "profiles", "dynamics", "integrator")
     cross_check: CrossCheck | None = None
     source: Path | None = None
 
@@ -137,9 +137,10 @@ def _rolling_torus_manoeuvre() -> CrossCheck:
 #: every FMU of the project; build_all builds those whose slave module exists
 REGISTRY: list[FmuSpec] = [
     FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus",
-            ("profiles", "dynamics", "integrator"), _rolling_torus_manoeuvre()),
+            ("defaults", "profiles", "dynamics", "integrator"), _rolling_torus_manoeuvre()),
     FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller",
-            ("profiles", "dynamics", "steady", "control_law", "control_schedule"), None),
+            ("defaults", "profiles", "dynamics", "steady", "control_law", "control_schedule"),
+            None),
 ]
 
 

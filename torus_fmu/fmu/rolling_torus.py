@@ -21,19 +21,25 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
+from torus_fmu.defaults import (
+    K2,
+    K4,
+    MAX_STEP,
+    PAPER_WHEEL,
+    PHI_MAX,
+    SPEED_START,
+    THETA_DOT_START,
+    TOLERANCE,
+)
 from torus_fmu.dynamics import TorusModel, TorusParameters
 from torus_fmu.fmu.base import STEPPING, FmuSlaveBase, Var, non_negative, positive
 from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
-__all__ = ["RollingTorus", "DEFAULT_THETA_DOT", "PARAMETER_NAMES", "STATE_OUTPUTS",
-           "DERIVED_OUTPUTS"]
-
-#: default initial pitch rate (rad/s): 3 m/s straight upright with the paper's wheel,
-#: well above the upright stability threshold (about 2.95 rad/s for that wheel)
-DEFAULT_THETA_DOT = -10.0
+__all__ = ["RollingTorus", "PARAMETER_NAMES", "STATE_OUTPUTS", "DERIVED_OUTPUTS"]
 
 _HALF_PI = 0.5 * math.pi
+_WHEEL = PAPER_WHEEL  # names as the parameters
 
 #: most internal integrator steps one fmi2DoStep may take (seconds of computing); a step
 #: that needs more is refused up front (step_size > this x max_step) or fails (terminated)
@@ -95,34 +101,37 @@ class RollingTorus(FmuSlaveBase):
     VARIABLES: ClassVar[tuple[Var, ...]] = (
         Var("tau_drive", "input", "N.m", "Drive torque about the axle", 0.0),
         Var("tau_steer", "input", "N.m", "Steer torque about the steer axis", 0.0),
-        _param("r", "m", 0.2, "Tube-centre radius r of the torus (wheel-plane radius r + rho)",
+        _param("r", "m", _WHEEL["r"],
+               "Tube-centre radius r of the torus (wheel-plane radius r + rho)",
                non_negative, min=0.0),
-        _param("rho", "m", 0.1, "Tube (crown curvature) radius rho of the tire profile",
-               non_negative, min=0.0),
-        _param("m", "kg", 14.7, "Mass of the wheel", positive, min=0.0),
-        _param("Ix", "kg.m2", 0.38, "Diametral moment of inertia about the centre of mass",
-               positive, min=0.0),
-        _param("Iy", "kg.m2", 0.64, "Moment of inertia about the axle", positive, min=0.0),
-        _param("g", "m/s2", 9.81, "Gravitational acceleration", non_negative, min=0.0),
-        _param("castor_angle", "rad", 0.0, "Castor angle theta_st of the steer axis", _castor),
-        _param("k2", "1", 0.0, "Profile coefficient (per rad^2): "
+        _param("rho", "m", _WHEEL["rho"],
+               "Tube (crown curvature) radius rho of the tire profile", non_negative, min=0.0),
+        _param("m", "kg", _WHEEL["m"], "Mass of the wheel", positive, min=0.0),
+        _param("Ix", "kg.m2", _WHEEL["Ix"],
+               "Diametral moment of inertia about the centre of mass", positive, min=0.0),
+        _param("Iy", "kg.m2", _WHEEL["Iy"], "Moment of inertia about the axle", positive,
+               min=0.0),
+        _param("g", "m/s2", _WHEEL["g"], "Gravitational acceleration", non_negative, min=0.0),
+        _param("castor_angle", "rad", _WHEEL["castor_angle"],
+               "Castor angle theta_st of the steer axis", _castor),
+        _param("k2", "1", K2, "Profile coefficient (per rad^2): "
                "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)"),
-        _param("k4", "1", 0.0, "Profile coefficient (per rad^4): "
+        _param("k4", "1", K4, "Profile coefficient (per rad^4): "
                "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)"),
-        _param("phi_max", "rad", 1.2, "Roll angle limit: |phi| reaching it ends the run "
-               "(the wheel falls), fmi2Discard", _phi_max, min=0.0, max=_HALF_PI),
-        _param("tolerance", "1", 1e-8, "Relative tolerance of the internal integrator "
-               "(absolute = 1e-2 x relative); fmi2SetupExperiment's tolerance overrides",
-               _tolerance),
-        _param("max_step", "s", 0.1, "Largest internal integration step (stretched by up to "
-               "5 % to land on a communication point)", positive, min=0.0),
+        _param("phi_max", "rad", PHI_MAX, "Roll angle limit: |phi| reaching it ends "
+               "the run (the wheel falls), fmi2Discard", _phi_max, min=0.0, max=_HALF_PI),
+        _param("tolerance", "1", TOLERANCE, "Relative tolerance of the internal "
+               "integrator (absolute = 1e-2 x relative); fmi2SetupExperiment's tolerance "
+               "overrides", _tolerance),
+        _param("max_step", "s", MAX_STEP, "Largest internal integration step "
+               "(stretched by up to 5 % to land on a communication point)", positive, min=0.0),
         _state("phi", "rad", 0.0, "Roll (lean) angle, positive leaned right"),
         _state("theta", "rad", 0.0, "Pitch (spin) angle about the axle, decreasing forward"),
         _state("psi", "rad", 0.0, "Heading (yaw) angle, increasing in a right turn"),
         _state("x", "m", 0.0, "North position of the centre of mass"),
         _state("y", "m", 0.0, "East position of the centre of mass"),
         _state("phi_dot", "rad/s", 0.0, "Roll rate"),
-        _state("theta_dot", "rad/s", DEFAULT_THETA_DOT,
+        _state("theta_dot", "rad/s", THETA_DOT_START,
                "Pitch rate (negative = forward rolling)"),
         _state("psi_dot", "rad/s", 0.0, "Yaw rate"),
         _derived("z", "m", "Down position of the centre of mass (NED: negative above ground)"),
@@ -140,7 +149,7 @@ class RollingTorus(FmuSlaveBase):
         _derived("power", "W", "Power supplied by the drive and steer torques", True),
     )
 
-    DOC_NOTES: ClassVar[str] = """
+    DOC_NOTES: ClassVar[str] = f"""
 <h2>Equations</h2>
 <p>Source: J. Hauser and A. Saccon, <i>The driven rolling torus</i>, IFAC World
 Congress 2007. The FMU integrates the paper's reduced dynamics (6)
@@ -164,13 +173,14 @@ at communication steps of 1, 10 and 100 ms, against a DOP853 reference at rtol 1
 <li>Rigid wheel, point contact, rolling <b>without slipping</b> on flat horizontal ground:
 check <code>mu_required</code> against the friction coefficient of the road.</li>
 <li>|phi| &lt; pi/2. The run ends with fmi2Discard (FMU terminated, outputs at the last
-valid state) when |phi| reaches <code>phi_max</code> (default 1.2 rad) or the normal
-load <code>F_normal</code> reaches zero (the wheel would leave the road).</li>
+valid state) when |phi| reaches <code>phi_max</code> (default {PHI_MAX!r} rad) or the
+normal load <code>F_normal</code> reaches zero (the wheel would leave the road).</li>
 <li>Profile: rho(phi) &gt;= 0 and the contact point on the same side of the axle
 (c4 &gt; 0) for |phi| &lt;= phi_max; otherwise initialization fails.</li>
 <li>Straight upright rolling is stable above a pitch rate of
 <code>theta_dot^2 &gt; m g r Ix / (Iy (Iy + m R^2))</code>, R = r + rho (about 2.95 rad/s
-for the default wheel); the default start (theta_dot = -10 rad/s, 3 m/s) is stable.</li>
+for the default wheel); the default start (theta_dot = {THETA_DOT_START!r} rad/s,
+{SPEED_START!r} m/s) is stable.</li>
 </ul>
 <h2>Status codes</h2>
 <p>pythonfmu's wrapper returns fmi2OK from every set call: a refused value (non-finite,
@@ -192,7 +202,7 @@ logged error.</p>
         self.stepper: Stepper | None = None
         self._model_key: tuple | None = None
         self._work = [0]  # internal steps of the current doStep (counted by the fall event)
-        self._max_span = MAX_STEPS_PER_DOSTEP * 0.1  # longest step check_step accepts
+        self._max_span = MAX_STEPS_PER_DOSTEP * MAX_STEP  # longest step check_step accepts
         self._check_all = False  # wheel parameters of unusual size: check every step
 
     # ------------------------------------------------------------------ set-up

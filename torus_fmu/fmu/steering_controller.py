@@ -31,6 +31,15 @@ from torus_fmu.control_law import (
     design_schedule_stdlib,
 )
 from torus_fmu.control_schedule import schedule as _packaged_schedule
+from torus_fmu.defaults import (
+    PAPER_WHEEL,
+    ROLL_OMEGA,
+    SPEED_OMEGA,
+    SPEED_START,
+    TAU_DRIVE_MAX,
+    TAU_STEER_MAX,
+    THETA_DOT_START,
+)
 from torus_fmu.dynamics import TorusModel, TorusParameters
 from torus_fmu.fmu.base import INITIALIZATION, FmuSlaveBase, Var, non_negative, positive
 from torus_fmu.profiles import StandardTorus
@@ -40,9 +49,10 @@ __all__ = ["SteeringController", "WHEEL_PARAMETERS"]
 #: the wheel parameters the schedule was designed for (names as in RollingTorus)
 WHEEL_PARAMETERS = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle")
 
-#: default operating point: straight running at 3 m/s (RollingTorus's default start)
-_DEFAULT_THETA_DOT = -10.0
-_DEFAULT_SPEED = 3.0
+_WHEEL_TEXT = ", ".join(f"{k} = {v!r}" for k, v in PAPER_WHEEL.items())
+#: default operating point: RollingTorus's default start (straight running)
+_DEFAULT_THETA_DOT = THETA_DOT_START
+_DEFAULT_SPEED = SPEED_START
 
 
 _SCHEDULE: list[GainSchedule] = []  # the packaged one, parsed once per process
@@ -61,6 +71,11 @@ def _castor(value: float) -> str | None:
 
 def _param(name: str, unit: str, start: float, description: str, check=None) -> Var:
     return Var(name, "parameter", unit, description, start, check=check)
+
+
+def _wheel(name: str, unit: str, description: str, check) -> Var:
+    return _param(name, unit, PAPER_WHEEL[name], "Wheel the design is for: "
+                  + description, check)
 
 
 def _meas(name: str, unit: str, start: float, description: str) -> Var:
@@ -98,25 +113,25 @@ class SteeringController(FmuSlaveBase):
             "and clamping (the set point the law regulates to)", 0.0, lazy=True),
         Var("speed_ref_filtered", "output", "m/s", "Speed reference after the reference filter "
             "and clamping", _DEFAULT_SPEED, lazy=True),
-        _param("tau_steer_max", "N.m", 20.0, "Steer torque limit (|tau_steer| <= it)", positive),
-        _param("tau_drive_max", "N.m", 20.0, "Drive torque limit (|tau_drive| <= it)", positive),
-        _param("roll_ref_omega", "1/s", 5.0, "Pole of the third-order roll reference filter "
-               "omega^3/(s + omega)^3 (2 % settling of the filter alone: 7.5/omega)", positive),
-        _param("speed_ref_omega", "1/s", 2.0, "Pole of the third-order speed reference filter",
-               positive),
-        _param("r", "m", 0.2, "Wheel the design is for: tube-centre radius r", non_negative),
-        _param("rho", "m", 0.1, "Wheel the design is for: tube radius rho", non_negative),
-        _param("m", "kg", 14.7, "Wheel the design is for: mass", positive),
-        _param("Ix", "kg.m2", 0.38, "Wheel the design is for: diametral moment of inertia",
-               positive),
-        _param("Iy", "kg.m2", 0.64, "Wheel the design is for: axle moment of inertia", positive),
-        _param("g", "m/s2", 9.81, "Wheel the design is for: gravitational acceleration",
-               non_negative),
-        _param("castor_angle", "rad", 0.0, "Wheel the design is for: castor angle of the "
-               "steer axis", _castor),
+        _param("tau_steer_max", "N.m", TAU_STEER_MAX,
+               "Steer torque limit (|tau_steer| <= it)", positive),
+        _param("tau_drive_max", "N.m", TAU_DRIVE_MAX,
+               "Drive torque limit (|tau_drive| <= it)", positive),
+        _param("roll_ref_omega", "1/s", ROLL_OMEGA, "Pole of the third-order roll "
+               "reference filter omega^3/(s + omega)^3 (2 % settling of the filter alone: "
+               "7.5/omega)", positive),
+        _param("speed_ref_omega", "1/s", SPEED_OMEGA,
+               "Pole of the third-order speed reference filter", positive),
+        _wheel("r", "m", "tube-centre radius r", non_negative),
+        _wheel("rho", "m", "tube radius rho", non_negative),
+        _wheel("m", "kg", "mass", positive),
+        _wheel("Ix", "kg.m2", "diametral moment of inertia", positive),
+        _wheel("Iy", "kg.m2", "axle moment of inertia", positive),
+        _wheel("g", "m/s2", "gravitational acceleration", non_negative),
+        _wheel("castor_angle", "rad", "castor angle of the steer axis", _castor),
     )
 
-    DOC_NOTES: ClassVar[str] = """
+    DOC_NOTES: ClassVar[str] = f"""
 <h2>Control law</h2>
 <p>Design (<code>torus_fmu.control</code>): for a roll reference phi_ref and a speed
 reference v_ref the operating point is the steady turn of the paper's equation (10) on
@@ -136,8 +151,8 @@ int(phi - phi_f), int(speed - v_f))</code>; the integrators are frozen while a t
 saturates. The torques have direct feedthrough from the measured inputs.</p>
 <h2>Wheel parameters</h2>
 <p>The schedule shipped in this FMU was designed (numpy/scipy, at build time) for the
-paper's wheel (r 0.2 m, rho 0.1 m, m 14.7 kg, Ix 0.38, Iy 0.64 kg m2, g 9.81 m/s2,
-castor 0). With other wheel parameters, fmi2ExitInitializationMode redesigns the whole
+paper's wheel ({_WHEEL_TEXT}).
+With other wheel parameters, fmi2ExitInitializationMode redesigns the whole
 schedule (same grids and weights) in plain Python (about 1 s; logged in logEvents).
 If no design exists for that wheel (no steady turns, not stabilizable) initialization
 fails with a logged error and every step is discarded.</p>
