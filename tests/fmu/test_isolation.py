@@ -58,7 +58,8 @@ def test_a_different_torus_fmu_in_the_host_changes_nothing(torus_build, tmp_path
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["host"].startswith(str(fake))
     assert got["core"] == [torus_build.package] + [
-        f"{torus_build.package}.{m}" for m in ("base", "dynamics", "integrator", "profiles")]
+        f"{torus_build.package}.{m}"
+        for m in ("base", "defaults", "dynamics", "integrator", "profiles")]
     import fmpy
 
     res = fmpy.simulate_fmu(str(torus_build.fmu), stop_time=1.0, output_interval=0.01,

@@ -202,8 +202,8 @@ FAKE = {
     "__init__.py": "FAKE = True\n",
     "fmu/__init__.py": "",
     **{f"{m}.py": f"raise ImportError('the fake torus_fmu.{m} was imported')\n"
-       for m in ("dynamics", "integrator", "profiles", "control_law", "control_schedule",
-                 "control", "analysis", "cosim")},
+       for m in ("defaults", "dynamics", "integrator", "profiles", "control_law",
+                 "control_schedule", "control", "analysis", "cosim")},
     "fmu/base.py": "raise ImportError('the fake torus_fmu.fmu.base was imported')\n",
     "fmu/rolling_torus.py": "raise ImportError('fake')\n",
     "fmu/steering_controller.py": "raise ImportError('fake')\n",
