@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel
+from torus_fmu import analysis, paper_wheel, steady
 
 from . import _common as C
 
@@ -38,10 +38,10 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     model = paper_wheel()
     lo, hi = analysis.stability_boundaries(model, PHI)[:2]
     thd0 = -math.radians(thd_start_deg)
-    psid0, _ = analysis.steady_yaw_rates(model, PHI, thd0)
+    psid0, _ = steady.steady_yaw_rates(model, PHI, thd0)
     v0 = model.speed(PHI, thd0, psid0)
     thd1 = -math.radians(thd_end_deg)
-    psid1, _ = analysis.steady_yaw_rates(model, PHI, thd1)
+    psid1, _ = steady.steady_yaw_rates(model, PHI, thd1)
     v1 = model.speed(PHI, thd1, psid1)
     t_ramp0 = 2.0
     t_ramp1 = t_ramp0 + ramp_time

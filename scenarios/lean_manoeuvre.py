@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import control, paper_wheel
+from torus_fmu import control, paper_wheel, steady
 
 from . import _common as C
 
@@ -61,7 +61,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         quiet: bool = False) -> dict[str, Any]:
     """Run the manoeuvre; write ``lean_manoeuvre.csv`` and ``.png``; return the summary."""
     ref, levels = roll_reference(pattern, amplitude, period, duration)
-    thd0 = control.steady_turn_at_speed(paper_wheel(), 0.0, speed)[0]
+    thd0 = steady.steady_turn_at_speed(paper_wheel(), 0.0, speed)[0]
     torus = C.torus_unit(fmu_dir, theta_dot=thd0)
     ctrl = C.controller_unit(fmu_dir, phi_ref=0.0, speed_ref=speed)
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel
+from torus_fmu import analysis, paper_wheel, steady
 from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, write_ssp
 
 from . import _common as C
@@ -44,7 +44,7 @@ BAND = math.radians(0.2)
 def operating_point() -> dict[str, float]:
     """The green-branch steady turn at 18 deg, 135 deg/s: yaw rate, speed, eigenvalue."""
     model = paper_wheel()
-    psid, _ = analysis.steady_yaw_rates(model, PHI, THETA_DOT)
+    psid, _ = steady.steady_yaw_rates(model, PHI, THETA_DOT)
     ev = analysis.equilibrium_eigenvalues(model, PHI, THETA_DOT, psid)
     return {"psi_dot": psid, "speed": model.speed(PHI, THETA_DOT, psid),
             "lambda": float(np.max(ev.real))}

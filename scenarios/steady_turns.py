@@ -2,7 +2,7 @@
 
 At roll ``phi = 18 deg`` and pitch rates ``|theta_dot| = 112, 135, 200 deg/s`` (forward
 running: ``theta_dot < 0``) the green-branch yaw rate solves (10)
-(:func:`torus_fmu.analysis.steady_yaw_rates`). The linearization of (6) there
+(:func:`torus_fmu.steady.steady_yaw_rates`). The linearization of (6) there
 (:func:`torus_fmu.analysis.equilibrium_eigenvalues`) has two zero eigenvalues and a
 pair ``+-i omega`` (stable: 112 and 200 deg/s) or ``+-lambda`` (unstable: 135 deg/s).
 
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel
+from torus_fmu import analysis, paper_wheel, steady
 
 from . import _common as C
 
@@ -36,7 +36,7 @@ PHI = math.radians(18.0)
 
 def prediction(model: Any, phi: float, theta_dot: float) -> dict[str, float]:
     """Green-branch yaw rate and the linearized non-zero eigenvalue pair at (phi, theta_dot)."""
-    green, _ = analysis.steady_yaw_rates(model, phi, theta_dot)
+    green, _ = steady.steady_yaw_rates(model, phi, theta_dot)
     ev = analysis.equilibrium_eigenvalues(model, phi, theta_dot, green)
     lam = ev[np.argmax(np.abs(ev))]
     unstable = abs(lam.real) > abs(lam.imag)

@@ -18,6 +18,7 @@ from torus_fmu import (
     analysis,
     matrix_form,
     paper_wheel,
+    steady,
 )
 from torus_fmu.reference import simulate
 
@@ -45,29 +46,29 @@ def uniform_disk(a: float, m: float = 2.0) -> TorusModel:
 def test_steady_turns_are_equilibria_of_6(model_fn, phi_deg):
     model = model_fn()
     phi = phi_deg * DEG
-    crit = analysis.critical_pitch_rate(model, phi)
+    crit = steady.critical_pitch_rate(model, phi)
     for speed in (crit * 1.001, crit * 1.5, 6.0):
         if speed < crit:
             continue
-        for psid in analysis.steady_yaw_rates(model, phi, -speed):
+        for psid in steady.steady_yaw_rates(model, phi, -speed):
             f = model.rhs4((phi, 0.0, -speed, psid))
             assert max(abs(v) for v in f) < 1e-12
     with pytest.raises(ValueError):
-        analysis.steady_yaw_rates(model, phi, -0.99 * crit)
+        steady.steady_yaw_rates(model, phi, -0.99 * crit)
     # at the critical speed both roots meet
-    g, b = analysis.steady_yaw_rates(model, phi, -crit * (1 + 1e-12))
+    g, b = steady.steady_yaw_rates(model, phi, -crit * (1 + 1e-12))
     assert g == pytest.approx(b, rel=1e-4)
 
 
 def test_critical_speed_at_18_degrees(wheel):
     """Paper: at phi = 18 deg steady turning needs |theta_dot| >~ 107 deg/s."""
-    crit = analysis.critical_pitch_rate(wheel, PHI18) / DEG
+    crit = steady.critical_pitch_rate(wheel, PHI18) / DEG
     assert crit == pytest.approx(107.0, abs=1.0)
 
 
 def test_upright_has_only_straight_running(wheel):
-    assert analysis.critical_pitch_rate(wheel, 0.0) == 0.0
-    green, blue = analysis.steady_yaw_rates(wheel, 0.0, -3.0)
+    assert steady.critical_pitch_rate(wheel, 0.0) == 0.0
+    green, blue = steady.steady_yaw_rates(wheel, 0.0, -3.0)
     assert green == 0.0 and math.isnan(blue)
 
 
@@ -77,9 +78,9 @@ def test_reduced_lambda_squared_equals_linearization_eigenvalues(wheel):
     the other two eigenvalues are zero."""
     for phi_deg in (0.0, 6.0, 18.0, 34.0):
         phi = phi_deg * DEG
-        crit = analysis.critical_pitch_rate(wheel, phi)
+        crit = steady.critical_pitch_rate(wheel, phi)
         for speed in np.linspace(max(crit * 1.01, 0.2), 6.0, 7):
-            for psid in analysis.steady_yaw_rates(wheel, phi, -speed):
+            for psid in steady.steady_yaw_rates(wheel, phi, -speed):
                 if not math.isfinite(psid):
                     continue
                 lam2 = analysis.equilibrium_lambda_squared(wheel, phi, -speed, psid)
@@ -106,7 +107,7 @@ def test_green_branch_instability_interval_at_18_degrees(wheel):
     lo, hi = (b / DEG for b in bounds)
     assert lo == pytest.approx(118.0, abs=2.0)
     assert hi == pytest.approx(152.0, abs=2.0)
-    crit = analysis.critical_pitch_rate(wheel, PHI18) / DEG
+    crit = steady.critical_pitch_rate(wheel, PHI18) / DEG
     for speed_deg in np.linspace(crit + 0.05, 350.0, 300):
         lam2 = analysis.branch_lambda_squared(wheel, PHI18, speed_deg * DEG, "green")
         inside = lo < speed_deg < hi

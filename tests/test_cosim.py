@@ -280,13 +280,13 @@ def test_a_discard_stops_both_engines_at_the_same_step(loop_fmus, tmp_path):
 
 # --------------------------------------------------------- the project's FMUs
 def _torus_controller_ssp(built_fmus, path: Path, stop_time: float) -> Path:
-    from torus_fmu import analysis, paper_wheel
+    from torus_fmu import paper_wheel, steady
     from torus_fmu.cosim import connect_by_name
 
     model = paper_wheel()
     phi = math.radians(18.0)
     thd = -math.radians(135.0)
-    psid, _ = analysis.steady_yaw_rates(model, phi, thd)
+    psid, _ = steady.steady_yaw_rates(model, phi, thd)
     v = model.speed(phi, thd, psid)
     torus = Unit("torus", built_fmus["RollingTorus"].fmu,
                  {"phi": phi + math.radians(1.0), "theta_dot": thd, "psi_dot": psid})

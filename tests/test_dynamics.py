@@ -16,6 +16,7 @@ from torus_fmu import (
     TorusParameters,
     matrix_form,
     paper_wheel,
+    steady,
 )
 from torus_fmu.reference import centre_position, rotation_matrix, simulate
 
@@ -268,8 +269,6 @@ def test_speed_height_and_outputs_consistent():
 def test_straight_running_and_steady_turn_exact_paths():
     """Exact solutions of (6)+(7): upright straight running at constant speed, and a
     steady turn of (10) tracing a circle of radius v / psi_dot."""
-    from torus_fmu import analysis
-
     model = paper_wheel()
     t = np.linspace(0.0, 3.0, 31)
     res = simulate(model, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -10.0, 0.0], (0.0, 3.0), t_eval=t)
@@ -278,7 +277,7 @@ def test_straight_running_and_steady_turn_exact_paths():
     assert np.all(res.state("phi") == 0.0) and np.all(res.state("y") == 0.0)
 
     phi, thd = 0.3, -4.0
-    psid = analysis.steady_yaw_rates(model, phi, thd)[0]
+    psid = steady.steady_yaw_rates(model, phi, thd)[0]
     v = model.speed(phi, thd, psid)
     res = simulate(model, [phi, 0.0, 0.0, 0.0, 0.0, 0.0, thd, psid], (0.0, 3.0), t_eval=t)
     np.testing.assert_allclose(res.state("phi"), phi, atol=1e-10)

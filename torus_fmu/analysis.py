@@ -1,10 +1,10 @@
 """Steady motions, linearization and stability of the rolling torus (paper sections 5-6).
 
-* :func:`steady_turn_coefficients`, :func:`steady_yaw_rates`,
-  :func:`critical_pitch_rate` -- the equilibrium condition (10), a quadratic in
-  the yaw rate, its two roots (``green``: the usual, smaller |psi_dot|;
-  ``blue``: the rapid one) and the critical pitch rate below which no steady
-  turn exists at a given roll angle.
+The steady turns themselves -- the equilibrium condition (10), its two roots (``green``:
+the usual, smaller |psi_dot|; ``blue``: the rapid one), the critical pitch rate, the turn
+at a given speed -- are :mod:`torus_fmu.steady` (standard library); this module builds on
+them with numpy/scipy.
+
 * :func:`linearize` -- Jacobians (A, B) of the reduced 4-state system (6) at a
   state/input, by Richardson-extrapolated central differences of the fast
   right-hand side (relative accuracy ~1e-10).
@@ -37,13 +37,8 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from . import steady
 from .dynamics import TorusModel
-from .steady import (
-    critical_pitch_rate,
-    jacobians,
-    steady_turn_coefficients,
-    steady_yaw_rates,
-)
 
 __all__ = [
     "IntegrabilityMap",
@@ -51,7 +46,6 @@ __all__ = [
     "StabilityChart",
     "branch_lambda_squared",
     "branch_yaw_rate",
-    "critical_pitch_rate",
     "equilibrium_eigenvalues",
     "equilibrium_lambda_squared",
     "integrability_map",
@@ -65,8 +59,6 @@ __all__ = [
     "signed_frequency_from_eigenvalues",
     "stability_boundaries",
     "stability_chart",
-    "steady_turn_coefficients",
-    "steady_yaw_rates",
     "upright_threshold",
     "write_stability_chart",
 ]
@@ -79,7 +71,7 @@ def linearize(model: TorusModel, x: tuple[float, float, float, float],
     ``x = (phi, phi_dot, theta_dot, psi_dot)``, ``u = (tau_drive, tau_steer)``; the
     arrays of :func:`torus_fmu.steady.jacobians` (Richardson central differences).
     """
-    a, b = jacobians(model, x, u)
+    a, b = steady.jacobians(model, x, u)
     return np.array(a), np.array(b)
 
 
@@ -401,7 +393,7 @@ def branch_yaw_rate(model: TorusModel, phi: float, theta_dot: float, branch: str
     if branch not in ("green", "blue"):
         raise ValueError("branch must be 'green' or 'blue'")
     try:
-        green, blue = steady_yaw_rates(model, phi, theta_dot)
+        green, blue = steady.steady_yaw_rates(model, phi, theta_dot)
     except ValueError:
         return math.nan
     return green if branch == "green" else blue
@@ -424,7 +416,7 @@ def stability_boundaries(model: TorusModel, phi: float, branch: str = "green",
     a scan on ``n_scan`` points, then Brent's method on each sign change."""
     from scipy.optimize import brentq
 
-    lo = critical_pitch_rate(model, phi) * (1.0 + 1e-9) + 1e-12
+    lo = steady.critical_pitch_rate(model, phi) * (1.0 + 1e-9) + 1e-12
     speeds = np.linspace(lo, speed_max, n_scan)
     vals = [branch_lambda_squared(model, phi, s, branch) for s in speeds]
     out = []
@@ -520,8 +512,8 @@ def stability_chart(model: TorusModel, phis_deg: Iterable[float] = range(0, 41, 
 
     for i, phi_deg in enumerate(phis):
         phi = math.radians(phi_deg)
-        crit = critical_pitch_rate(model, phi)
-        a, b, k = steady_turn_coefficients(model, phi)
+        crit = steady.critical_pitch_rate(model, phi)
+        a, b, k = steady.steady_turn_coefficients(model, phi)
         if abs(a) > 1e-15 or abs(k) > 1e-15:
             psid_c = b * (-crit) / (2.0 * a)
             critical[i] = (math.degrees(crit), psid_c, sfreq(phi, -crit, psid_c))
@@ -530,7 +522,7 @@ def stability_chart(model: TorusModel, phis_deg: Iterable[float] = range(0, 41, 
             if abs(thd) < crit:
                 continue
             try:
-                roots = steady_yaw_rates(model, phi, thd)
+                roots = steady.steady_yaw_rates(model, phi, thd)
             except ValueError:
                 continue
             for branch, psid in zip(("green", "blue"), roots):
@@ -631,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
     for p in write_stability_chart(model, args.out, n_speeds=args.n_speeds):
         print(p)
     phi = math.radians(18.0)
-    crit = math.degrees(critical_pitch_rate(model, phi))
+    crit = math.degrees(steady.critical_pitch_rate(model, phi))
     bounds = [math.degrees(s) for s in stability_boundaries(model, phi, "green")]
     print(f"phi = 18 deg: critical |theta_dot| = {crit:.2f} deg/s; green branch changes "
           f"stability at " + ", ".join(f"{b:.2f}" for b in bounds) + " deg/s")

@@ -1,163 +1,42 @@
-"""Design of the steering/drive controller from the physics core (numpy/scipy at design time).
+"""Design-time tools of the steering controller (numpy/scipy): the cross-check of the
+stdlib Riccati solver, the packaged schedule file, closed-loop verification.
 
-The plant is the paper's reduced 4-state system (6) (Hauser & Saccon 2007),
-``x = (phi, phi_dot, theta_dot, psi_dot)``, ``u = (tau_drive, tau_steer)``.
+The design itself -- operating points, linearization, LQR, feedforward, the schedule -- is
+:mod:`torus_fmu.control_design` (standard library, carried by the SteeringController FMU);
+the run-time law is :mod:`torus_fmu.control_law`.
 
-Operating points. A steady motion of (6) has ``phi_dot = 0``, constant rates and ``u = 0``;
-its yaw rate solves the quadratic (10). For a roll reference ``phi_ref`` and a forward
-speed reference ``v_ref`` the design picks the steady turn on the usual ("green", smaller
-|psi_dot|) branch of (10) whose speed ``v = psi_dot c2 - theta_dot c4`` (7) equals
-``v_ref`` (:func:`steady_turn_at_speed`; upright: straight running,
-``theta_dot = -v / c4(0)``). Along the green branch the speed grows monotonically with
-|theta_dot| from the critical pitch rate (below (10)), so the point is unique when it exists.
-
-Linear model. :func:`torus_fmu.steady.jacobians` gives ``(A, B)`` of (6) at that point.
-``A`` has two zero eigenvalues (the equilibria of (6) form a two-parameter family) and
-``+-lambda``; on the green branch between about 118 and 152 deg/s at 18 deg ``lambda`` is
-real: unstable. Regulating ``(phi, phi_dot)`` and the speed picks one equilibrium of the
-family; to make the roll angle and the speed exact in steady state despite interpolation
-and model errors, the model is augmented with ``z_phi = int (phi - phi_ref)`` and
-``z_v = int (v - v_ref)`` (``dv = C_v dx``, ``C_v`` the gradient of
-:meth:`TorusModel.speed`):
-
-    A_a = [[A, 0], [e1^T, 0], [C_v, 0]],   B_a = [[B], [0], [0]]     (6 states, 2 inputs)
-
-Gains. Continuous LQR (``scipy.linalg.solve_continuous_are``) on ``(A_a, B_a)`` with
-Bryson-style weights (:class:`DesignWeights`): ``Q = diag(1/e_max^2)`` on roll, roll rate,
-the two integrals, plus ``C_v^T C_v / v_err_max^2`` for the speed error and a small
-weight on the yaw rate; ``R = diag(1/tau_max^2)``. The PBH test is checked at every
-point (:func:`stabilizability_margin`); the closed loop eigenvalues are stored.
-
-Feedforward. Along a smooth reference path (the run-time law filters ``phi_ref`` and
-``v_ref`` with third-order filters) :func:`feedforward_map` gives, from the same
-linearization, the rate offsets that produce the reference roll acceleration at constant
-speed (row 1 of (6)) and the torques that move the rates along the path (rows 2-3 of (6)).
-Measured with the default filters: without it the 0 -> 15 -> -15 deg roll steps at
-0.54 m/s cost about 1.8 % of speed, with it about 0.2 %.
-
-Schedule. :func:`design_schedule` repeats this on a grid of ``(v_ref, phi_ref)`` and
-returns a JSON-safe table (equilibria, gains, feedforward maps, closed loop spectral
-abscissa, per-speed roll limit) that :class:`torus_fmu.control_law.GainSchedule`
-interpolates at run time. :func:`default_schedule` (the paper's wheel, :func:`default_grids`)
-is written by ``python -m torus_fmu.control`` into the generated module
-``torus_fmu/control_schedule.py``, which the SteeringController FMU carries; for other
-wheel parameters the FMU redesigns at initialization with
-:func:`torus_fmu.control_law.design_schedule_stdlib`, the same design in plain floats
-(tests/test_control.py checks that the two agree and that the module is not stale).
-
-Verification helpers: :func:`simulate_closed_loop` (the run-time law driving the physics
-core through :mod:`torus_fmu.integrator` at a fixed communication step, the same
-zero-order-hold loop a co-simulation master runs) and :func:`step_metrics`.
+* :func:`scipy_riccati` -- the numpy/scipy cross-check of :func:`torus_fmu.control_design.care`
+  (the PBH test at every unstable or marginal mode, scipy's ``solve_continuous_are``, and a
+  stable closed loop), a drop-in ``riccati=`` of the design. The packaged schedule is
+  designed with it; tests/test_control.py checks that the stdlib design gives the same one.
+* :func:`write_schedule_file` -- ``python -m torus_fmu.control`` regenerates the data file
+  :data:`torus_fmu.control_law.SCHEDULE_FILE` (``torus_fmu/gain_schedule.json``), one
+  innermost row per line so that a regeneration diffs line by line.
+* :func:`make_law`, :func:`simulate_closed_loop`, :func:`step_metrics` -- the run-time law
+  driving the physics core through :mod:`torus_fmu.integrator` at a fixed communication
+  step (the zero-order-hold loop a co-simulation master runs), and step-response metrics.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import scipy.linalg
 
-from . import control_law, defaults, steady
-from .control_law import SCHEDULE_FORMAT, GainSchedule, SteeringLaw
-from .dynamics import TorusModel, paper_wheel
+from .control_design import default_schedule
+from .control_law import SCHEDULE_FILE, GainSchedule, SteeringLaw, packaged_schedule
+from .defaults import ROLL_OMEGA, SPEED_OMEGA, TAU_DRIVE_MAX, TAU_STEER_MAX
+from .dynamics import TorusModel
 from .integrator import DormandPrince45, Stepper
-from .steady import slowest_turn, steady_turn_at_speed
 
-__all__ = [
-    "DesignPoint",
-    "DesignWeights",
-    "SCHEDULE_MODULE",
-    "augmented_model",
-    "default_grids",
-    "default_schedule",
-    "design_point",
-    "design_schedule",
-    "feedforward_map",
-    "lqr_weights",
-    "make_law",
-    "model_from_parameters",
-    "schedule_module_source",
-    "simulate_closed_loop",
-    "slowest_turn",
-    "speed_gradient",
-    "stabilizability_margin",
-    "steady_turn_at_speed",
-    "step_metrics",
-    "wheel_parameters",
-    "write_schedule",
-    "write_schedule_module",
-]
-
-
-
-@dataclass(frozen=True)
-class DesignWeights:
-    """Bryson-rule LQR weights: the error size that costs as much as the torque limit.
-
-    ``phi`` (rad), ``phi_dot`` (rad/s), ``psi_dot`` (rad/s, yaw rate error),
-    ``speed`` (m/s), ``int_phi`` (rad s), ``int_speed`` (m); torque scales (N m).
-    """
-
-    phi: float = math.radians(2.0)
-    phi_dot: float = math.radians(20.0)
-    psi_dot: float = 5.0
-    speed: float = 0.02
-    int_phi: float = math.radians(2.0)
-    int_speed: float = 0.05
-    tau_drive: float = defaults.TAU_DRIVE_MAX
-    tau_steer: float = defaults.TAU_STEER_MAX
-
-
-@dataclass
-class DesignPoint:
-    """The LQR design at one operating point (SI units)."""
-
-    phi_ref: float
-    v_ref: float
-    theta_dot: float
-    psi_dot: float
-    A: np.ndarray
-    B: np.ndarray
-    K: np.ndarray  # 2 x 6, rows (tau_drive, tau_steer)
-    open_loop_eigs: np.ndarray
-    closed_loop_eigs: np.ndarray
-    F: np.ndarray  # 4 x 4 feedforward map, see feedforward_map
-    extra: dict = field(default_factory=dict)
-
-
-def wheel_parameters(model: TorusModel) -> dict[str, float]:
-    """The wheel parameters of a standard-torus model, as the FMU names them."""
-    p = model.params
-    prof = p.profile
-    r = getattr(prof, "r", None)
-    rho = getattr(prof, "rho", None)
-    if r is None or rho is None:
-        raise ValueError("the controller FMU's parameters describe a standard torus only")
-    return {"r": float(r), "rho": float(rho), "m": p.m, "Ix": p.Ix, "Iy": p.Iy, "g": p.g,
-            "castor_angle": p.castor_angle}
-
-
-def model_from_parameters(params: dict[str, float]) -> TorusModel:
-    """A standard-torus :class:`TorusModel` from the FMU's parameter names."""
-    return paper_wheel(r=params["r"], rho=params["rho"], m=params["m"], Ix=params["Ix"],
-                       Iy=params["Iy"], g=params["g"], castor_angle=params["castor_angle"])
-
-
-def speed_gradient(model: TorusModel, x4: Sequence[float]) -> np.ndarray:
-    """``C_v = d v / d x`` of ``v = psi_dot c2 - theta_dot c4`` (7): the array of
-    :func:`torus_fmu.steady.speed_gradient`."""
-    return np.array(steady.speed_gradient(model, tuple(x4)))
-
-
-def augmented_model(model: TorusModel, x4: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """``(A_a, B_a)``: (6) linearized at ``x4`` plus the roll and speed error integrators
-    (arrays of :func:`torus_fmu.control_law.lqr_problem`)."""
-    Aa, Ba, _, _ = control_law.lqr_problem(model, tuple(x4), asdict(DesignWeights()))
-    return np.array(Aa), np.array(Ba)
+__all__ = ["make_law", "schedule_text", "scipy_riccati", "simulate_closed_loop",
+           "stabilizability_margin",
+           "step_metrics", "write_schedule_file"]
 
 
 def stabilizability_margin(A: np.ndarray, B: np.ndarray) -> float:
@@ -176,131 +55,19 @@ def stabilizability_margin(A: np.ndarray, B: np.ndarray) -> float:
     return min(margins) if margins else math.inf
 
 
-def lqr_weights(model: TorusModel, x4: Sequence[float],
-                w: DesignWeights) -> tuple[np.ndarray, np.ndarray]:
-    """``(Q, R)`` of the LQR problem on the augmented model (see module docstring)."""
-    _, _, Q, R = control_law.lqr_problem(model, tuple(x4), asdict(w))
-    return np.array(Q), np.array(R)
-
-
-def feedforward_map(model: TorusModel, phi: float, v: float, Aa: np.ndarray,
-                    Ba: np.ndarray) -> np.ndarray:
-    """The feedforward map of :func:`torus_fmu.control_law.feedforward` (see there), as
-    an array; ``Aa, Ba`` are the augmented matrices of :func:`augmented_model`."""
-    return np.array(control_law.feedforward(model, phi, v, np.asarray(Aa).tolist(),
-                                            np.asarray(Ba).tolist()))
-
-
-def design_point(model: TorusModel, phi_ref: float, v_ref: float,
-                 weights: DesignWeights | None = None) -> DesignPoint:
-    """LQR gains at the green steady turn with roll ``phi_ref`` and speed ``v_ref``.
-
-    Raises ``ValueError`` if the turn does not exist or the augmented model is not
-    stabilizable there.
-    """
-    w = weights or DesignWeights()
-    thd, psid = steady_turn_at_speed(model, phi_ref, v_ref)
-    x4 = (phi_ref, 0.0, thd, psid)
-    Aa, Ba, Q, R = (np.array(m) for m in control_law.lqr_problem(model, x4, asdict(w)))
-    margin = stabilizability_margin(Aa, Ba)
+def scipy_riccati(A, B, Q, R) -> list[list[float]]:
+    """The stabilizing solution of the CARE by scipy, with the checks the stdlib solver
+    cannot make cheaply: raises ValueError when ``(A, B)`` is not stabilizable (PBH) or the
+    LQR closed loop is not stable."""
+    A, B, Q, R = (np.asarray(m, dtype=float) for m in (A, B, Q, R))
+    margin = stabilizability_margin(A, B)
     if not margin > 1e-10:
-        raise ValueError(f"not stabilizable at phi = {phi_ref!r}, v = {v_ref!r} "
-                         f"(PBH margin {margin:.3g})")
-    # scipy's Riccati solver: independent of control_law.care (the FMU's redesign)
-    P = scipy.linalg.solve_continuous_are(Aa, Ba, Q, R)
-    K = np.linalg.solve(R, Ba.T @ P)
-    cl = np.linalg.eigvals(Aa - Ba @ K)
-    if not np.all(cl.real < 0.0):
-        raise ValueError(f"LQR closed loop not stable at phi = {phi_ref!r}, v = {v_ref!r}")
-    F = feedforward_map(model, phi_ref, v_ref, Aa, Ba)
-    return DesignPoint(phi_ref, v_ref, thd, psid, Aa[:4, :4], Ba[:4], K,
-                       np.linalg.eigvals(Aa[:4, :4]), cl, F, {"pbh_margin": margin})
-
-
-def design_schedule(model: TorusModel, phi_grid: Sequence[float], speed_grid: Sequence[float],
-                    weights: DesignWeights | None = None,
-                    margin: float = 1.15) -> dict:
-    """The gain schedule over ``speed_grid x phi_grid`` as a JSON-safe dict.
-
-    At speeds too slow for a steady turn at a grid roll angle (or within the factor
-    ``margin`` of the slowest one), the entry repeats the nearest feasible roll angle's
-    design and that speed row's ``phi_max`` stops short of it; the run-time law clamps
-    ``|phi_ref|`` to ``phi_max`` (interpolated in speed).
-    """
-    w = weights or DesignWeights()
-    phi_grid = [float(p) for p in phi_grid]
-    speed_grid = [float(v) for v in speed_grid]
-    if 0.0 not in phi_grid:
-        raise ValueError("the roll grid must contain 0 (straight running)")
-    thd_t, psid_t, k_t, f_t, abscissa, phi_max = [], [], [], [], [], []
-    for v in speed_grid:
-        row: dict[int, DesignPoint] = {}
-        for j, phi in enumerate(phi_grid):
-            if phi != 0.0 and slowest_turn(model, phi) * margin >= v:
-                continue
-            row[j] = design_point(model, phi, v, w)
-        feasible = sorted(row)
-        j0 = phi_grid.index(0.0)
-        # contiguous feasible band around 0
-        lo = hi = j0
-        while lo - 1 in row:
-            lo -= 1
-        while hi + 1 in row:
-            hi += 1
-        phi_max.append(min(-phi_grid[lo], phi_grid[hi]) if feasible else 0.0)
-        pts = [row[min(max(j, lo), hi)] for j in range(len(phi_grid))]
-        thd_t.append([p.theta_dot for p in pts])
-        psid_t.append([p.psi_dot for p in pts])
-        k_t.append([p.K.tolist() for p in pts])
-        f_t.append([p.F.tolist() for p in pts])
-        abscissa.append([float(np.max(p.closed_loop_eigs.real)) for p in pts])
-    return {
-        "format": SCHEDULE_FORMAT,
-        "description": "LQR gain schedule of the rolling-torus steering controller, "
-                       "designed by torus_fmu.control on the linearization of (6) at "
-                       "green-branch steady turns (10); K rows (tau_drive, tau_steer), "
-                       "columns (phi - phi_ref, phi_dot, theta_dot - theta_dot*, "
-                       "psi_dot - psi_dot*, int(phi - phi_ref), int(v - v_ref)); F rows "
-                       "(d theta_dot, d psi_dot, tau_drive, tau_steer), columns (phi_dot_r, "
-                       "phi_ddot_r, phi_dddot_r, v_dot_r)",
-        "params": wheel_parameters(model),
-        "weights": asdict(w),
-        "phi_grid": phi_grid,
-        "speed_grid": speed_grid,
-        "phi_max": phi_max,
-        "theta_dot": thd_t,
-        "psi_dot": psid_t,
-        "K": k_t,
-        "F": f_t,
-        "closed_loop_abscissa": abscissa,
-    }
-
-
-def default_grids() -> tuple[list[float], list[float]]:
-    """The grids of :mod:`torus_fmu.defaults`: roll -30..30 deg every 2 deg (31 values),
-    speed 0.2..4 m/s (geometric, 17 values)."""
-    phi = [math.radians(d) for d in defaults.PHI_GRID_DEG]
-    speed = [float(v) for v in np.geomspace(*defaults.SPEED_GRID_RANGE,
-                                            defaults.SPEED_GRID_POINTS)]
-    return phi, speed
-
-
-def default_schedule(model: TorusModel | None = None,
-                     weights: DesignWeights | None = None) -> dict:
-    """The schedule shipped in the FMU: :func:`default_grids` on the given (paper's) wheel."""
-    phi, speed = default_grids()
-    return design_schedule(model or paper_wheel(), phi, speed, weights)
-
-
-def write_schedule(path: str | Path, schedule: dict) -> Path:
-    """Write a schedule as JSON."""
-    path = Path(path)
-    path.write_text(json.dumps(schedule, indent=1))
-    return path
-
-
-#: the generated module the SteeringController FMU carries (vendored by the build)
-SCHEDULE_MODULE = Path(__file__).resolve().parent / "control_schedule.py"
+        raise ValueError(f"not stabilizable (PBH margin {margin:.3g})")
+    X = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ X)
+    if not np.all(np.linalg.eigvals(A - B @ K).real < 0.0):
+        raise ValueError("LQR closed loop not stable")
+    return X.tolist()
 
 
 def _round(obj, digits: int = 12):
@@ -313,41 +80,31 @@ def _round(obj, digits: int = 12):
     return obj
 
 
-def schedule_module_source(schedule: dict) -> str:
-    """Source of :data:`SCHEDULE_MODULE`: the schedule as a JSON string (stdlib only)."""
-    text = json.dumps(_round(schedule), separators=(",", ":"))
-    lines = [text[i:i + 88] for i in range(0, len(text), 88)]
-    body = "\n".join(f"    {chunk!r}" for chunk in lines)
-    return (
-        '"""Gain schedule of the SteeringController FMU -- GENERATED, do not edit.\n\n'
-        "Written by ``python -m torus_fmu.control`` from :func:`torus_fmu.control."
-        "default_schedule`\n(LQR on the linearization of (6) at green steady turns (10), "
-        "paper's wheel).\n"
-        "tests/test_control.py checks that it matches a fresh design.\n"
-        '"""\n\n'
-        "import json\n\n"
-        "SCHEDULE_JSON = (\n" + body + "\n)\n\n\n"
-        "def schedule() -> dict:\n"
-        '    """The schedule as a dict (see torus_fmu.control_law.GainSchedule)."""\n'
-        "    return json.loads(SCHEDULE_JSON)\n"
-    )
+_ROW = re.compile(r"\[\s*([-+0-9.eE,\s]+?)\s*\]")
 
 
-def write_schedule_module(path: str | Path = SCHEDULE_MODULE,
-                          schedule: dict | None = None) -> Path:
-    """(Re)generate the schedule module the FMU carries."""
+def schedule_text(schedule: dict) -> str:
+    """The schedule as the JSON text of the data file (12 significant digits, one
+    innermost list per line)."""
+    text = json.dumps(_round(schedule), indent=1)
+    return _ROW.sub(lambda m: "[" + ", ".join(m.group(1).replace(",", " ").split()) + "]",
+                    text) + "\n"
+
+
+def write_schedule_file(path: str | Path = SCHEDULE_FILE, schedule: dict | None = None) -> Path:
+    """(Re)write the packaged schedule data file (default: a fresh design, scipy-checked)."""
     path = Path(path)
-    path.write_text(schedule_module_source(schedule if schedule is not None
-                                           else default_schedule()), encoding="utf-8")
+    if schedule is None:
+        schedule = default_schedule(riccati=scipy_riccati)
+    path.write_text(schedule_text(schedule), encoding="utf-8")
     return path
 
 
-def make_law(schedule: dict | None = None, tau_steer_max: float = defaults.TAU_STEER_MAX,
-             tau_drive_max: float = defaults.TAU_DRIVE_MAX,
-             roll_omega: float = defaults.ROLL_OMEGA,
-             speed_omega: float = defaults.SPEED_OMEGA) -> SteeringLaw:
-    """The run-time law on a schedule (default: :func:`default_schedule` of the paper's wheel)."""
-    return SteeringLaw(GainSchedule(schedule if schedule is not None else default_schedule()),
+def make_law(schedule: dict | None = None, tau_steer_max: float = TAU_STEER_MAX,
+             tau_drive_max: float = TAU_DRIVE_MAX, roll_omega: float = ROLL_OMEGA,
+             speed_omega: float = SPEED_OMEGA) -> SteeringLaw:
+    """The run-time law on a schedule (default: the packaged one)."""
+    return SteeringLaw(GainSchedule(schedule if schedule is not None else packaged_schedule()),
                        tau_steer_max, tau_drive_max, roll_omega, speed_omega)
 
 
@@ -429,9 +186,9 @@ def step_metrics(t: np.ndarray, y: np.ndarray, t0: float, t1: float, y_from: flo
 
 
 def main() -> None:
-    """``python -m torus_fmu.control``: regenerate the FMU's gain schedule module."""
-    path = write_schedule_module()
-    sch = GainSchedule(json.loads(json.dumps(default_schedule())))
+    """``python -m torus_fmu.control``: regenerate the packaged gain schedule file."""
+    path = write_schedule_file()
+    sch = GainSchedule(packaged_schedule())
     print(f"wrote {path} ({len(sch.phi_grid)} roll x {len(sch.speed_grid)} speed points)")
 
 

@@ -1,18 +1,19 @@
 """Run-time steering/drive control law of the rolling torus (standard library only).
 
-The SteeringController FMU carries a copy of this file: it must not import numpy,
-scipy or any other part of :mod:`torus_fmu`. Everything is plain floats.
+The SteeringController FMU carries a copy of this file (and of the packaged gain schedule,
+``gain_schedule.json`` beside it): it imports only the standard library and
+:mod:`torus_fmu.defaults`. Everything is plain floats.
 
-The design (:mod:`torus_fmu.control`) linearizes the paper's reduced 4-state system (6),
-``x = (phi, phi_dot, theta_dot, psi_dot)``, ``u = (tau_drive, tau_steer)``, at the steady
-turn (10) that has the reference roll angle ``phi_ref`` and the reference forward speed
-``v_ref = psi_dot c2 - theta_dot c4`` (7) on the usual ("green") branch, augments it with
-the integrals of the roll error and of the speed error, and solves an LQR problem there.
-It stores, on a grid of ``(v_ref, phi_ref)``, the equilibrium ``(theta_dot*, psi_dot*)``,
-the 2x6 gain matrix ``K`` and the 4x4 feedforward map ``F``. This module interpolates
-that table bilinearly and applies, with ``phi_f``, ``v_f`` the references after
-third-order filters (a roll step becomes a smooth path through steady turns) and
-``d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f)``::
+The design (:mod:`torus_fmu.control_design`) linearizes the paper's reduced 4-state system
+(6), ``x = (phi, phi_dot, theta_dot, psi_dot)``, ``u = (tau_drive, tau_steer)``, at the
+steady turn (10) that has the reference roll angle ``phi_ref`` and the reference forward
+speed ``v_ref = psi_dot c2 - theta_dot c4`` (7) on the usual ("green") branch, augments it
+with the integrals of the roll error and of the speed error, and solves an LQR problem
+there. It stores, on a grid of ``(v_ref, phi_ref)``, the equilibrium
+``(theta_dot*, psi_dot*)``, the 2x6 gain matrix ``K`` and the 4x4 feedforward map ``F``.
+This module interpolates that table (:class:`GainSchedule`) and applies, with ``phi_f``,
+``v_f`` the references after third-order filters (a roll step becomes a smooth path
+through steady turns) and ``d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f)``::
 
     (dthd, dpsid, tau_dr_ff, tau_st_ff) = F d
     e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot - theta_dot* - dthd,
@@ -24,36 +25,39 @@ with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``.
 
 At the equilibrium the control is zero, as it must be: a steady motion of (6) needs
 ``u = 0`` (with ``theta_st = 0``: rows 2-3 of (6) at ``phi_dot = 0``).
-
-The second half of the module (:func:`design_schedule_stdlib`) is the design of
-:mod:`torus_fmu.control` in plain floats -- steady turns and Jacobians from
-:mod:`torus_fmu.steady`, the Riccati equation by the matrix sign function, the
-feedforward map -- so that the FMU can redesign at initialization for wheel parameters
-other than the packaged schedule's. It imports only the standard library and the core
-modules the FMU carries with it (:mod:`torus_fmu.steady`, :mod:`torus_fmu.dynamics`).
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 from typing import Any
 
 from .defaults import ROLL_OMEGA, SPEED_OMEGA
-from .steady import jacobians, slowest_turn, speed_gradient, steady_turn_at_speed
 
-__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "MEASUREMENTS", "N_STATES",
-           "care", "design_point_stdlib", "design_schedule_stdlib", "feedforward",
-           "lqr_problem"]
+__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "SCHEDULE_FILE",
+           "SCHEDULE_FORMAT", "packaged_schedule"]
 
-#: the measured torus outputs the law uses, named as the RollingTorus outputs
-MEASUREMENTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
 #: size of the LQR state (4 rate states of (6) + two integrators)
 N_STATES = 6
 SCHEDULE_FORMAT = "torus_fmu.gain_schedule/1"
+#: the packaged schedule (the paper's wheel), a data file beside this module; the FMU
+#: build copies it beside the FMU's copy of this module (in the FMU's resources)
+SCHEDULE_FILE = Path(__file__).with_name("gain_schedule.json")
 
 
 class ScheduleError(ValueError):
     """A gain schedule that cannot be used (malformed, or wrong wheel)."""
+
+
+def packaged_schedule() -> dict[str, Any]:
+    """The packaged gain schedule (:data:`SCHEDULE_FILE`) as a dict."""
+    try:
+        return json.loads(SCHEDULE_FILE.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ScheduleError(f"cannot read the packaged gain schedule {SCHEDULE_FILE}: "
+                            f"{exc}") from exc
 
 
 def _locate(grid: list[float], x: float) -> tuple[int, float]:
@@ -73,14 +77,44 @@ def _locate(grid: list[float], x: float) -> tuple[int, float]:
     return lo, (x - grid[lo]) / (grid[lo + 1] - grid[lo])
 
 
-class GainSchedule:
-    """Bilinear interpolation of the LQR gain schedule written by :mod:`torus_fmu.control`.
+def _slopes(grid: list[float], values: list[float]) -> list[float]:
+    """Derivatives at the nodes: the three-point (second-order) formula of a non-uniform
+    grid inside, the secant at both ends."""
+    n = len(grid)
+    out = [(values[1] - values[0]) / (grid[1] - grid[0])]
+    for k in range(1, n - 1):
+        h0, h1 = grid[k] - grid[k - 1], grid[k + 1] - grid[k]
+        out.append((h0 * h0 * (values[k + 1] - values[k]) + h1 * h1 * (values[k] - values[k - 1]))
+                   / (h0 * h1 * (h0 + h1)))
+    out.append((values[-1] - values[-2]) / (grid[-1] - grid[-2]))
+    return out
 
-    ``data`` is the JSON-safe dict of :func:`torus_fmu.control.design_schedule`:
-    ``phi_grid`` (rad, increasing), ``speed_grid`` (m/s, increasing), and per speed row
-    ``theta_dot``, ``psi_dot`` (rad/s, one per roll grid value) and ``K`` (2x6 per point),
-    ``phi_max`` (rad, the largest |phi_ref| with a steady turn at that speed, per row),
-    plus ``params`` (the wheel the schedule was designed for).
+
+def _hermite(t: float, h: float) -> tuple[float, float, float, float]:
+    """Cubic Hermite basis on a cell of width ``h`` at ``t`` in [0, 1]: the weights of
+    ``(f0, f1, f0', f1')``."""
+    t2 = t * t
+    t3 = t2 * t
+    return (2.0 * t3 - 3.0 * t2 + 1.0, 3.0 * t2 - 2.0 * t3, h * (t3 - 2.0 * t2 + t),
+            h * (t3 - t2))
+
+
+class GainSchedule:
+    """Interpolation of the LQR gain schedule of :func:`torus_fmu.control_design.design_schedule`.
+
+    ``data``: ``phi_grid`` (rad, increasing), ``speed_grid`` (m/s, increasing), and per
+    speed row ``theta_dot``, ``psi_dot`` (rad/s, one per roll grid value), ``K`` (2x6 per
+    point), ``F`` (4x4 per point), ``phi_max`` (rad, the largest |phi_ref| with a steady
+    turn at that speed, per row), plus ``params`` (the wheel the schedule was designed for)
+    and ``weights`` (the LQR weights it was designed with).
+
+    The equilibrium ``(theta_dot*, psi_dot*)`` is interpolated by tensor-product cubic
+    Hermite polynomials (node slopes from :func:`_slopes`), so that it and its derivatives
+    are continuous in the reference: the law multiplies the equilibrium by gains of
+    hundreds of N m per rad/s, and the kinks of a bilinear equilibrium at every node made
+    the drive torque jump (about 0.09 N m per 5 ms step in the slalom at each 2 deg node).
+    ``K`` and ``F`` are interpolated bilinearly (continuous; they multiply small errors and
+    the reference's derivatives).
     """
 
     def __init__(self, data: dict[str, Any]) -> None:
@@ -97,6 +131,7 @@ class GainSchedule:
                       for row in data["F"]]
             self.phi_max = [float(v) for v in data["phi_max"]]
             self.params = {str(k): float(v) for k, v in data["params"].items()}
+            self.weights = {str(k): float(v) for k, v in data["weights"].items()}
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ScheduleError):
                 raise
@@ -124,6 +159,15 @@ class GainSchedule:
         values += [g for tab in (self.K, self.F) for r in tab for k in r for kr in k for g in kr]
         if not all(math.isfinite(v) for v in values):
             raise ScheduleError("gain schedule contains non-finite values")
+        # node slopes of the equilibrium tables, d/dphi along each speed row and d/dv along
+        # each roll column
+        self._eq = []
+        for tab in (self.theta_dot, self.psi_dot):
+            d_phi = [_slopes(self.phi_grid, row) for row in tab]
+            cols = [_slopes(self.speed_grid, [tab[i][j] for i in range(n_v)])
+                    for j in range(n_phi)]
+            d_v = [[cols[j][i] for j in range(n_phi)] for i in range(n_v)]
+            self._eq.append((tab, d_phi, d_v))
 
     def mismatch(self, params: dict[str, float], rel_tol: float = 1e-9) -> list[str]:
         """Names of wheel parameters that differ from those the schedule was designed for."""
@@ -146,7 +190,7 @@ class GainSchedule:
 
     def lookup(self, phi_ref: float, v_ref: float
                ) -> tuple[float, float, list[list[float]], list[list[float]]]:
-        """``(theta_dot*, psi_dot*, K, F)`` at the reference, bilinear in (v_ref, phi_ref).
+        """``(theta_dot*, psi_dot*, K, F)`` at the reference (see the class docstring).
 
         The caller clamps the references to :meth:`speed_range` and :meth:`roll_limit`.
         """
@@ -161,16 +205,25 @@ class GainSchedule:
         w10 = wv * (1.0 - wp)
         w11 = wv * wp
 
-        def blend(tab: list[list[float]]) -> float:
-            return (w00 * tab[i][j] + w01 * tab[i][j + 1]
-                    + w10 * tab[i + 1][j] + w11 * tab[i + 1][j + 1])
+        sv, sp = self.speed_grid, self.phi_grid
+        a0, a1, b0, b1 = _hermite(wv, sv[i + 1] - sv[i])
+        c0, c1, d0, d1 = _hermite(wp, sp[j + 1] - sp[j])
+
+        def smooth(tab: list[list[float]], d_phi: list[list[float]],
+                   d_v: list[list[float]]) -> float:
+            lo, hi = tab[i], tab[i + 1]
+            return (a0 * (c0 * lo[j] + c1 * lo[j + 1] + d0 * d_phi[i][j] + d1 * d_phi[i][j + 1])
+                    + a1 * (c0 * hi[j] + c1 * hi[j + 1] + d0 * d_phi[i + 1][j]
+                            + d1 * d_phi[i + 1][j + 1])
+                    + b0 * (c0 * d_v[i][j] + c1 * d_v[i][j + 1])
+                    + b1 * (c0 * d_v[i + 1][j] + c1 * d_v[i + 1][j + 1]))
 
         def blend_matrix(tab: list) -> list[list[float]]:
             m00, m01, m10, m11 = tab[i][j], tab[i][j + 1], tab[i + 1][j], tab[i + 1][j + 1]
             return [[w00 * m00[r][c] + w01 * m01[r][c] + w10 * m10[r][c] + w11 * m11[r][c]
                      for c in range(len(m00[0]))] for r in range(len(m00))]
 
-        out = (blend(self.theta_dot), blend(self.psi_dot), blend_matrix(self.K),
+        out = (smooth(*self._eq[0]), smooth(*self._eq[1]), blend_matrix(self.K),
                blend_matrix(self.F))
         self._lookup_cache = (key, out)
         return out
@@ -339,223 +392,3 @@ class SteeringLaw:
             raise ValueError("non-finite controller state")
         for name, val in vals.items():
             setattr(self, name, val)
-
-
-# =====================================================================================
-# Design at initialization, standard library only
-# =====================================================================================
-# The FMU ships a schedule designed by torus_fmu.control (numpy/scipy) for the paper's
-# wheel. For other wheel parameters it redesigns at initialization with the functions
-# below: the same design (operating points, linearization of (6), LQR, feedforward), in
-# plain floats. They take a model object with the interface of
-# torus_fmu.dynamics.TorusModel (rhs4, speed, geometry); tests/test_control.py checks
-# them against torus_fmu.control.
-
-Matrix = list[list[float]]
-
-
-def _zeros(n: int, m: int) -> Matrix:
-    return [[0.0] * m for _ in range(n)]
-
-
-def _eye(n: int) -> Matrix:
-    return [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)]
-
-
-def _matmul(a: Matrix, b: Matrix) -> Matrix:
-    bt = list(zip(*b))
-    return [[sum(x * y for x, y in zip(row, col)) for col in bt] for row in a]
-
-
-def _transpose(a: Matrix) -> Matrix:
-    return [list(r) for r in zip(*a)]
-
-
-def _inverse(a: Matrix) -> Matrix:
-    """Gauss-Jordan inverse with partial pivoting; raises ValueError if singular."""
-    n = len(a)
-    m = [list(row) + [1.0 if i == j else 0.0 for j in range(n)] for i, row in enumerate(a)]
-    for col in range(n):
-        piv = max(range(col, n), key=lambda r: abs(m[r][col]))
-        if m[piv][col] == 0.0 or not math.isfinite(m[piv][col]):
-            raise ValueError("singular matrix")
-        m[col], m[piv] = m[piv], m[col]
-        p = m[col]
-        inv_p = 1.0 / p[col]
-        for k in range(2 * n):
-            p[k] *= inv_p
-        for r in range(n):
-            if r != col:
-                row = m[r]
-                f = row[col]
-                if f != 0.0:
-                    for k in range(col, 2 * n):
-                        row[k] -= f * p[k]
-    return [row[n:] for row in m]
-
-
-def _det_abs_log(a: Matrix) -> float:
-    """log |det a| by LU with partial pivoting."""
-    n = len(a)
-    m = [list(r) for r in a]
-    acc = 0.0
-    for col in range(n):
-        piv = max(range(col, n), key=lambda r: abs(m[r][col]))
-        if m[piv][col] == 0.0:
-            return -math.inf
-        m[col], m[piv] = m[piv], m[col]
-        p = m[col]
-        acc += math.log(abs(p[col]))
-        for r in range(col + 1, n):
-            f = m[r][col] / p[col]
-            if f != 0.0:
-                row = m[r]
-                for k in range(col, n):
-                    row[k] -= f * p[k]
-    return acc
-
-
-def _solve2(a11: float, a12: float, a21: float, a22: float, b1: float,
-            b2: float) -> tuple[float, float]:
-    det = a11 * a22 - a12 * a21
-    if det == 0.0 or not math.isfinite(det):
-        raise ValueError("singular 2x2 system")
-    return (a22 * b1 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
-
-
-def care(A: Matrix, B: Matrix, Q: Matrix, R: Matrix, tol: float = 1e-13,
-         max_iter: int = 100) -> Matrix:
-    """Stabilizing solution X of ``A^T X + X A - X B R^-1 B^T X + Q = 0``.
-
-    Matrix sign function of the Hamiltonian ``H = [[A, -G], [-Q, -A^T]]``,
-    ``G = B R^-1 B^T``, by the scaled Newton iteration ``Z <- (Z / c + c Z^-1) / 2``,
-    ``c = |det Z|^(1/2n)``; then ``[W12; W22 + I] X = -[W11 + I; W21]`` (least squares).
-    Raises ValueError when it does not converge (e.g. not stabilizable).
-    """
-    n = len(A)
-    G = _matmul(_matmul(B, _inverse(R)), _transpose(B))
-    Z = [A[i] + [-g for g in G[i]] for i in range(n)]
-    Z += [[-q for q in Q[i]] + [-A[j][i] for j in range(n)] for i in range(n)]
-    N = 2 * n
-    for _ in range(max_iter):
-        Zi = _inverse(Z)
-        c = math.exp(_det_abs_log(Z) / N)
-        Zn = [[0.5 * (Z[i][j] / c + c * Zi[i][j]) for j in range(N)] for i in range(N)]
-        diff = math.sqrt(sum((Zn[i][j] - Z[i][j]) ** 2 for i in range(N) for j in range(N)))
-        norm = math.sqrt(sum(v * v for row in Zn for v in row))
-        Z = Zn
-        if diff <= tol * norm:
-            break
-    else:
-        raise ValueError("CARE: the sign iteration did not converge")
-    M = [Z[i][n:] for i in range(n)] + [[Z[n + i][n + j] + (1.0 if i == j else 0.0)
-                                         for j in range(n)] for i in range(n)]
-    Nm = [[-(Z[i][j] + (1.0 if i == j else 0.0)) for j in range(n)] for i in range(n)]
-    Nm += [[-Z[n + i][j] for j in range(n)] for i in range(n)]
-    Mt = _transpose(M)
-    X = _matmul(_inverse(_matmul(Mt, M)), _matmul(Mt, Nm))
-    X = [[0.5 * (X[i][j] + X[j][i]) for j in range(n)] for i in range(n)]
-    if not all(math.isfinite(v) for row in X for v in row):
-        raise ValueError("CARE: non-finite solution")
-    return X
-
-
-def lqr_problem(model: Any, x4: tuple[float, float, float, float],
-                weights: dict[str, float]) -> tuple[Matrix, Matrix, Matrix, Matrix]:
-    """``(A_a 6x6, B_a 6x2, Q, R)``: (6) linearized at ``x4`` plus the roll and speed
-    error integrators, and the Bryson weights (see :mod:`torus_fmu.control`)."""
-    A, B = jacobians(model, x4)
-    cv = speed_gradient(model, x4)
-    Aa = _zeros(6, 6)
-    for i in range(4):
-        Aa[i][:4] = A[i]
-    Aa[4][0] = 1.0
-    Aa[5][:4] = cv
-    Ba = [list(B[i]) for i in range(4)] + [[0.0, 0.0], [0.0, 0.0]]
-    w = weights
-    diag = [1 / w["phi"] ** 2, 1 / w["phi_dot"] ** 2, 0.0, 1 / w["psi_dot"] ** 2,
-            1 / w["int_phi"] ** 2, 1 / w["int_speed"] ** 2]
-    cva = cv + [0.0, 0.0]
-    Q = [[(diag[i] if i == j else 0.0) + cva[i] * cva[j] / w["speed"] ** 2 for j in range(6)]
-         for i in range(6)]
-    R = [[1 / w["tau_drive"] ** 2, 0.0], [0.0, 1 / w["tau_steer"] ** 2]]
-    return Aa, Ba, Q, R
-
-
-def feedforward(model: Any, phi: float, v: float, Aa: Matrix, Ba: Matrix) -> Matrix:
-    """Linear feedforward along a smooth reference path, from the linearization of (6).
-
-    Maps ``d = (phi_dot_r, phi_ddot_r, phi_dddot_r, v_dot_r)`` to
-    ``(dtheta_dot, dpsi_dot, tau_drive, tau_steer)``: the rate offsets from the steady
-    turn that give the roll acceleration ``phi_ddot_r`` at constant speed (row 1 of (6)
-    with ``C_v dx = 0``), and the torques that move the rates along the path: rows 2-3 of
-    (6), ``(theta_ddot, psi_ddot) = A[2:4, 1] phi_dot + B[2:4] u``, must equal the time
-    derivative of the rate reference ``(theta_dot*, psi_dot*)(phi_r, v_r) + offsets``.
-    ``Aa, Ba`` are the augmented matrices of :func:`lqr_problem` (rows 0-3 are (6), row 5
-    of ``Aa`` is the speed gradient).
-    """
-    A, B, cv = Aa, Ba, Aa[5]
-    g_t, g_p = _solve2(A[1][2], A[1][3], cv[2], cv[3], 1.0, 0.0)
-    h = 1e-5
-    tp, pp = steady_turn_at_speed(model, phi + h, v)
-    tm, pm = steady_turn_at_speed(model, phi - h, v)
-    thd_phi, psid_phi = (tp - tm) / (2 * h), (pp - pm) / (2 * h)
-    hv = 1e-6 * max(1.0, v)
-    tp, pp = steady_turn_at_speed(model, phi, v + hv)
-    tm, pm = steady_turn_at_speed(model, phi, v - hv)
-    thd_v, psid_v = (tp - tm) / (2 * hv), (pp - pm) / (2 * hv)
-    need = [[thd_phi - A[2][1], 0.0, g_t, thd_v], [psid_phi - A[3][1], 0.0, g_p, psid_v]]
-    F = _zeros(4, 4)
-    F[0][1], F[1][1] = g_t, g_p
-    for c in range(4):
-        F[2][c], F[3][c] = _solve2(B[2][0], B[2][1], B[3][0], B[3][1], need[0][c], need[1][c])
-    return F
-
-
-def design_point_stdlib(model: Any, phi: float, v: float,
-                        weights: dict[str, float]) -> tuple[float, float, Matrix, Matrix]:
-    """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): LQR on :func:`lqr_problem`
-    with this module's Riccati solver :func:`care`, and :func:`feedforward`.
-    (:func:`torus_fmu.control.design_point` solves the same problem with scipy.)
-    """
-    thd, psid = steady_turn_at_speed(model, phi, v)
-    Aa, Ba, Q, R = lqr_problem(model, (phi, 0.0, thd, psid), weights)
-    X = care(Aa, Ba, Q, R)
-    K = _matmul(_matmul(_inverse(R), _transpose(Ba)), X)
-    return thd, psid, K, feedforward(model, phi, v, Aa, Ba)
-
-
-def design_schedule_stdlib(model: Any, phi_grid: list[float], speed_grid: list[float],
-                           weights: dict[str, float], params: dict[str, float],
-                           margin: float = 1.15) -> dict[str, Any]:
-    """The gain schedule of :func:`torus_fmu.control.design_schedule`, in plain floats.
-
-    Same layout (usable by :class:`GainSchedule`), without the closed loop eigenvalues.
-    Raises ValueError if the design fails at a grid point (e.g. not stabilizable).
-    """
-    if 0.0 not in phi_grid:
-        raise ValueError("the roll grid must contain 0 (straight running)")
-    j0 = phi_grid.index(0.0)
-    out: dict[str, Any] = {"format": SCHEDULE_FORMAT, "params": dict(params),
-                           "weights": dict(weights), "phi_grid": list(phi_grid),
-                           "speed_grid": list(speed_grid), "phi_max": [], "theta_dot": [],
-                           "psi_dot": [], "K": [], "F": [],
-                           "description": "redesigned at initialization (control_law, stdlib)"}
-    for v in speed_grid:
-        row: dict[int, tuple] = {}
-        for j, phi in enumerate(phi_grid):
-            if phi != 0.0 and slowest_turn(model, phi) * margin >= v:
-                continue
-            row[j] = design_point_stdlib(model, phi, v, weights)
-        lo = hi = j0
-        while lo - 1 in row:
-            lo -= 1
-        while hi + 1 in row:
-            hi += 1
-        out["phi_max"].append(min(-phi_grid[lo], phi_grid[hi]))
-        pts = [row[min(max(j, lo), hi)] for j in range(len(phi_grid))]
-        out["theta_dot"].append([p[0] for p in pts])
-        out["psi_dot"].append([p[1] for p in pts])
-        out["K"].append([p[2] for p in pts])
-        out["F"].append([p[3] for p in pts])
-    return out

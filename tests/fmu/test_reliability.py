@@ -203,7 +203,7 @@ FAKE = {
     "fmu/__init__.py": "",
     **{f"{m}.py": f"raise ImportError('the fake torus_fmu.{m} was imported')\n"
        for m in ("defaults", "dynamics", "integrator", "profiles", "control_law",
-                 "control_schedule", "control", "analysis", "cosim")},
+                 "control_design", "control", "analysis", "cosim")},
     "fmu/base.py": "raise ImportError('the fake torus_fmu.fmu.base was imported')\n",
     "fmu/rolling_torus.py": "raise ImportError('fake')\n",
     "fmu/steering_controller.py": "raise ImportError('fake')\n",

@@ -6,7 +6,7 @@ controller's inputs, read the torques (direct feedthrough), set them as the toru
 then doStep both over [t_k, t_k + h]. Both FMUs are initialized with consistent values
 (the controller's measured inputs are the torus's initial outputs).
 
-The numbers checked are the requirements of issue 5 on the paper's wheel (see
+The numbers checked are the controller's requirements on the paper's wheel (see
 tests/test_control.py for the same manoeuvres on the physics core).
 """
 
@@ -27,7 +27,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Discard, fmi2Error
 from fmpy.validation import validate_fmu
 
-from torus_fmu import analysis, control, paper_wheel
+from torus_fmu import analysis, control, control_design, paper_wheel, steady
+from torus_fmu.control_law import packaged_schedule
 
 from .helpers import STATE_NAMES, open_fmu
 
@@ -50,12 +51,14 @@ def torus_path(built_fmus):
 @pytest.fixture(scope="module")
 def turn():
     wheel = paper_wheel()
-    psid = analysis.steady_yaw_rates(wheel, PHI18, THD135)[0]
+    psid = steady.steady_yaw_rates(wheel, PHI18, THD135)[0]
     return psid, wheel.speed(PHI18, THD135, psid)
 
 
 def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_start=None):
-    """Run the coupled FMUs; returns arrays of t, the measurements and the torques."""
+    """Run the coupled FMUs; returns arrays of t, the measurements, the controller's torque
+    commands (``tau_steer``, ``tau_drive``) and the torques the torus received, read back
+    from it (``applied_steer``, ``applied_drive``; zero when ``closed`` is False)."""
     tor = open_fmu(torus_path, "torus")
     ctl = open_fmu(ctrl_path, "controller")
     try:
@@ -63,7 +66,7 @@ def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_sta
         m = tor.get(*MEAS)
         pr, vr = refs(0.0)
         ctl.initialize(phi_ref=pr, speed_ref=vr, **dict(zip(MEAS, m)), **(ctrl_start or {}))
-        keys = ("t", *MEAS, "tau_steer", "tau_drive")
+        keys = ("t", *MEAS, "tau_steer", "tau_drive", "applied_steer", "applied_drive")
         out = {k: [] for k in keys}
         n = int(round(t_end / h))
         for k in range(n + 1):
@@ -71,12 +74,13 @@ def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_sta
             m = tor.get(*MEAS)
             pr, vr = refs(t)
             ctl.set(phi_ref=pr, speed_ref=vr, **dict(zip(MEAS, m)))
-            tau = ctl.get("tau_steer", "tau_drive") if closed else [0.0, 0.0]
-            for key, val in zip(keys, (t, *m, *tau)):
+            cmd = ctl.get("tau_steer", "tau_drive")
+            tau = cmd if closed else [0.0, 0.0]
+            tor.set(tau_steer=tau[0], tau_drive=tau[1])
+            for key, val in zip(keys, (t, *m, *cmd, *tor.get("tau_steer", "tau_drive"))):
                 out[key].append(val)
             if k == n:
                 break
-            tor.set(tau_steer=tau[0], tau_drive=tau[1])
             try:
                 tor.slave.doStep(t, h)
             except FMICallException:  # the wheel fell (open loop): stop there
@@ -91,10 +95,10 @@ def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_sta
 # ---------------------------------------------------------------------- interface
 def test_validates_clean(ctrl_fmu):
     assert validate_fmu(str(ctrl_fmu)) == []
-    out = subprocess.run([sys.executable, "-m", "fmpy.command_line", "validate", str(ctrl_fmu)],
+    out = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(ctrl_fmu)],
                          capture_output=True, text=True)
-    if out.returncode == 0:
-        assert "No problems found" in out.stdout
+    assert out.returncode == 0, out.stderr
+    assert "No problems found" in out.stdout
 
 
 def test_interface_matches_the_rolling_torus(ctrl_fmu, torus_path):
@@ -114,7 +118,7 @@ def test_interface_matches_the_rolling_torus(ctrl_fmu, torus_path):
                 "m": "kg", "Ix": "kg.m2", "Iy": "kg.m2", "g": "m/s2", "castor_angle": "rad"}
     for name, unit in expected.items():
         assert v[name].causality == "parameter" and v[name].unit == unit, name
-    wheel = control.wheel_parameters(paper_wheel())
+    wheel = control_design.wheel_parameters(paper_wheel())
     for name, val in wheel.items():
         assert float(v[name].start) == val
     for x in md.modelVariables:  # a unit on every Real
@@ -127,11 +131,15 @@ def test_interface_matches_the_rolling_torus(ctrl_fmu, torus_path):
 
 def test_runtime_is_standard_library_only_and_carries_no_torus_fmu(ctrl_fmu):
     with zipfile.ZipFile(ctrl_fmu) as z:
-        sources = {n: z.read(n).decode() for n in z.namelist()
+        names = z.namelist()
+        sources = {n: z.read(n).decode() for n in names
                    if n.startswith("resources/") and n.endswith(".py")
                    and "/pythonfmu/" not in n}
-    assert any("control_law" in n for n in sources)
-    assert any("control_schedule" in n for n in sources)
+        (data,) = [n for n in names if n.endswith("/gain_schedule.json")]
+        assert data.startswith("resources/_tfcore_")  # beside the FMU's copy of control_law
+        assert json.loads(z.read(data)) == packaged_schedule()
+    assert any(n.endswith("/control_law.py") for n in sources)
+    assert any(n.endswith("/control_design.py") for n in sources)
     for name, src in sources.items():
         for node in ast.walk(ast.parse(src)):
             mods = []
@@ -195,7 +203,9 @@ def test_open_loop_diverges_where_closed_loop_holds(torus_path, ctrl_fmu, turn):
     assert np.max(dev) > 5.0 * DEG
     assert doubled < 1.0
     assert np.min(dev[ol["t"] >= 5.0]) > 0.2 * DEG
-    assert np.all(ol["tau_steer"] == 0.0)
+    # the torus ran undriven while the (disconnected) controller asked for real torques
+    assert np.all(ol["applied_steer"] == 0.0) and np.all(ol["applied_drive"] == 0.0)
+    assert np.max(np.abs(ol["tau_steer"])) > 1.0
 
 
 def test_roll_steps_at_constant_speed(torus_path, ctrl_fmu, turn):
@@ -209,7 +219,7 @@ def test_roll_steps_at_constant_speed(torus_path, ctrl_fmu, turn):
                 ref = lv
         return ref * DEG, v
 
-    thd0 = control.steady_turn_at_speed(paper_wheel(), 0.0, v)[0]
+    thd0 = steady.steady_turn_at_speed(paper_wheel(), 0.0, v)[0]
     r = closed_loop(torus_path, ctrl_fmu, [0, 0, 0, 0, 0, 0, thd0, 0.0], 16.0, 0.005, refs)
     assert r["t"][-1] == pytest.approx(16.0)
     lines = []
@@ -348,7 +358,7 @@ def test_another_wheel_is_redesigned_at_initialization_and_controlled(torus_path
     wheel = {"m": 17.0, "castor_angle": 0.05}
     model = paper_wheel(**wheel)
     thd = -140.0 * DEG
-    psid = analysis.steady_yaw_rates(model, PHI18, thd)[0]
+    psid = steady.steady_yaw_rates(model, PHI18, thd)[0]
     ev = np.linalg.eigvals(analysis.linearize(model, (PHI18, 0.0, thd, psid))[0])
     assert np.max(ev.real) > 0.5  # unstable open loop for this wheel too
     v = model.speed(PHI18, thd, psid)
@@ -381,10 +391,9 @@ def test_another_wheel_is_redesigned_at_initialization_and_controlled(torus_path
 def test_constant_references_from_start_values_with_simulate_fmu(ctrl_fmu):
     """Alone, with the measured inputs at a steady turn, the torques stay ~0 (a grid node)."""
     wheel = paper_wheel()
-    sched = json.loads(__import__("torus_fmu.control_schedule",
-                                  fromlist=["SCHEDULE_JSON"]).SCHEDULE_JSON)
+    sched = packaged_schedule()
     v = sched["speed_grid"][8]
-    thd, psid = control.steady_turn_at_speed(wheel, PHI18, v)
+    thd, psid = steady.steady_turn_at_speed(wheel, PHI18, v)
     res = fmpy.simulate_fmu(str(ctrl_fmu), stop_time=1.0, output_interval=0.01,
                             start_values={"phi": PHI18, "theta_dot": thd, "psi_dot": psid,
                                           "speed": v, "phi_ref": PHI18, "speed_ref": v},

@@ -87,6 +87,8 @@ class FmuSpec:
     ``slave_module``: dotted name of the slave source (inside ``torus_fmu``).
     ``core_modules``: ``torus_fmu/<name>.py`` files vendored beside ``base.py``.
     ``cross_check``: reference manoeuvre for the cross-check files, or None.
+    ``data_files``: ``torus_fmu/<name>`` data files copied beside the vendored core
+    modules (so into the FMU's resources, where the core reads them beside itself).
     ``source``: optional path of the slave source file, overriding the one of
     ``slave_module`` (out-of-tree or modified slaves, e.g. in tests).
     """
@@ -96,6 +98,7 @@ class FmuSpec:
     core_modules: tuple[str, ...] = ("defaults", "profiles", "dynamics", "integrator")
     cross_check: CrossCheck | None = None
     source: Path | None = None
+    data_files: tuple[str, ...] = ()
 
     def source_path(self) -> Path:
         """Path of the slave source file."""
@@ -139,8 +142,8 @@ REGISTRY: list[FmuSpec] = [
     FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus",
             ("defaults", "profiles", "dynamics", "integrator"), _rolling_torus_manoeuvre()),
     FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller",
-            ("defaults", "profiles", "dynamics", "steady", "control_law", "control_schedule"),
-            None),
+            ("defaults", "profiles", "dynamics", "steady", "control_law", "control_design"),
+            None, data_files=("gain_schedule.json",)),
 ]
 
 
@@ -185,11 +188,13 @@ def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
     core = {m: (PACKAGE_DIR / f"{m}.py").read_text(encoding="utf-8") for m in spec.core_modules}
     for m, src in core.items():
         _check_core(m, src, set(core))
+    data = {n: (PACKAGE_DIR / n).read_text(encoding="utf-8") for n in spec.data_files}
     for mod, level in _imports(base_src):
         if not level and mod.split(".")[0] not in _STDLIB | {"pythonfmu"}:
             raise ValueError(f"base.py imports {mod!r}: only stdlib and pythonfmu allowed")
     h = hashlib.sha256()
-    for label, src in [("slave", slave_src), ("base", base_src), *sorted(core.items())]:
+    for label, src in [("slave", slave_src), ("base", base_src), *sorted(core.items()),
+                       *sorted(data.items())]:
         h.update(label.encode() + b"\0" + src.encode("utf-8") + b"\0")
     digest = h.hexdigest()[:12]
     package = f"_tfcore_{digest}"
@@ -216,6 +221,8 @@ def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
     (pkg_dir / "base.py").write_text(base_src, encoding="utf-8")
     for m, src in core.items():
         (pkg_dir / f"{m}.py").write_text(src, encoding="utf-8")
+    for n, src in data.items():
+        (pkg_dir / n).write_text(src, encoding="utf-8")
     slave_path = stage / f"{module}.py"
     slave_path.write_text(new_src, encoding="utf-8")
     return package, module, slave_path
