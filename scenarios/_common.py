@@ -18,6 +18,7 @@ from torus_fmu.cosim import CoSimResult, Master, Unit, connect_by_name, find_fmu
 
 __all__ = [
     "CONTROLLER",
+    "NO_TORQUE",
     "arg_parser",
     "TORUS",
     "closed_loop",
@@ -38,6 +39,8 @@ __all__ = [
 
 TORUS = "torus"
 CONTROLLER = "controller"
+#: the inputs of an open-loop torus: no torques
+NO_TORQUE = {f"{TORUS}.tau_drive": 0.0, f"{TORUS}.tau_steer": 0.0}
 
 
 def deg(x: Any) -> Any:
@@ -56,8 +59,9 @@ def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
 
 
 def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:
-    """Connections: torus outputs -> controller inputs of the same name, tau_* -> torus."""
-    return connect_by_name(torus, controller) + connect_by_name(controller, torus)
+    """Connections by name in both directions: torus outputs -> controller inputs of the
+    same name, the controller's tau_* -> the torus."""
+    return connect_by_name(torus, controller)
 
 
 def arg_parser(doc: str | None, duration: float) -> argparse.ArgumentParser:

@@ -92,7 +92,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         phi0 = PHI + sign * math.radians(disturbance_deg)
         key = "plus" if sign > 0 else "minus"
         torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
-        runs[f"open_{key}"] = C.run([torus], [], duration, step_size)
+        runs[f"open_{key}"] = C.run([torus], [], duration, step_size,
+                                     inputs=C.NO_TORQUE)
         torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
         ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v_ref)
         conns = C.closed_loop(torus, ctrl)

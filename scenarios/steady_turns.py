@@ -59,7 +59,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         pred = prediction(model, PHI, thd)
         torus = C.torus_unit(fmu_dir, phi=PHI + delta_phi, theta_dot=thd,
                              psi_dot=pred["psi_dot"], tolerance=1e-10, max_step=0.01)
-        res = C.run([torus], [], duration, step_size,
+        res = C.run([torus], [], duration, step_size, inputs=C.NO_TORQUE,
                     record=[f"torus.{n}" for n in ("phi", "phi_dot", "theta_dot", "psi_dot",
                                                    "x", "y", "speed", "energy")])
         t, phid = res.time, res["torus.phi_dot"]
@@ -96,9 +96,10 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         for n in r.names:
             if n != "time":
                 data[tag + n[5:]][: len(r.data)] = r[n]
-    from torus_fmu.cosim import write_csv
+    from fmpy.util import write_csv
 
-    csv = write_csv(C.out_path(out_dir, NAME + ".csv"), data)
+    csv = C.out_path(out_dir, NAME + ".csv")
+    write_csv(str(csv), data)
 
     fig, ax = C.figure(len(runs), 2, figsize=(11, 3.2 * len(runs)), squeeze=False)
     for i, e in enumerate(runs):

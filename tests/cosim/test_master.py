@@ -1,0 +1,154 @@
+"""The master (torus_fmu.cosim.master): exact loop trajectories and the project's FMUs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from torus_fmu.cosim import FMUNotFoundError, Master, Unit, find_fmu
+
+from .loop import X0, G, H, jacobi_reference, loop
+
+
+def test_gauss_seidel_ordering_has_no_delay(loop_fmus):
+    units, conns = loop(loop_fmus)
+    with Master(units, conns, H, ordering="gauss-seidel") as m:
+        res = m.simulate(2.0)
+    assert res.ok and res.steps == 20
+    k = np.arange(21)
+    np.testing.assert_allclose(res.time, k * H, atol=1e-12)
+    np.testing.assert_allclose(res["plant.x"], X0 * (1.0 - G * H) ** k, rtol=1e-12)
+    np.testing.assert_allclose(res["ctrl.y"], -G * res["plant.x"], rtol=1e-12)
+
+
+def test_jacobi_ordering_lags_one_step(loop_fmus):
+    units, conns = loop(loop_fmus)
+    with Master(units, conns, H, ordering="jacobi") as m:
+        res = m.simulate(2.0)
+    assert res.ok
+    np.testing.assert_allclose(res["plant.x"], jacobi_reference(20), rtol=1e-12)
+
+
+def test_outputs_are_exchanged_at_initialization(loop_fmus):
+    """The controller leaves initialization seeing the plant's start value, so neither
+    ctrl.x nor plant.u starts at a wrong zero."""
+    units, conns = loop(loop_fmus, x0=0.7)
+    with Master(units, conns, H) as m:
+        res = m.simulate(0.3)
+    assert res["ctrl.x"][0] == pytest.approx(0.7, abs=0)
+    assert res["ctrl.y"][0] == pytest.approx(-G * 0.7, rel=1e-15)
+    assert res["plant.u"][0] == pytest.approx(-G * 0.7, rel=1e-15)
+    # the first step already uses u = -g x0
+    assert res["plant.x"][1] == pytest.approx(0.7 * (1.0 - G * H), rel=1e-14)
+
+
+def test_input_signals_are_sampled_and_held(loop_fmus):
+    units = [Unit("plant", loop_fmus["Integrator"], {"x": 0.0})]
+    with Master(units, [], 0.01) as m:
+        res = m.simulate(1.0, inputs={"plant.u": lambda t: 1.0 if t >= 0.5 - 1e-12 else 0.0})
+    assert res.ok
+    assert res["plant.x"][-1] == pytest.approx(0.5, abs=1e-12)
+    assert res["plant.u"][0] == 0.0 and res["plant.u"][-1] == 1.0
+
+
+def test_start_values_override_per_run(loop_fmus):
+    units, conns = loop(loop_fmus)
+    with Master(units, conns, H) as m:
+        a = m.simulate(0.5)
+        b = m.simulate(0.5, start_values={"plant": {"x": 3.0}})
+    assert a["plant.x"][0] == X0 and b["plant.x"][0] == 3.0
+    np.testing.assert_allclose(b["plant.x"], 3.0 * a["plant.x"], rtol=1e-12)
+
+
+def test_discard_ends_the_run_cleanly_with_what_was_recorded(loop_fmus):
+    # positive feedback: x_k = 0.2 * 1.2^k passes x_max = 0.3 in the 3rd step
+    units, conns = loop(loop_fmus, x0=0.2, g=-2.0, x_max=0.3)
+    with Master(units, conns, H) as m:
+        res = m.simulate(1.0)
+        assert res.status == "discard" and not res.ok
+        assert "plant" in res.message and "Discard" in res.message
+        assert res.steps == 2
+        np.testing.assert_allclose(res.time, [0.0, 0.1, 0.2], atol=1e-12)
+        np.testing.assert_allclose(res["plant.x"], [0.2, 0.24, 0.288], rtol=1e-12)
+        # the instances were freed: the same master runs again
+        again = m.simulate(0.2)
+        assert again.ok and again.steps == 2
+
+
+def test_bad_configurations_are_refused(loop_fmus, tmp_path):
+    units, conns = loop(loop_fmus)
+    with pytest.raises(ValueError, match="ordering"):
+        Master(units, conns, H, ordering="random")
+    with pytest.raises(ValueError, match="not an input"):
+        Master(units, [("plant.x", "ctrl.y")], H)
+    with pytest.raises(ValueError, match="two connections"):
+        Master(units, conns + [("plant.x", "plant.u")], H)
+    with Master(units, conns, H) as m, pytest.raises(ValueError, match="whole"):
+        m.simulate(0.25)
+    with pytest.raises(FMUNotFoundError, match="build_fmu.py"):
+        Master([Unit("torus", tmp_path / "RollingTorus.fmu")], [], H)
+    with pytest.raises(FMUNotFoundError, match="torus-fmu build"):
+        find_fmu(tmp_path, "SteeringController")
+
+
+def test_csv_is_in_fmpy_format(loop_fmus, tmp_path):
+    from fmpy.util import read_csv
+
+    units, conns = loop(loop_fmus)
+    with Master(units, conns, H) as m:
+        res = m.simulate(1.0)
+    path = res.write_csv(tmp_path / "loop.csv")
+    header = path.read_text().splitlines()[0]
+    assert header.startswith('"time",') and '"plant.x"' in header
+    back = read_csv(path)
+    assert back.dtype.names == res.names
+    for n in res.names:
+        np.testing.assert_array_equal(back[n], res[n])
+
+
+
+def test_torus_fall_ends_the_run_with_the_fmu_reason(built_fmus):
+    torus = Unit("torus", built_fmus["RollingTorus"].fmu,
+                 {"phi": math.radians(30.0), "theta_dot": -1.0, "tau_drive": 0.0,
+                  "tau_steer": 0.0})  # slow: it falls over
+    with Master([torus], [], 0.01) as m:
+        res = m.simulate(10.0)
+        bad = m.simulate(1.0, start_values={"torus": {"phi_max": 2.0}})
+    assert res.status == "discard" and "fell" in res.message
+    assert 0 < res.steps < 1000 and len(res.data) == res.steps + 1
+    assert np.all(np.diff(res.time) > 0) and np.all(np.isfinite(res["torus.phi"]))
+    assert abs(res["torus.phi"][-1]) < 1.2 < abs(res["torus.phi"][-1]) + 0.2
+    # an invalid parameter: refused at initialization, quoted when the first step is refused
+    assert bad.status == "discard" and bad.steps == 0 and "phi_max" in bad.message
+
+
+def test_connect_by_name_wires_both_directions(loop_fmus):
+    """Every input whose name is an output of another unit, whichever unit comes first."""
+    from torus_fmu.cosim import connect_by_name
+
+    a = Unit("a", loop_fmus["Integrator"])   # input u, output x
+    b = Unit("b", loop_fmus["Gain"])         # input x, output y
+    assert connect_by_name(a, b) == [("a.x", "b.x")]
+    assert connect_by_name(b, a) == [("a.x", "b.x")]
+    c = Unit("c", loop_fmus["Integrator"])
+    with pytest.raises(ValueError, match="b.x: the outputs a, c"):
+        connect_by_name(a, b, c)
+
+
+def test_unconnected_inputs_warn_or_are_refused(loop_fmus):
+    from torus_fmu.cosim import UnconnectedInputWarning
+
+    units = [Unit("plant", loop_fmus["Integrator"]), Unit("ctrl", loop_fmus["Gain"], {"g": G})]
+    with Master(units, "by_name", H) as m:       # ctrl.y is not named u: plant.u is loose
+        assert m.connections == [("plant.x", "ctrl.x")]
+        assert m.unconnected_inputs() == ["plant.u"]
+        with pytest.warns(UnconnectedInputWarning, match="plant.u"):
+            m.simulate(0.2)
+        assert m.unconnected_inputs(inputs=["plant.u"]) == []
+        assert m.unconnected_inputs(start_values={"plant": {"u": 0.0}}) == []
+    with Master(units, "by_name", H, strict=True) as m:
+        with pytest.raises(ValueError, match="plant.u"):
+            m.simulate(0.2)
+        assert m.simulate(0.2, inputs={"plant.u": 0.0}).ok
