@@ -352,6 +352,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench.main(["--size", args.size, "--dist", args.dist, "--out", args.out])
 
 
+def cmd_docs(args: argparse.Namespace) -> int:
+    from .docsite import DocsUnavailable, build_docs
+
+    try:
+        with _Stage(1, 1, "documentation site (Sphinx, notebooks executed)"):
+            index = build_docs(args.out)
+    except DocsUnavailable as err:
+        raise CLIError(str(err)) from None
+    except RuntimeError as err:
+        print(f"torus-fmu docs: {err}", file=sys.stderr)
+        return 1
+    print(index)
+    return 0
+
+
 # --------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -408,6 +423,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("bench", cmd_bench, "run the benchmarks (table + JSON)")
     p.add_argument("--size", choices=["tiny", "full"], default="full", help="problem size")
     p.add_argument("--out", default="bench/results", help="output folder (bench/results)")
+
+    p = add("docs", cmd_docs, "build the documentation site offline into docs/_build/html "
+            "(warnings are errors; executes the example notebooks)")
+    p.add_argument("--out", default=str(Path("docs") / "_build" / "html"),
+                   help="output folder (docs/_build/html)")
     return parser
 
 

@@ -1,0 +1,89 @@
+"""Sphinx directives that generate documentation from the project's own declarations.
+
+``.. fmu-variables:: RollingTorus`` renders the interface table of an FMU from the
+``VARIABLES`` tuple of its slave class (the same ``Var`` declarations the build writes
+into ``modelDescription.xml``), so the documented interface cannot drift from the FMU.
+Optional ``:causality: input,output`` keeps only those causalities.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+
+from docutils import nodes
+from docutils.parsers.rst import Directive, directives
+from docutils.statemachine import StringList
+
+
+def _slave_class(model_name: str):
+    from torus_fmu.fmu.build import spec_by_name
+
+    spec = spec_by_name(model_name)
+    return getattr(importlib.import_module(spec.slave_module), model_name)
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|") if text else ""
+
+
+def _start(v) -> str:  # noqa: ANN001 - a Var
+    if v.causality == "output" and v.initial != "exact":
+        return ""
+    return f"{v.start:g}" if isinstance(v.start, float) else str(v.start)
+
+
+def variable_rows(model_name: str, causalities: list[str] | None = None) -> list[list[str]]:
+    """[name, causality, unit, start, description] for every variable of the FMU."""
+    rows = []
+    for v in _slave_class(model_name).VARIABLES:
+        if causalities and v.causality not in causalities:
+            continue
+        rows.append([f"``{v.name}``", v.causality, v.unit, _start(v), _cell(v.description)])
+    return rows
+
+
+class FmuVariables(Directive):
+    required_arguments = 1
+    option_spec = {"causality": directives.unchanged}
+    has_content = False
+
+    def run(self) -> list[nodes.Node]:
+        model = self.arguments[0]
+        causalities = None
+        if "causality" in self.options:
+            causalities = [c.strip() for c in self.options["causality"].split(",")]
+        rows = variable_rows(model, causalities)
+        lines = [".. list-table::", "   :header-rows: 1", "   :widths: 14 10 8 8 60", ""]
+        header = ["variable", "causality", "unit", "start", "meaning"]
+        for row in [header, *rows]:
+            lines.append(f"   * - {row[0]}")
+            lines.extend(f"     - {cell if cell else ' '}" for cell in row[1:])
+        container = nodes.container()
+        self.state.nested_parse(StringList(lines, source=f"fmu-variables {model}"),
+                                self.content_offset, container)
+        return container.children
+
+
+#: a bar in a docstring's plain text (|theta_dot| as an absolute value), not yet escaped
+_PLAIN_BAR = re.compile(r"(?<!\\)\|")
+
+
+def _escape_bars(text: str) -> str:
+    """Escape the bars of ``text`` outside ``literals`` (grid tables are left alone)."""
+    if "\n+-" in text or "\n+=" in text:
+        return text
+    parts = text.split("``")
+    parts[::2] = [_PLAIN_BAR.sub(r"\\|", part) for part in parts[::2]]
+    return "``".join(parts)
+
+
+def escape_absolute_values(app, what, name, obj, options, lines) -> None:  # noqa: ANN001
+    """The docstrings write absolute values as |x| in plain text; keep them text."""
+    lines[:] = _escape_bars("\n".join(lines)).split("\n")
+
+
+def setup(app):  # noqa: ANN001, ANN201 - Sphinx's signature
+    app.add_directive("fmu-variables", FmuVariables)
+    app.connect("autodoc-process-docstring", escape_absolute_values)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}

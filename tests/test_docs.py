@@ -1,0 +1,91 @@
+"""The documentation site as a reader gets it: ``torus-fmu docs`` builds it offline.
+
+One build (warnings are errors, the example notebooks executed) into a scratch folder,
+then the pages are read back: every FMU variable in the generated interface tables,
+the notebooks' figures rendered, math and scripts served from the site itself.
+"""
+
+from __future__ import annotations
+
+import html
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from torus_fmu.docsite import missing_packages
+from torus_fmu.fmu.rolling_torus import RollingTorus
+from torus_fmu.fmu.steering_controller import SteeringController
+
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = sorted(p.stem for p in (ROOT / "examples").glob("*.ipynb"))
+
+pytestmark = pytest.mark.skipif(bool(missing_packages()),
+                                reason=f"docs extra missing: {missing_packages()}")
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("site") / "html"
+    res = subprocess.run([sys.executable, "-m", "torus_fmu.cli", "docs", "--out", str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, f"docs build failed:\n{res.stdout[-3000:]}\n{res.stderr[-6000:]}"
+    assert res.stdout.strip().endswith("index.html")
+    return out
+
+
+def _text(page: Path) -> str:
+    return html.unescape(re.sub(r"<[^>]+>", " ", page.read_text(encoding="utf-8")))
+
+
+def test_there_are_three_example_notebooks():
+    assert len(NOTEBOOKS) == 3, NOTEBOOKS
+
+
+def test_every_page_of_the_toctree_is_built(site):
+    for page in ("index", "getting-started", "physics", "interfaces", "behaviour", "cosim",
+                 "controller", "scenarios", "benchmarks", "api", "changelog"):
+        assert (site / f"{page}.html").is_file(), page
+
+
+@pytest.mark.parametrize("cls", [RollingTorus, SteeringController], ids=lambda c: c.__name__)
+def test_interface_tables_list_every_variable_with_its_unit(site, cls):
+    text = _text(site / "interfaces.html")
+    section = text[text.index(cls.__name__):]
+    for v in cls.VARIABLES:
+        row = re.search(rf"\b{re.escape(v.name)}\s+{v.causality}\s+{re.escape(v.unit)}\b", section)
+        assert row, f"{cls.__name__}.{v.name} ({v.causality}, {v.unit}) missing from the table"
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_notebooks_ran_and_their_figures_are_in_the_site(site, name):
+    page = site / "examples" / f"{name}.html"
+    source = page.read_text(encoding="utf-8")
+    assert "Traceback" not in source, f"{name}: a cell failed"
+    images = re.findall(r'<img[^>]+src="([^"]+\.png)"', source)
+    assert images, f"{name}: no figure in the rendered notebook"
+    for src in images:
+        assert (page.parent / src).is_file(), f"{name}: {src} not in the site"
+    # the cells' printed output is there (every notebook prints a measured number)
+    assert re.search(r'class="[^"]*output[^"]*"', source), name
+
+
+def test_site_needs_no_network(site):
+    for page in site.rglob("*.html"):
+        source = page.read_text(encoding="utf-8")
+        remote = re.findall(r'<(?:script|link)[^>]+(?:src|href)="(https?:[^"]+)"', source)
+        assert not remote, f"{page.name} loads {remote}"
+    physics = (site / "physics.html").read_text(encoding="utf-8")
+    scripts = re.findall(r'<script[^>]+src="([^"]*mathjax[^"]*)"', physics, flags=re.I)
+    assert scripts, "no MathJax script on the physics page"
+    assert all((site / s).is_file() for s in scripts), scripts
+    assert physics.count('class="math') >= 5
+
+
+def test_api_reference_documents_the_physics_core(site):
+    text = _text(site / "api.html")
+    for name in ("TorusModel", "StandardTorus", "DormandPrince45", "steady_yaw_rates",
+                 "stability_chart"):
+        assert name in text, name
