@@ -52,11 +52,18 @@ def test_every_page_of_the_toctree_is_built(site):
 
 @pytest.mark.parametrize("cls", [RollingTorus, SteeringController], ids=lambda c: c.__name__)
 def test_interface_tables_list_every_variable_with_its_unit(site, cls):
-    text = _text(site / "interfaces.html")
-    section = text[text.index(cls.__name__):]
+    source = (site / "interfaces.html").read_text(encoding="utf-8")
+    section = source[source.index(f'id="{cls.__name__.lower()}"'):]
+    table = section[section.index("<table"):section.index("</table>")]
+    rows = {}
+    for tr in re.findall(r"<tr[^>]*>(.*?)</tr>", table, flags=re.S)[1:]:
+        cells = [html.unescape(re.sub(r"<[^>]+>", "", c)).strip()
+                 for c in re.findall(r"<td[^>]*>(.*?)</td>", tr, flags=re.S)]
+        rows[cells[0]] = cells
+    assert list(rows) == [v.name for v in cls.VARIABLES]
     for v in cls.VARIABLES:
-        row = re.search(rf"\b{re.escape(v.name)}\s+{v.causality}\s+{re.escape(v.unit)}\b", section)
-        assert row, f"{cls.__name__}.{v.name} ({v.causality}, {v.unit}) missing from the table"
+        assert rows[v.name][1:3] == [v.causality, v.unit], rows[v.name]
+        assert rows[v.name][4] == v.description
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)

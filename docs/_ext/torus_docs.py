@@ -13,7 +13,6 @@ import re
 
 from docutils import nodes
 from docutils.parsers.rst import Directive, directives
-from docutils.statemachine import StringList
 
 
 def _slave_class(model_name: str):
@@ -21,10 +20,6 @@ def _slave_class(model_name: str):
 
     spec = spec_by_name(model_name)
     return getattr(importlib.import_module(spec.slave_module), model_name)
-
-
-def _cell(text: str) -> str:
-    return text.replace("|", "\\|") if text else ""
 
 
 def _start(v) -> str:  # noqa: ANN001 - a Var
@@ -39,11 +34,26 @@ def variable_rows(model_name: str, causalities: list[str] | None = None) -> list
     for v in _slave_class(model_name).VARIABLES:
         if causalities and v.causality not in causalities:
             continue
-        rows.append([f"``{v.name}``", v.causality, v.unit, _start(v), _cell(v.description)])
+        rows.append([v.name, v.causality, v.unit, _start(v), v.description])
     return rows
 
 
+def _row(cells: list[str], header: bool = False) -> nodes.row:
+    row = nodes.row()
+    for i, text in enumerate(cells):
+        para = nodes.paragraph()
+        if i == 0 and not header:
+            para += nodes.literal(text=text)
+        else:
+            para += nodes.Text(text)
+        row += nodes.entry("", para)
+    return row
+
+
 class FmuVariables(Directive):
+    """``fmu-variables MODEL``: the interface table of an FMU, built as docutils nodes
+    (not as markup text, so it renders the same inside MyST and reStructuredText)."""
+
     required_arguments = 1
     option_spec = {"causality": directives.unchanged}
     has_content = False
@@ -53,16 +63,19 @@ class FmuVariables(Directive):
         causalities = None
         if "causality" in self.options:
             causalities = [c.strip() for c in self.options["causality"].split(",")]
-        rows = variable_rows(model, causalities)
-        lines = [".. list-table::", "   :header-rows: 1", "   :widths: 14 10 8 8 60", ""]
         header = ["variable", "causality", "unit", "start", "meaning"]
-        for row in [header, *rows]:
-            lines.append(f"   * - {row[0]}")
-            lines.extend(f"     - {cell if cell else ' '}" for cell in row[1:])
-        container = nodes.container()
-        self.state.nested_parse(StringList(lines, source=f"fmu-variables {model}"),
-                                self.content_offset, container)
-        return container.children
+        widths = [14, 10, 8, 8, 60]
+        table = nodes.table(classes=["fmu-variables"])
+        group = nodes.tgroup(cols=len(header))
+        table += group
+        group.extend(nodes.colspec(colwidth=w) for w in widths)
+        thead = nodes.thead()
+        thead += _row(header, header=True)
+        group += thead
+        body = nodes.tbody()
+        body.extend(_row(cells) for cells in variable_rows(model, causalities))
+        group += body
+        return [table]
 
 
 #: a bar in a docstring's plain text (|theta_dot| as an absolute value), not yet escaped
