@@ -58,6 +58,7 @@ html_static_path: list[str] = []
 
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "jupyter_execute"]
 suppress_warnings = ["myst.header"]
+smartquotes = False  # names and code in descriptions stay as written
 
 
 def _copy_examples(app) -> None:  # noqa: ANN001 - Sphinx's signature
