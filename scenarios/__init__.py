@@ -1,9 +1,13 @@
 """The torus_fmu scenarios: each module has ``run(out_dir='results', fmu_dir='dist', ...)``
-returning a summary dict and ``main()`` for ``python -m scenarios.<name>``.
+returning a summary dict and ``main(argv)`` for ``python -m scenarios.<name>`` (and for
+``torus-fmu scenario NAME ...``), which returns the exit status.
 
-``SCENARIOS`` maps each name to its ``run`` function (what ``torus-fmu scenario NAME``
-calls); :func:`module` returns a scenario's module; ``FLAGSHIP`` is the closed-loop scenario
-``torus-fmu demo`` runs. The modules are imported on first use.
+Importing this package registers every scenario in :mod:`torus_fmu.scenario_registry`
+(the project's ``pyproject.toml`` points the entry-point group ``torus_fmu.scenarios``
+here, which is how the command line finds them without importing this package by name).
+``SCENARIOS`` maps each name to its ``run`` function; :func:`module` returns a scenario's
+module; ``FLAGSHIP`` is the closed-loop scenario ``torus-fmu demo`` runs. The modules are
+imported on first use.
 """
 
 from __future__ import annotations
@@ -13,13 +17,29 @@ from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
-__all__ = ["FLAGSHIP", "NAMES", "SCENARIOS", "module"]
+from torus_fmu import scenario_registry
 
-#: scenario names in the issue's order
-NAMES = ("free_rolling", "steady_turns", "stabilized_turn", "lean_manoeuvre", "acceleration")
+__all__ = ["DESCRIPTIONS", "FLAGSHIP", "NAMES", "SCENARIOS", "module"]
+
+#: name -> one-line description (``torus-fmu scenario --list``), in the documented order
+DESCRIPTIONS = {
+    "free_rolling": "undriven wheel released leaned: periodic roll, wavy track, energy flat",
+    "steady_turns": "the paper's Fig. 3 turns at 18 deg (112, 135, 200 deg/s): "
+                    "stable, diverging, stable, against the linearization",
+    "stabilized_turn": "flagship: the unstable 18 deg / 135 deg/s turn, open loop falls, "
+                       "the SteeringController holds it (and the same system as SSP)",
+    "lean_manoeuvre": "closed-loop roll-reference steps 0 -> 15 -> -15 -> 0 deg "
+                      "(or a slalom) with the ground track",
+    "acceleration": "closed-loop speed ramp through the unstable window 118-152 deg/s "
+                    "at 18 deg roll; the same drive without steering falls",
+}
+NAMES = tuple(DESCRIPTIONS)
 
 #: the flagship closed-loop scenario (run by ``torus-fmu demo``)
 FLAGSHIP = "stabilized_turn"
+
+for _name, _text in DESCRIPTIONS.items():
+    scenario_registry.register(_name, f"{__name__}.{_name}", _text, flagship=_name == FLAGSHIP)
 
 
 def module(name: str) -> ModuleType:

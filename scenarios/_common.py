@@ -14,7 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu.cosim import CoSimResult, Master, Unit, connect_by_name, find_fmu
+from torus_fmu import plotting, results
+from torus_fmu.cosim import CoSimResult, FMUNotFoundError, Unit
+from torus_fmu.messages import EXIT_STATUS, MessageLog, run_end
+from torus_fmu.systems import (
+    CONTROLLER,
+    TORUS,
+    closed_loop,
+    controller_unit,
+    run,
+    torus_unit,
+)
 
 __all__ = [
     "CONTROLLER",
@@ -23,6 +33,10 @@ __all__ = [
     "closed_loop",
     "controller_unit",
     "deg",
+    "describe_end",
+    "number",
+    "positive",
+    "execute",
     "figure",
     "measure_frequency",
     "measure_growth_rate",
@@ -36,37 +50,48 @@ __all__ = [
     "write_result",
 ]
 
-TORUS = "torus"
-CONTROLLER = "controller"
-
 
 def deg(x: Any) -> Any:
     """Radians -> degrees (arrays or floats), for plot axes and summaries only."""
     return np.degrees(x)
 
 
-def torus_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
-    """The RollingTorus instance ``torus`` with start values (initial state, parameters)."""
-    return Unit(TORUS, find_fmu(fmu_dir, "RollingTorus"), dict(start))
+def positive(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
+    return value
 
 
-def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
-    """The SteeringController instance ``controller`` with start values (e.g. references)."""
-    return Unit(CONTROLLER, find_fmu(fmu_dir, "SteeringController"), dict(start))
+def number(text: str) -> float:
+    """An argparse type: a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text} must be finite")
+    return value
 
 
-def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:
-    """Connections: torus outputs -> controller inputs of the same name, tau_* -> torus."""
-    return connect_by_name(torus, controller) + connect_by_name(controller, torus)
-
-
-def arg_parser(doc: str | None, duration: float) -> argparse.ArgumentParser:
-    """The command line every scenario shares: ``--out``, ``--dist``, ``--duration``."""
-    p = argparse.ArgumentParser(description=(doc or "").splitlines()[0] if doc else None)
+def arg_parser(doc: str | None, duration: float, step: float,
+               prog: str | None = None) -> argparse.ArgumentParser:
+    """The command line every scenario shares: ``--out``, ``--dist``, ``--duration``,
+    ``--step`` (each scenario adds its own options: every argument of its ``run``)."""
+    p = argparse.ArgumentParser(prog=prog,
+                                description=(doc or "").splitlines()[0] if doc else None,
+                                epilog="Exit status: 0 done, 2 bad arguments or FMUs not "
+                                       "built, 3 a run the scenario needs ended early.")
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--dist", default="dist", help="folder of the built FMUs (dist)")
-    p.add_argument("--duration", type=float, default=duration,
+    p.add_argument("--duration", type=positive, default=duration,
                    help=f"simulated time in s ({duration:g})")
+    p.add_argument("--step", dest="step_size", type=positive, default=step,
+                   help=f"communication step in s ({step:g})")
     return p
 
 
@@ -77,30 +102,67 @@ def out_path(out_dir: str | os.PathLike, name: str) -> Path:
     return d / name
 
 
-def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str) -> Path:
-    """Write a result as ``out_dir/<name>.csv`` in fmpy's CSV format."""
-    return result.write_csv(out_path(out_dir, name + ".csv"))
+def describe_end(result: CoSimResult, stop_time: float, label: str = "") -> dict[str, Any]:
+    """How a co-simulation run ended, from its FMUs' messages: ``{"status": "completed" |
+    "ended_early" | "failed", "end_time": s, "message": the cause in words}``."""
+    t_last = float(result.time[-1]) if len(result.data) else 0.0
+    log = MessageLog().add_lines(result.log)
+    end = run_end(log, t_last, stop_time)
+    if end.status == "completed" and result.status != "ok":  # the master saw more than the log
+        end = type(end)(results.status_of(result.status), t_last, stop_time, result.message)
+    return {"label": label, "status": end.status, "end_time": end.end_time,
+            "stop_time": float(stop_time), "message": end.cause, "sentence": end.sentence}
+
+
+def model_description(fmu: Any) -> Any:
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu), validate=False)
+
+
+def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str,
+                 units: Sequence[Unit], stop_time: float, model: str,
+                 inputs: Mapping[str, Any] | None = None) -> Path:
+    """Write a run as ``out_dir/<name>.csv`` (fmpy's format) with its sidecar
+    ``<name>.meta.json`` (:mod:`torus_fmu.results`): units of every column, each unit's
+    parameters and start values, the inputs, how the run ended."""
+    unit_of: dict[str, str] = {}
+    params: dict[str, Any] = {}
+    for u in units:
+        md = model_description(u.fmu)
+        unit_of.update(results.fmu_units(md, prefix=u.name + "."))
+        params[u.name] = results.fmu_parameters(md, u.start_values)
+    end = describe_end(result, stop_time)
+    return results.write_result(
+        out_path(out_dir, name + ".csv"), result.data, model=model, units=unit_of,
+        parameters=params, start_values={u.name: dict(u.start_values) for u in units},
+        inputs={k: (v if isinstance(v, (int, float)) else "signal (see the scenario)")
+                for k, v in (inputs or {}).items()},
+        status=end["status"], message=end["message"], end_time=end["end_time"])
+
+
+def execute(parser: argparse.ArgumentParser, run_fn: Any, **kwargs: Any) -> int:
+    """Run a scenario for its command line: a missing FMU or a bad value is one line on
+    stderr and exit status 2; otherwise the exit status from the summary (see
+    :data:`torus_fmu.messages.EXIT_STATUS`: 3 when a run the scenario needs ended early)."""
+    import sys
+
+    try:
+        summary = run_fn(**kwargs)
+    except (FMUNotFoundError, ValueError) as err:
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 2
+    return EXIT_STATUS.get(summary.get("status", "completed"), 0)
 
 
 def figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Any, Any]:
-    """A matplotlib figure on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt.subplots(nrows, ncols, **kw)
+    """A matplotlib figure in the project's style (:func:`torus_fmu.plotting.figure`)."""
+    return plotting.figure(nrows, ncols, **kw)
 
 
 def save_figure(fig: Any, out_dir: str | os.PathLike, name: str) -> Path:
     """Save ``fig`` as ``out_dir/<name>.png`` and close it."""
-    import matplotlib.pyplot as plt
-
-    path = out_path(out_dir, name + ".png")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return plotting.save(fig, out_path(out_dir, name + ".png"), dpi=110)
 
 
 def time_axes(*axes: Any) -> None:
@@ -180,11 +242,3 @@ def measure_growth_rate(t: np.ndarray, y: np.ndarray, hi: float) -> tuple[float,
     return float(sol.x), float(t[n - 1])
 
 
-def run(units: Sequence[Unit], connections: Sequence[tuple[str, str]], stop_time: float,
-        step_size: float, ordering: str = "gauss-seidel",
-        inputs: Mapping[str, Any] | None = None, record: Sequence[str] | None = None,
-        record_interval: int = 1) -> CoSimResult:
-    """One master run (FMUs extracted, simulated, cleaned up)."""
-    with Master(units, connections, step_size, ordering=ordering) as m:
-        return m.simulate(stop_time, inputs=inputs, record=record,
-                          record_interval=record_interval)

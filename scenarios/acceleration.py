@@ -53,10 +53,11 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
             return v1
         return v0 + (v1 - v0) * (t - t_ramp0) / ramp_time
 
-    torus = C.torus_unit(fmu_dir, phi=PHI, theta_dot=thd0, psi_dot=psid0)
+    torus_cl = C.torus_unit(fmu_dir, phi=PHI, theta_dot=thd0, psi_dot=psid0)
     ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v0)
-    res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,
+    res = C.run([torus_cl, ctrl], C.closed_loop(torus_cl, ctrl), duration, step_size,
                 inputs={"controller.speed_ref": speed_ref})
+    end = C.describe_end(res, duration)
     t = res.time
     thd = res["torus.theta_dot"]
     err = np.abs(res["torus.phi"] - PHI)
@@ -64,7 +65,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     vr = np.array([speed_ref(x) for x in t])
     sp_err = np.abs(res["torus.speed"] - vr) / vr
     summary: dict[str, Any] = {
-        "scenario": NAME, "phi_ref_deg": 18.0, "status": res.status, "message": res.message,
+        "scenario": NAME, "phi_ref_deg": 18.0, "status": end["status"],
+        "message": end["message"],
         "t_end_s": float(t[-1]),
         "unstable_window_deg_s": (math.degrees(lo), math.degrees(hi)),
         "speed_ref_from_to_m_s": (v0, v1), "ramp_s": (t_ramp0, t_ramp1),
@@ -96,23 +98,33 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         torus = C.torus_unit(fmu_dir, phi=PHI, theta_dot=thd0, psi_dot=psid0)
         ol = C.run([torus], [], duration, step_size,
                    inputs={"torus.tau_drive": tau_drive, "torus.tau_steer": 0.0})
+        ol_end = C.describe_end(ol, duration)
+        ol_units = [torus]
         ol_err = np.abs(ol["torus.phi"] - PHI)
         ol_in = (-ol["torus.theta_dot"] >= lo) & (-ol["torus.theta_dot"] <= hi)
         summary["open_loop"] = {
-            "status": ol.status, "message": ol.message, "t_end_s": float(ol.time[-1]),
+            "status": ol_end["status"], "message": ol_end["message"],
+            "t_end_s": float(ol.time[-1]),
             "max_roll_error_deg": float(np.degrees(ol_err.max())),
             "time_to_2deg_error_s": float(ol.time[np.argmax(ol_err > math.radians(2.0))])
             if (ol_err > math.radians(2.0)).any() else math.nan,
             "window_entered_s": float(ol.time[ol_in][0]) if ol_in.any() else math.nan,
         }
 
-    csv = C.write_result(res, out_dir, NAME)
+    csvs = [str(C.write_result(res, out_dir, NAME, [torus_cl, ctrl], duration,
+                               model="Acceleration",
+                               inputs={"controller.speed_ref": "ramp (see the scenario)"}))]
+    if ol is not None:
+        csvs.append(str(C.write_result(ol, out_dir, NAME + "_open_loop", ol_units, duration,
+                                       model="RollingTorus",
+                                       inputs={"torus.tau_drive": "closed loop's tau_drive",
+                                               "torus.tau_steer": 0.0})))
     fig, ax = C.figure(2, 2, figsize=(12, 8))
     ax[0, 0].plot(t, C.deg(res["torus.phi"]), label="closed loop")
     if ol is not None:
         ax[0, 0].plot(ol.time, C.deg(ol["torus.phi"]), "--", color="gray",
                       label="open loop, same tau_drive, no steering"
-                      + (" (fell)" if ol.status == "discard" else ""))
+                      + (" (fell)" if ol_end["status"] == "ended_early" else ""))
     ax[0, 0].axhline(18.0, color="k", lw=0.6)
     ax[0, 0].set_ylabel("roll phi (deg)")
     ax[0, 0].legend(fontsize=7)
@@ -141,7 +153,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     fig.suptitle(f"Acceleration through the unstable window at phi_ref = 18 deg: speed_ref "
                  f"{v0:.3f} -> {v1:.3f} m/s over {ramp_time:g} s", fontsize=10)
     png = C.save_figure(fig, out_dir, NAME)
-    summary["csv"] = str(csv)
+    summary["csv"] = csvs
     summary["png"] = [str(png)]
     if not quiet:
         w = summary["window_entered_exited_s"]
@@ -160,17 +172,29 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                      f"{o['max_roll_error_deg']:.1f} deg"
                      + (f", 2 deg at {o['time_to_2deg_error_s']:.2f} s" if
                         math.isfinite(o["time_to_2deg_error_s"]) else "")
-                     + (", the wheel fell" if o["status"] == "discard" else ""))
-        print(line + (f"; {res.message}" if res.message else ""))
+                     + (f"; that run {ol_end['sentence']}" if o["status"] != "completed"
+                        else ""))
+        print(line)
+        if end["status"] != "completed":
+            print(f"[{NAME}] the closed-loop run {end['sentence']}")
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m scenarios.acceleration [--out D] [--dist D] [--duration S]``."""
-    p = C.arg_parser(__doc__, duration=26.0)
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """Command line: ``python -m scenarios.acceleration [--ramp-time S] ...``."""
+    p = C.arg_parser(__doc__, duration=26.0, step=0.005, prog=prog)
+    p.add_argument("--ramp-time", type=C.positive, default=20.0,
+                   help="duration of the speed ramp in s, from t = 2 s (20)")
+    p.add_argument("--thd-start", type=C.positive, default=110.0,
+                   help="|theta_dot| of the starting turn in deg/s (110)")
+    p.add_argument("--thd-end", type=C.positive, default=170.0,
+                   help="|theta_dot| of the final turn in deg/s (170)")
+    p.add_argument("--no-open-loop", action="store_true",
+                   help="skip the open-loop replay of the drive torque")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
-    return 0
+    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+                     step_size=a.step_size, ramp_time=a.ramp_time, thd_start_deg=a.thd_start,
+                     thd_end_deg=a.thd_end, open_loop=not a.no_open_loop)
 
 
 if __name__ == "__main__":

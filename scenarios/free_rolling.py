@@ -51,7 +51,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     e0 = float(energy[0])
     drift = float(np.max(np.abs(energy - e0)) / abs(e0))
 
-    csv = C.write_result(res, out_dir, NAME)
+    end = C.describe_end(res, duration)
+    csv = C.write_result(res, out_dir, NAME, [torus], duration, model="RollingTorus")
     fig, ax = C.figure(2, 2, figsize=(11, 7.5))
     ax[0, 0].plot(t, C.deg(phi))
     ax[0, 0].set_ylabel("roll phi (deg)")
@@ -73,8 +74,9 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
 
     summary = {
         "scenario": NAME,
-        "status": res.status,
-        "message": res.message,
+        "status": end["status"],
+        "message": end["message"],
+        "end_time_s": end["end_time"],
         "duration_s": float(t[-1]),
         "roll_min_deg": float(np.degrees(phi.min())),
         "roll_max_deg": float(np.degrees(phi.max())),
@@ -94,17 +96,22 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
               f"oscillates between {summary['roll_min_deg']:.2f} and "
               f"{summary['roll_max_deg']:.2f} deg, period {period:.4f} s (energy integral "
               f"{period_pred:.4f} s); mean yaw rate {summary['mean_yaw_rate_deg_s']:.2f} deg/s;"
-              f" energy {e0:.4f} J flat to {drift:.1e} (relative)"
-              + (f"; {res.message}" if res.message else ""))
+              f" energy {e0:.4f} J flat to {drift:.1e} (relative)")
+        if end["status"] != "completed":
+            print(f"[{NAME}] the run {end['sentence']}")
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m scenarios.free_rolling [--out D] [--dist D] [--duration S]``."""
-    p = C.arg_parser(__doc__, duration=10.0)
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """Command line: ``python -m scenarios.free_rolling [--phi0 DEG] [--theta-dot0 RAD_S] ...``."""
+    p = C.arg_parser(__doc__, duration=10.0, step=0.01, prog=prog)
+    p.add_argument("--phi0", type=C.number, default=20.0,
+                   help="initial roll angle in deg (20)")
+    p.add_argument("--theta-dot0", type=C.number, default=-6.0,
+                   help="initial pitch rate in rad/s, negative = forward (-6)")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
-    return 0
+    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+                     step_size=a.step_size, phi0=math.radians(a.phi0), theta_dot0=a.theta_dot0)
 
 
 if __name__ == "__main__":

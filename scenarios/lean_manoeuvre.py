@@ -66,11 +66,12 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ctrl = C.controller_unit(fmu_dir, phi_ref=0.0, speed_ref=speed)
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,
                 inputs={"controller.phi_ref": ref})
+    end = C.describe_end(res, duration)
     t, phi = res.time, res["torus.phi"]
     speed_err = np.abs(res["torus.speed"] - speed) / speed
     summary: dict[str, Any] = {
         "scenario": NAME, "pattern": pattern, "speed_ref_m_s": speed,
-        "step_size_s": step_size, "status": res.status, "message": res.message,
+        "step_size_s": step_size, "status": end["status"], "message": end["message"],
         "t_end_s": float(t[-1]), "max_speed_error_rel": float(speed_err.max()),
         "peak_tau_steer_Nm": float(np.abs(res["controller.tau_steer"]).max()),
         "peak_tau_drive_Nm": float(np.abs(res["controller.tau_drive"]).max())}
@@ -97,7 +98,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
             summary["max_roll_error_vs_filtered_ref_deg"] = float(
                 np.degrees(np.max(np.abs(phi - res["controller.phi_ref_filtered"]))))
 
-    csv = C.write_result(res, out_dir, NAME)
+    csv = C.write_result(res, out_dir, NAME, [torus, ctrl], duration, model="LeanManoeuvre",
+                         inputs={"controller.phi_ref": f"{pattern} (see the scenario)"})
     fig, ax = C.figure(2, 2, figsize=(12, 8))
     ax[0, 0].plot(t, C.deg(res["controller.phi_ref"]), "k--", lw=0.9, label="phi_ref")
     if "controller.phi_ref_filtered" in res.names:
@@ -135,19 +137,26 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                     f"controller's filtered reference: max "
                     f"{summary.get('max_roll_error_vs_filtered_ref_deg', math.nan):.3f} deg)")
         print(f"[{NAME}] at {speed:g} m/s: {body}; max speed error "
-              f"{100 * summary['max_speed_error_rel']:.3f} %"
-              + (f"; {res.message}" if res.message else ""))
+              f"{100 * summary['max_speed_error_rel']:.3f} %")
+        if end["status"] != "completed":
+            print(f"[{NAME}] the run {end['sentence']}")
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     """Command line: ``python -m scenarios.lean_manoeuvre [--pattern steps|slalom] ...``."""
-    p = C.arg_parser(__doc__, duration=16.0)
-    p.add_argument("--speed", type=float, default=1.5, help="speed reference (m/s)")
-    p.add_argument("--pattern", choices=("steps", "slalom"), default="steps")
+    p = C.arg_parser(__doc__, duration=16.0, step=0.005, prog=prog)
+    p.add_argument("--speed", type=C.positive, default=1.5, help="speed reference in m/s (1.5)")
+    p.add_argument("--pattern", choices=("steps", "slalom"), default="steps",
+                   help="roll reference: steps 0 -> A -> -A -> 0, or a slalom (steps)")
+    p.add_argument("--amplitude", type=C.positive, default=15.0,
+                   help="roll reference amplitude A in deg (15)")
+    p.add_argument("--period", type=C.positive, default=4.0,
+                   help="slalom period in s (4)")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, speed=a.speed, pattern=a.pattern)
-    return 0
+    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+                     step_size=a.step_size, speed=a.speed, pattern=a.pattern,
+                     amplitude=a.amplitude * DEG, period=a.period)
 
 
 if __name__ == "__main__":

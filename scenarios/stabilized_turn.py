@@ -30,24 +30,19 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel
 from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, write_ssp
+from torus_fmu.systems import FLAGSHIP_TURN, green_turn
 
 from . import _common as C
 
 NAME = "stabilized_turn"
-PHI = math.radians(18.0)
-THETA_DOT = -math.radians(135.0)
+PHI, THETA_DOT = FLAGSHIP_TURN
 BAND = math.radians(0.2)
 
 
 def operating_point() -> dict[str, float]:
     """The green-branch steady turn at 18 deg, 135 deg/s: yaw rate, speed, eigenvalue."""
-    model = paper_wheel()
-    psid, _ = analysis.steady_yaw_rates(model, PHI, THETA_DOT)
-    ev = analysis.equilibrium_eigenvalues(model, PHI, THETA_DOT, psid)
-    return {"psi_dot": psid, "speed": model.speed(PHI, THETA_DOT, psid),
-            "lambda": float(np.max(ev.real))}
+    return green_turn(PHI, THETA_DOT)
 
 
 def closed_loop_metrics(res: Any, speed_ref: float, t_hold: float = 5.0) -> dict[str, float]:
@@ -88,15 +83,19 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     op = operating_point()
     v_ref = op["speed"]
     runs: dict[str, Any] = {}
+    units: dict[str, list] = {}
     for sign in (+1.0, -1.0):
         phi0 = PHI + sign * math.radians(disturbance_deg)
         key = "plus" if sign > 0 else "minus"
         torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
         runs[f"open_{key}"] = C.run([torus], [], duration, step_size)
+        units[f"open_{key}"] = [torus]
         torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
         ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v_ref)
         conns = C.closed_loop(torus, ctrl)
         runs[f"closed_{key}"] = C.run([torus, ctrl], conns, duration, step_size)
+        units[f"closed_{key}"] = [torus, ctrl]
+    ends = {k: C.describe_end(r, duration, k) for k, r in runs.items()}
 
     summary: dict[str, Any] = {
         "scenario": NAME, "phi_ref_deg": 18.0, "theta_dot_deg_s": math.degrees(THETA_DOT),
@@ -108,18 +107,28 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         ol, cl = runs[f"open_{key}"], runs[f"closed_{key}"]
         dev = np.degrees(np.abs(ol["torus.phi"] - PHI))
         summary[f"open_loop_{key}"] = {
-            "status": ol.status, "message": ol.message,
+            "status": ends[f"open_{key}"]["status"], "message": ends[f"open_{key}"]["message"],
             "t_end_s": float(ol.time[-1]),
             "max_roll_deviation_deg": float(dev.max()),
             "time_to_5deg_deviation_s": float(ol.time[np.argmax(dev > 5.0)]) if (dev > 5.0).any()
             else math.nan,
-            "fell": ol.status == "discard",
+            "fell": ends[f"open_{key}"]["status"] == "ended_early",
         }
-        summary[f"closed_loop_{key}"] = {"status": cl.status, "message": cl.message,
+        summary[f"closed_loop_{key}"] = {"status": ends[f"closed_{key}"]["status"],
+                                         "message": ends[f"closed_{key}"]["message"],
                                          **closed_loop_metrics(cl, v_ref)}
+    # the scenario needs both closed loops to reach the stop time; the open loops falling
+    # is what it shows
+    summary["status"] = max((ends["closed_plus"]["status"], ends["closed_minus"]["status"]),
+                            key=("completed", "ended_early", "failed").index)
 
-    csv = C.write_result(runs["closed_plus"], out_dir, NAME)
-    csv_ol = C.write_result(runs["open_plus"], out_dir, NAME + "_open_loop")
+    # every run: the flagship (closed loop, + disturbance) as stabilized_turn.csv
+    csvs = []
+    for key, file in (("closed_plus", NAME), ("closed_minus", NAME + "_closed_minus"),
+                      ("open_plus", NAME + "_open_plus"), ("open_minus", NAME + "_open_minus")):
+        model = "StabilizedTurn" if key.startswith("closed") else "RollingTorus"
+        csvs.append(str(C.write_result(runs[key], out_dir, file, units[key], duration,
+                                       model=model)))
 
     # ---------------------------------------------------------------- plots
     fig, ax = C.figure(2, 2, figsize=(12, 8))
@@ -128,7 +137,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         ol, cl = runs[f"open_{key}"], runs[f"closed_{key}"]
         lab = f"{'+' if key == 'plus' else '-'}{disturbance_deg:g} deg"
         ax[0, 0].plot(ol.time, C.deg(ol["torus.phi"]), "--", color=colors[key],
-                      label=f"open loop, {lab}" + (" (fell)" if ol.status == "discard" else ""))
+                      label=f"open loop, {lab}"
+                      + (" (fell)" if ends[f"open_{key}"]["status"] == "ended_early" else ""))
         ax[0, 0].plot(cl.time, C.deg(cl["torus.phi"]), color=colors[key],
                       label=f"closed loop, {lab}")
         ax[0, 1].semilogy(cl.time, C.deg(np.abs(cl["torus.phi"] - PHI)) + 1e-12,
@@ -210,7 +220,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                      fontsize=10)
         pngs.append(str(C.save_figure(fig, out_dir, NAME + "_engines")))
 
-    summary["csv"] = [str(csv), str(csv_ol)]
+    summary["csv"] = csvs
     summary["png"] = pngs
     if not quiet:
         op_, om = summary["open_loop_plus"], summary["open_loop_minus"]
@@ -237,16 +247,24 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                      f"Jacobi vs Gauss-Seidel: "
                      f"{e['max_abs_diff_jacobi_vs_gauss_seidel']['torus.phi']:.1e} rad")
         print(line)
+        for key, e in ends.items():
+            if e["status"] != "completed":
+                print(f"[{NAME}] {key.replace('_', ' loop, ')} run {e['sentence']}")
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m scenarios.stabilized_turn [--out D] [--dist D] [--duration S]``."""
-    p = C.arg_parser(__doc__, duration=35.0)
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """Command line: ``python -m scenarios.stabilized_turn [--disturbance DEG] ...``."""
+    p = C.arg_parser(__doc__, duration=35.0, step=0.005, prog=prog)
+    p.add_argument("--disturbance", type=C.number, default=1.0,
+                   help="roll disturbance in deg, run with both signs (1)")
     p.add_argument("--no-engines", action="store_true", help="skip the SSP/libcosim run")
+    p.add_argument("--engine-duration", type=C.positive, default=None,
+                   help="simulated time of the engine comparison in s (the duration)")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, engines=not a.no_engines)
-    return 0
+    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+                     step_size=a.step_size, disturbance_deg=a.disturbance,
+                     engines=not a.no_engines, engine_duration=a.engine_duration)
 
 
 if __name__ == "__main__":

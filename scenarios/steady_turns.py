@@ -63,10 +63,12 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                     record=[f"torus.{n}" for n in ("phi", "phi_dot", "theta_dot", "psi_dot",
                                                    "x", "y", "speed", "energy")])
         t, phid = res.time, res["torus.phi_dot"]
+        end = C.describe_end(res, duration)
         entry: dict[str, Any] = {"theta_dot_deg_s": -d,
                                  "psi_dot_deg_s": math.degrees(pred["psi_dot"]),
-                                 "speed_m_s": pred["speed"], "status": res.status,
-                                 "message": res.message, "t_end": float(t[-1])}
+                                 "speed_m_s": pred["speed"], "status": end["status"],
+                                 "message": end["message"], "t_end": float(t[-1]),
+                                 "end": end, "unit": torus}
         if pred["unstable"]:
             rate, t_fit = C.measure_growth_rate(t, phid, hi=fit_limit)
             entry.update(prediction="unstable", growth_rate_pred=pred["growth_rate"],
@@ -96,9 +98,26 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         for n in r.names:
             if n != "time":
                 data[tag + n[5:]][: len(r.data)] = r[n]
-    from torus_fmu.cosim import write_csv
+    from torus_fmu import results
 
-    csv = write_csv(C.out_path(out_dir, NAME + ".csv"), data)
+    units: dict[str, str] = {}
+    params: dict[str, Any] = {}
+    start: dict[str, Any] = {}
+    for e in runs:
+        tag = f"torus{abs(e['theta_dot_deg_s']):.0f}"
+        md = C.model_description(e["unit"].fmu)
+        units.update(results.fmu_units(md, prefix=tag + "."))
+        params[tag] = results.fmu_parameters(md, e["unit"].start_values)
+        start[tag] = dict(e["unit"].start_values)
+    worst = max(runs, key=lambda e: results.STATUSES.index(e["status"]))
+    csv = results.write_result(
+        C.out_path(out_dir, NAME + ".csv"), data, model="SteadyTurns (3 RollingTorus runs)",
+        units={n: units.get(n, "") for n in data.dtype.names}, parameters=params,
+        start_values=start, inputs={"tau_drive": 0.0, "tau_steer": 0.0},
+        status=worst["status"],
+        message="; ".join(f"torus{abs(e['theta_dot_deg_s']):.0f}: {e['message']}"
+                          for e in runs if e["message"]),
+        end_time=float(data["time"][-1]))
 
     fig, ax = C.figure(len(runs), 2, figsize=(11, 3.2 * len(runs)), squeeze=False)
     for i, e in enumerate(runs):
@@ -138,7 +157,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     summary: dict[str, Any] = {"scenario": NAME, "phi_deg": 18.0, "delta_phi_rad": delta_phi}
     for e in runs:
         key = f"turn_{abs(e['theta_dot_deg_s']):.0f}"
-        summary[key] = {k: v for k, v in e.items() if k != "result"}
+        summary[key] = {k: v for k, v in e.items() if k not in ("result", "end", "unit")}
+    summary["status"] = worst["status"]
     summary["csv"] = str(csv)
     summary["png"] = [str(png)]
     if not quiet:
@@ -152,15 +172,26 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                 parts.append(f"{d:.0f} deg/s stable: omega {e['omega_meas']:.4f} rad/s "
                              f"(linearized {e['omega_pred']:.4f})")
         print(f"[{NAME}] phi = 18 deg, perturbation {delta_phi:g} rad: " + "; ".join(parts))
+        for e in runs:
+            if e["status"] != "completed":
+                print(f"[{NAME}] the run at {abs(e['theta_dot_deg_s']):.0f} deg/s "
+                      f"{e['end']['sentence']}")
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m scenarios.steady_turns [--out D] [--dist D] [--duration S]``."""
-    p = C.arg_parser(__doc__, duration=12.0)
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """Command line: ``python -m scenarios.steady_turns [--points 112 135 200] ...``."""
+    p = C.arg_parser(__doc__, duration=12.0, step=0.01, prog=prog)
+    p.add_argument("--points", type=C.positive, nargs="+", default=list(POINTS_DEG_S),
+                   metavar="DEG_S", help="pitch rates |theta_dot| in deg/s (112 135 200)")
+    p.add_argument("--delta-phi", type=C.number, default=1e-7,
+                   help="roll perturbation in rad (1e-7)")
+    p.add_argument("--fit-limit", type=C.positive, default=1e-5,
+                   help="|phi_dot| in rad/s up to which the growth rate is fitted (1e-5)")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
-    return 0
+    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+                     step_size=a.step_size, delta_phi=a.delta_phi, fit_limit=a.fit_limit,
+                     points_deg_s=tuple(a.points))
 
 
 if __name__ == "__main__":

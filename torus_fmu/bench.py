@@ -287,16 +287,16 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
     """The flagship closed loop (torus + controller, Gauss-Seidel) at 1 ms: wall time, RTF."""
     import math as _math
 
-    from scenarios import _common as C
-    from scenarios import stabilized_turn as S
+    from . import systems as S
 
     span = size["coupled"]
-    op = S.operating_point()
-    torus = C.torus_unit(fmu_dir, phi=S.PHI + _math.radians(1.0), theta_dot=S.THETA_DOT,
+    phi, theta_dot = S.FLAGSHIP_TURN
+    op = S.green_turn(phi, theta_dot)
+    torus = S.torus_unit(fmu_dir, phi=phi + _math.radians(1.0), theta_dot=theta_dot,
                          psi_dot=op["psi_dot"])
-    ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
+    ctrl = S.controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
     t0 = time.perf_counter()
-    res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 1e-3)
+    res = S.run([torus, ctrl], S.closed_loop(torus, ctrl), span, 1e-3)
     wall = time.perf_counter() - t0
     rtf = span / wall
     report(f"  closed loop {span:g} s at 1 ms ({res.status}): {wall:.2f} s wall, "
@@ -361,9 +361,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"bench_{args.size}.json"
     path.write_text(json.dumps(results, indent=2))
-    print(f"\ntargets (size {args.size}):")
-    for name, ok in results["targets"].items():
-        print(f"  {'met   ' if ok else 'MISSED'} {name}")
+    if args.size == "full":
+        print(f"\ntargets (size {args.size}):")
+        for name, ok in results["targets"].items():
+            print(f"  {'met   ' if ok else 'MISSED'} {name}")
+    else:  # a smoke run: too short to judge a target by
+        print(f"\nsize {args.size} is a smoke run (every section runs once, briefly); its "
+              "numbers are not measurements, so the targets are judged only with --size full")
     print(path)
     return 0
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -45,25 +46,59 @@ class _Stage:
 
 
 # --------------------------------------------------------------------- helpers
-def _parse_assignments(items: Sequence[str] | None, what: str) -> dict[str, float]:
-    """Parse ``NAME=VALUE`` pairs (VALUE a float; ``deg`` suffix converts to rad)."""
-    out: dict[str, float] = {}
+#: a number, optionally followed by a unit (``5``, ``-1e-3``, ``5deg``, ``-600 deg/s``)
+_VALUE = re.compile(r"^([-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|nan))\s*(.*)$",
+                    re.IGNORECASE)
+
+
+def _parse_assignments(items: Sequence[str] | None,
+                       what: str) -> dict[str, tuple[float, str, str]]:
+    """Parse ``NAME=VALUE[UNIT]`` pairs: name -> (number, unit text, the item as given).
+
+    The unit (``deg``, ``deg/s``, or the variable's own unit) is converted by
+    :func:`_to_si` against the variable's unit in the FMU's model description.
+    """
+    out: dict[str, tuple[float, str, str]] = {}
     for item in items or ():
         if "=" not in item:
             raise CLIError(f"{what} '{item}' is not of the form NAME=VALUE")
         name, _, text = item.partition("=")
         name, text = name.strip(), text.strip()
-        scale = 1.0
-        if text.endswith("deg"):
-            text, scale = text[:-3], math.pi / 180.0
-        try:
-            value = float(text) * scale
-        except ValueError:
-            raise CLIError(f"{what} '{item}': '{text}' is not a number") from None
+        m = _VALUE.match(text)
+        if not name or not m:
+            raise CLIError(f"{what} '{item}': '{text}' is not a number")
+        value = float(m.group(1))
         if not math.isfinite(value):
             raise CLIError(f"{what} '{item}': the value must be finite")
-        out[name] = value
+        out[name] = (value, m.group(2).strip(), item)
     return out
+
+
+def _to_si(what: str, item: str, value: float, unit_text: str, var: object,
+           md: object) -> float:
+    """``value`` given in ``unit_text`` as a value in the variable's unit.
+
+    Accepted: no unit, the variable's own unit, or one of its unit's display units in the
+    model description (``deg`` on ``rad``, ``deg/s`` on ``rad/s``), converted by the
+    display unit's factor and offset (display = factor * value + offset).
+    """
+    if not unit_text:
+        return value
+    unit = getattr(var, "unit", None) or ""
+    if unit_text == unit:
+        return value
+    displays = []
+    for u in getattr(md, "unitDefinitions", None) or ():
+        if u.name == unit:
+            displays = list(u.displayUnits)
+    for d in displays:
+        if d.name == unit_text:
+            return (value - (d.offset or 0.0)) / d.factor
+    accepted = " or ".join(f"'{x}'" for x in [unit] + [d.name for d in displays] if x)
+    raise CLIError(f"{what} '{item}': {var.name} is in {unit or 'no unit'}, so "
+                   f"'{unit_text}' does not apply"
+                   + (f" (give a plain number, or {accepted})" if accepted else
+                      " (give a plain number)"))
 
 
 def _fmu_path(fmu_dir: Path, name: str) -> Path:
@@ -83,6 +118,31 @@ def _positive(text: str) -> float:
     return value
 
 
+def _count(minimum: int) -> Callable[[str], int]:
+    """An argparse type: a whole number >= ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{text} must be at least {minimum}")
+        return value
+
+    return parse
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("torus-fmu")
+    except Exception:  # noqa: BLE001 - not installed: the package's own number
+        from . import __version__
+
+        return __version__
+
+
 # --------------------------------------------------------------------- commands
 def cmd_build(args: argparse.Namespace) -> int:
     from .fmu import build
@@ -93,6 +153,19 @@ def cmd_build(args: argparse.Namespace) -> int:
         print(r.fmu)
     _progress(f"built {len(results)} FMU(s) in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _check_fmu_file(path: Path) -> None:
+    """One line for a path that is not a readable FMU."""
+    import zipfile
+
+    if not path.exists():
+        raise CLIError(f"{path} does not exist")
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        raise CLIError(f"{path} is not an FMU (an FMU is a zip archive)")
+    with zipfile.ZipFile(path) as z:
+        if "modelDescription.xml" not in z.namelist():
+            raise CLIError(f"{path} is not an FMU (no modelDescription.xml in the archive)")
 
 
 def _validate(paths: Sequence[Path]) -> int:
@@ -116,8 +189,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if not paths:
         raise CLIError(f"no FMU given and none in {args.dist}: run 'torus-fmu build' first")
     for p in paths:
-        if not p.exists():
-            raise CLIError(f"{p} does not exist")
+        _check_fmu_file(p)
     return _validate(paths)
 
 
@@ -142,48 +214,106 @@ def _read_input_table(path: Path, names: set[str]):
     return table
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    import numpy as np
-    from fmpy import read_model_description, simulate_fmu
-    from fmpy.util import write_csv
+def _read_model(fmu: Path):
+    from fmpy import read_model_description
 
-    fmu = Path(args.fmu) if args.fmu else _fmu_path(Path(args.dist), "RollingTorus")
-    if not fmu.exists():
-        raise CLIError(f"{fmu} does not exist")
-    md = read_model_description(str(fmu))
-    variables = {v.name: v for v in md.modelVariables}
-    inputs = {n for n, v in variables.items() if v.causality == "input"}
-    start = _parse_assignments(args.start, "--start")
-    for name in start:
-        if name not in variables:
+    _check_fmu_file(fmu)
+    try:
+        return read_model_description(str(fmu))
+    except Exception as err:  # noqa: BLE001 - fmpy raises several kinds
+        raise CLIError(f"{fmu}: cannot read its model description: {err}") from None
+
+
+def _settable_start(md: object, variables: dict) -> list[str]:
+    """Variables ``--start`` may set: parameters and outputs with ``initial="exact"``."""
+    return [n for n, v in variables.items()
+            if v.causality == "parameter" or (v.causality == "output" and v.initial == "exact")]
+
+
+def _start_values(args: argparse.Namespace, md: object, variables: dict,
+                  fmu: Path) -> dict[str, float]:
+    """``--start`` as SI values; refused: unknown names, inputs, calculated outputs."""
+    start: dict[str, float] = {}
+    for name, (value, unit, item) in _parse_assignments(args.start, "--start").items():
+        var = variables.get(name)
+        if var is None:
             raise CLIError(f"--start {name}: no such variable in {fmu.name}")
-        if variables[name].causality == "input":
+        if var.causality == "input":
             raise CLIError(f"--start {name}: {name} is an input; use --input")
-    const = _parse_assignments(args.input, "--input")
-    for name in const:
+        settable = _settable_start(md, variables)
+        if name not in settable:
+            states = ", ".join(n for n in settable if variables[n].causality == "output")
+            raise CLIError(f"--start {name}: {name} is a calculated {var.causality} of "
+                           f"{md.modelName}, it has no start value (settable: parameters and "
+                           f"the initial state {states})")
+        start[name] = _to_si("--start", item, value, unit, var, md)
+    return start
+
+
+def _input_signal(args: argparse.Namespace, md: object, variables: dict, fmu: Path):
+    """The inputs as one table for fmpy (constants and tabulated columns), or None;
+    and a description of them for the title and the sidecar."""
+    import numpy as np
+
+    inputs = {n for n, v in variables.items() if v.causality == "input"}
+    const: dict[str, float] = {}
+    for name, (value, unit, item) in _parse_assignments(args.input, "--input").items():
         if name not in inputs:
             raise CLIError(f"--input {name}: not an input of {fmu.name} (inputs: {sorted(inputs)})")
+        const[name] = _to_si("--input", item, value, unit, variables[name], md)
     signal = None
     if args.input_csv:
         signal = _read_input_table(Path(args.input_csv), inputs)
         overlap = set(const) & set(signal.dtype.names[1:])
         if overlap:
             raise CLIError(f"{sorted(overlap)} given both as --input and in --input-csv")
-    if const or signal is not None:
-        # constant inputs (and inputs not given: their start values) as columns of one
-        # table, merged with the tabulated ones; fmpy then sees every input
-        if signal is None:
-            times = np.array([0.0, args.stop_time])
-            cols: dict = {}
-        else:
-            times = signal["time"]
-            cols = {n: signal[n] for n in signal.dtype.names[1:]}
-        for n in sorted(inputs):
-            if n not in cols:
-                value = const.get(n, float(variables[n].start or 0.0))
-                cols[n] = np.full(times.shape, value)
-        dtype = [("time", float)] + [(n, float) for n in cols]
-        signal = np.array(list(zip(times, *cols.values())), dtype=dtype)
+    described: dict[str, object] = {n: float(variables[n].start or 0.0) for n in sorted(inputs)}
+    described.update(const)
+    if signal is not None:
+        described.update({n: f"table {args.input_csv}" for n in signal.dtype.names[1:]})
+    if not const and signal is None:
+        return None, described
+    # constant inputs (and inputs not given: their start values) as columns of one
+    # table, merged with the tabulated ones; fmpy then sees every input
+    if signal is None:
+        times = np.array([0.0, args.stop_time])
+        cols: dict = {}
+    else:
+        times = signal["time"]
+        cols = {n: signal[n] for n in signal.dtype.names[1:]}
+    for n in sorted(inputs):
+        if n not in cols:
+            value = const.get(n, float(variables[n].start or 0.0))
+            cols[n] = np.full(times.shape, value)
+    dtype = [("time", float)] + [(n, float) for n in cols]
+    return np.array(list(zip(times, *cols.values())), dtype=dtype), described
+
+
+def _recorded(args: argparse.Namespace, variables: dict, fmu: Path) -> list[str]:
+    """Variables to record: ``--output`` names (checked) or every output; plus the inputs."""
+    names = [n for n, v in variables.items() if v.causality == "output"]
+    if args.output:
+        unknown = [n for n in args.output if n not in variables]
+        if unknown:
+            raise CLIError(f"--output {', '.join(unknown)}: no such variable in {fmu.name} "
+                           f"(outputs: {', '.join(names)})")
+        names = list(dict.fromkeys(args.output))
+    inputs = [n for n, v in variables.items() if v.causality == "input"]
+    return [n for n in names if n != "time"] + [n for n in inputs if n not in names]
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from fmpy import simulate_fmu
+
+    from . import results
+    from .messages import MessageLog, run_end
+
+    fmu = Path(args.fmu) if args.fmu else _fmu_path(Path(args.dist), "RollingTorus")
+    md = _read_model(fmu)
+    variables = {v.name: v for v in md.modelVariables}
+    start = _start_values(args, md, variables, fmu)
+    signal, inputs_used = _input_signal(args, md, variables, fmu)
+    record = _recorded(args, variables, fmu)
 
     t0 = time.perf_counter()
     last = {"wall": t0}
@@ -195,22 +325,63 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             _progress(f"  t = {time_:.3f} s ({100.0 * time_ / args.stop_time:.0f} %)")
         return True
 
-    _progress(f"simulating {fmu.name} for {args.stop_time} s, communication step {args.step} s")
-    result = simulate_fmu(
-        str(fmu), stop_time=args.stop_time, output_interval=args.step, start_values=start,
-        input=signal, step_finished=step_finished, output=args.output or None,
-        debug_logging=args.log, logger=None,
-    )
+    # logging on always: warnings are printed as they come, the error or terminal event
+    # that ended the run in the last line; every message (the debug chatter) with --log
+    log = MessageLog(echo=_progress, verbose=args.log, echo_statuses=(1,))
+    _progress(f"simulating {fmu.name} for {args.stop_time:g} s, communication step "
+              f"{args.step:g} s")
+    try:
+        result = simulate_fmu(
+            str(fmu), stop_time=args.stop_time, output_interval=args.step, start_values=start,
+            input=signal, step_finished=step_finished, output=record,
+            debug_logging=True, logger=log.logger,
+        )
+    except Exception as err:  # noqa: BLE001 - fmpy raises plain Exceptions
+        raise CLIError(f"the simulation could not run: {err}") from None
+    t_last = float(result["time"][-1]) if len(result) else 0.0
+    end = run_end(log, t_last, args.stop_time)
+    wall = time.perf_counter() - t0
+    if end.status == "failed" and end.end_time <= 0.0:
+        raise CLIError(f"invalid set-up, nothing was simulated: {end.cause}")
+    # an importer that stops at a Discard records the last state again, labelled with the
+    # step's start: give that row the event's time (results.end_row_at)
+    data = results.end_row_at(result, end.end_time if end.status != "completed" else None)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    csv = out / f"{fmu.stem}_simulate.csv"
-    write_csv(str(csv), result)
+    csv = results.write_result(
+        out / f"{fmu.stem}_simulate.csv", data, model=md.modelName,
+        units=results.fmu_units(md), parameters=results.fmu_parameters(md, start),
+        start_values=start, inputs=inputs_used, status=end.status, message=end.cause,
+        end_time=end.end_time, stop_time=args.stop_time, step=args.step)
     png = out / f"{fmu.stem}_simulate.png"
-    _plot_result(result, png)
-    _progress(f"done in {time.perf_counter() - t0:.1f} s; final time {result['time'][-1]:.4g} s")
+    _plot_result(data, png, _title(md.modelName, start, inputs_used, end, variables),
+                 variables)
     print(csv)
     print(png)
-    return 0
+    _progress(f"done in {wall:.1f} s: the run {end.sentence}")
+    return end.exit_status
+
+
+def _fmt_value(name: str, value: object, variables: dict) -> str:
+    """``phi = 5 deg`` (angles in degrees), ``theta_dot = -12 rad/s``, ``tau: table x``."""
+    if not isinstance(value, float):
+        return f"{name}: {value}"
+    unit = getattr(variables.get(name), "unit", "") or ""
+    if unit in ("rad", "rad/s"):
+        return f"{name} = {math.degrees(value):.4g} {unit.replace('rad', 'deg')}"
+    return f"{name} = {value:.4g}" + (f" {unit}" if unit and unit != "1" else "")
+
+
+def _title(model: str, start: dict, inputs: dict, end: object, variables: dict) -> str:
+    """The plot's title: the model, the start values and inputs used, how the run ended."""
+    def line(d: dict) -> str:
+        return ", ".join(_fmt_value(n, v, variables) for n, v in d.items())
+
+    parts = [f"{model}, start: {line(start) if start else 'the defaults'}",
+             f"inputs: {line(inputs) if inputs else 'none'}"]
+    if end.status != "completed":
+        parts.append(f"run {end.sentence}")
+    return "\n".join(parts)
 
 
 #: plot panels of ``simulate``: (title, variables, unit label, scale from SI)
@@ -219,6 +390,7 @@ _PANELS = (
     ("roll and yaw rate", ("phi_dot", "psi_dot"), "deg/s", 180.0 / math.pi),
     ("pitch rate", ("theta_dot",), "deg/s", 180.0 / math.pi),
     ("speed", ("speed",), "m/s", 1.0),
+    ("inputs: drive and steer torque", ("tau_drive", "tau_steer"), "N m", 1.0),
     ("contact force (tire on road)", ("F_long", "F_lat", "F_normal"), "N", 1.0),
     ("energy", ("energy",), "J", 1.0),
     ("supplied power", ("power",), "W", 1.0),
@@ -226,36 +398,37 @@ _PANELS = (
 )
 
 
-def _plot_result(result: numpy.ndarray, png: Path) -> None:
-    """Time histories by quantity (degrees for angles) and the ground track."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _plot_result(result: numpy.ndarray, png: Path, title: str, variables: dict) -> None:
+    """Time histories by quantity (degrees for angles), the torques, the ground track."""
+    from . import plotting
 
     names = set(result.dtype.names) - {"time"}
-    panels = [(title, [n for n in vs if n in names], unit, scale)
-              for title, vs, unit, scale in _PANELS if any(n in names for n in vs)]
+    panels = [(t, [n for n in vs if n in names], unit, scale)
+              for t, vs, unit, scale in _PANELS if any(n in names for n in vs)]
     known = {n for _, vs, _, _ in _PANELS for n in vs} | {"x", "y", "x_contact", "y_contact",
                                                           "theta", "z"}
-    panels += [(n, [n], "", 1.0) for n in sorted(names - known)]
+    for n in sorted(names - known):  # anything else, in its own unit (degrees for angles)
+        unit = getattr(variables.get(n), "unit", "") or ""
+        if unit in ("rad", "rad/s"):
+            panels.append((n, [n], unit.replace("rad", "deg"), 180.0 / math.pi))
+        else:
+            panels.append((n, [n], unit, 1.0))
     has_track = {"x", "y"} <= names
     n_plots = len(panels) + (1 if has_track else 0)
-    ncols = 2
     nrows = max(1, (n_plots + 1) // 2)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(11, 2.6 * nrows), squeeze=False)
+    fig, axes = plotting.figure(nrows, 2, figsize=(11, 2.6 * nrows + 0.8), squeeze=False)
     flat = [ax for row in axes for ax in row]
     t = result["time"]
-    for ax, (title, vs, unit, scale) in zip(flat, panels):
+    for ax, (name, vs, unit, scale) in zip(flat, panels):
         for n in vs:
             ax.plot(t, result[n] * scale, label=n)
-        ax.set_title(title, fontsize=9)
+        plotting.flat_band(ax, *(result[n] * scale for n in vs))
+        ax.set_title(name)
         ax.set_xlabel("time (s)")
         if unit:
             ax.set_ylabel(unit)
-        ax.grid(True)
         if len(vs) > 1:
-            ax.legend(fontsize=7)
+            ax.legend()
     used = len(panels)
     if has_track:
         ax = flat[used]
@@ -263,39 +436,37 @@ def _plot_result(result: numpy.ndarray, png: Path) -> None:
         ax.plot(result["y"], result["x"], label="centre of mass")
         if {"x_contact", "y_contact"} <= names:
             ax.plot(result["y_contact"], result["x_contact"], "--", label="contact path")
-        ax.set_title("ground track", fontsize=9)
+        ax.plot(result["y"][:1], result["x"][:1], "ko", ms=4, label="start")
+        ax.set_title("ground track")
         ax.set_xlabel("y east (m)")
         ax.set_ylabel("x north (m)")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True)
-        ax.legend(fontsize=7)
+        ax.legend()
     for ax in flat[used:]:
         ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-
-
-def _scenario_registry() -> dict[str, Callable]:
-    try:
-        import scenarios
-    except ImportError as err:  # pragma: no cover - installation problem
-        raise CLIError(f"the scenarios package cannot be imported: {err}") from None
-    return scenarios.SCENARIOS
+    fig.suptitle(title, fontsize=9)
+    plotting.save(fig, png, dpi=100)
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
-    registry = _scenario_registry()
-    if args.list or not args.name:
-        for name in registry:
-            print(name)
-        return 0
-    if args.name not in registry:
-        raise CLIError(f"unknown scenario '{args.name}'; choose one of: {', '.join(registry)}")
-    with _Stage(1, 1, f"scenario {args.name}"):
-        summary = registry[args.name](out_dir=args.out, fmu_dir=args.dist)
-    _print_summary(summary)
-    return 0
+    """``torus-fmu scenario NAME [scenario options]``: the scenario's own command line
+    (``--help`` after the name lists its options), found in the scenario registry."""
+    from . import scenario_registry
+
+    try:
+        registry = scenario_registry.registered()
+        if args.list or not args.name:
+            if not registry:
+                scenario_registry.get("")  # raises: says how to register them
+            width = max(len(n) for n in registry)
+            for name, sc in registry.items():
+                print(f"{name:<{width}}  {sc.description}")
+            return 0
+        scenario = scenario_registry.get(args.name)
+    except scenario_registry.UnknownScenario as err:
+        raise CLIError(str(err)) from None
+    argv = ["--out", args.out, "--dist", args.dist, *args.options]
+    return scenario.main(argv, prog=f"torus-fmu scenario {args.name}")
 
 
 def _print_summary(summary: object) -> None:
@@ -320,12 +491,14 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from . import analysis, paper_wheel
+    from . import analysis, paper_wheel, scenario_registry
     from .fmu import build
+    from .messages import EXIT_STATUS
 
-    registry = _scenario_registry()
-    import scenarios
-
+    try:
+        flagship = scenario_registry.flagship()
+    except scenario_registry.UnknownScenario as err:
+        raise CLIError(str(err)) from None
     dist, out = Path(args.dist), Path(args.out)
     with _Stage(1, 4, "building the FMUs"):
         paths = [r.fmu for r in build.build_all(dist, log=_progress)]
@@ -333,15 +506,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
         status = _validate(paths)
     if status:
         raise CLIError("validation found problems (listed above)")
-    with _Stage(3, 4, f"flagship scenario '{scenarios.FLAGSHIP}'"):
-        summary = registry[scenarios.FLAGSHIP](out_dir=str(out), fmu_dir=str(dist))
+    with _Stage(3, 4, f"flagship scenario '{flagship.name}'"):
+        summary = flagship.run(out_dir=str(out), fmu_dir=str(dist))
     with _Stage(4, 4, "stability chart (paper Fig. 3)"):
         chart = analysis.write_stability_chart(paper_wheel(), out)
     _print_summary(summary)
     for p in chart:
         print(p)
     print(f"results in {out}/")
-    return 0
+    return EXIT_STATUS.get(summary.get("status", "completed"), 0)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -357,7 +530,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="torus-fmu",
         description="The driven rolling torus (Hauser & Saccon 2007) as FMI 2.0 CS FMUs.",
+        epilog="Exit status: 0 done; 1 validation found problems; 2 bad arguments or an "
+               "invalid set-up (nothing simulated); 3 a run ended before its stop time "
+               "(the wheel fell over, left the road, ...: the cause and time are printed).",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -390,15 +567,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--log", action="store_true", help="print the FMU's log messages")
 
-    p = add("scenario", cmd_scenario, "run a scenario (see --list) writing CSV and plots")
+    p = add("scenario", cmd_scenario,
+            "run a scenario (see --list) writing CSV and plots; options after the name are "
+            "the scenario's own (torus-fmu scenario NAME --help)")
     p.add_argument("name", nargs="?", help="scenario name")
-    p.add_argument("--list", action="store_true", help="list the scenarios")
+    p.add_argument("options", nargs=argparse.REMAINDER,
+                   help="the scenario's options, e.g. --duration 5 --pattern slalom")
+    p.add_argument("--list", action="store_true", help="list the scenarios, one line each")
     p.add_argument("--out", default="results", help="output folder (results)")
 
     p = add("stability", cmd_stability,
             "compute the stability chart of the paper's Fig. 3 (CSV and PNG)")
     p.add_argument("--out", default="results", help="output folder (results)")
-    p.add_argument("--n-speeds", type=int, default=400, help="speeds per roll angle (400)")
+    p.add_argument("--n-speeds", type=_count(2), default=400,
+                   help="speeds per roll angle, at least 2 (400)")
 
     p = add("demo", cmd_demo,
             "build and validate both FMUs, run the flagship closed-loop scenario, "

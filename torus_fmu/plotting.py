@@ -1,0 +1,71 @@
+"""Shared matplotlib set-up for every PNG the project writes (Agg backend, no display).
+
+Rules a reader relies on: tick labels in plain numbers (no offset notation such as
+``1e-8+1.0494246e2``: ``axes.formatter.useoffset`` off), a quantity that stays constant
+drawn as a flat line in a band around its value instead of its round-off magnified to
+fill the panel (:func:`flat_band`), and one unit per quantity.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["STYLE", "figure", "flat_band", "save"]
+
+#: rcParams every figure of the project uses
+STYLE = {
+    "axes.formatter.useoffset": False,
+    "axes.formatter.limits": (-4, 5),
+    "axes.grid": True,
+    "legend.fontsize": 7,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+}
+
+
+def figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Any, Any]:
+    """``plt.subplots`` on the Agg backend with :data:`STYLE`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update(STYLE)
+    return plt.subplots(nrows, ncols, **kw)
+
+
+def save(fig: Any, path: str | os.PathLike, dpi: int = 110) -> Path:
+    """Lay out, save as PNG and close ``fig``; the path."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def flat_band(ax: Any, *ys: Any, rel: float = 1e-6, floor: float = 1e-9) -> bool:
+    """When the curves ``ys`` vary by less than ``rel`` of their size (round-off on a
+    constant, e.g. the energy of an undriven run or a torque that stays zero), fix the
+    y limits to a band of +-max(1 % of the value, ``floor``) around it so the flat line
+    shows flat (+-1 for a constant zero). Returns True when it did."""
+    vals = np.concatenate([np.asarray(y, dtype=float).ravel() for y in ys]) if ys else []
+    vals = vals[np.isfinite(vals)] if len(vals) else vals
+    if not len(vals):
+        return False
+    lo, hi = float(vals.min()), float(vals.max())
+    scale = max(abs(lo), abs(hi))
+    if hi - lo > rel * scale and hi - lo > floor:
+        return False
+    mid = 0.5 * (lo + hi)
+    half = 0.01 * abs(mid) if abs(mid) > floor else 1.0
+    ax.set_ylim(mid - half, mid + half)
+    return True

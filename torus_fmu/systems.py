@@ -1,0 +1,71 @@
+"""The project's FMU systems: the RollingTorus alone, and RollingTorus + SteeringController
+in closed loop, as co-simulation units; the green-branch steady turn they start from.
+
+Shared by the scenarios and the benchmark (one place builds the closed loop).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from .cosim import CoSimResult, Master, Unit, connect_by_name, find_fmu
+
+__all__ = [
+    "CONTROLLER",
+    "FLAGSHIP_TURN",
+    "TORUS",
+    "closed_loop",
+    "controller_unit",
+    "green_turn",
+    "run",
+    "torus_unit",
+]
+
+#: unit names of the two FMUs in a system
+TORUS = "torus"
+CONTROLLER = "controller"
+
+#: (phi, theta_dot) of the flagship's unstable steady turn: 18 deg, 135 deg/s forward
+FLAGSHIP_TURN = (math.radians(18.0), -math.radians(135.0))
+
+
+def torus_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
+    """The RollingTorus instance ``torus`` with start values (initial state, parameters)."""
+    return Unit(TORUS, find_fmu(fmu_dir, "RollingTorus"), dict(start))
+
+
+def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
+    """The SteeringController instance ``controller`` with start values (e.g. references)."""
+    return Unit(CONTROLLER, find_fmu(fmu_dir, "SteeringController"), dict(start))
+
+
+def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:
+    """Connections: torus outputs -> controller inputs of the same name, tau_* -> torus."""
+    return connect_by_name(torus, controller) + connect_by_name(controller, torus)
+
+
+def run(units: Sequence[Unit], connections: Sequence[tuple[str, str]], stop_time: float,
+        step_size: float, ordering: str = "gauss-seidel",
+        inputs: Mapping[str, Any] | None = None, record: Sequence[str] | None = None,
+        record_interval: int = 1) -> CoSimResult:
+    """One master run (FMUs extracted, simulated, cleaned up)."""
+    with Master(units, connections, step_size, ordering=ordering) as m:
+        return m.simulate(stop_time, inputs=inputs, record=record,
+                          record_interval=record_interval)
+
+
+def green_turn(phi: float, theta_dot: float) -> dict[str, float]:
+    """The paper's wheel in the green-branch steady turn (10) at ``(phi, theta_dot)``: yaw
+    rate, forward speed and the largest real part of the linearization's eigenvalues."""
+    import numpy as np
+
+    from . import analysis, paper_wheel
+
+    model = paper_wheel()
+    psid, _ = analysis.steady_yaw_rates(model, phi, theta_dot)
+    ev = analysis.equilibrium_eigenvalues(model, phi, theta_dot, psid)
+    return {"psi_dot": psid, "speed": model.speed(phi, theta_dot, psid),
+            "lambda": float(np.max(ev.real))}
