@@ -64,12 +64,87 @@ def test_build_writes_both_fmus_and_validate_finds_no_problems(work):
     (("simulate", "--input-csv", "missing.csv"), "does not exist"),
     (("scenario", "nosuch"), "unknown scenario"),
     (("validate", "missing.fmu"), "does not exist"),
+    # the failure cases of the "failures speak" requirement: one line, exit status 2
+    (("simulate", "--start", "speed=5"), "speed is a calculated output"),
+    (("simulate", "--start", "m=5deg"), "m is in kg, so 'deg' does not apply"),
+    (("simulate", "--start", "phi=5deg/s"), "phi is in rad, so 'deg/s' does not apply"),
+    (("simulate", "--input", "tau_drive=1deg"), "tau_drive is in N.m"),
+    (("simulate", "--output", "foo"), "--output foo: no such variable"),
+    (("stability", "--n-speeds", "0"), "must be at least 2"),
+    (("stability", "--n-speeds", "-3"), "must be at least 2"),
 ])
 def test_bad_arguments_give_a_clear_error(work, args, message):
     res = cli(*args, cwd=work)
     assert res.returncode == 2
     assert message in res.stderr
     assert "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) <= 3  # usage + one line at most
+
+
+def test_validate_refuses_a_file_that_is_not_an_fmu(work):
+    (work / "bad.fmu").write_text("not a zip archive")
+    res = cli("validate", "bad.fmu", cwd=work)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip() == "torus-fmu validate: error: bad.fmu is not an FMU " \
+        "(an FMU is a zip archive)"
+
+
+def test_scenario_before_any_build_says_how_to_build(tmp_path):
+    res = cli("scenario", "free_rolling", cwd=tmp_path)
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert "torus-fmu build" in res.stderr and "RollingTorus.fmu" in res.stderr
+
+
+def test_version(tmp_path):
+    from torus_fmu import __version__
+
+    res = cli("--version", cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.strip() == f"torus-fmu {__version__}"
+
+
+@pytest.mark.parametrize("start, reason", [
+    ("m=-1", "m: value -1.0 must be > 0"),
+    ("phi=1.5", "initial roll angle |phi| = 1.5 rad is at or beyond phi_max = 1.2 rad"),
+    ("tolerance=-1", "tolerance: value -1.0 must be in [1e-14, 1)"),
+    ("r=-0.2", "r: value -0.2 must be >= 0"),
+])
+def test_invalid_set_up_is_said_and_exits_2(work, start, reason):
+    """The FMU refuses the set-up (it logs why at initialization): nothing is simulated."""
+    res = cli("simulate", "--start", start, "--stop-time", "1", "--out", "bad", cwd=work)
+    assert res.returncode == 2, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("torus-fmu simulate: error: invalid set-up, nothing was simulated")
+    assert reason in last
+    assert not (work / "bad" / "RollingTorus_simulate.csv").exists()
+
+
+def test_a_fall_is_said_with_cause_and_time_and_exits_3(work):
+    from torus_fmu.results import read_result
+
+    res = cli("simulate", "--start", "theta_dot=-1", "--start", "phi=0.05", "--stop-time", "3",
+              "--out", "fall", cwd=work)
+    assert res.returncode == 3, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert "ended early at t = 0.979437 s (stop time 3 s)" in last
+    assert "the wheel fell over" in last
+    data, meta = read_result(work / "fall" / "RollingTorus_simulate.csv")
+    t = data["time"]
+    # the last row carries the time its values belong to, once: the fall at phi_max
+    assert t[-1] == pytest.approx(0.97944, abs=1e-5) and t[-2] == pytest.approx(0.97)
+    assert np.all(np.diff(t) > 0.0)
+    assert abs(data["phi"][-1]) == pytest.approx(1.2, abs=1e-9)
+    assert meta["status"] == "ended_early" and meta["end_time"] == t[-1]
+    assert "fell over" in meta["message"] and meta["units"]["phi"] == "rad"
+
+
+def test_deg_per_s_converts_on_an_angular_rate(work):
+    res = cli("simulate", "--start", "theta_dot=-600deg/s", "--stop-time", "0.1",
+              "--out", "degs", cwd=work)
+    assert res.returncode == 0, res.stderr
+    data = np.genfromtxt(work / "degs" / "RollingTorus_simulate.csv", delimiter=",",
+                         names=True)
+    assert data["theta_dot"][0] == pytest.approx(-600.0 * math.pi / 180.0, rel=1e-15)
 
 
 def test_argparse_rejects_non_positive_step(work):
@@ -117,8 +192,11 @@ def test_simulate_with_tabulated_input(work):
 def test_scenario_list(tmp_path):
     res = cli("scenario", "--list", cwd=tmp_path)
     assert res.returncode == 0
-    assert res.stdout.split() == ["free_rolling", "steady_turns", "stabilized_turn",
-                                  "lean_manoeuvre", "acceleration"]
+    lines = res.stdout.splitlines()
+    assert [ln.split()[0] for ln in lines] == ["free_rolling", "steady_turns",
+                                                "stabilized_turn", "lean_manoeuvre",
+                                                "acceleration"]
+    assert all(len(ln.split()) > 4 for ln in lines)  # each with a one-line description
 
 
 def test_stability_writes_csv_and_png(tmp_path):
@@ -135,6 +213,7 @@ def test_bench_smoke_tiny(work):
     res = cli("bench", "--size", "tiny", "--dist", "dist", "--out", "bench", cwd=work,
               timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
+    assert "MISSED" not in res.stdout and "smoke run" in res.stdout
     out = json.loads((work / "bench" / "bench_tiny.json").read_text())
     for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart"):
         assert section in out

@@ -57,6 +57,35 @@ def test_registry():
         scenarios.module("nonsense")
 
 
+def test_the_registry_lists_every_scenario_with_a_description():
+    """What ``torus-fmu scenario`` sees: the entry point registers the package's scenarios."""
+    from torus_fmu import scenario_registry
+
+    reg = scenario_registry.registered()
+    assert tuple(reg) == scenarios.NAMES
+    assert scenario_registry.flagship().name == scenarios.FLAGSHIP
+    for name, sc in reg.items():
+        assert sc.module == f"scenarios.{name}" and sc.description and "\n" not in sc.description
+    with pytest.raises(scenario_registry.UnknownScenario, match="choose one of"):
+        scenario_registry.get("nonsense")
+
+
+def test_the_library_does_not_import_scenarios():
+    """The dependency points one way: scenarios use the library, never the reverse."""
+    import ast
+
+    import torus_fmu
+
+    offenders = []
+    for py in Path(torus_fmu.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(py.read_text())):
+            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                    else [])
+            offenders += [f"{py.name}: {m}" for m in mods if m.split(".")[0] == "scenarios"]
+    assert offenders == []
+
+
 def test_missing_fmus_give_a_build_hint(tmp_path):
     with pytest.raises(FMUNotFoundError, match="build_fmu.py"):
         scenarios.SCENARIOS["free_rolling"](out_dir=str(tmp_path), fmu_dir=str(tmp_path),
@@ -68,7 +97,7 @@ def test_free_rolling(fmu_dir, tmp_path, capsys):
     assert "[free_rolling]" in capsys.readouterr().out
     data = check_outputs(s, tmp_path, ["torus.phi", "torus.psi_dot", "torus.x_contact",
                                        "torus.y_contact", "torus.energy"])
-    assert s["status"] == "ok" and s["duration_s"] == pytest.approx(3.0)
+    assert s["status"] == "completed" and s["duration_s"] == pytest.approx(3.0)
     # roll oscillates: several maxima, period as the energy integral predicts
     assert s["n_roll_maxima"] >= 3
     assert s["roll_period_s"] == pytest.approx(s["roll_period_energy_integral_s"], rel=1e-3)
@@ -103,7 +132,7 @@ def test_stabilized_turn_open_loop_diverges_closed_loop_holds(fmu_dir, tmp_path)
     for key in ("plus", "minus"):
         ol, cl = s[f"open_loop_{key}"], s[f"closed_loop_{key}"]
         assert ol["max_roll_deviation_deg"] > 5.0
-        assert cl["status"] == "ok"
+        assert cl["status"] == "completed"
         # issue 5: within 0.2 deg in 5 s and staying there for 30 s
         assert cl["t_end_s"] == pytest.approx(35.0)
         assert cl["settling_time_s"] < 5.0
@@ -119,7 +148,7 @@ def test_lean_manoeuvre_steps(fmu_dir, tmp_path):
     s = scenarios.SCENARIOS["lean_manoeuvre"](out_dir=tmp_path, fmu_dir=fmu_dir, duration=9.0,
                                               quiet=True)
     check_outputs(s, tmp_path, ["torus.phi", "torus.x", "torus.y", "controller.phi_ref"])
-    assert s["status"] == "ok"
+    assert s["status"] == "completed"
     steps = [(st["from_deg"], st["to_deg"]) for st in s["steps"]]
     assert np.allclose(steps, [(0.0, 15.0), (15.0, -15.0)], atol=1e-9)
     for st in s["steps"]:
@@ -132,7 +161,7 @@ def test_lean_manoeuvre_slalom(fmu_dir, tmp_path):
     s = scenarios.SCENARIOS["lean_manoeuvre"](out_dir=tmp_path, fmu_dir=fmu_dir, duration=4.0,
                                               pattern="slalom", period=2.0, quiet=True)
     check_outputs(s, tmp_path, ["torus.phi"])
-    assert s["status"] == "ok" and math.isfinite(s["max_roll_error_deg"])
+    assert s["status"] == "completed" and math.isfinite(s["max_roll_error_deg"])
 
 
 def test_acceleration_through_the_unstable_window(fmu_dir, tmp_path):
