@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 
 from torus_fmu import plotting, results
+from torus_fmu.cli import finite as number
+from torus_fmu.cli import positive
 from torus_fmu.cosim import CoSimResult, FMUNotFoundError, Unit
 from torus_fmu.messages import EXIT_STATUS, MessageLog, run_end
 from torus_fmu.systems import (
@@ -54,28 +56,6 @@ __all__ = [
 def deg(x: Any) -> Any:
     """Radians -> degrees (arrays or floats), for plot axes and summaries only."""
     return np.degrees(x)
-
-
-def positive(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
-    return value
-
-
-def number(text: str) -> float:
-    """An argparse type: a finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text} must be finite")
-    return value
 
 
 def arg_parser(doc: str | None, duration: float, step: float,

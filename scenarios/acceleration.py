@@ -137,17 +137,21 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                        f"{summary['max_roll_error_in_window_deg']:.2e} deg", fontsize=8)
     ax[0, 1].legend(fontsize=7)
     ax[0, 1].grid(True)
-    ax[1, 0].plot(t, res["torus.speed"], label="speed")
+    ax[1, 0].plot(t, res["torus.speed"], lw=2.0, label="speed")
     ax[1, 0].plot(t, vr, "k--", lw=0.8, label="speed_ref")
-    if "controller.speed_ref_filtered" in res.names:
-        ax[1, 0].plot(t, res["controller.speed_ref_filtered"], ":", color="gray",
+    if "controller.speed_ref_filtered" in res.names:  # on top: the speed follows it closely
+        ax[1, 0].plot(t, res["controller.speed_ref_filtered"], ":", color="tab:red", lw=1.3,
                       label="speed_ref after the controller's reference filter")
     ax[1, 0].set_ylabel("speed (m/s)")
     ax2 = ax[1, 0].twinx()
-    ax2.plot(t, C.deg(-thd), color="tab:orange", lw=0.8)
-    ax2.axhspan(math.degrees(lo), math.degrees(hi), color="red", alpha=0.1)
+    ax2.plot(t, C.deg(-thd), color="tab:orange", lw=0.9, label="|theta_dot| (right axis)")
+    ax2.axhspan(math.degrees(lo), math.degrees(hi), color="red", alpha=0.1,
+                label="unstable window of |theta_dot| (right axis)")
     ax2.set_ylabel("|theta_dot| (deg/s)", color="tab:orange")
-    ax[1, 0].legend(fontsize=7, loc="upper left")
+    ax2.grid(False)
+    h1, l1 = ax[1, 0].get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax[1, 0].legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
     C.torque_panel(ax[1, 1], res)
     C.time_axes(ax[0, 0], ax[1, 0], ax[1, 1])
     fig.suptitle(f"Acceleration through the unstable window at phi_ref = 18 deg: speed_ref "

@@ -102,16 +102,20 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                          inputs={"controller.phi_ref": f"{pattern} (see the scenario)"})
     fig, ax = C.figure(2, 2, figsize=(12, 8))
     ax[0, 0].plot(t, C.deg(res["controller.phi_ref"]), "k--", lw=0.9, label="phi_ref")
-    if "controller.phi_ref_filtered" in res.names:
-        ax[0, 0].plot(t, C.deg(res["controller.phi_ref_filtered"]), ":", color="gray",
-                      label="filtered reference")
-    ax[0, 0].plot(t, C.deg(phi), label="phi")
+    ax[0, 0].plot(t, C.deg(phi), lw=2.0, label="phi")
+    if "controller.phi_ref_filtered" in res.names:  # on top: phi follows it closely
+        ax[0, 0].plot(t, C.deg(res["controller.phi_ref_filtered"]), ":", color="tab:red",
+                      lw=1.3, label="phi_ref after the controller's reference filter")
     ax[0, 0].set_ylabel("roll (deg)")
     ax[0, 0].legend(fontsize=7)
     if steps:
         ax[0, 0].set_title("; ".join(f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f}: "
                                      f"{s['settling_time_2pct_s']:.2f} s, "
                                      f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
+    if not steps and "max_roll_error_vs_filtered_ref_deg" in summary:
+        ax[0, 0].set_title(f"|phi - filtered reference| <= "
+                           f"{summary['max_roll_error_vs_filtered_ref_deg']:.3f} deg; the lag "
+                           "behind phi_ref is the reference filter's", fontsize=8)
     ax[1, 0].plot(t, 100.0 * (res["torus.speed"] - speed) / speed)
     ax[1, 0].set_ylabel("speed error (% of speed_ref)")
     ax[1, 0].set_title(f"speed_ref = {speed:g} m/s, max |error| "

@@ -119,15 +119,16 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                           for e in runs if e["message"]),
         end_time=float(data["time"][-1]))
 
-    fig, ax = C.figure(len(runs), 2, figsize=(11, 3.2 * len(runs)), squeeze=False)
+    # one unit per quantity in every row: roll rate in rad/s, roll deviation in deg
+    fig, ax = C.figure(len(runs), 2, figsize=(12, 3.4 * len(runs)), squeeze=False)
     for i, e in enumerate(runs):
         r = e["result"]
         t = r.time
-        title = (f"|theta_dot| = {abs(e['theta_dot_deg_s']):.0f} deg/s, psi_dot = "
-                 f"{e['psi_dot_deg_s']:.1f} deg/s, v = {e['speed_m_s']:.3f} m/s: ")
+        point = (f"|theta_dot| = {abs(e['theta_dot_deg_s']):.0f} deg/s, psi_dot = "
+                 f"{e['psi_dot_deg_s']:.1f} deg/s, v = {e['speed_m_s']:.3f} m/s")
         if e["prediction"] == "unstable":
-            title += (f"growth {e['growth_rate_meas']:.4f} 1/s measured, "
-                      f"{e['growth_rate_pred']:.4f} 1/s linearized")
+            measured = (f"growth rate {e['growth_rate_meas']:.4f} 1/s measured, "
+                        f"{e['growth_rate_pred']:.4f} 1/s linearized")
             ax[i, 0].semilogy(t[1:], np.abs(r["torus.phi_dot"][1:]), label="|phi_dot|")
             t2 = e["fit_window_s"][1]
             if math.isfinite(t2):
@@ -135,20 +136,21 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                 tt = np.linspace(max(0.5, t2 - 3.0), min(t[-1], t2 + 3.0), 50)
                 ax[i, 0].semilogy(tt, a2 * np.exp(e["growth_rate_pred"] * (tt - t2)), "k--",
                                   lw=0.9, label="exp(lambda t), lambda linearized")
-                ax[i, 0].axhline(fit_limit, color="gray", lw=0.6, ls=":",
-                                 label="end of the fit (linear regime)")
-            ax[i, 0].set_ylabel("|roll rate| (rad/s)")
+                ax[i, 0].axvline(t2, color="gray", lw=0.9, ls="-.",
+                                 label=f"end of the fit (|phi_dot| = {fit_limit:g} rad/s)")
+            ax[i, 0].set_ylabel("|roll rate phi_dot| (rad/s)")
+            ax[i, 0].legend(loc="lower right")
         else:
-            title += (f"omega {e['omega_meas']:.4f} rad/s measured, "
-                      f"{e['omega_pred']:.4f} rad/s linearized")
-            ax[i, 0].plot(t, C.deg(r["torus.phi_dot"]), label="phi_dot")
-            ax[i, 0].set_ylabel("roll rate (deg/s)")
-        ax[i, 0].set_title(title, fontsize=8)
-        ax[i, 0].legend(fontsize=7)
+            measured = (f"omega {e['omega_meas']:.4f} rad/s measured, "
+                        f"{e['omega_pred']:.4f} rad/s linearized")
+            ax[i, 0].plot(t, r["torus.phi_dot"])
+            ax[i, 0].set_ylabel("roll rate phi_dot (rad/s)")
+        ax[i, 0].set_title(f"{point}\n{e['prediction']}: {measured}", fontsize=8)
         ax[i, 1].plot(t, C.deg(r["torus.phi"] - PHI))
         ax[i, 1].set_ylabel("roll phi - 18 deg (deg)")
-        ax[i, 1].set_title(e["prediction"] + (f" -- {r.message}" if r.message else ""),
-                           fontsize=7)
+        ax[i, 1].set_title(f"roll deviation from the steady turn ({e['prediction']})"
+                           + (f"\nrun {e['end']['sentence']}" if e["status"] != "completed"
+                              else ""), fontsize=8)
         C.time_axes(*ax[i])
     fig.suptitle(f"Steady turns at phi = 18 deg from a {delta_phi:g} rad roll perturbation "
                  "(RollingTorus FMU, undriven)", fontsize=10)

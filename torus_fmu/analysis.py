@@ -569,22 +569,25 @@ def write_stability_chart(model: TorusModel, out_dir: str | Path, n_speeds: int 
 
 
 def plot_stability_chart(chart: StabilityChart, path: str | Path,
-                         ylim: tuple[float, float] | None = (-5.0, 12.0)) -> Path:
+                         ylim: tuple[float, float] | None = (-5.0, 12.0),
+                         highlight_deg: float = 18.0, label_every_deg: float = 6.0) -> Path:
     """Draw ``chart`` like the paper's Fig. 3 (matplotlib, Agg backend) into ``path``.
 
     ``ylim`` defaults to the paper's visible range (its ticks run -5 to 10); the blue
     branches of small roll angles rise far above it (up to ~300 rad/s at 2 deg) and are
-    clipped. ``ylim=None`` shows everything.
+    clipped. ``ylim=None`` shows everything. Each curve pair is labelled with its roll
+    angle at its critical speed (where the two branches meet) every ``label_every_deg``
+    degrees; the curve of ``highlight_deg`` (the paper's example) is drawn bold and
+    labelled, with the speeds where its usual turn changes stability marked.
     """
-    import matplotlib
+    from .plotting import figure, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8.0, 5.5), dpi=120)
+    fig, ax = figure(figsize=(9.0, 6.0), dpi=120)
     colours = {"green": "tab:green", "blue": "tab:blue"}
+    bold = {"green": "darkgreen", "blue": "navy"}
     for i, phi_deg in enumerate(chart.phis_deg):
         crit = chart.critical[i]
+        hl = abs(phi_deg - highlight_deg) < 1e-9
         for branch in ("green", "blue"):
             f = chart.frequency[branch][i]
             ok = np.isfinite(f)
@@ -593,26 +596,55 @@ def plot_stability_chart(chart: StabilityChart, path: str | Path,
             xs, ys = chart.speeds_deg[ok], f[ok]
             if np.all(np.isfinite(crit)):  # join both branches at the critical speed
                 xs, ys = np.concatenate(([crit[0]], xs)), np.concatenate(([crit[2]], ys))
-            ax.plot(xs, ys, color=colours[branch], lw=1.6 if phi_deg == 0 else 0.9)
+            ax.plot(xs, ys, color=bold[branch] if hl else colours[branch],
+                    lw=2.4 if hl else (1.6 if phi_deg == 0 else 0.9), zorder=3 if hl else 2)
+        labelled = hl or abs(phi_deg / label_every_deg - round(phi_deg / label_every_deg)) < 1e-9
+        if not labelled:
+            continue
+        if np.all(np.isfinite(crit)) and (ylim is None or ylim[0] < crit[2] < ylim[1]):
+            ax.annotate(f"{phi_deg:g}°", xy=(crit[0], crit[2]), xytext=(-3, 0),
+                        textcoords="offset points", ha="right", va="center",
+                        fontsize=9 if hl else 7, fontweight="bold" if hl else "normal",
+                        color="k" if hl else "0.3")
+        elif phi_deg == 0:
+            f = chart.frequency["green"][i]
+            j = int(np.argmax(np.isfinite(f)))
+            ax.annotate("0° (upright)", xy=(chart.speeds_deg[j], f[j]), xytext=(4, 5),
+                        textcoords="offset points", fontsize=7, color="0.3")
+    # the highlighted roll angle: where its usual turn changes stability
+    k = np.nonzero(np.abs(chart.phis_deg - highlight_deg) < 1e-9)[0]
+    if len(k):
+        f = chart.frequency["green"][k[0]]
+        sgn = np.sign(f)
+        idx = np.nonzero(np.isfinite(f[:-1]) & np.isfinite(f[1:]) & (sgn[:-1] * sgn[1:] < 0))[0]
+        xs = [float(np.interp(0.0, sorted([f[j], f[j + 1]]),
+                              [chart.speeds_deg[j], chart.speeds_deg[j + 1]]
+                              if f[j] < f[j + 1] else
+                              [chart.speeds_deg[j + 1], chart.speeds_deg[j]])) for j in idx]
+        ax.plot(xs, [0.0] * len(xs), "ko", ms=4, zorder=4)
+        if len(xs) >= 2:
+            ax.annotate(f"ϕ = {highlight_deg:g}°: usual turn unstable\nfrom {xs[0]:.0f} to "
+                        f"{xs[1]:.0f} deg/s", xy=(0.5 * (xs[0] + xs[1]), 0.0),
+                        xytext=(0.5 * (xs[0] + xs[1]) + 40.0, -3.2), fontsize=8,
+                        arrowprops={"arrowstyle": "->", "lw": 0.7})
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xlim(0.0, float(chart.speeds_deg[-1]))
     if ylim is not None:
         ax.set_ylim(*ylim)
-    ax.set_xlabel(r"$|\dot\theta|$ (deg/s)")
+    ax.set_xlabel(r"pitch rate $|\dot\theta|$ (deg/s)")
     ax.set_ylabel("signed natural frequency (rad/s)\n"
                   r"$\omega>0$: stable pair $\pm i\omega$;  $-|\lambda|$: unstable")
     phis = chart.phis_deg
-    ax.set_title(f"Equilibrium stability, roll {phis.min():g} to {phis.max():g} deg "
-                 "(green: usual turn, blue: rapid turn)")
+    step = float(np.min(np.diff(phis))) if len(phis) > 1 else 0.0
+    ax.set_title(f"Stability of the steady turns, roll angle {phis.min():g}° to {phis.max():g}°"
+                 + (f" in {step:g}° steps" if step else "") + " (the paper's Fig. 3)")
     ax.plot([], [], color="tab:green", label="usual turning rate (green)")
     ax.plot([], [], color="tab:blue", label="rapid turning rate (blue)")
+    ax.plot([], [], color="darkgreen", lw=2.4,
+            label=f"ϕ = {highlight_deg:g}° (the paper's example)")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(True, lw=0.3, alpha=0.5)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=120)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # numpy is imported where it is used (fast --help)
     import numpy
 
-__all__ = ["main"]
+__all__ = ["finite", "main", "positive"]
 
 
 class CLIError(Exception):
@@ -108,13 +108,22 @@ def _fmu_path(fmu_dir: Path, name: str) -> Path:
     return path
 
 
-def _positive(text: str) -> float:
+def positive(text: str) -> float:
+    """An argparse type: a finite number > 0 (also used by the scenarios' parsers)."""
+    value = finite(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
+    return value
+
+
+def finite(text: str) -> float:
+    """An argparse type: a finite number."""
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number")
     return value
 
 
@@ -369,19 +378,28 @@ def _fmt_value(name: str, value: object, variables: dict) -> str:
     unit = getattr(variables.get(name), "unit", "") or ""
     if unit in ("rad", "rad/s"):
         return f"{name} = {math.degrees(value):.4g} {unit.replace('rad', 'deg')}"
+    unit = unit.replace(".", " ")  # N.m -> N m
     return f"{name} = {value:.4g}" + (f" {unit}" if unit and unit != "1" else "")
 
 
 def _title(model: str, start: dict, inputs: dict, end: object, variables: dict) -> str:
-    """The plot's title: the model, the start values and inputs used, how the run ended."""
+    """The plot's title: the model, the start values and inputs used (the initial state
+    the FMU's defaults supply included), how the run ended."""
     def line(d: dict) -> str:
         return ", ".join(_fmt_value(n, v, variables) for n, v in d.items())
 
-    parts = [f"{model}, start: {line(start) if start else 'the defaults'}",
-             f"inputs: {line(inputs) if inputs else 'none'}"]
+    defaults = {n: float(v.start) for n, v in variables.items()
+                if v.causality == "output" and v.initial == "exact" and n not in start
+                and v.start is not None and float(v.start) != 0.0}
+    given = line(start) if start else "the defaults"
+    if defaults:
+        given += f" (default: {line(defaults)})"
+    parts = [f"{model}, start: {given}", f"inputs: {line(inputs) if inputs else 'none'}"]
     if end.status != "completed":
         parts.append(f"run {end.sentence}")
-    return "\n".join(parts)
+    import textwrap
+
+    return "\n".join(textwrap.fill(p, 140) for p in parts)
 
 
 #: plot panels of ``simulate``: (title, variables, unit label, scale from SI)
@@ -553,8 +571,8 @@ def build_parser() -> argparse.ArgumentParser:
             "simulate one FMU with start values and constant or tabulated inputs "
             "(writes CSV and a plot)")
     p.add_argument("--fmu", help="FMU file (default: dist/RollingTorus.fmu)")
-    p.add_argument("--stop-time", type=_positive, default=10.0, help="stop time in s (10)")
-    p.add_argument("--step", type=_positive, default=0.01,
+    p.add_argument("--stop-time", type=positive, default=10.0, help="stop time in s (10)")
+    p.add_argument("--step", type=positive, default=0.01,
                    help="communication step in s (0.01)")
     p.add_argument("--start", action="append", metavar="NAME=VALUE",
                    help="start value or parameter, e.g. phi=5deg or theta_dot=-12 (repeatable)")

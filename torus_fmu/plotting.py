@@ -20,6 +20,7 @@ __all__ = ["STYLE", "figure", "flat_band", "save"]
 STYLE = {
     "axes.formatter.useoffset": False,
     "axes.formatter.limits": (-4, 5),
+    "axes.formatter.use_mathtext": True,  # a scale factor reads x10^-6, not 1e-6
     "axes.grid": True,
     "legend.fontsize": 7,
     "axes.titlesize": 9,
