@@ -232,3 +232,25 @@ def test_demo_builds_validates_and_runs_the_flagship(tmp_path):
                  "stability_chart.png"):
         assert (tmp_path / "results" / name).stat().st_size > 1000, name
     assert "settles into 0.2 deg" in res.stdout + res.stderr
+
+
+def test_scenario_options_reach_the_scenario(work):
+    """Start values, step and duration through ``torus-fmu scenario NAME ...``."""
+    from torus_fmu.results import read_result
+
+    res = cli("scenario", "free_rolling", "--dist", "dist", "--out", "sc", "--duration", "1",
+              "--step", "0.02", "--phi0", "10", "--theta-dot0", "-8", cwd=work)
+    assert res.returncode == 0, res.stderr
+    data, meta = read_result(work / "sc" / "free_rolling.csv")
+    assert np.allclose(np.diff(data["time"]), 0.02) and data["time"][-1] == pytest.approx(1.0)
+    assert meta["start_values"]["torus"]["phi"] == pytest.approx(math.radians(10.0))
+    assert meta["start_values"]["torus"]["theta_dot"] == -8.0
+    assert meta["status"] == "completed" and meta["units"]["torus.phi"] == "rad"
+
+
+def test_a_scenario_run_that_falls_is_said_and_exits_3(work):
+    res = cli("scenario", "free_rolling", "--dist", "dist", "--out", "scfall", "--duration",
+              "3", "--phi0", "40", "--theta-dot0", "-1", cwd=work)
+    assert res.returncode == 3, res.stderr
+    assert "[free_rolling] the run ended early at t = " in res.stdout
+    assert "the wheel fell over" in res.stdout

@@ -402,13 +402,15 @@ def _title(model: str, start: dict, inputs: dict, end: object, variables: dict) 
     return "\n".join(textwrap.fill(p, 140) for p in parts)
 
 
-#: plot panels of ``simulate``: (title, variables, unit label, scale from SI)
+#: plot panels of ``simulate``: (title, variables, unit label, scale from SI); a panel
+#: shows the variables of the FMU it has (RollingTorus or SteeringController)
 _PANELS = (
-    ("roll and heading", ("phi", "psi"), "deg", 180.0 / math.pi),
+    ("roll angle and heading", ("phi", "phi_ref", "phi_ref_filtered", "psi"), "deg",
+     180.0 / math.pi),
     ("roll and yaw rate", ("phi_dot", "psi_dot"), "deg/s", 180.0 / math.pi),
     ("pitch rate", ("theta_dot",), "deg/s", 180.0 / math.pi),
-    ("speed", ("speed",), "m/s", 1.0),
-    ("inputs: drive and steer torque", ("tau_drive", "tau_steer"), "N m", 1.0),
+    ("speed", ("speed", "speed_ref", "speed_ref_filtered"), "m/s", 1.0),
+    ("drive and steer torque", ("tau_drive", "tau_steer"), "N m", 1.0),
     ("contact force (tire on road)", ("F_long", "F_lat", "F_normal"), "N", 1.0),
     ("energy", ("energy",), "J", 1.0),
     ("supplied power", ("power",), "W", 1.0),
@@ -439,13 +441,16 @@ def _plot_result(result: numpy.ndarray, png: Path, title: str, variables: dict) 
     t = result["time"]
     for ax, (name, vs, unit, scale) in zip(flat, panels):
         for n in vs:
-            ax.plot(t, result[n] * scale, label=n)
+            causality = getattr(variables.get(n), "causality", "")
+            ax.plot(t, result[n] * scale,
+                    label=f"{n} (input)" if causality == "input" else n)
         plotting.flat_band(ax, *(result[n] * scale for n in vs))
-        ax.set_title(name)
+        ax.set_title("roll angle" if name == "roll angle and heading" and "psi" not in vs
+                     else name)
         ax.set_xlabel("time (s)")
         if unit:
             ax.set_ylabel(unit)
-        if len(vs) > 1:
+        if len(vs) > 1 or getattr(variables.get(vs[0]), "causality", "") == "input":
             ax.legend()
     used = len(panels)
     if has_track:
