@@ -30,6 +30,7 @@ from torus_fmu.systems import (
 
 __all__ = [
     "CONTROLLER",
+    "NO_TORQUE",
     "arg_parser",
     "TORUS",
     "closed_loop",
@@ -51,6 +52,9 @@ __all__ = [
     "run",
     "write_result",
 ]
+
+#: the inputs of an open-loop torus: no torques
+NO_TORQUE = {f"{TORUS}.tau_drive": 0.0, f"{TORUS}.tau_steer": 0.0}
 
 
 def deg(x: Any) -> Any:

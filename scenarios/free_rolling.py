@@ -36,7 +36,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         theta_dot0: float = -6.0, quiet: bool = False) -> dict[str, Any]:
     """Run the scenario, write ``free_rolling.csv`` and ``free_rolling.png``; return the summary."""
     torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=theta_dot0, tolerance=1e-10)
-    res: CoSimResult = C.run([torus], [], duration, step_size)
+    res: CoSimResult = C.run([torus], [], duration, step_size, inputs=C.NO_TORQUE)
     t = res.time
     phi, phid = res["torus.phi"], res["torus.phi_dot"]
     psid, energy = res["torus.psi_dot"], res["torus.energy"]
@@ -52,7 +52,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     drift = float(np.max(np.abs(energy - e0)) / abs(e0))
 
     end = C.describe_end(res, duration)
-    csv = C.write_result(res, out_dir, NAME, [torus], duration, model="RollingTorus")
+    csv = C.write_result(res, out_dir, NAME, [torus], duration, model="RollingTorus",
+                         inputs=C.NO_TORQUE)
     fig, ax = C.figure(2, 2, figsize=(11, 7.5))
     ax[0, 0].plot(t, C.deg(phi))
     ax[0, 0].set_ylabel("roll phi (deg)")

@@ -88,7 +88,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         phi0 = PHI + sign * math.radians(disturbance_deg)
         key = "plus" if sign > 0 else "minus"
         torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
-        runs[f"open_{key}"] = C.run([torus], [], duration, step_size)
+        runs[f"open_{key}"] = C.run([torus], [], duration, step_size,
+                                     inputs=C.NO_TORQUE)
         units[f"open_{key}"] = [torus]
         torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
         ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v_ref)
@@ -128,7 +129,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                       ("open_plus", NAME + "_open_plus"), ("open_minus", NAME + "_open_minus")):
         model = "StabilizedTurn" if key.startswith("closed") else "RollingTorus"
         csvs.append(str(C.write_result(runs[key], out_dir, file, units[key], duration,
-                                       model=model)))
+                                       model=model,
+                                       inputs={} if key.startswith("closed") else C.NO_TORQUE)))
 
     # ---------------------------------------------------------------- plots
     fig, ax = C.figure(2, 2, figsize=(12, 8))

@@ -43,8 +43,9 @@ def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
 
 
 def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:
-    """Connections: torus outputs -> controller inputs of the same name, tau_* -> torus."""
-    return connect_by_name(torus, controller) + connect_by_name(controller, torus)
+    """Connections by name in both directions: torus outputs -> controller inputs of the
+    same name, the controller's tau_* -> the torus."""
+    return connect_by_name(torus, controller)
 
 
 def run(units: Sequence[Unit], connections: Sequence[tuple[str, str]], stop_time: float,
