@@ -59,15 +59,14 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ax[0, 0].set_ylabel("roll phi (deg)")
     ax[0, 0].set_title(f"roll oscillation: period {period:.3f} s measured, "
                        f"{period_pred:.3f} s from the energy integral", fontsize=9)
-    ax[1, 0].plot(t, C.deg(psid), label="yaw rate psi_dot (left)")
+    ax[1, 0].plot(t, C.deg(psid))
     ax[1, 0].set_ylabel("yaw rate psi_dot (deg/s)")
     ax2 = ax[1, 0].twinx()
-    ax2.plot(t, C.deg(res["torus.theta_dot"]), color="tab:orange",
-             label="pitch rate theta_dot (right)")
+    ax2.plot(t, C.deg(res["torus.theta_dot"]), color="tab:orange")
     ax2.set_ylabel("pitch rate theta_dot (deg/s)", color="tab:orange")
     ax2.grid(False)
-    ax[1, 0].legend(handles=ax[1, 0].get_lines() + ax2.get_lines(), fontsize=7)
-    ax[1, 0].set_title("the rates follow the roll (integrable motion)", fontsize=9)
+    ax[1, 0].set_title("yaw rate (blue, left axis) and pitch rate (orange, right axis) "
+                       "follow the roll", fontsize=9)
     ax[0, 1].plot(t, (energy - e0) * 1e9)
     ax[0, 1].set_ylabel("energy drift E - E(0) (nJ)")
     ax[0, 1].set_title(f"E(0) = {e0:.4f} J, max |E - E(0)| / E(0) = {drift:.1e}", fontsize=9)

@@ -55,6 +55,12 @@ def roll_reference(pattern: str, amplitude: float, period: float,
     raise ValueError(f"pattern must be 'steps' or 'slalom', got {pattern!r}")
 
 
+def _settle(step: dict[str, Any], prefix: str = "") -> str:
+    """The settling time in words (a step cut by the end of the run has none)."""
+    t = step["settling_time_2pct_s"]
+    return f"{prefix}{t:.3f} s" if math.isfinite(t) else "not within the run"
+
+
 def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "dist",
         duration: float = 16.0, step_size: float = 0.005, speed: float = 1.5,
         pattern: str = "steps", amplitude: float = 15.0 * DEG, period: float = 4.0,
@@ -109,9 +115,9 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ax[0, 0].set_ylabel("roll (deg)")
     ax[0, 0].legend(fontsize=7)
     if steps:
-        ax[0, 0].set_title("; ".join(f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f}: "
-                                     f"{s['settling_time_2pct_s']:.2f} s, "
-                                     f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
+        ax[0, 0].set_title("settling (2 %), overshoot: " + "; ".join(
+            f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f} deg: {_settle(s)}, "
+            f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
     if not steps and "max_roll_error_vs_filtered_ref_deg" in summary:
         ax[0, 0].set_title(f"|phi - filtered reference| <= "
                            f"{summary['max_roll_error_vs_filtered_ref_deg']:.3f} deg; the lag "
@@ -131,9 +137,9 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     summary["png"] = [str(png)]
     if not quiet:
         if steps:
-            body = "; ".join(f"{s['from_deg']:+.0f} -> {s['to_deg']:+.0f} deg settles (2 %) in "
-                             f"{s['settling_time_2pct_s']:.3f} s, overshoot "
-                             f"{s['overshoot_pct']:.2f} %" for s in steps)
+            body = "; ".join(f"{s['from_deg']:+.0f} -> {s['to_deg']:+.0f} deg settles (2 %) "
+                             f"{_settle(s, 'in ')}, overshoot {s['overshoot_pct']:.2f} %"
+                             for s in steps)
         else:
             body = (f"slalom +-{math.degrees(amplitude):.0f} deg, period {period:g} s: max roll "
                     f"error {summary['max_roll_error_deg']:.2f} deg, RMS after the first period "
