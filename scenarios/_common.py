@@ -45,6 +45,7 @@ __all__ = [
     "measure_growth_rate",
     "out_path",
     "save_figure",
+    "say_end",
     "torus_unit",
     "ground_track",
     "time_axes",
@@ -94,8 +95,19 @@ def describe_end(result: CoSimResult, stop_time: float, label: str = "") -> dict
     end = run_end(log, t_last, stop_time)
     if end.status == "completed" and result.status != "ok":  # the master saw more than the log
         end = type(end)(results.status_of(result.status), t_last, stop_time, result.message)
+    warnings = [str(m) for m in log.important() if m.status == 1]
     return {"label": label, "status": end.status, "end_time": end.end_time,
-            "stop_time": float(stop_time), "message": end.cause, "sentence": end.sentence}
+            "stop_time": float(stop_time), "message": end.cause, "sentence": end.sentence,
+            "warnings": warnings}
+
+
+def say_end(name: str, what: str, end: Mapping[str, Any]) -> None:
+    """Print a run's FMU warnings and, when it did not reach its stop time, how it ended
+    (cause and time): ``[name] what ended early at t = ... s ...``."""
+    for w in end.get("warnings", ()):
+        print(f"[{name}] {what}: {w}")
+    if end["status"] != "completed":
+        print(f"[{name}] {what} {end['sentence']}")
 
 
 def model_description(fmu: Any) -> Any:

@@ -179,8 +179,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                      + (f"; that run {ol_end['sentence']}" if o["status"] != "completed"
                         else ""))
         print(line)
-        if end["status"] != "completed":
-            print(f"[{NAME}] the closed-loop run {end['sentence']}")
+        C.say_end(NAME, "the closed-loop run", end)
     return summary
 
 

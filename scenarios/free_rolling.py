@@ -102,8 +102,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
               f"{summary['roll_max_deg']:.2f} deg, period {period:.4f} s (energy integral "
               f"{period_pred:.4f} s); mean yaw rate {summary['mean_yaw_rate_deg_s']:.2f} deg/s;"
               f" energy {e0:.4f} J flat to {drift:.1e} (relative)")
-        if end["status"] != "completed":
-            print(f"[{NAME}] the run {end['sentence']}")
+        C.say_end(NAME, "the run", end)
     return summary
 
 

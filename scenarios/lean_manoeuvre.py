@@ -148,8 +148,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                     f"{summary.get('max_roll_error_vs_filtered_ref_deg', math.nan):.3f} deg)")
         print(f"[{NAME}] at {speed:g} m/s: {body}; max speed error "
               f"{100 * summary['max_speed_error_rel']:.3f} %")
-        if end["status"] != "completed":
-            print(f"[{NAME}] the run {end['sentence']}")
+        C.say_end(NAME, "the run", end)
     return summary
 
 

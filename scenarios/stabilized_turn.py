@@ -250,8 +250,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                      f"{e['max_abs_diff_jacobi_vs_gauss_seidel']['torus.phi']:.1e} rad")
         print(line)
         for key, e in ends.items():
-            if e["status"] != "completed":
-                print(f"[{NAME}] {key.replace('_', ' loop, ')} run {e['sentence']}")
+            C.say_end(NAME, f"the {key.replace('_', '-loop ')} run", e)
     return summary
 
 

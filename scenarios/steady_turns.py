@@ -175,9 +175,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                              f"(linearized {e['omega_pred']:.4f})")
         print(f"[{NAME}] phi = 18 deg, perturbation {delta_phi:g} rad: " + "; ".join(parts))
         for e in runs:
-            if e["status"] != "completed":
-                print(f"[{NAME}] the run at {abs(e['theta_dot_deg_s']):.0f} deg/s "
-                      f"{e['end']['sentence']}")
+            C.say_end(NAME, f"the run at {abs(e['theta_dot_deg_s']):.0f} deg/s", e["end"])
     return summary
 
 
