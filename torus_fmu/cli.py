@@ -233,15 +233,28 @@ def _read_model(fmu: Path):
         raise CLIError(f"{fmu}: cannot read its model description: {err}") from None
 
 
-def _settable_start(md: object, variables: dict) -> list[str]:
-    """Variables ``--start`` may set: parameters and outputs with ``initial="exact"``."""
-    return [n for n, v in variables.items()
-            if v.causality == "parameter" or (v.causality == "output" and v.initial == "exact")]
+def _initial_state(variables: dict) -> dict[str, str]:
+    """State output -> the variable that sets its initial value: the output itself when its
+    start value is the initial condition (``initial="exact"``), or a parameter
+    ``<state>_start``."""
+    out = {}
+    for n, v in variables.items():
+        if v.causality != "output":
+            continue
+        p = variables.get(f"{n}_start")
+        if p is not None and p.causality == "parameter":
+            out[n] = p.name
+        elif v.initial == "exact":
+            out[n] = n
+    return out
 
 
 def _start_values(args: argparse.Namespace, md: object, variables: dict,
                   fmu: Path) -> dict[str, float]:
-    """``--start`` as SI values; refused: unknown names, inputs, calculated outputs."""
+    """``--start`` as SI values, by the name to set (``--start phi=...`` sets ``phi_start``
+    when the initial state is a parameter); refused: unknown names, inputs, calculated
+    outputs."""
+    states = _initial_state(variables)
     start: dict[str, float] = {}
     for name, (value, unit, item) in _parse_assignments(args.start, "--start").items():
         var = variables.get(name)
@@ -249,13 +262,12 @@ def _start_values(args: argparse.Namespace, md: object, variables: dict,
             raise CLIError(f"--start {name}: no such variable in {fmu.name}")
         if var.causality == "input":
             raise CLIError(f"--start {name}: {name} is an input; use --input")
-        settable = _settable_start(md, variables)
-        if name not in settable:
-            states = ", ".join(n for n in settable if variables[n].causality == "output")
+        target = states.get(name, name)
+        if var.causality != "parameter" and name not in states:
             raise CLIError(f"--start {name}: {name} is a calculated {var.causality} of "
                            f"{md.modelName}, it has no start value (settable: parameters and "
-                           f"the initial state {states})")
-        start[name] = _to_si("--start", item, value, unit, var, md)
+                           f"the initial state {', '.join(states)})")
+        start[target] = _to_si("--start", item, value, unit, var, md)
     return start
 
 
@@ -388,9 +400,11 @@ def _title(model: str, start: dict, inputs: dict, end: object, variables: dict) 
     def line(d: dict) -> str:
         return ", ".join(_fmt_value(n, v, variables) for n, v in d.items())
 
-    defaults = {n: float(v.start) for n, v in variables.items()
-                if v.causality == "output" and v.initial == "exact" and n not in start
-                and v.start is not None and float(v.start) != 0.0}
+    defaults = {}
+    for state, name in _initial_state(variables).items():
+        v = variables[name]
+        if name not in start and v.start is not None and float(v.start) != 0.0:
+            defaults[state] = float(v.start)
     given = line(start) if start else "the defaults"
     if defaults:
         given += f" (default: {line(defaults)})"
