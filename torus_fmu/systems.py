@@ -63,10 +63,10 @@ def green_turn(phi: float, theta_dot: float) -> dict[str, float]:
     rate, forward speed and the largest real part of the linearization's eigenvalues."""
     import numpy as np
 
-    from . import analysis, paper_wheel
+    from . import analysis, paper_wheel, steady
 
     model = paper_wheel()
-    psid, _ = analysis.steady_yaw_rates(model, phi, theta_dot)
+    psid, _ = steady.steady_yaw_rates(model, phi, theta_dot)
     ev = analysis.equilibrium_eigenvalues(model, phi, theta_dot, psid)
     return {"psi_dot": psid, "speed": model.speed(phi, theta_dot, psid),
             "lambda": float(np.max(ev.real))}
