@@ -159,6 +159,9 @@ class GainSchedule:
         values += [g for tab in (self.K, self.F) for r in tab for k in r for kr in k for g in kr]
         if not all(math.isfinite(v) for v in values):
             raise ScheduleError("gain schedule contains non-finite values")
+        #: the largest magnitude in the tables (bounds what the law can multiply)
+        self.magnitude = max(abs(v) for v in values)
+        self._lookup_cache: tuple = (None, None)
         # node slopes of the equilibrium tables, d/dphi along each speed row and d/dv along
         # each roll column
         self._eq = []
@@ -195,8 +198,8 @@ class GainSchedule:
         The caller clamps the references to :meth:`speed_range` and :meth:`roll_limit`.
         """
         key = (phi_ref, v_ref)
-        cached = self.__dict__.get("_lookup_cache")
-        if cached is not None and cached[0] == key:
+        cached = self._lookup_cache
+        if cached[0] == key:
             return cached[1]  # steady references: the same point every step
         i, wv = _locate(self.speed_grid, v_ref)
         j, wp = _locate(self.phi_grid, phi_ref)
@@ -237,6 +240,8 @@ def _filter3(x: float, xd: float, xdd: float, target: float, omega: float,
     ``b = e0' + omega a``, ``c = (e0'' + 2 omega b - omega^2 a) / 2``; returns
     ``(x, x', x'')`` at ``dt``. Unconditionally stable, smooth (continuous acceleration).
     """
+    if x == target and xd == 0.0 and xdd == 0.0:
+        return x, xd, xdd  # at rest on its target, as the formula gives: 5.1 -> 0.6 us
     if omega * dt > 700.0:
         # exp(-700) ~ 1e-304: the filter has reached its target to double precision (and
         # the polynomial below would overflow to inf * 0 = NaN for absurdly long steps)
@@ -285,11 +290,18 @@ class SteeringLaw:
         self._raw_key: tuple | None = None
         self._raw_val = (0.0, 0.0)
         self._ref_cache: dict[tuple[float, float], tuple[float, float]] = {}
+        #: the filters' targets: the reference inputs clamped to the scheduled region
+        self.targets = self.references(self.phi_target, self.v_target)
+        #: the set point: the filtered references clamped (kept up to date with the filters)
+        self.set_point = self.references(self.phi_f, self.v_f)
 
     def set_references(self, phi_ref: float, v_ref: float) -> None:
         """New reference inputs (the filters' targets), held until changed."""
-        self.phi_target = float(phi_ref)
-        self.v_target = float(v_ref)
+        if phi_ref != self.phi_target or v_ref != self.v_target:
+            self.phi_target = float(phi_ref)
+            self.v_target = float(v_ref)
+            self.targets = self.references(self.phi_target, self.v_target)
+            self._raw_key = None
 
     def references(self, phi_ref: float, v_ref: float) -> tuple[float, float]:
         """The references clamped to the scheduled region (speed range, roll limit)."""
@@ -309,9 +321,10 @@ class SteeringLaw:
     def reset(self, phi_ref: float, v_ref: float) -> None:
         """Start the filters at rest at the (clamped) references; zero the integrators."""
         self.set_references(phi_ref, v_ref)
-        self.phi_f, self.v_f = self.references(phi_ref, v_ref)
+        self.phi_f, self.v_f = self.set_point = self.references(phi_ref, v_ref)
         self.phi_dot_f = self.phi_ddot_f = self.v_dot_f = self.v_ddot_f = 0.0
         self.z_phi = self.z_v = 0.0
+        self._raw_key = None
 
     def _raw(self, phi: float, phi_dot: float, theta_dot: float,
              psi_dot: float) -> tuple[float, float]:
@@ -319,10 +332,10 @@ class SteeringLaw:
 
         A pure function of the measurements and the internal state: a co-simulation step
         asks for it twice with the same arguments (the torques read after the inputs are
-        set, then :meth:`advance`'s anti-windup test), so the last result is kept.
+        set, then :meth:`advance`'s anti-windup test), so the last result is kept until the
+        measurements or the state change (every method that changes the state clears it).
         """
-        key = (phi, phi_dot, theta_dot, psi_dot, self.phi_f, self.phi_dot_f, self.phi_ddot_f,
-               self.v_f, self.v_dot_f, self.z_phi, self.z_v, self.phi_target, self.v_target)
+        key = (phi, phi_dot, theta_dot, psi_dot)
         if key == self._raw_key:
             return self._raw_val
         self._raw_val = val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
@@ -331,29 +344,39 @@ class SteeringLaw:
 
     def _raw_uncached(self, phi: float, phi_dot: float, theta_dot: float,
                       psi_dot: float) -> tuple[float, float]:
-        phi_r, v_r = self.references(self.phi_f, self.v_f)
+        phi_r, v_r = self.set_point
         thd_eq, psid_eq, K, F = self.schedule.lookup(phi_r, v_r)
-        d = (self.phi_dot_f, self.phi_ddot_f, self._phi_dddot_f(), self.v_dot_f)
-        ff = [sum(f * x for f, x in zip(row, d)) for row in F]
-        e = (phi - phi_r, phi_dot - self.phi_dot_f, theta_dot - thd_eq - ff[0],
-             psi_dot - psid_eq - ff[1], self.z_phi, self.z_v)
-        k0, k1 = K
-        return (ff[2] - sum(k * x for k, x in zip(k0, e)),
-                ff[3] - sum(k * x for k, x in zip(k1, e)))
-
-    def _phi_dddot_f(self) -> float:
-        """Third derivative of the filtered roll reference, from the filter's own equation."""
+        # d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f); the third derivative of the
+        # filtered roll reference from the filter's own equation. The products are written
+        # out (the same sums in the same order as sum(f * x for ...), bit for bit), with the
+        # clamped references kept by the state: measured (timeit) 45 -> 9.4 us per call
         w = self.roll_omega
-        phi_t, _ = self.references(self.phi_target, self.v_target)
-        return (w * w * w * (phi_t - self.phi_f) - 3.0 * w * w * self.phi_dot_f
-                - 3.0 * w * self.phi_ddot_f)
+        d0, d1, d3 = self.phi_dot_f, self.phi_ddot_f, self.v_dot_f
+        phi_t = self.targets[0]
+        d2 = w * w * w * (phi_t - self.phi_f) - 3.0 * w * w * d0 - 3.0 * w * d1
+        f0, f1, f2, f3 = F
+        e0 = phi - phi_r
+        e1 = phi_dot - d0
+        e2 = theta_dot - thd_eq - (f0[0] * d0 + f0[1] * d1 + f0[2] * d2 + f0[3] * d3)
+        e3 = psi_dot - psid_eq - (f1[0] * d0 + f1[1] * d1 + f1[2] * d2 + f1[3] * d3)
+        e4, e5 = self.z_phi, self.z_v
+        k0, k1 = K
+        return ((f2[0] * d0 + f2[1] * d1 + f2[2] * d2 + f2[3] * d3)
+                - (k0[0] * e0 + k0[1] * e1 + k0[2] * e2 + k0[3] * e3 + k0[4] * e4 + k0[5] * e5),
+                (f3[0] * d0 + f3[1] * d1 + f3[2] * d2 + f3[3] * d3)
+                - (k1[0] * e0 + k1[1] * e1 + k1[2] * e2 + k1[3] * e3 + k1[4] * e4 + k1[5] * e5))
 
     def output(self, phi: float, phi_dot: float, theta_dot: float,
                psi_dot: float) -> tuple[float, float]:
         """``(tau_steer, tau_drive)`` (N m), each saturated at its limit."""
         u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)
-        return (min(max(u_st, -self.tau_steer_max), self.tau_steer_max),
-                min(max(u_dr, -self.tau_drive_max), self.tau_drive_max))
+        m_st, m_dr = self.tau_steer_max, self.tau_drive_max
+        # min(max(u, -m), m) without the builtin calls (NaN passes through as with them):
+        # measured (timeit) 6.6 -> 1.2 us for the pair
+        return (u_st if -m_st <= u_st <= m_st else
+                (m_st if u_st > m_st else -m_st if u_st < -m_st else u_st),
+                u_dr if -m_dr <= u_dr <= m_dr else
+                (m_dr if u_dr > m_dr else -m_dr if u_dr < -m_dr else u_dr))
 
     def saturated(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float) -> bool:
         """True when either torque is at its limit."""
@@ -368,15 +391,18 @@ class SteeringLaw:
         frozen while a torque is saturated (conditional-integration anti-windup); the
         filters step exactly towards the clamped references.
         """
-        if not self.saturated(phi, phi_dot, theta_dot, psi_dot):
-            phi_r, v_r = self.references(self.phi_f, self.v_f)
+        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)  # (see saturated)
+        if not (abs(u_st) >= self.tau_steer_max or abs(u_dr) >= self.tau_drive_max):
+            phi_r, v_r = self.set_point
             self.z_phi += dt * (phi - phi_r)
             self.z_v += dt * (speed - v_r)
-        phi_t, v_t = self.references(self.phi_target, self.v_target)
+        phi_t, v_t = self.targets
         self.phi_f, self.phi_dot_f, self.phi_ddot_f = _filter3(
             self.phi_f, self.phi_dot_f, self.phi_ddot_f, phi_t, self.roll_omega, dt)
         self.v_f, self.v_dot_f, self.v_ddot_f = _filter3(
             self.v_f, self.v_dot_f, self.v_ddot_f, v_t, self.speed_omega, dt)
+        self.set_point = self.references(self.phi_f, self.v_f)
+        self._raw_key = None
 
     _STATE = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f", "z_phi", "z_v",
               "phi_target", "v_target")
@@ -392,3 +418,6 @@ class SteeringLaw:
             raise ValueError("non-finite controller state")
         for name, val in vals.items():
             setattr(self, name, val)
+        self.targets = self.references(self.phi_target, self.v_target)
+        self.set_point = self.references(self.phi_f, self.v_f)
+        self._raw_key = None

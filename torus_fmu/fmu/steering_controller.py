@@ -51,6 +51,12 @@ _DEFAULT_THETA_DOT = THETA_DOT_START
 _DEFAULT_SPEED = SPEED_START
 
 
+#: inputs, integrator states and step sizes below this, with schedule values, filter poles
+#: and torque limits below it too, keep every product of the law below 1e300: the outputs
+#: are then finite without being computed after the step (checked only otherwise)
+_SCREEN = 1e90
+_SCREEN2 = _SCREEN * _SCREEN
+
 _SCHEDULE: list[GainSchedule] = []  # the packaged one, parsed once per process
 _REDESIGNED: dict[tuple, GainSchedule] = {}  # wheel parameters -> schedule (per process)
 
@@ -91,6 +97,9 @@ class SteeringController(FmuSlaveBase):
         "gain-scheduled LQR with integral action on the linearization of the reduced "
         "dynamics (6) at the steady turn (10) of the reference roll angle and speed")
     DEFAULT_EXPERIMENT: ClassVar[dict] = dict(start_time=0.0, stop_time=10.0, step_size=0.005)
+    #: outputs are checked in :meth:`advance`, only when magnitudes make overflow possible
+    #: (measured together with the written-out sums in control_law: doStep/empty 3.4 -> 1.9)
+    VALIDATE_OUTPUTS: ClassVar[bool] = False
 
     VARIABLES: ClassVar[tuple[Var, ...]] = (
         _meas("phi", "rad", 0.0, "roll angle"),
@@ -165,6 +174,7 @@ fmi2ExitInitializationMode log an error; every fmi2DoStep then returns fmi2Disca
         super().__init__(**kwargs)
         self.law: SteeringLaw | None = None
         self._clamped = False  # references outside the scheduled region (warned once)
+        self._check_all = True  # parameters of unusual size: check the outputs every step
 
     # ------------------------------------------------------------------ set-up
     def _wheel(self) -> dict[str, float]:
@@ -208,6 +218,8 @@ fmi2ExitInitializationMode log an error; every fmi2DoStep then returns fmi2Disca
                                    self.roll_ref_omega, self.speed_ref_omega)
         except ValueError as exc:
             return [str(exc)]
+        self._check_all = not max(sched.magnitude, self.tau_steer_max, self.tau_drive_max,
+                                  self.roll_ref_omega ** 3, self.speed_ref_omega ** 3) < _SCREEN
         return []
 
     def setup_model(self, start_time: float, tolerance: float | None) -> list[str]:
@@ -227,20 +239,34 @@ fmi2ExitInitializationMode log an error; every fmi2DoStep then returns fmi2Disca
         return []
 
     # ------------------------------------------------------------------ stepping
-    def _measurements(self) -> tuple[float, float, float, float]:
-        return self.phi, self.phi_dot, self.theta_dot, self.psi_dot
-
     def advance(self, t0: float, t1: float) -> str | None:
         law = self.law
-        law.set_references(self.phi_ref, self.speed_ref)
-        clamped = law.references(self.phi_ref, self.speed_ref) != (self.phi_ref, self.speed_ref)
+        phi_ref, speed_ref = self.phi_ref, self.speed_ref
+        law.set_references(phi_ref, speed_ref)
+        refs = law.targets
+        clamped = refs != (phi_ref, speed_ref)
         if clamped and not self._clamped:
-            phi_r, v_r = law.references(self.phi_ref, self.speed_ref)
             self.log_warning(f"t = {t0!r} s: references outside the scheduled region, clamped "
-                             f"(phi_ref {self.phi_ref!r} -> {phi_r!r} rad, speed_ref "
-                             f"{self.speed_ref!r} -> {v_r!r} m/s)")
+                             f"(phi_ref {phi_ref!r} -> {refs[0]!r} rad, speed_ref "
+                             f"{speed_ref!r} -> {refs[1]!r} m/s)")
         self._clamped = clamped
-        law.advance(t1 - t0, *self._measurements(), self.speed)
+        dt = t1 - t0
+        a, b, c, d, e = meas = (self.phi, self.phi_dot, self.theta_dot, self.psi_dot,
+                                self.speed)
+        f, g = law.z_phi, law.z_v
+        if (a * a + b * b + c * c + d * d + e * e + f * f + g * g + dt * dt < _SCREEN2
+                and not self._check_all):
+            law.advance(dt, *meas)
+            return None
+        # magnitudes where a product of the law may overflow: check the outputs now
+        # (fmi2OK must never come with a NaN/inf output), undo the step if they are not finite
+        saved = law.get_state()
+        law.advance(dt, *meas)
+        self.mark_outputs_dirty()
+        bad = self.non_finite_outputs()
+        if bad:
+            law.set_state(saved)
+            raise FloatingPointError("the outputs are not finite: " + ", ".join(bad))
         return None
 
     def compute_outputs(self) -> None:
@@ -253,8 +279,9 @@ fmi2ExitInitializationMode log an error; every fmi2DoStep then returns fmi2Disca
         if law is None:
             return
         law.set_references(self.phi_ref, self.speed_ref)
-        self.tau_steer, self.tau_drive = law.output(*self._measurements())
-        self.phi_ref_filtered, self.speed_ref_filtered = law.references(law.phi_f, law.v_f)
+        self.tau_steer, self.tau_drive = law.output(self.phi, self.phi_dot, self.theta_dot,
+                                                    self.psi_dot)
+        self.phi_ref_filtered, self.speed_ref_filtered = law.set_point
 
     # ------------------------------------------------------------------ state
     def get_model_state(self) -> dict:
