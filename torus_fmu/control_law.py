@@ -240,8 +240,6 @@ def _filter3(x: float, xd: float, xdd: float, target: float, omega: float,
     ``b = e0' + omega a``, ``c = (e0'' + 2 omega b - omega^2 a) / 2``; returns
     ``(x, x', x'')`` at ``dt``. Unconditionally stable, smooth (continuous acceleration).
     """
-    if x == target and xd == 0.0 and xdd == 0.0:
-        return x, xd, xdd  # at rest on its target, as the formula gives: 5.1 -> 0.6 us
     if omega * dt > 700.0:
         # exp(-700) ~ 1e-304: the filter has reached its target to double precision (and
         # the polynomial below would overflow to inf * 0 = NaN for absurdly long steps)
@@ -369,7 +367,11 @@ class SteeringLaw:
     def output(self, phi: float, phi_dot: float, theta_dot: float,
                psi_dot: float) -> tuple[float, float]:
         """``(tau_steer, tau_drive)`` (N m), each saturated at its limit."""
-        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)
+        key = (phi, phi_dot, theta_dot, psi_dot)  # the cache of _raw, inline (one call less)
+        if key != self._raw_key:
+            self._raw_val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
+            self._raw_key = key
+        u_dr, u_st = self._raw_val
         m_st, m_dr = self.tau_steer_max, self.tau_drive_max
         # min(max(u, -m), m) without the builtin calls (NaN passes through as with them):
         # measured (timeit) 6.6 -> 1.2 us for the pair
@@ -397,11 +399,19 @@ class SteeringLaw:
             self.z_phi += dt * (phi - phi_r)
             self.z_v += dt * (speed - v_r)
         phi_t, v_t = self.targets
-        self.phi_f, self.phi_dot_f, self.phi_ddot_f = _filter3(
-            self.phi_f, self.phi_dot_f, self.phi_ddot_f, phi_t, self.roll_omega, dt)
-        self.v_f, self.v_dot_f, self.v_ddot_f = _filter3(
-            self.v_f, self.v_dot_f, self.v_ddot_f, v_t, self.speed_omega, dt)
-        self.set_point = self.references(self.phi_f, self.v_f)
+        # a filter at rest on its target stays there (as _filter3 gives): skipped, and the
+        # set point kept, when both are (constant references): advance 23 -> 11 us (timeit)
+        moved = False
+        if self.phi_f != phi_t or self.phi_dot_f != 0.0 or self.phi_ddot_f != 0.0:
+            self.phi_f, self.phi_dot_f, self.phi_ddot_f = _filter3(
+                self.phi_f, self.phi_dot_f, self.phi_ddot_f, phi_t, self.roll_omega, dt)
+            moved = True
+        if self.v_f != v_t or self.v_dot_f != 0.0 or self.v_ddot_f != 0.0:
+            self.v_f, self.v_dot_f, self.v_ddot_f = _filter3(
+                self.v_f, self.v_dot_f, self.v_ddot_f, v_t, self.speed_omega, dt)
+            moved = True
+        if moved:
+            self.set_point = self.references(self.phi_f, self.v_f)
         self._raw_key = None
 
     _STATE = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f", "z_phi", "z_v",

@@ -436,3 +436,24 @@ def test_references_outside_the_schedule_are_clamped_with_a_warning(ctrl_fmu):
         assert 0.99 * 30 * DEG < phi_f <= 30 * DEG  # heading for the 30 deg limit, not 57
     finally:
         inst.close()
+
+
+def test_a_step_whose_torques_would_not_be_finite_is_discarded(ctrl_fmu):
+    """Outputs are checked after a step only where magnitudes make an overflow possible:
+    there (1e308 rad of roll and rad/s of yaw rate give inf - inf = NaN in the steer law)
+    the step is discarded with the law's state kept; ordinary magnitudes step with fmi2OK
+    and finite torques."""
+    inst = open_fmu(ctrl_fmu)
+    try:
+        inst.initialize(phi_ref=0.3, speed_ref=0.54)
+        _ctrl_run(inst, 0, 10)
+        before = inst.get("phi_ref_filtered")
+        inst.set(phi=1e308, psi_dot=1e308, phi_ref=-0.2)  # the filter would move
+        with pytest.raises(FMICallException) as info:
+            inst.slave.doStep(0.1, 0.01)
+        assert info.value.status == fmi2Discard
+        assert any("not finite" in m and "tau_steer" in m
+                   for m in inst.texts(status=fmi2Error)), inst.messages
+        assert inst.get("phi_ref_filtered") == before  # the law's state was kept
+    finally:
+        inst.close()
