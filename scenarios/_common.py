@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from torus_fmu.cosim import CoSimResult, Master, Unit, connect_by_name, find_fmu
+from torus_fmu.viewer.command import add_view_options, views_for
 
 __all__ = [
     "CONTROLLER",
@@ -33,6 +34,7 @@ __all__ = [
     "time_axes",
     "torque_panel",
     "run",
+    "views",
     "write_result",
 ]
 
@@ -67,7 +69,14 @@ def arg_parser(doc: str | None, duration: float) -> argparse.ArgumentParser:
     p.add_argument("--dist", default="dist", help="folder of the built FMUs (dist)")
     p.add_argument("--duration", type=float, default=duration,
                    help=f"simulated time in s ({duration:g})")
+    add_view_options(p)  # --animate, --html (torus_fmu.viewer)
     return p
+
+
+def views(args: argparse.Namespace, summary: Mapping[str, Any]) -> list[Path]:
+    """The videos (``--animate``) and HTML viewers (``--html``) of a scenario's CSVs."""
+    csvs = summary.get("csv") or []
+    return views_for([csvs] if isinstance(csvs, str) else csvs, args.animate, args.html)
 
 
 def out_path(out_dir: str | os.PathLike, name: str) -> Path:

@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.acceleration [--out D] [--dist D] [--duration S]``."""
     p = C.arg_parser(__doc__, duration=26.0)
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
+    C.views(a, run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration))
     return 0
 
 

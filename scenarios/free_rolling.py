@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.free_rolling [--out D] [--dist D] [--duration S]``."""
     p = C.arg_parser(__doc__, duration=10.0)
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
+    C.views(a, run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration))
     return 0
 
 

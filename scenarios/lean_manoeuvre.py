@@ -146,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--speed", type=float, default=1.5, help="speed reference (m/s)")
     p.add_argument("--pattern", choices=("steps", "slalom"), default="steps")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, speed=a.speed, pattern=a.pattern)
+    C.views(a, run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, speed=a.speed,
+                   pattern=a.pattern))
     return 0
 
 

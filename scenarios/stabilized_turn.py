@@ -245,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     p = C.arg_parser(__doc__, duration=35.0)
     p.add_argument("--no-engines", action="store_true", help="skip the SSP/libcosim run")
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, engines=not a.no_engines)
+    C.views(a, run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, engines=not a.no_engines))
     return 0
 
 

@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m scenarios.steady_turns [--out D] [--dist D] [--duration S]``."""
     p = C.arg_parser(__doc__, duration=12.0)
     a = p.parse_args(argv)
-    run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration)
+    C.views(a, run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration))
     return 0
 
 

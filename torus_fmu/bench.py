@@ -340,13 +340,22 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
     results["stability_chart"] = bench_chart(size, report)
+    from .viewer.bench import bench_viewer
+
+    report("[viewer] the flagship as MP4 and as the HTML viewer")
+    results["viewer"] = bench_viewer(fmu_dir, size_name, report)
     results["targets"] = {
         "doStep_1ms_at_most_2x_empty": results["floor"]["ratio_1ms_to_empty"] <= 2.0,
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
         "coupled_at_least_10x_real_time": results["coupled"]["faster_than_real_time"] >= 10.0,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
+        "viewer_html_opens_and_plays_under_5s":
+            results["viewer"]["html"].get("open_and_play_s", math.inf) < 5.0,
     }
+    if size_name == "full":  # the 35 s flagship run (tiny draws 3 s only)
+        results["targets"]["viewer_mp4_of_35s_under_60s"] = \
+            results["viewer"]["mp4"]["wall_s"] < 60.0
     return results
 
 

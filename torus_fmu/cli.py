@@ -408,6 +408,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("bench", cmd_bench, "run the benchmarks (table + JSON)")
     p.add_argument("--size", choices=["tiny", "full"], default="full", help="problem size")
     p.add_argument("--out", default="bench/results", help="output folder (bench/results)")
+
+    from .viewer.command import add_animate  # torus-fmu animate (torus_fmu.viewer)
+
+    add_animate(add)
     return parser
 
 

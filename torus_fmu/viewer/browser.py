@@ -1,0 +1,83 @@
+"""A real headless browser for the HTML viewer: Debian's chromium through selenium.
+
+Used by the viewer's tests and by ``torus-fmu bench``. playwright cannot be used here (its
+browser download is blocked); selenium drives the system's ``chromium`` with Debian's
+``chromedriver`` (package ``chromium-driver``), with no download of its own.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BrowserUnavailable", "missing", "open_browser", "open_viewer"]
+
+#: collects uncaught errors and rejected promises from the page's first script on
+ERROR_HOOK = (
+    "window.__errors = [];"
+    "window.addEventListener('error', e => window.__errors.push(String(e.message)));"
+    "window.addEventListener('unhandledrejection',"
+    " e => window.__errors.push('unhandled rejection: ' + String(e.reason)));")
+
+
+class BrowserUnavailable(RuntimeError):
+    """No headless browser here (the reason says what is missing)."""
+
+
+def missing() -> str | None:
+    """What is missing for a headless browser, or ``None`` when it is all there."""
+    try:
+        import selenium  # noqa: F401
+    except ImportError:
+        return "the selenium package (the test extra)"
+    if not (shutil.which("chromium") or shutil.which("chromium-browser")):
+        return "Debian's chromium"
+    if not shutil.which("chromedriver"):
+        return "Debian's chromium-driver (chromedriver)"
+    return None
+
+
+def open_browser(width: int = 1280, height: int = 720) -> Any:
+    """A headless chromium (selenium WebDriver) with :data:`ERROR_HOOK` installed.
+
+    WebGL runs on SwiftShader, chromium's software renderer (no GPU needed).
+    """
+    why = missing()
+    if why:
+        raise BrowserUnavailable(f"no headless browser: {why} is not installed")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = shutil.which("chromium") or shutil.which("chromium-browser")
+    for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
+                "--enable-unsafe-swiftshader", f"--window-size={width},{height}",
+                "--hide-scrollbars"):
+        opts.add_argument(arg)
+    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": ERROR_HOOK})
+    return driver
+
+
+def open_viewer(driver: Any, path: str | Path, timeout: float = 120.0) -> float:
+    """Load a viewer page and wait until it has drawn its first pose; seconds taken."""
+    t0 = time.perf_counter()
+    driver.get(Path(path).resolve().as_uri())
+    while not driver.execute_script("return !!(window.torusViewer && window.torusViewer.ready)"):
+        if time.perf_counter() - t0 > timeout:
+            raise TimeoutError(f"the viewer {path} was not ready after {timeout:g} s")
+        time.sleep(0.02)
+    return time.perf_counter() - t0
+
+
+def play_frames(driver: Any, count: int) -> float:
+    """Step the viewer through ``count`` successive poses as fast as it draws them;
+    seconds taken (each pose is one Plotly.update of the wheel, cursor and track)."""
+    return driver.execute_async_script(
+        "const done = arguments[arguments.length - 1], n = arguments[0];"
+        "const v = window.torusViewer, t0 = performance.now();"
+        "let k = 0; function next() { if (k >= n) { done((performance.now() - t0) / 1000);"
+        " return; } v.show((v.current + 1) % v.n).then(() => { k++; next(); }); } next();",
+        count)

@@ -1,0 +1,314 @@
+"""An interactive viewer of a run: one self-contained HTML file (plotly, inlined).
+
+The page holds plotly.js (from the plotly Python package, inlined so no network is
+needed), the wheel's body-fixed mesh (:mod:`torus_fmu.viewer.mesh`, from the run's own
+profile) and the pose samples the physics core reconstructs: centre ``(x, y, -c3(phi))``,
+angles ``(phi, theta, psi)`` and the contact point ``x + Rz(psi) c_h(phi)``. A short
+script of ours places the mesh at ``centre + R v`` with ``R = Rz(psi) Rx(phi) Ry(theta)``
+for the time the slider or the player selects (tests compare it with
+:func:`torus_fmu.viewer.mesh.pose_points`). Plotly's 3-D scene gives orbit and zoom;
+beside it the roll angle and the speed over time with a cursor that follows the slider.
+
+Display axes: plotly's z is up, so the scene shows (east, north, up) = (y, x, -z).
+"""
+
+from __future__ import annotations
+
+import html as _html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .data import Run
+from .mesh import wheel_mesh
+
+__all__ = ["write_html"]
+
+_TEMPLATE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>__TITLE__</title>
+<style>
+html, body { height: 100%; }
+body { font-family: sans-serif; margin: 0; background: #f4f6f8; color: #222;
+       display: flex; flex-direction: column; overflow: hidden; }
+#bar { padding: 6px 12px; display: flex; gap: 10px; align-items: center; flex-wrap: wrap;
+       background: #fff; border-bottom: 1px solid #ccc; }
+#bar input[type=range] { flex: 1; min-width: 200px; }
+#clock { font-family: monospace; min-width: 23em; }
+#plot { flex: 1; min-height: 0; width: 100%; }
+button { min-width: 5em; }
+</style></head><body>
+<div id="bar">
+  <button id="play" title="play / pause (space)">&#9654; play</button>
+  <input id="slider" type="range" min="0" max="0" value="0" step="1" title="time">
+  <span id="clock"></span>
+  <label>speed <select id="speed">
+    <option value="0.25">0.25x</option><option value="0.5">0.5x</option>
+    <option value="1" selected>1x</option><option value="2">2x</option>
+    <option value="4">4x</option></select></label>
+  <label title="keep the wheel in the middle of the 3-D view"><input id="follow"
+    type="checkbox"> follow</label>
+  <span style="color:#666;font-size:85%">__SUBTITLE__</span>
+</div>
+<div id="plot"></div>
+<script>__PLOTLYJS__</script>
+<script>
+const FIG = __FIGURE__;
+const D = __DATA__;
+__VIEWER_JS__
+</script>
+</body></html>
+"""
+
+_VIEWER_JS = r"""
+(function () {
+  "use strict";
+  const gd = document.getElementById("plot");
+  const slider = document.getElementById("slider");
+  const clock = document.getElementById("clock");
+  const button = document.getElementById("play");
+  const follow = document.getElementById("follow");
+  const n = D.t.length;
+  slider.max = n - 1;
+  follow.checked = D.follow;
+  const V = D.body;                       // body-fixed vertices (NED), flat x, y, z
+  const nv = V.length / 3;
+
+  // R = Rz(psi) Rx(phi) Ry(theta), body -> NED (EQUATIONS.md, "Frames")
+  function rotation(phi, th, psi) {
+    const cf = Math.cos(phi), sf = Math.sin(phi), ct = Math.cos(th), st = Math.sin(th);
+    const cp = Math.cos(psi), sp = Math.sin(psi);
+    const rx = [[1, 0, 0], [0, cf, -sf], [0, sf, cf]];
+    const ry = [[ct, 0, st], [0, 1, 0], [-st, 0, ct]];
+    const rz = [[cp, -sp, 0], [sp, cp, 0], [0, 0, 1]];
+    const mul = (a, b) => a.map((row) => [0, 1, 2].map(
+      (j) => row[0] * b[0][j] + row[1] * b[1][j] + row[2] * b[2][j]));
+    return mul(mul(rz, rx), ry);
+  }
+
+  // world mesh at sample k in display axes (east, north, up)
+  function wheelAt(k) {
+    const R = rotation(D.phi[k], D.theta[k], D.psi[k]);
+    const cx = D.x[k], cy = D.y[k], cz = D.z[k];
+    const e = new Array(nv), nn = new Array(nv), u = new Array(nv);
+    for (let i = 0; i < nv; i++) {
+      const a = V[3 * i], b = V[3 * i + 1], c = V[3 * i + 2];
+      nn[i] = cx + R[0][0] * a + R[0][1] * b + R[0][2] * c;
+      e[i] = cy + R[1][0] * a + R[1][1] * b + R[1][2] * c;
+      u[i] = -(cz + R[2][0] * a + R[2][1] * b + R[2][2] * c);
+    }
+    return {x: e, y: nn, z: u};
+  }
+
+  let current = 0, busy = false, pending = null;
+  function fmt(v, d) { return (v >= 0 ? " " : "") + v.toFixed(d); }
+  function show(k) {
+    k = Math.max(0, Math.min(n - 1, Math.round(k)));
+    if (busy) { pending = k; return Promise.resolve(); }
+    busy = true;
+    current = k;
+    const w = wheelAt(k);
+    const upd = {x: [w.x, [D.yc[k]], D.y.slice(0, k + 1)],
+                 y: [w.y, [D.xc[k]], D.x.slice(0, k + 1)],
+                 z: [w.z, [0], new Array(k + 1).fill(0)]};
+    const lay = {"shapes[0].x0": D.t[k], "shapes[0].x1": D.t[k],
+                 "shapes[1].x0": D.t[k], "shapes[1].x1": D.t[k]};
+    if (follow.checked) {
+      const h = D.window;
+      lay["scene.xaxis.range"] = [D.y[k] - h, D.y[k] + h];
+      lay["scene.yaxis.range"] = [D.x[k] - h, D.x[k] + h];
+    } else {
+      lay["scene.xaxis.range"] = D.range.x;
+      lay["scene.yaxis.range"] = D.range.y;
+    }
+    slider.value = k;
+    clock.textContent = "t =" + fmt(D.t[k], 2) + " s   roll =" +
+      fmt(D.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(D.speed[k], 3) + " m/s";
+    return Plotly.update(gd, upd, lay, D.traces).then(function () {
+      busy = false;
+      window.torusViewer.frames += 1;
+      if (pending !== null) { const p = pending; pending = null; return show(p); }
+    });
+  }
+
+  let playing = false, simTime = 0, lastWall = 0;
+  function tick(now) {
+    if (!playing) return;
+    const rate = parseFloat(document.getElementById("speed").value);
+    simTime += (now - lastWall) / 1000 * rate;
+    lastWall = now;
+    if (simTime > D.t[n - 1]) { simTime = D.t[n - 1]; setPlaying(false); }
+    let k = current;
+    while (k < n - 1 && D.t[k + 1] <= simTime) k++;
+    const done = k !== current ? show(k) : Promise.resolve();
+    done.then(function () { requestAnimationFrame(tick); });
+  }
+  function setPlaying(on) {
+    playing = on;
+    button.innerHTML = on ? "&#10074;&#10074; pause" : "&#9654; play";
+    if (on) {
+      if (current >= n - 1) { current = 0; }
+      simTime = D.t[current];
+      lastWall = performance.now();
+      requestAnimationFrame(tick);
+    }
+  }
+  button.addEventListener("click", function () { setPlaying(!playing); });
+  slider.addEventListener("input", function () { setPlaying(false); show(+slider.value); });
+  follow.addEventListener("change", function () { show(current); });
+  document.addEventListener("keydown", function (ev) {
+    if (ev.code === "Space") { ev.preventDefault(); setPlaying(!playing); }
+  });
+  window.torusViewer = {show: show, wheelAt: wheelAt, play: setPlaying, n: n, frames: 0,
+                        ready: false, get current() { return current; },
+                        get playing() { return playing; }};
+  Plotly.newPlot(gd, FIG.data, FIG.layout, {responsive: true, displaylogo: false})
+    .then(function () { return show(0); })
+    .then(function () { window.torusViewer.ready = true; });
+})();
+"""
+
+
+def _round(a: np.ndarray, digits: int = 5) -> list[float]:
+    return [float(v) for v in np.round(np.asarray(a, float), digits)]
+
+
+def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
+               n_spin: int = 36) -> dict:
+    """Write the viewer of ``run`` to ``out``; poses sampled at ``sample_rate`` per
+    simulated second (the slider's steps). Returns ``{"path", "bytes", "samples"}``."""
+    import plotly.graph_objects as go
+    import plotly.offline
+    from plotly.subplots import make_subplots
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    t0, t1 = float(run.t[0]), float(run.t[-1])
+    n = max(2, int(math.floor((t1 - t0) * sample_rate + 1e-9)) + 1)
+    times = np.linspace(t0, t1, n) if t1 > t0 else np.array([t0])
+    pose = run.at(times)
+    centre_z = np.array([run.model.height(p) for p in pose["phi"]])
+    contact = np.array([run.contact(p, s, x, y) for p, s, x, y in
+                        zip(pose["phi"], pose["psi"], pose["x"], pose["y"])])
+    speed_full = run.speed()
+    speed = np.interp(times, run.t, speed_full) if speed_full is not None else \
+        np.full(len(times), np.nan)
+
+    prof = run.model.params.profile
+    h0 = prof.h0
+    mesh = wheel_mesh(prof, n_spin=n_spin, n_tread=max(8, n_spin // 3),
+                      n_inner=max(4, n_spin // 6))
+    quads = mesh.quads
+    tri = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    face_rgb = np.concatenate([mesh.colors, mesh.colors])
+    facecolor = [f"rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})" for r, g, b in face_rgb]
+
+    # the figure: 3-D scene left, roll and speed right (cursor = shapes 0 and 1)
+    fig = make_subplots(rows=2, cols=2, column_widths=[0.64, 0.36],
+                        specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}],
+                               [None, {"type": "xy"}]],
+                        subplot_titles=("", "roll angle (deg)", "speed (m/s)"),
+                        horizontal_spacing=0.06, vertical_spacing=0.12)
+    lo = np.array([run.x.min(), run.y.min()]) - 3.0 * h0
+    hi = np.array([run.x.max(), run.y.max()]) + 3.0 * h0
+    half = 0.5 * float(max(hi - lo))
+    mid = 0.5 * (lo + hi)
+    rx = [float(mid[1] - half), float(mid[1] + half)]  # east
+    ry = [float(mid[0] - half), float(mid[0] + half)]  # north
+    window = 4.0 * h0
+    follow = half > 2.5 * window
+    g_lo = lo - (window if follow else 0.0)
+    g_hi = hi + (window if follow else 0.0)
+    fig.add_trace(go.Mesh3d(x=[g_lo[1], g_hi[1], g_hi[1], g_lo[1]],
+                            y=[g_lo[0], g_lo[0], g_hi[0], g_hi[0]], z=[0, 0, 0, 0],
+                            i=[0, 0], j=[1, 2], k=[2, 3], color="rgb(214,220,208)",
+                            flatshading=True, hoverinfo="skip", name="ground",
+                            lighting=dict(ambient=1.0, diffuse=0.0, specular=0.0)),
+                  row=1, col=1)
+    every = max(1, len(run.t) // 4000)
+    cont_all = np.array([run.contact(p, s, x, y) for p, s, x, y in
+                         zip(run.phi[::every], run.psi[::every], run.x[::every],
+                             run.y[::every])])
+    fig.add_trace(go.Scatter3d(x=_round(cont_all[:, 1]), y=_round(cont_all[:, 0]),
+                               z=[0.0] * len(cont_all), mode="lines",
+                               line=dict(color="#d62728", width=4), name="contact path",
+                               hoverinfo="skip"), row=1, col=1)
+    w0 = mesh.vertices
+    fig.add_trace(go.Mesh3d(x=w0[:, 1], y=w0[:, 0], z=-w0[:, 2], i=tri[:, 0], j=tri[:, 1],
+                            k=tri[:, 2], facecolor=facecolor, flatshading=True,
+                            name="wheel", hoverinfo="skip",
+                            lighting=dict(ambient=0.55, diffuse=0.8, specular=0.15,
+                                          roughness=0.6),
+                            lightposition=dict(x=-5e4, y=-5e4, z=1e5)), row=1, col=1)
+    fig.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="markers",
+                               marker=dict(color="#d62728", size=5,
+                                           line=dict(color="white", width=1)),
+                               name="contact point", hoverinfo="skip"), row=1, col=1)
+    fig.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="lines",
+                               line=dict(color="#1f77b4", width=3),
+                               name="centre of mass (ground track)", hoverinfo="skip"),
+                  row=1, col=1)
+    every = max(1, len(run.t) // 2000)
+    tt = run.t[::every]
+    fig.add_trace(go.Scatter(x=_round(tt, 4), y=_round(np.degrees(run.phi[::every]), 4),
+                             mode="lines", line=dict(color="#444"), name="roll",
+                             showlegend=False), row=1, col=2)
+    if speed_full is not None:
+        fig.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
+                                 mode="lines", line=dict(color="#444"), name="speed",
+                                 showlegend=False), row=2, col=2)
+    top = 2.2 * h0
+    fig.update_layout(
+        scene=dict(xaxis=dict(title="east y (m)", range=rx),
+                   yaxis=dict(title="north x (m)", range=ry),
+                   zaxis=dict(title="up (m)", range=[0.0, top]),
+                   aspectmode="manual",
+                   aspectratio=dict(x=1, y=1, z=top / (2 * (window if follow else half))),
+                   camera=dict(eye=dict(x=-0.95, y=-0.95, z=0.55))),
+        shapes=[dict(type="line", xref="x", yref="paper", x0=t0, x1=t0, y0=0, y1=1,
+                     line=dict(color="#d62728", width=2)),
+                dict(type="line", xref="x2", yref="paper", x0=t0, x1=t0, y0=0, y1=1,
+                     line=dict(color="#d62728", width=2))],
+        legend=dict(x=0.0, y=1.0, bgcolor="rgba(255,255,255,0.7)"),
+        margin=dict(l=10, r=20, t=30, b=40), paper_bgcolor="#f4f6f8",
+        uirevision="keep")
+    # the cursor shapes span only their own panel
+    fig.layout.shapes[0].update(yref="y domain")
+    fig.layout.shapes[1].update(yref="y2 domain")
+    fig.update_xaxes(title_text="time (s)", row=2, col=2)
+    fig.update_xaxes(matches="x", row=2, col=2)
+    fig_json = fig.to_plotly_json()
+    data = {
+        "t": _round(times, 4), "x": _round(pose["x"]), "y": _round(pose["y"]),
+        "z": _round(centre_z), "phi": _round(pose["phi"], 6),
+        "theta": _round(pose["theta"], 6), "psi": _round(pose["psi"], 6),
+        "xc": _round(contact[:, 0]), "yc": _round(contact[:, 1]),
+        "speed": _round(np.nan_to_num(speed), 5),
+        "body": _round(mesh.vertices.ravel(), 6),
+        "traces": [2, 3, 4], "window": window, "follow": bool(follow),
+        "range": {"x": rx, "y": ry},
+    }
+    subtitle = f"{run.label}; wheel from {run.param_source}; drag to orbit, scroll to zoom"
+    if run.status and run.status != "completed":
+        subtitle += f"; run {run.status.replace('_', ' ')}: {run.message}"
+    page = (_TEMPLATE.replace("__TITLE__", _html.escape(run.label))
+            .replace("__SUBTITLE__", _html.escape(subtitle))
+            .replace("__FIGURE__", json.dumps(fig_json, cls=_Encoder, separators=(",", ":")))
+            .replace("__DATA__", json.dumps(data, separators=(",", ":")))
+            .replace("__VIEWER_JS__", _VIEWER_JS))
+    # plotly.js last: its text must not be searched for the placeholders above
+    js = plotly.offline.get_plotlyjs().replace("</script", "<\\/script")
+    page = page.replace("__PLOTLYJS__", js)
+    out.write_text(page, encoding="utf-8")
+    return {"path": str(out), "bytes": out.stat().st_size, "samples": len(times)}
+
+
+class _Encoder(json.JSONEncoder):
+    def default(self, o):  # numpy arrays and scalars from plotly's figure dict
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.generic):
+            return o.item()
+        return super().default(o)
