@@ -470,11 +470,8 @@ def _writer(path: Path, opts: Options):
     return gen
 
 
+#: the renderer the drawing processes inherit (set before they are forked)
 _WORKER: dict = {}
-
-
-def _worker_init(run: Run, opts: Options) -> None:
-    _WORKER["renderer"] = Renderer(run, opts)
 
 
 def _worker_draw(job: tuple[float, dict, bool]) -> bytes:
@@ -517,13 +514,17 @@ def render_video(run: Run, out: str | Path, opts: Options | None = None,
     start = time.perf_counter()
     last = start
     pool = None
+    renderer = Renderer(run, opts)  # checks the options and columns before anything starts
     if workers > 1:
         import multiprocessing as mp
 
-        pool = mp.get_context("fork").Pool(workers, _worker_init, (run, opts))
+        _WORKER["renderer"] = renderer
+        try:
+            pool = mp.get_context("fork").Pool(workers)
+        finally:
+            _WORKER.clear()
         frames = pool.imap(_worker_draw, jobs, chunksize=4)
     else:
-        renderer = Renderer(run, opts)
         frames = (np.ascontiguousarray(renderer.draw(*job)).tobytes() for job in jobs)
     gen = _writer(out, opts)
     frame = b""
@@ -541,7 +542,7 @@ def render_video(run: Run, out: str | Path, opts: Options | None = None,
     finally:
         gen.close()
         if pool is not None:
-            pool.close()
+            pool.terminate()
             pool.join()
     wall = time.perf_counter() - start
     return {"path": str(out), "frames": n_total, "width": opts.width, "height": opts.height,
