@@ -350,12 +350,12 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
         "coupled_at_least_10x_real_time": results["coupled"]["faster_than_real_time"] >= 10.0,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
-        "viewer_html_opens_and_plays_under_5s":
-            results["viewer"]["html"].get("open_and_play_s", math.inf) < 5.0,
     }
-    if size_name == "full":  # the 35 s flagship run (tiny draws 3 s only)
+    if size_name == "full":  # the 35 s flagship (tiny draws 1 s and opens no browser)
         results["targets"]["viewer_mp4_of_35s_under_60s"] = \
             results["viewer"]["mp4"]["wall_s"] < 60.0
+        results["targets"]["viewer_html_opens_and_plays_under_5s"] = \
+            results["viewer"]["html"].get("open_and_play_s", math.inf) < 5.0
     return results
 
 

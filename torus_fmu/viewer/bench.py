@@ -1,9 +1,9 @@
 """Benchmark rows of the viewer (``torus-fmu bench``, section ``viewer``).
 
-* the flagship's closed loop (RollingTorus + SteeringController, 35 s; ``tiny``: 3 s)
+* the flagship's closed loop (RollingTorus + SteeringController, 35 s; ``tiny``: 1 s)
   drawn to MP4 at 30 frames/s, 960x540: wall time (target: under 60 s for 35 s);
 * its HTML viewer in headless chromium: time to open (page load to the first pose drawn)
-  and to play 30 poses after it (target: opens and plays in under 5 s).
+  and to play 30 poses after it (target: opens and plays in under 5 s; ``full`` only).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 
 __all__ = ["bench_viewer"]
 
-SPANS = {"tiny": 3.0, "full": 35.0}
+SPANS = {"tiny": 1.0, "full": 35.0}
 
 
 def bench_viewer(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -> dict:
@@ -48,6 +48,8 @@ def bench_viewer(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -
         page = write_html(run, Path(tmp) / "stabilized_turn.html")
         out["html"] = {"write_s": time.perf_counter() - t0, "bytes": page["bytes"]}
         try:
+            if size_name == "tiny":
+                raise BrowserUnavailable("the tiny size opens no browser (tests/viewer does)")
             driver = open_browser()
         except BrowserUnavailable as err:
             out["html"]["skipped"] = str(err)

@@ -56,7 +56,15 @@ def open_browser(width: int = 1280, height: int = 720) -> Any:
                 "--enable-unsafe-swiftshader", f"--window-size={width},{height}",
                 "--hide-scrollbars"):
         opts.add_argument(arg)
-    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    for attempt in range(3):  # chromedriver's session start can time out on a busy machine
+        try:
+            driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")),
+                                      options=opts)
+            break
+        except Exception:  # noqa: BLE001 - selenium's WebDriverException and OS errors
+            if attempt == 2:
+                raise
+            time.sleep(1.0)
     driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": ERROR_HOOK})
     return driver
 

@@ -102,7 +102,7 @@ _VIEWER_JS = r"""
     return {x: e, y: nn, z: u};
   }
 
-  let current = 0, busy = false, pending = null;
+  let current = 0, busy = false, pending = null, followed = true;
   function fmt(v, d) { return (v >= 0 ? " " : "") + v.toFixed(d); }
   function show(k) {
     k = Math.max(0, Math.min(n - 1, Math.round(k)));
@@ -119,10 +119,11 @@ _VIEWER_JS = r"""
       const h = D.window;
       lay["scene.xaxis.range"] = [D.y[k] - h, D.y[k] + h];
       lay["scene.yaxis.range"] = [D.x[k] - h, D.x[k] + h];
-    } else {
+    } else if (followed) {  // back to the whole track (only once: a new range redraws all)
       lay["scene.xaxis.range"] = D.range.x;
       lay["scene.yaxis.range"] = D.range.y;
     }
+    followed = follow.checked;
     slider.value = k;
     clock.textContent = "t =" + fmt(D.t[k], 2) + " s   roll =" +
       fmt(D.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(D.speed[k], 3) + " m/s";
