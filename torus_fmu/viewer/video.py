@@ -30,7 +30,7 @@ __all__ = ["Camera", "Options", "Renderer", "render_video"]
 UP = np.array([0.0, 0.0, -1.0])
 SKY = (0.93, 0.95, 0.98)
 GROUND = (0.86, 0.88, 0.84)
-GRID = (0.66, 0.69, 0.64)
+GRID = (0.66, 0.69, 0.63)
 CONTACT = "#d62728"
 COM = "#1f77b4"
 LIGHT = np.array([-0.35, -0.55, -0.76])  # towards the light: from above, north-west
@@ -177,7 +177,7 @@ class Renderer:
         self.ground = ax.fill([0, w, w, 0], [0, 0, 0, 0], color=GROUND, lw=0, zorder=0)[0]
         self.grid = LineCollection([], colors=[GRID], linewidths=0.8 * s, zorder=1)
         ax.add_collection(self.grid)
-        self.shadow = ax.fill([0], [0], color=(0.62, 0.64, 0.60), lw=0, zorder=2)[0]
+        self.shadow = ax.fill([0], [0], color=(0.62, 0.63, 0.60), lw=0, zorder=2)[0]
         self.com_line, = ax.plot([], [], "-", color=COM, lw=1.2 * s, zorder=3)
         self.contact_line, = ax.plot([], [], "-", color=CONTACT, lw=1.8 * s, zorder=3)
         self.wheel = PolyCollection([], closed=True, zorder=5, linewidths=0.0)
