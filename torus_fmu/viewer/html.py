@@ -207,7 +207,7 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
     facecolor = [f"rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})" for r, g, b in face_rgb]
 
     # the figure: 3-D scene left, roll and speed right (cursor = shapes 0 and 1)
-    fig = make_subplots(rows=2, cols=2, column_widths=[0.62, 0.38],
+    fig = make_subplots(rows=2, cols=2, column_widths=[0.6, 0.4],
                         specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}],
                                [None, {"type": "xy"}]],
                         subplot_titles=("", "roll angle (deg)", "speed (m/s)"),
