@@ -48,11 +48,11 @@ INPUTS = ("tau_drive", "tau_steer")
 START = {"phi": 0.2, "theta_dot": -12.0, "psi_dot": 0.5}
 
 _EMPTY_SLAVE = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 
-class BenchEmpty(Fmi2Slave):
-    """Empty slave: 2 inputs, {n_out} outputs, a doStep that does nothing."""
+class {name}(Fmi2Slave):
+    """Empty slave: the Real variables of {like}, a doStep that does nothing."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -66,10 +66,11 @@ class BenchEmpty(Fmi2Slave):
 SIZES = {
     # name: (sim seconds at 1 ms, repeats, accuracy tolerances, scaling spans, instances)
     "tiny": dict(span_1ms=0.05, repeats=1, tolerances=(1e-6,), spans=(0.1,),
-                 instances=(1, 2), coupled=0.05, chart=(3, 20), acc_span=1.0),
+                 instances=(1, 2), coupled=0.05, coupled_repeats=1, chart=(3, 20),
+                 acc_span=1.0),
     "full": dict(span_1ms=2.0, repeats=5, tolerances=(1e-6, 1e-7, 1e-8, 1e-9, 1e-10),
                  spans=(1.0, 10.0, 100.0), instances=(1, 4, 16), coupled=10.0,
-                 chart=(21, 400), acc_span=5.0),
+                 coupled_repeats=3, chart=(21, 400), acc_span=5.0),
 }
 
 
@@ -83,19 +84,35 @@ def _median_time(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
-def build_empty_slave(out_dir: Path) -> Path:
-    """Build the empty reference slave (same inputs/outputs as RollingTorus)."""
+def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
+    """Build an empty reference slave (pythonfmu, a doStep that does nothing).
+
+    Without ``like``: the inputs and outputs of RollingTorus that :class:`_Slave` sets and
+    reads. With ``like`` (an FMU): every Real input, output and parameter of that FMU with
+    its start value, so that a master can drive the twin exactly as it drives ``like``
+    (same connections, same start values, same set/get pattern).
+    """
     from pythonfmu.builder import FmuBuilder
 
-    fields = "\n".join(f"        self.{n} = 0.0" for n in INPUTS + ROLLING_TORUS_OUTPUTS)
+    if like is None:
+        name, what = "BenchEmpty", "RollingTorus's bench pattern"
+        variables = [(n, "input", 0.0) for n in INPUTS] + [
+            (n, "output", 0.0) for n in ROLLING_TORUS_OUTPUTS]
+    else:
+        from fmpy import read_model_description
+
+        md = read_model_description(str(like))
+        name, what = f"Empty{md.modelName}", md.modelName
+        variables = [(v.name, v.causality, float(v.start or 0.0)) for v in md.modelVariables
+                     if v.type == "Real" and v.causality in ("input", "output", "parameter")]
+    fields = "\n".join(f"        self.{n} = {start!r}" for n, _, start in variables)
+    extra = {"parameter": ", variability=Fmi2Variability.tunable"}
     regs = "\n".join(
-        f"        self.register_variable(Real('{n}', causality=Fmi2Causality.input))"
-        for n in INPUTS) + "\n" + "\n".join(
-        f"        self.register_variable(Real('{n}', causality=Fmi2Causality.output))"
-        for n in ROLLING_TORUS_OUTPUTS)
+        f"        self.register_variable(Real({n!r}, causality=Fmi2Causality.{c}"
+        f"{extra.get(c, '')}))" for n, c, _ in variables)
     src_dir = Path(tempfile.mkdtemp(prefix="bench_empty_"))
-    src = src_dir / "BenchEmpty.py"
-    src.write_text(_EMPTY_SLAVE.format(n_out=len(ROLLING_TORUS_OUTPUTS), fields=fields,
+    src = src_dir / f"{name}.py"
+    src.write_text(_EMPTY_SLAVE.format(name=name, like=what, fields=fields,
                                        registrations=regs))
     out_dir.mkdir(parents=True, exist_ok=True)
     return Path(FmuBuilder.build_FMU(src, dest=out_dir))
@@ -153,31 +170,50 @@ def _varying_inputs(k: int) -> tuple[float, float]:
 
 
 def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], None]) -> dict:
-    """Microseconds per doStep: empty slave vs RollingTorus at 1, 10, 100 ms."""
+    """Microseconds per doStep: empty slave vs RollingTorus at 1, 10, 100 ms.
+
+    The cases are timed in interleaved rounds (empty slave, then every RollingTorus case,
+    ``repeats`` times) and each is the median of its rounds, so that a change of the
+    machine's load during the run shifts all of them alike and the ratios hold.
+    """
     repeats = size["repeats"]
     span = size["span_1ms"]
-    out: dict = {"rows": []}
+    n_empty = int(round(span / 1e-3))
+    cases = [(label, inputs, dt, max(2, int(round(span / 1e-3 * (1e-3 / dt) ** 0.5))))
+             for label, inputs in (("constant inputs", _const_inputs),
+                                   ("inputs change every step", _varying_inputs))
+             for dt in (1e-3, 1e-2, 1e-1)]
     empty_slave = _Slave(empty)
-    n = int(round(span / 1e-3))
-    t_empty = _median_time(lambda: empty_slave.run(n, 1e-3, _const_inputs), repeats) / n
-    empty_slave.close()
-    out["empty_us_per_step"] = t_empty * 1e6
+    slaves = [_Slave(torus, START, instance=f"bench{i}") for i in range(len(cases))]
+    times: list[list[float]] = [[] for _ in range(len(cases) + 1)]
+
+    def timed(fn: Callable[[], object]) -> float:
+        gc.collect()
+        t0 = time.perf_counter()
+        fn()
+        return time.perf_counter() - t0
+
+    for _ in range(repeats):
+        times[0].append(timed(lambda: empty_slave.run(n_empty, 1e-3, _const_inputs)) / n_empty)
+        for i, (label, inputs, dt, nsteps) in enumerate(cases):
+            times[i + 1].append(timed(lambda s=slaves[i], n_=nsteps, d=dt, f=inputs:
+                                      s.run(n_, d, f)) / nsteps)
+    for x in [empty_slave] + slaves:
+        x.close()
+    t_empty = statistics.median(times[0])
+    out: dict = {"rows": [], "empty_us_per_step": t_empty * 1e6}
     report(f"  empty slave: {t_empty * 1e6:.1f} us/doStep")
-    for label, inputs in (("constant inputs", _const_inputs), ("inputs change every step",
-                                                                _varying_inputs)):
-        for dt in (1e-3, 1e-2, 1e-1):
-            nsteps = max(2, int(round(span / 1e-3 * (1e-3 / dt) ** 0.5)))
-            slave = _Slave(torus, START)
-            per = _median_time(lambda s=slave, n_=nsteps, d=dt, f=inputs: s.run(n_, d, f),
-                               repeats) / nsteps
-            slave.close()
-            row = {"inputs": label, "step_s": dt, "us_per_step": per * 1e6,
-                   "ms_per_sim_s": per / dt * 1e3, "ratio_to_empty": per / t_empty}
-            out["rows"].append(row)
-            report(f"  RollingTorus dt={dt:g} s ({label}): {per * 1e6:.1f} us/doStep, "
-                   f"{per / dt * 1e3:.2f} ms per simulated s, {per / t_empty:.2f}x empty")
+    for (label, _, dt, _), ts in zip(cases, times[1:]):
+        per = statistics.median(ts)
+        row = {"inputs": label, "step_s": dt, "us_per_step": per * 1e6,
+               "ms_per_sim_s": per / dt * 1e3, "ratio_to_empty": per / t_empty}
+        out["rows"].append(row)
+        report(f"  RollingTorus dt={dt:g} s ({label}): {per * 1e6:.1f} us/doStep, "
+               f"{per / dt * 1e3:.2f} ms per simulated s, {per / t_empty:.2f}x empty")
     const = {r["step_s"]: r for r in out["rows"] if r["inputs"] == "constant inputs"}
+    vary = {r["step_s"]: r for r in out["rows"] if r["inputs"] != "constant inputs"}
     out["ratio_1ms_to_empty"] = const[1e-3]["ratio_to_empty"]
+    out["ratio_1ms_changing_to_empty"] = vary[1e-3]["ratio_to_empty"]
     out["cost_per_sim_s_100ms_over_1ms"] = const[1e-1]["ms_per_sim_s"] / const[1e-3]["ms_per_sim_s"]
     return out
 
@@ -284,24 +320,52 @@ def bench_scaling(torus: Path, size: dict, report: Callable[[str], None]) -> dic
 
 
 def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
-    """The flagship closed loop (torus + controller, Gauss-Seidel) at 1 ms: wall time, RTF."""
+    """The flagship closed loop (torus + controller, Gauss-Seidel) at 1 ms: wall time, RTF.
+
+    Against the floor of the master: the same master, connections and start values with
+    both FMUs replaced by empty twins (:func:`build_empty_slave` ``like=``), timed in
+    interleaved rounds; the ratio of the medians is the closed loop's cost per step over
+    the master's and the FMI bridge's own.
+    """
     import math as _math
 
     from scenarios import _common as C
     from scenarios import stabilized_turn as S
+
+    from .cosim import Unit
 
     span = size["coupled"]
     op = S.operating_point()
     torus = C.torus_unit(fmu_dir, phi=S.PHI + _math.radians(1.0), theta_dot=S.THETA_DOT,
                          psi_dot=op["psi_dot"])
     ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
-    t0 = time.perf_counter()
-    res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 1e-3)
-    wall = time.perf_counter() - t0
+    connections = C.closed_loop(torus, ctrl)
+    with tempfile.TemporaryDirectory() as tmp:
+        twins = [Unit(u.name, build_empty_slave(Path(tmp) / u.name, like=Path(u.fmu)),
+                      dict(u.start_values)) for u in (torus, ctrl)]
+        walls: dict[str, list[float]] = {"closed loop": [], "empty twins": []}
+        status = None
+        for _ in range(size["coupled_repeats"]):
+            for key, units in (("closed loop", [torus, ctrl]), ("empty twins", twins)):
+                gc.collect()
+                t0 = time.perf_counter()
+                res = C.run(units, connections, span, 1e-3)
+                walls[key].append(time.perf_counter() - t0)
+                if key == "closed loop":
+                    status = res.status
+    wall = statistics.median(walls["closed loop"])
+    floor = statistics.median(walls["empty twins"])
+    steps = int(round(span / 1e-3))
     rtf = span / wall
-    report(f"  closed loop {span:g} s at 1 ms ({res.status}): {wall:.2f} s wall, "
-           f"{rtf:.1f}x faster than real time")
-    return {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf, "status": res.status}
+    out = {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf, "status": status,
+           "us_per_step": wall / steps * 1e6, "empty_twins_wall_s": floor,
+           "empty_twins_us_per_step": floor / steps * 1e6, "ratio_to_empty_twins": wall / floor}
+    report(f"  closed loop {span:g} s at 1 ms ({status}): {wall:.2f} s wall, "
+           f"{rtf:.1f}x faster than real time, {out['us_per_step']:.1f} us per step")
+    report(f"  same master, two empty twins: {floor:.2f} s wall, "
+           f"{out['empty_twins_us_per_step']:.1f} us per step; closed loop "
+           f"{wall / floor:.2f}x that")
+    return out
 
 
 def bench_chart(size: dict, report: Callable[[str], None]) -> dict:
@@ -340,11 +404,15 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
     results["stability_chart"] = bench_chart(size, report)
+    floor, coupled = results["floor"], results["coupled"]
     results["targets"] = {
-        "doStep_1ms_at_most_2x_empty": results["floor"]["ratio_1ms_to_empty"] <= 2.0,
+        "doStep_1ms_at_most_1.5x_empty": floor["ratio_1ms_to_empty"] <= 1.5,
+        "doStep_1ms_changing_inputs_at_most_2x_empty":
+            floor["ratio_1ms_changing_to_empty"] <= 2.0,
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
-        "coupled_at_least_10x_real_time": results["coupled"]["faster_than_real_time"] >= 10.0,
+        "coupled_at_least_20x_real_time": coupled["faster_than_real_time"] >= 20.0,
+        "coupled_step_at_most_2.5x_empty_twins": coupled["ratio_to_empty_twins"] <= 2.5,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
     }
     return results

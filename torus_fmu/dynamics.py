@@ -324,12 +324,14 @@ class TorusModel:
         """
         return _mu(*self.contact_force(phi, phid, thd, psid, tau_dr, tau_st))
 
-    def outputs(self, y: list, tau_dr: float = 0.0, tau_st: float = 0.0) -> dict[str, float]:
+    def outputs(self, y: list, tau_dr: float = 0.0, tau_st: float = 0.0,
+                f: list | None = None) -> dict[str, float]:
         """Every derived output at the full state ``y`` (see :data:`STATE_NAMES`).
 
         z, speed, x_contact, y_contact, F_long, F_lat, F_normal, mu_required, energy,
         power -- in one pass (one geometry evaluation, one solve of (6)), built on the
-        same formulas as the single-quantity methods above.
+        same formulas as the single-quantity methods above. ``f``: the right-hand side
+        at ``(y, tau_dr, tau_st)`` when the caller has it (the solve of (6) is skipped).
         """
         p = self.params
         m = p.m
@@ -337,7 +339,11 @@ class TorusModel:
         rho, c2, c3 = p.profile.geometry(phi)
         s, c = math.sin(phi), math.cos(phi)
         c4 = c * c3 - s * c2
-        phidd, thdd, psidd = self._core(s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st)
+        if f is None:
+            phidd, thdd, psidd = self._core(s, c, rho, c2, c3, phid, thd, psid, tau_dr,
+                                            tau_st)
+        else:
+            phidd, thdd, psidd = f[5], f[6], f[7]
         fl, ft, fn = _contact_force(m, p.g, rho, s, c2, c3, c4, phid, thd, psid,
                                     phidd, thdd, psidd)
         i11, i22, i23, i33 = _inertia_entries(m, p.Ix, p.Iy, s, c, c2, c3, c4)

@@ -11,6 +11,21 @@ Two layers, after scipy.integrate's ``_ivp`` design:
   output is interpolated, so the cost does not depend on the communication step;
   when the inputs change, the solver restarts at the communication point).
 
+Why hand-written rather than :func:`scipy.integrate.solve_ivp`: the FMU carries its
+own copy of this module and must run in any host's Python with the standard library
+alone (pythonfmu executes the slave in the host interpreter, which need not have
+numpy or scipy); its whole state (steps, stages, proposal, pending event) must be a
+small JSON document that restores a continuation bit for bit (fmi2Get/SetFMUstate,
+fmi2SerializeFMUstate), which scipy's solver objects do not offer; and the
+co-simulation policy (look-ahead past communication points, restarts that keep the
+step-size proposal, events on the dense output, extrapolation for long intervals) is
+not a solve_ivp option. The method and its step-size control are scipy's RK45 ones:
+measured on the paper's wheel over 5 s at rtol 1e-8, atol 1e-10 (``bench physics``),
+both take 812 steps and 5036 evaluations, reach the same |phi| error (1.7e-9 vs
+1.8e-9 rad against DOP853 at rtol 1e-13), and this module needs 58 ms of CPU where
+``solve_ivp(method="RK45")`` needs 198 ms (3.4x; numpy's per-call overhead on an
+8-element state dominates there).
+
 Everything is plain floats, lists and :mod:`math` (numpy on an 8-element state
 costs ~10x per step); the whole state is JSON-serializable for FMU state
 save/restore and reproduces a continuation bit for bit.
@@ -75,13 +90,21 @@ class DormandPrince45:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_evals = 0
+        self.h = 0.0  # proposed next step (0: none yet, restart guesses one)
         self.restart(t0, y0, args)
 
     # -------------------------------------------------------------- lifecycle
     def restart(self, t: float, y: Sequence[float], args: tuple | None = None,
-                f: list | None = None) -> None:
+                f: list | None = None, new_step_size: bool = False) -> None:
         """Start afresh at ``(t, y)`` (e.g. after the inputs changed); ``f`` is
-        ``fun(y, *args)`` when the caller has it already."""
+        ``fun(y, *args)`` when the caller has it already.
+
+        The proposed step size :attr:`h` is kept: the state is continuous across a
+        restart (only the inputs jump), so the last accepted step's proposal is a better
+        start than a guess, and the error control corrects it if it is not. With
+        ``new_step_size`` (or when there is no proposal yet) Hairer's starting step is
+        computed instead (one more evaluation).
+        """
         if args is not None:
             self.args = tuple(args)
         self.t = float(t)
@@ -92,7 +115,7 @@ class DormandPrince45:
         self.h_used = 0.0
         self.K: tuple | None = None
         self._Q: list | None = None
-        if getattr(self, "h", 0.0) <= 0.0:
+        if new_step_size or not self.h > 0.0:
             self.h = self._initial_step()
 
     def set_args(self, args: tuple) -> None:
@@ -392,10 +415,13 @@ class Stepper:
         self.y_comm = list(solver.y)
         self.lookahead = False
         self.event_pending: tuple[int, float, list] | None = None
+        # event function values at the solver's (y, f) after its last step, and that f
+        self._g_end: list = []
+        self._g_end_f: list | None = None
 
     def reset(self, t: float, y: Sequence[float], args: tuple) -> None:
-        self.solver.h = 0.0
-        self.solver.restart(t, y, args)
+        """Start afresh at ``(t, y)``, forgetting the step-size history."""
+        self.solver.restart(t, y, args, new_step_size=True)
         if self.extrapolation is not None:
             self.extrapolation.h = 0.0
         self.t_comm = self.solver.t
@@ -426,7 +452,9 @@ class Stepper:
         else:
             self.lookahead = allow_lookahead
         events = self.events
-        g_old: list | None = None  # event functions at the step start, when a step is taken
+        # event functions at the step start, computed when a step is taken; those at the
+        # end of the last step are reused while the derivative there is still valid
+        g_old = self._g_end if self._g_end_f is sv.f else None
         while True:
             pend = self.event_pending
             if pend is not None and pend[1] <= t_end:
@@ -446,8 +474,10 @@ class Stepper:
                     self.event_pending = (i, te, sv.dense(te))
                     break
                 g_old[i] = g_new
+            else:
+                self._g_end, self._g_end_f = g_old, sv.f
         if sv.t == t_end:
-            self.y_comm = list(sv.y)
+            self.y_comm = sv.y  # (the solver replaces its lists, never mutates them)
         else:
             self.y_comm = sv.dense(t_end)
         self.t_comm = t_end

@@ -344,9 +344,16 @@ logged error.</p>
             # before initialization ends: the outputs of the start values, when valid
             if self.stepper is not None or self._build():
                 return
+        u = (self.tau_drive, self.tau_steer)
+        st = self.stepper
+        if self.phase == STEPPING and st.y_comm is st.solver.y and st.solver.args == u:
+            # the last step ended on this communication point with these inputs: the
+            # solver's derivative there is the right-hand side the outputs need
+            self.__dict__.update(self.model.outputs(st.y_comm, *u, st.solver.f))
+            return
         self.__dict__.update(self.model.outputs(
             [self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
-             self.psi_dot], self.tau_drive, self.tau_steer))
+             self.psi_dot], *u))
 
     # ------------------------------------------------------------------ state
     def get_model_state(self) -> dict:
