@@ -20,7 +20,7 @@ fmi2SerializeFMUstate), which scipy's solver objects do not offer; and the
 co-simulation policy (look-ahead past communication points, restarts that keep the
 step-size proposal, events on the dense output, extrapolation for long intervals) is
 not a solve_ivp option. The method and its step-size control are scipy's RK45 ones:
-measured on the paper's wheel over 5 s at rtol 1e-8, atol 1e-10 (``bench physics``),
+measured on the paper's wheel over 5 s at rtol 1e-8, atol 1e-10 (CPU time, best of 7),
 both take 812 steps and 5036 evaluations, reach the same |phi| error (1.7e-9 vs
 1.8e-9 rad against DOP853 at rtol 1e-13), and this module needs 58 ms of CPU where
 ``solve_ivp(method="RK45")`` needs 198 ms (3.4x; numpy's per-call overhead on an
