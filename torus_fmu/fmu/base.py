@@ -119,6 +119,7 @@ import json
 import math
 import sys
 import uuid
+from operator import attrgetter
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -361,6 +362,8 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         self._by_name = {s.name: i for i, s in enumerate(self._specs)}
         self._fast_inputs = {i: s.name for i, s in enumerate(self._specs)
                              if s.causality == "input" and s.type == "Real" and s.check is None}
+        #: value-reference tuple -> (getter of those attributes, reads a lazy output)
+        self._real_getters: dict[tuple, tuple[Callable[[Any], tuple], bool]] = {}
         self._real_outputs = [s.name for s in self._specs
                               if s.causality == "output" and s.type == "Real"]
         self.phase = INSTANTIATED
@@ -597,6 +600,17 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
 
     # ------------------------------------------------------------------ get / set
     def get_real(self, vrs: list[int]) -> list[float]:
+        # a master reads the same value references every step: one attrgetter per list
+        # (measured for RollingTorus's 18 outputs: 21.8k -> 5.5k instructions per call)
+        key = tuple(vrs)
+        hit = self._real_getters.get(key)
+        if hit is None:
+            hit = self._real_getter(key)
+        if hit is not None:
+            getter, lazy = hit
+            if lazy and self._outputs_dirty:
+                self._safe_compute_outputs()
+            return list(getter(self))
         if self._outputs_dirty and not self._lazy_vr.isdisjoint(vrs):
             self._safe_compute_outputs()
         attr = self._attr
@@ -613,6 +627,18 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
                     self.log_error(f"fmi2GetReal: no Real variable with value reference {vr!r}")
                     out.append(math.nan)
             return out
+
+    def _real_getter(self, key: tuple) -> tuple[Callable[[Any], tuple], bool] | None:
+        """The cached getter of a list of Real value references (None: not all valid)."""
+        n = len(self._attr)
+        if not key or len(self._real_getters) >= 64 or not all(
+                type(vr) is int and 0 <= vr < n and self._kind[vr] == "Real" for vr in key):
+            return None
+        names = [self._attr[vr] for vr in key]
+        getter = attrgetter(*names) if len(names) > 1 else (
+            lambda obj, name=names[0]: (getattr(obj, name),))
+        hit = self._real_getters[key] = (getter, not self._lazy_vr.isdisjoint(key))
+        return hit
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         return [int(v) for v in self._get_typed(vrs, "Integer", 0)]
