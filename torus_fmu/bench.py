@@ -195,7 +195,7 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
 
     for _ in range(repeats):
         times[0].append(timed(lambda: empty_slave.run(n_empty, 1e-3, _const_inputs)) / n_empty)
-        for i, (label, inputs, dt, nsteps) in enumerate(cases):
+        for i, (_, inputs, dt, nsteps) in enumerate(cases):
             times[i + 1].append(timed(lambda s=slaves[i], n_=nsteps, d=dt, f=inputs:
                                       s.run(n_, d, f)) / nsteps)
     for x in [empty_slave] + slaves:

@@ -119,10 +119,10 @@ import json
 import math
 import sys
 import uuid
-from operator import attrgetter
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import Any, ClassVar
 
 from pythonfmu import Fmi2Slave
