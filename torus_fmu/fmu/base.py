@@ -601,7 +601,7 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
     # ------------------------------------------------------------------ get / set
     def get_real(self, vrs: list[int]) -> list[float]:
         # a master reads the same value references every step: one attrgetter per list
-        # (measured for RollingTorus's 18 outputs: 21.8k -> 5.5k instructions per call)
+        # (measured with callgrind, RollingTorus's 18 outputs: 21.8k -> 12.6k instructions a call)
         key = tuple(vrs)
         hit = self._real_getters.get(key)
         if hit is None:
