@@ -139,9 +139,11 @@ def test_bench_smoke_tiny(work):
     for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart"):
         assert section in out
     assert out["floor"]["empty_us_per_step"] > 0.0
+    assert out["coupled"]["empty_twins_us_per_step"] > 0.0
     assert set(out["targets"]) == {
-        "doStep_1ms_at_most_2x_empty", "cost_per_sim_s_100ms_at_most_1/20_of_1ms",
-        "coupled_at_least_10x_real_time", "stability_chart_under_5s"}
+        "doStep_1ms_at_most_1.5x_empty", "doStep_1ms_changing_inputs_at_most_2x_empty",
+        "cost_per_sim_s_100ms_at_most_1/20_of_1ms", "coupled_at_least_20x_real_time",
+        "coupled_step_at_most_2.5x_empty_twins", "stability_chart_under_5s"}
 
 
 def test_demo_builds_validates_and_runs_the_flagship(tmp_path):

@@ -454,6 +454,7 @@ class Stepper:
         events = self.events
         # event functions at the step start, computed when a step is taken; those at the
         # end of the last step are reused while the derivative there is still valid
+        # (constant inputs: two event evaluations, 10.7k instructions, less per step)
         g_old = self._g_end if self._g_end_f is sv.f else None
         while True:
             pend = self.event_pending

@@ -358,7 +358,8 @@ logged error.</p>
         st = self.stepper
         if self.phase == STEPPING and st.y_comm is st.solver.y and st.solver.args == u:
             # the last step ended on this communication point with these inputs: the
-            # solver's derivative there is the right-hand side the outputs need
+            # solver's derivative there is the right-hand side the outputs need (measured:
+            # 39.2k -> 26.7k instructions for the outputs)
             self.__dict__.update(self.model.outputs(st.y_comm, *u, st.solver.f))
             return
         self.__dict__.update(self.model.outputs(
