@@ -428,6 +428,10 @@ def build_parser() -> argparse.ArgumentParser:
             "(warnings are errors; executes the example notebooks)")
     p.add_argument("--out", default=str(Path("docs") / "_build" / "html"),
                    help="output folder (docs/_build/html)")
+
+    from .viewer.command import add_animate  # torus-fmu animate (torus_fmu.viewer)
+
+    add_animate(add)
     return parser
 
 
