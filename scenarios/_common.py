@@ -27,6 +27,7 @@ from torus_fmu.systems import (
     run,
     torus_unit,
 )
+from torus_fmu.viewer.command import add_view_options, views_for
 
 __all__ = [
     "CONTROLLER",
@@ -51,6 +52,7 @@ __all__ = [
     "time_axes",
     "torque_panel",
     "run",
+    "views",
     "write_result",
 ]
 
@@ -77,7 +79,14 @@ def arg_parser(doc: str | None, duration: float, step: float,
                    help=f"simulated time in s ({duration:g})")
     p.add_argument("--step", dest="step_size", type=positive, default=step,
                    help=f"communication step in s ({step:g})")
+    add_view_options(p)  # --animate, --html (torus_fmu.viewer)
     return p
+
+
+def views(args: argparse.Namespace, summary: Mapping[str, Any]) -> list[Path]:
+    """The videos (``--animate``) and HTML viewers (``--html``) of a scenario's CSVs."""
+    csvs = summary.get("csv") or []
+    return views_for([csvs] if isinstance(csvs, str) else csvs, args.animate, args.html)
 
 
 def out_path(out_dir: str | os.PathLike, name: str) -> Path:
@@ -137,9 +146,11 @@ def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str,
         status=end["status"], message=end["message"], end_time=end["end_time"])
 
 
-def execute(parser: argparse.ArgumentParser, run_fn: Any, **kwargs: Any) -> int:
+def execute(parser: argparse.ArgumentParser, run_fn: Any, args: Any = None,
+            **kwargs: Any) -> int:
     """Run a scenario for its command line: a missing FMU or a bad value is one line on
-    stderr and exit status 2; otherwise the exit status from the summary (see
+    stderr and exit status 2; then the views ``args`` asks for (``--animate``, ``--html``);
+    otherwise the exit status from the summary (see
     :data:`torus_fmu.messages.EXIT_STATUS`: 3 when a run the scenario needs ended early)."""
     import sys
 
@@ -148,6 +159,8 @@ def execute(parser: argparse.ArgumentParser, run_fn: Any, **kwargs: Any) -> int:
     except (FMUNotFoundError, ValueError) as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
+    if args is not None:
+        views(args, summary)  # --animate / --html
     return EXIT_STATUS.get(summary.get("status", "completed"), 0)
 
 

@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     p.add_argument("--no-open-loop", action="store_true",
                    help="skip the open-loop replay of the drive torque")
     a = p.parse_args(argv)
-    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+    return C.execute(p, run, args=a, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
                      step_size=a.step_size, ramp_time=a.ramp_time, thd_start_deg=a.thd_start,
                      thd_end_deg=a.thd_end, open_loop=not a.no_open_loop)
 

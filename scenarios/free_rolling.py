@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     p.add_argument("--theta-dot0", type=C.number, default=-6.0,
                    help="initial pitch rate in rad/s, negative = forward (-6)")
     a = p.parse_args(argv)
-    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+    return C.execute(p, run, args=a, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
                      step_size=a.step_size, phi0=math.radians(a.phi0), theta_dot0=a.theta_dot0)
 
 

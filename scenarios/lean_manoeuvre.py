@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     p.add_argument("--period", type=C.positive, default=4.0,
                    help="slalom period in s (4)")
     a = p.parse_args(argv)
-    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+    return C.execute(p, run, args=a, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
                      step_size=a.step_size, speed=a.speed, pattern=a.pattern,
                      amplitude=a.amplitude * DEG, period=a.period)
 

@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     p.add_argument("--engine-duration", type=C.positive, default=None,
                    help="simulated time of the engine comparison in s (the duration)")
     a = p.parse_args(argv)
-    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+    return C.execute(p, run, args=a, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
                      step_size=a.step_size, disturbance_deg=a.disturbance,
                      engines=not a.no_engines, engine_duration=a.engine_duration)
 

@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     p.add_argument("--fit-limit", type=C.positive, default=1e-5,
                    help="|phi_dot| in rad/s up to which the growth rate is fitted (1e-5)")
     a = p.parse_args(argv)
-    return C.execute(p, run, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+    return C.execute(p, run, args=a, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
                      step_size=a.step_size, delta_phi=a.delta_phi, fit_limit=a.fit_limit,
                      points_deg_s=tuple(a.points))
 
