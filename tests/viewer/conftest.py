@@ -43,4 +43,4 @@ def turn_csv(fmu_dir, tmp_path_factory) -> Path:
     ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), 3.0, 0.01)
     assert res.ok
-    return C.write_result(res, out, "turn")
+    return C.write_result(res, out, "turn", [torus, ctrl], 3.0, model="StabilizedTurn")

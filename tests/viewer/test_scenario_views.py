@@ -11,8 +11,8 @@ from scenarios import _common as C
 @pytest.mark.parametrize("name", scenarios.NAMES)
 def test_every_scenario_offers_animate_and_html(name):
     mod = scenarios.module(name)
-    assert "C.views(a, run(" in open(mod.__file__).read()
-    a = C.arg_parser(mod.__doc__, duration=1.0).parse_args(["--animate", "--html"])
+    assert "C.execute(p, run, args=a," in open(mod.__file__).read()  # execute makes the views
+    a = C.arg_parser(mod.__doc__, duration=1.0, step=0.01).parse_args(["--animate", "--html"])
     assert a.animate and a.html
 
 

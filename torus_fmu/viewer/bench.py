@@ -20,23 +20,24 @@ SPANS = {"tiny": 1.0, "full": 35.0}
 
 
 def bench_viewer(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -> dict:
-    from scenarios import _common as C
-    from scenarios import stabilized_turn as S
-
+    from .. import systems as C
+    from ..results import write_result
     from .browser import BrowserUnavailable, open_browser, open_viewer, play_frames
     from .data import load_run
     from .html import write_html
     from .video import Options, render_video
 
     span = SPANS[size_name]
-    op = S.operating_point()
-    torus = C.torus_unit(fmu_dir, phi=S.PHI + math.radians(1.0), theta_dot=S.THETA_DOT,
+    phi, theta_dot = C.FLAGSHIP_TURN
+    op = C.green_turn(phi, theta_dot)
+    torus = C.torus_unit(fmu_dir, phi=phi + math.radians(1.0), theta_dot=theta_dot,
                          psi_dot=op["psi_dot"])
-    ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
+    ctrl = C.controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 0.005)
     out: dict = {"sim_s": span}
     with tempfile.TemporaryDirectory() as tmp:
-        csv = C.write_result(res, tmp, "stabilized_turn")
+        csv = write_result(Path(tmp) / "stabilized_turn.csv", res.data,
+                           model="StabilizedTurn", status=res.status, message=res.message)
         run = load_run(csv)
         info = render_video(run, Path(tmp) / "stabilized_turn.mp4", Options())
         out["mp4"] = {k: info[k] for k in ("frames", "width", "height", "fps", "wall_s",
