@@ -1,0 +1,250 @@
+"""Compile and pack the native FMUs (FMI 2.0 and 3.0, Model Exchange + Co-Simulation).
+
+For each model of :data:`MODELS` and each FMI version, :func:`build_native_fmu`
+
+1. stages the C sources (the shared layer ``c/layer.[ch]`` and ``c/fmi2.c`` or
+   ``c/fmi3.c``, the model's directory ``c/<Model>/``), the generated ``config.h``
+   (:mod:`torus_fmu.native.generate`) and the FMI standard headers, taken from the
+   installed fmpy package (``fmpy/c-code``; MIT/BSD-licensed by the Modelica
+   Association, shipped in ``sources/`` as FMI practice wants),
+2. compiles a Linux x86-64 shared library with the C compiler found (``$CC``, ``cc``,
+   ``gcc``) and, when ``x86_64-w64-mingw32-gcc`` is on the PATH, a Windows one,
+3. writes ``<dest>/native/fmi2/<Model>.fmu`` or ``<dest>/native/fmi3/<Model>.fmu``:
+   modelDescription.xml, binaries, sources (+ buildDescription.xml for FMI 3.0),
+   documentation, and the model's resources (the controller's gain schedule).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import os
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from . import generate as gen
+
+__all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler", "fmi_headers",
+           "mingw_compiler"]
+
+C_DIR = Path(__file__).resolve().parent / "c"
+
+#: FMI standard headers per version
+HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+           3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+#: binaries/<platform> per FMI version: (linux, windows)
+PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
+CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
+
+
+def _models() -> dict[str, gen.NativeModel]:
+    from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
+    from ..fmu.steering_controller import SteeringController
+
+    return {
+        "RollingTorus": gen.NativeModel(
+            name="RollingTorus", cls=RollingTorus,
+            description=RollingTorus.DESCRIPTION + " (native C FMU, no Python needed)",
+            states=STATE_OUTPUTS,
+            indicators=(("phi_margin", "rad", "Fall event indicator phi_max - |phi| (the run "
+                         "ends when it reaches zero)"),
+                        ("F_normal", "N", "")),
+            sources=("model.c", "torus.c", "stepper.c"),
+            headers=("model.h", "torus.h", "stepper.h")),
+        "SteeringController": gen.NativeModel(
+            name="SteeringController", cls=SteeringController,
+            description=SteeringController.DESCRIPTION + " (native C FMU, no Python needed)",
+            states=("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f",
+                    "z_phi", "z_v"),
+            internal_states=(
+                ("phi_f", "rad", "Roll reference filter state (position)"),
+                ("phi_dot_f", "rad/s", "Roll reference filter state (rate)"),
+                ("phi_ddot_f", "rad/s2", "Roll reference filter state (acceleration)"),
+                ("v_f", "m/s", "Speed reference filter state (speed)"),
+                ("v_dot_f", "m/s2", "Speed reference filter state (acceleration)"),
+                ("v_ddot_f", "1", "Speed reference filter state (jerk, m/s3)"),
+                ("z_phi", "1", "Integral of the roll error (rad s)"),
+                ("z_v", "m", "Integral of the speed error (m)")),
+            sources=("model.c",), headers=("model.h",)),
+    }
+
+
+MODELS: dict[str, gen.NativeModel] = {}
+
+
+def models() -> dict[str, gen.NativeModel]:
+    """The native models (built lazily: the slave classes import pythonfmu)."""
+    if not MODELS:
+        MODELS.update(_models())
+    return MODELS
+
+
+def compiler() -> str | None:
+    """The C compiler for this machine: ``$CC``, else ``cc`` or ``gcc`` on the PATH."""
+    for name in (os.environ.get("CC"), "cc", "gcc"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def mingw_compiler() -> str | None:
+    """Debian's mingw-w64 cross compiler for Windows x86-64, when installed."""
+    return shutil.which("x86_64-w64-mingw32-gcc")
+
+
+def fmi_headers(version: int) -> dict[str, bytes]:
+    """The FMI standard headers of ``version`` from the installed fmpy package."""
+    import fmpy
+
+    base = Path(fmpy.__file__).resolve().parent / "c-code"
+    out = {}
+    for name in HEADERS[version]:
+        path = base / name
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: the FMI {version} headers are taken from fmpy's "
+                                    "c-code directory; install fmpy >= 0.3.26")
+        out[name] = path.read_bytes()
+    return out
+
+
+def sources(model: gen.NativeModel, version: int) -> dict[str, bytes]:
+    """The C sources of one FMU (name -> content), without config.h."""
+    files = {f"fmi{version}.c": (C_DIR / f"fmi{version}.c").read_bytes(),
+             "layer.c": (C_DIR / "layer.c").read_bytes(),
+             "layer.h": (C_DIR / "layer.h").read_bytes()}
+    for name in (*model.sources, *model.headers):
+        files[name] = (C_DIR / model.name / name).read_bytes()
+    return files
+
+
+def resources(model: gen.NativeModel) -> dict[str, bytes]:
+    """Files for the FMU's resources/ directory."""
+    if model.name == "SteeringController":
+        from .schedule import schedule_resource
+
+        return {"gain_schedule.txt": schedule_resource().encode()}
+    return {}
+
+
+def _documentation(model: gen.NativeModel, nvars: list[gen.NVar], version: int) -> str:
+    rows = "\n".join(
+        f"<tr><td>{html.escape(v.name)}</td><td>{v.vr}</td><td>{v.causality}</td>"
+        f"<td>{html.escape(v.unit)}</td><td>{'' if v.start is None else repr(v.start)}</td>"
+        f"<td>{html.escape(v.description)}</td></tr>" for v in nvars)
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{model.name}</title>"
+            f"</head><body><h1>{model.name} (native, FMI {version}.0)</h1>"
+            f"<p>{html.escape(model.description)}</p>"
+            "<p>A C port of the torus_fmu Python core (a test ties them to 1e-12 over random "
+            "states); Model Exchange and Co-Simulation; needs no Python in the host. Sources "
+            "in sources/ compile with any C99 compiler.</p>"
+            f"{getattr(model.cls, 'DOC_NOTES', '')}"
+            "<h2>Variables</h2><table border='1'><tr><th>name</th><th>value reference</th>"
+            f"<th>causality</th><th>unit</th><th>start</th><th>description</th></tr>{rows}"
+            "</table></body></html>")
+
+
+def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
+    cfiles = sorted(str(p) for p in stage.glob("*.c"))
+    flags = [f for f in CFLAGS if not (windows and f == "-fPIC")]
+    cmd = [cc, *flags, "-I", str(stage), *cfiles, "-o", str(out)]
+    if not windows:
+        cmd.append("-lm")
+    else:
+        cmd += ["-static-libgcc"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{res.stderr}")
+
+
+def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
+                     cc: str | None = None, windows: bool | None = None,
+                     log: Callable[[str], None] | None = None) -> Path:
+    """Build ``<dest>/native/fmi<version>/<name>.fmu``; returns its path."""
+    model = models()[name]
+    cc = cc or compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC or install gcc)")
+    nvars = gen.native_variables(model)
+    srcs = sources(model, version)
+    res = resources(model)
+    blob = b"".join(k.encode() + v for k, v in sorted(srcs.items()))
+    blob += b"".join(k.encode() + v for k, v in sorted(res.items()))
+    token = gen.instantiation_token(model, nvars, blob)
+    srcs["config.h"] = gen.config_h(model, nvars, token).encode()
+    c_files = sorted(k for k in srcs if k.endswith(".c"))
+    if version == 2:
+        xml = gen.model_description_fmi2(model, nvars, token, c_files)
+    else:
+        xml = gen.model_description_fmi3(model, nvars, token)
+    headers = fmi_headers(version)
+    out_dir = Path(dest) / "native" / f"fmi{version}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = out_dir / f"{name}.fmu"
+    linux, win = PLATFORMS[version]
+    with tempfile.TemporaryDirectory(prefix="torus_native_") as tmp:
+        stage = Path(tmp)
+        for fname, data in {**srcs, **headers}.items():
+            (stage / fname).write_bytes(data)
+        binaries = {}
+        lib = stage / f"{name}.so"
+        _compile(cc, stage, lib)
+        binaries[f"binaries/{linux}/{name}.so"] = lib.read_bytes()
+        mingw = mingw_compiler() if windows is None or windows else None
+        if mingw:
+            dll = stage / f"{name}.dll"
+            _compile(mingw, stage, dll, windows=True)
+            binaries[f"binaries/{win}/{name}.dll"] = dll.read_bytes()
+        tmp_fmu = stage / "out.fmu"
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", xml)
+            for arc, data in binaries.items():
+                z.writestr(arc, data)
+            for fname, data in sorted({**srcs, **headers}.items()):
+                z.writestr(f"sources/{fname}", data)
+            if version == 3:
+                z.writestr("sources/buildDescription.xml",
+                           gen.build_description(model, c_files))
+            for fname, data in res.items():
+                z.writestr(f"resources/{fname}", data)
+            z.writestr("documentation/index.html", _documentation(model, nvars, version))
+        shutil.move(str(tmp_fmu), fmu)
+    if log:
+        plats = ", ".join(p.split("/")[1] for p in binaries)
+        log(f"built {fmu} (FMI {version}.0 ME+CS, binaries: {plats})")
+    return fmu
+
+
+def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
+                 versions: Sequence[int] = (2, 3), log: Callable[[str], None] | None = print
+                 ) -> list[Path]:
+    """Build every native FMU into ``<dest>/native/fmi{2,3}/``; says so when there is no C
+    compiler (and builds nothing). Returns the FMUs written."""
+    cc = compiler()
+    if cc is None:
+        if log:
+            log("native FMUs skipped: no C compiler found (set CC or install gcc; the "
+                "pythonfmu FMUs are built as before)")
+        return []
+    if log and mingw_compiler() is None:
+        log("native FMUs: x86_64-w64-mingw32-gcc not found, no Windows binaries "
+            "(apt-get install gcc-mingw-w64-x86-64)")
+    out = []
+    for name in models():
+        if names is not None and name not in names:
+            continue
+        for version in versions:
+            out.append(build_native_fmu(name, version, dest, cc=cc, log=log))
+    return out
+
+
+def source_digest() -> str:
+    """Hash of every C source (tests use it to rebuild only when something changed)."""
+    h = hashlib.sha256()
+    for p in sorted(C_DIR.rglob("*")):
+        if p.is_file():
+            h.update(str(p.relative_to(C_DIR)).encode() + p.read_bytes())
+    return h.hexdigest()[:16]

@@ -1,0 +1,60 @@
+/* Time stepping for co-simulation: a C port of torus_fmu/integrator.py (DormandPrince45
+ * with Shampine's dense output, Gragg-Bulirsch-Stoer Extrapolation for long
+ * communication intervals, and the Stepper with look-ahead and terminal events located
+ * by bisection on the dense output). Same step-size control and the same order of
+ * operations as the Python code, so both take the same steps. Plain data only: the
+ * whole Stepper is copied byte for byte as the FMU state. */
+#ifndef STEPPER_H
+#define STEPPER_H
+
+#include "torus.h"
+
+#define SN TORUS_N
+#define EX_K 7   /* extrapolation rows: order 2k = 14 */
+
+typedef struct {
+    double t, y[SN], f[SN], h, t_old, y_old[SN], h_used;
+    double K[7][SN];
+    int has_K, has_Q;
+    double Q[SN][4];
+    double args[2], rtol, atol, h_max;
+    long n_steps, n_rejected, n_evals;
+} Dopri;
+
+typedef struct {
+    double h, rtol, atol, h_max;
+    long n_steps, n_rejected, n_evals;
+} Extrap;
+
+typedef struct {
+    Dopri sv;
+    Extrap ex;
+    double t_comm, y_comm[SN];
+    int lookahead;
+    int pend, pend_i;          /* an event located beyond the last communication point */
+    double pend_t, pend_y[SN];
+    double phi_max;            /* fall event: |phi| reaching it */
+    long work, budget;         /* event-function evaluations of one advance (step budget) */
+} Stepper;
+
+/* advance() results */
+#define ST_OK 0
+#define ST_EVENT_FALL 1
+#define ST_EVENT_LIFT_OFF 2
+#define ST_FAIL_UNDERFLOW (-1)
+#define ST_FAIL_BUDGET (-2)
+
+void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
+                  const double *args, double rtol, double atol, double h_max,
+                  double phi_max, long budget);
+void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
+                   const double *args);
+/* integrate to t_end with the inputs args held; on an event t_comm/y_comm hold the
+ * state at the event (the last time the event function still had its old sign) */
+int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args);
+
+/* the event functions g(y, f): fall (phi_max - |phi|) and lift-off (F_normal) */
+double stepper_g_fall(const Stepper *st, const double *y);
+double stepper_g_contact(const Torus *t, const double *y, const double *f);
+
+#endif

@@ -1,0 +1,338 @@
+/* FMI 2.0 API (Model Exchange and Co-Simulation) over the shared layer (layer.h). */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "layer.h"
+
+#define IN ((Instance *)c)
+#define ST(x) ((fmi2Status)(x))
+
+static void emit2(Instance *in, Status status, const char *category, const char *message) {
+    const fmi2CallbackFunctions *cb = in->logger;
+    if (!cb || !cb->logger) return;
+    /* the message is a printf format for the importer: escape '%' */
+    char buf[4096];
+    size_t j = 0;
+    for (size_t i = 0; message[i] && j + 2 < sizeof buf; i++) {
+        if (message[i] == '%') buf[j++] = '%';
+        buf[j++] = message[i];
+    }
+    buf[j] = 0;
+    cb->logger(cb->componentEnvironment, in->name, (fmi2Status)status, category, buf);
+}
+
+/* "file:///a/b%20c" -> "/a/b c" (NULL when not a file URI) */
+static char *uri_to_path(const char *uri) {
+    if (!uri || strncmp(uri, "file:", 5) != 0) return NULL;
+    const char *p = uri + 5;
+    if (strncmp(p, "///", 3) == 0) p += 2;
+    else if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    char *out = malloc(strlen(p) + 1), *o = out;
+    if (!out) return NULL;
+    while (*p) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            *o++ = (char)strtol(hex, NULL, 16);
+            p += 3;
+        } else {
+            *o++ = *p++;
+        }
+    }
+    *o = 0;
+    return out;
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
+                               const fmi2String categories[]) {
+    if (layer_allowed(IN, F_DEBUG_LOGGING, "fmi2SetDebugLogging")) return fmi2Error;
+    return ST(layer_set_debug_logging(IN, loggingOn, n, categories));
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
+                              fmi2String resourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    (void)visible;
+    fmi2CallbackFunctions *cb = calloc(1, sizeof *cb);
+    if (!cb) return NULL;
+    if (functions) *cb = *functions;
+    char *path = uri_to_path(resourceLocation);
+    Instance *in = layer_new(instanceName, guid, path, fmuType == fmi2ModelExchange, 2,
+                             loggingOn, functions ? functions->componentEnvironment : NULL, cb,
+                             emit2);
+    free(path);
+    if (!in) {
+        /* the layer logged the reason through a temporary instance */
+        free(cb);
+        return NULL;
+    }
+    return in;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (!c) return;
+    free(IN->logger);
+    layer_free(IN);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)stopTimeDefined;
+    (void)stopTime;
+    if (layer_allowed(IN, F_SETUP, "fmi2SetupExperiment")) return fmi2Error;
+    Status st = layer_enter_init(IN, toleranceDefined, tolerance, startTime);
+    if (st >= S_ERROR) return fmi2Error;
+    IN->s.phase = P_INSTANTIATED;  /* set up only; initialization mode comes next */
+    return ST(st);
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    if (layer_allowed(IN, F_ENTER_INIT, "fmi2EnterInitializationMode")) return fmi2Error;
+    IN->s.phase = P_INIT;
+    IN->s.outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    if (layer_allowed(IN, F_EXIT_INIT, "fmi2ExitInitializationMode")) return fmi2Error;
+    return ST(layer_exit_init(IN));
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    if (layer_allowed(IN, F_TERMINATE, "fmi2Terminate")) return fmi2Error;
+    IN->s.phase = P_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    if (layer_allowed(IN, F_RESET, "fmi2Reset")) return fmi2Error;
+    layer_reset(IN);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    return ST(layer_get_real(IN, vr, nvr, value));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    return ST(layer_set_real(IN, vr, nvr, value));
+}
+
+static fmi2Status no_such(fmi2Component c, size_t nvr, const char *f) {
+    if (nvr == 0) return fmi2OK;
+    layer_log(IN, S_ERROR, LOG_ERROR, "%s: this FMU has no variables of that type", f);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    (void)vr; (void)value;
+    return no_such(c, nvr, "fmi2GetInteger");
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    (void)vr; (void)value;
+    return no_such(c, nvr, "fmi2GetBoolean");
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    (void)vr; (void)value;
+    return no_such(c, nvr, "fmi2GetString");
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    (void)vr; (void)value;
+    return no_such(c, nvr, "fmi2SetInteger");
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    (void)vr; (void)value;
+    return no_such(c, nvr, "fmi2SetBoolean");
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    (void)vr; (void)value;
+    return no_such(c, nvr, "fmi2SetString");
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    return ST(layer_get_state(IN, FMUstate));
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    return ST(layer_set_state(IN, FMUstate));
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    return ST(layer_free_state(IN, FMUstate));
+}
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    (void)c; (void)FMUstate;
+    *size = layer_serialized_size();
+    return fmi2OK;
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
+                                 fmi2Byte serializedState[], size_t size) {
+    return ST(layer_serialize(IN, FMUstate, serializedState, size));
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate) {
+    return ST(layer_deserialize(IN, serializedState, size, FMUstate));
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    (void)vUnknown; (void)nUnknown; (void)vKnown; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2GetDirectionalDerivative: not provided "
+              "(providesDirectionalDerivative = false)");
+    return fmi2Error;
+}
+
+/* ---------------------------------------------------------------- Model Exchange */
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    if (layer_allowed(IN, F_ENTER_EVENT, "fmi2EnterEventMode")) return fmi2Error;
+    IN->s.phase = P_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    if (layer_allowed(IN, F_NEW_DISCRETE, "fmi2NewDiscreteStates")) return fmi2Error;
+    int terminate = 0;
+    layer_event_update(IN, &terminate);
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = terminate ? fmi2True : fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    if (layer_allowed(IN, F_ENTER_CONT, "fmi2EnterContinuousTimeMode")) return fmi2Error;
+    IN->s.phase = P_CONT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (layer_allowed(IN, F_COMPLETED_STEP, "fmi2CompletedIntegratorStep")) return fmi2Error;
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) { return ST(layer_set_time(IN, time)); }
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    return ST(layer_set_states(IN, x, nx));
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    return ST(layer_get_derivatives(IN, derivatives, nx));
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    return ST(layer_get_indicators(IN, eventIndicators, ni));
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    return ST(layer_get_states(IN, x, nx));
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    if (layer_allowed(IN, F_GET_NOMINALS, "fmi2GetNominalsOfContinuousStates"))
+        return fmi2Error;
+    if (nx != N_STATES) {
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi2GetNominalsOfContinuousStates: nx = %zu, the "
+                  "FMU has %d states", nx, N_STATES);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+/* ---------------------------------------------------------------- Co-Simulation */
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr; (void)order; (void)value;
+    if (nvr == 0) return fmi2OK;
+    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2SetRealInputDerivatives: the FMU cannot "
+              "interpolate inputs (canInterpolateInputs = false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr; (void)order; (void)value;
+    if (nvr == 0) return fmi2OK;
+    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2GetRealOutputDerivatives: not provided "
+              "(maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    int terminal;
+    return ST(layer_do_step(IN, currentCommunicationPoint, communicationStepSize, &terminal));
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    if (layer_allowed(IN, F_STATUS, "fmi2GetStatus")) return fmi2Error;
+    if (s == fmi2DoStepStatus) {
+        layer_log(IN, S_DISCARD, LOG_DISCARD, "fmi2GetStatus(fmi2DoStepStatus): only after "
+                  "fmi2Pending, which this FMU never returns");
+        return fmi2Discard;
+    }
+    (void)value;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    if (layer_allowed(IN, F_STATUS, "fmi2GetRealStatus")) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime) {
+        *value = IN->s.last_successful_time;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s; (void)value;
+    if (layer_allowed(IN, F_STATUS, "fmi2GetIntegerStatus")) return fmi2Error;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (layer_allowed(IN, F_STATUS, "fmi2GetBooleanStatus")) return fmi2Error;
+    if (s == fmi2Terminated) {
+        *value = IN->s.terminated ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s; (void)value;
+    if (layer_allowed(IN, F_STATUS, "fmi2GetStringStatus")) return fmi2Error;
+    return fmi2Discard;
+}

@@ -1,0 +1,474 @@
+/* The shared FMI layer: see layer.h. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "layer.h"
+
+const VarInfo VARS[N_VARS] = VAR_TABLE;
+
+const char *LOG_CATEGORY_NAMES[LOG_N] = {"logEvents", "logStatusWarning", "logStatusDiscard",
+                                         "logStatusError", "logStatusFatal", "logAll"};
+
+#define ANY_LIVE (P_INSTANTIATED | P_INIT | P_STEP | P_EVENT | P_CONT | P_STEP_FAILED \
+                  | P_TERMINATED | P_ERROR)
+
+/* The call-state table: the phases in which each function may be called (FMI 2.0
+ * section 4.2.4 / 3.2.3 state machines, FMI 3.0 section 3.2; getters stay allowed after
+ * an error for diagnostics, as both standards permit). */
+static const unsigned ALLOWED[F_N] = {
+    [F_GET] = ANY_LIVE,
+    [F_SET] = P_INSTANTIATED | P_INIT | P_STEP | P_EVENT | P_CONT,
+    [F_SETUP] = P_INSTANTIATED,
+    [F_ENTER_INIT] = P_INSTANTIATED,
+    [F_EXIT_INIT] = P_INIT,
+    [F_DO_STEP] = P_STEP,
+    [F_TERMINATE] = P_STEP | P_EVENT | P_CONT | P_STEP_FAILED | P_ERROR,
+    [F_RESET] = ANY_LIVE,
+    [F_GET_STATE] = ANY_LIVE,
+    [F_SET_STATE] = ANY_LIVE,
+    [F_STATUS] = P_STEP | P_STEP_FAILED | P_TERMINATED | P_ERROR,
+    [F_ENTER_EVENT] = P_EVENT | P_CONT,
+    [F_NEW_DISCRETE] = P_EVENT,
+    [F_ENTER_CONT] = P_EVENT,
+    [F_COMPLETED_STEP] = P_CONT,
+    [F_SET_TIME] = P_EVENT | P_CONT,
+    [F_SET_STATES] = P_CONT,
+    [F_GET_DERIVATIVES] = P_INIT | P_EVENT | P_CONT | P_TERMINATED | P_ERROR,
+    [F_GET_INDICATORS] = P_INIT | P_EVENT | P_CONT | P_TERMINATED | P_ERROR,
+    [F_GET_STATES] = P_INIT | P_EVENT | P_CONT | P_TERMINATED | P_ERROR,
+    [F_GET_NOMINALS] = P_INSTANTIATED | P_INIT | P_EVENT | P_CONT | P_TERMINATED | P_ERROR,
+    [F_DEBUG_LOGGING] = ANY_LIVE,
+};
+
+static const char *phase_name(unsigned p) {
+    switch (p) {
+    case P_INSTANTIATED: return "instantiated";
+    case P_INIT: return "initialization mode";
+    case P_STEP: return "step mode";
+    case P_EVENT: return "event mode";
+    case P_CONT: return "continuous-time mode";
+    case P_STEP_FAILED: return "stopped at a terminal event";
+    case P_TERMINATED: return "terminated";
+    case P_ERROR: return "error (reset or restore an FMU state to continue)";
+    default: return "fatal";
+    }
+}
+
+static char *dup(const char *s) {
+    if (!s) return NULL;
+    size_t n = strlen(s) + 1;
+    char *d = malloc(n);
+    if (d) memcpy(d, s, n);
+    return d;
+}
+
+void layer_log(Instance *in, Status status, int category, const char *fmt, ...) {
+    if (!in || !in->emit) return;
+    int status_cat = status == S_WARNING ? LOG_WARNING : status == S_DISCARD ? LOG_DISCARD
+        : status == S_ERROR ? LOG_ERROR : status == S_FATAL ? LOG_FATAL : -1;
+    int cat = -1;
+    if (status >= S_ERROR) {
+        cat = status_cat;  /* errors always reach the importer */
+    } else if (in->logging_on) {
+        if (in->categories[category] || in->categories[LOG_ALL]) cat = category;
+        else if (status_cat >= 0 && in->categories[status_cat]) cat = status_cat;
+    }
+    if (cat < 0) return;
+    char buf[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    in->emit(in, status, LOG_CATEGORY_NAMES[cat], buf);
+}
+
+Status layer_allowed(Instance *in, FmiFunction f, const char *function) {
+    if (!in) return S_ERROR;
+    if (ALLOWED[f] & in->s.phase) return S_OK;
+    layer_log(in, S_ERROR, LOG_ERROR, "%s: not allowed in the current state (%s)", function,
+              phase_name(in->s.phase));
+    return S_ERROR;
+}
+
+Status layer_set_debug_logging(Instance *in, int on, size_t n, const char *const cats[]) {
+    in->logging_on = on;
+    if (n == 0) {
+        for (int i = 0; i < LOG_N; i++) in->categories[i] = on;
+        return S_OK;
+    }
+    for (size_t k = 0; k < n; k++) {
+        int found = 0;
+        for (int i = 0; i < LOG_N; i++) {
+            if (cats[k] && strcmp(cats[k], LOG_CATEGORY_NAMES[i]) == 0) {
+                in->categories[i] = on;
+                found = 1;
+            }
+        }
+        if (!found) {
+            layer_log(in, S_ERROR, LOG_ERROR, "SetDebugLogging: unknown log category \"%s\" "
+                      "(see LogCategories in modelDescription.xml)", cats[k] ? cats[k] : "");
+            return S_ERROR;
+        }
+    }
+    return S_OK;
+}
+
+void layer_reset(Instance *in) {
+    memset(&in->s, 0, sizeof in->s);
+    for (int i = 0; i < N_VARS; i++) in->s.v[i] = VARS[i].start;
+    in->s.phase = P_INSTANTIATED;
+    in->s.outputs_dirty = 1;
+    model_defaults(in);
+}
+
+Instance *layer_new(const char *name, const char *token, const char *resources, int me,
+                    int fmi_version, int logging_on, void *env, void *logger, Emit emit) {
+    Instance *in = calloc(1, sizeof *in);
+    if (!in) return NULL;
+    in->name = dup(name ? name : MODEL_NAME);
+    in->resources = dup(resources);
+    in->model_exchange = me;
+    in->fmi_version = fmi_version;
+    in->env = env;
+    in->logger = logger;
+    in->emit = emit;
+    in->logging_on = logging_on;
+    for (int i = 0; i < LOG_N; i++) in->categories[i] = logging_on;
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        layer_log(in, S_ERROR, LOG_ERROR, "Instantiate: wrong GUID/instantiation token \"%s\" "
+                  "(this binary is %s)", token ? token : "(null)", INSTANTIATION_TOKEN);
+        layer_free(in);
+        return NULL;
+    }
+    layer_reset(in);
+    return in;
+}
+
+void layer_free(Instance *in) {
+    if (!in) return;
+    free(in->name);
+    free(in->resources);
+    free(in);
+}
+
+Status layer_get_real(Instance *in, const unsigned vr[], size_t n, double value[]) {
+    if (layer_allowed(in, F_GET, "GetReal/GetFloat64")) return S_ERROR;
+    if (n > 0 && (!vr || !value)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "GetReal/GetFloat64: NULL array");
+        return S_ERROR;
+    }
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_VARS) {
+            layer_log(in, S_ERROR, LOG_ERROR, "GetReal/GetFloat64: unknown value reference %u",
+                      vr[i]);
+            return S_ERROR;
+        }
+    }
+    if (in->s.outputs_dirty) {
+        model_outputs(in);
+        in->s.outputs_dirty = 0;
+    }
+    for (size_t i = 0; i < n; i++) value[i] = in->s.v[vr[i]];
+    return S_OK;
+}
+
+/* NULL when `x` may be given to variable `vr` now, else why not (written to buf) */
+static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_t len) {
+    const VarInfo *v = &VARS[vr];
+    unsigned p = in->s.phase;
+    int before_init_end = (p & (P_INSTANTIATED | P_INIT)) != 0;
+    switch (v->kind) {
+    case KIND_PARAMETER:
+        if (!before_init_end) {
+            snprintf(buf, len, "%s is a fixed parameter: it can be set only before "
+                     "initialization ends", v->name);
+            return buf;
+        }
+        break;
+    case KIND_STATE:
+        if (!before_init_end) {
+            snprintf(buf, len, "%s is the start value of a state: it can be set only before "
+                     "initialization ends%s", v->name, in->model_exchange
+                     ? " (use SetContinuousStates)" : "");
+            return buf;
+        }
+        break;
+    case KIND_INPUT:
+        break;
+    default:
+        snprintf(buf, len, "%s is a calculated %s: it cannot be set", v->name,
+                 v->kind == KIND_OUTPUT ? "output" : "variable");
+        return buf;
+    }
+    if (!isfinite(x)) {
+        snprintf(buf, len, "%s = %g refused: the value must be finite", v->name, x);
+        return buf;
+    }
+    int bad = (v->has_lo && (v->lo_open ? !(x > v->lo) : !(x >= v->lo)))
+        || (v->has_hi && (v->hi_open ? !(x < v->hi) : !(x <= v->hi)));
+    if (bad) {
+        snprintf(buf, len, "%s = %.17g refused: %s", v->name, x, v->check_message);
+        return buf;
+    }
+    return NULL;
+}
+
+Status layer_set_real(Instance *in, const unsigned vr[], size_t n, const double value[]) {
+    char buf[512];
+    if (layer_allowed(in, F_SET, "SetReal/SetFloat64")) return S_ERROR;
+    if (n > 0 && (!vr || !value)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SetReal/SetFloat64: NULL array");
+        return S_ERROR;
+    }
+    /* all or nothing: check every value first */
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_VARS) {
+            layer_log(in, S_ERROR, LOG_ERROR, "SetReal/SetFloat64: unknown value reference %u",
+                      vr[i]);
+            return S_ERROR;
+        }
+        const char *why = refusal(in, vr[i], value[i], buf, sizeof buf);
+        if (why) {
+            layer_log(in, S_ERROR, LOG_ERROR, "SetReal/SetFloat64 at t = %.17g s: %s; no value "
+                      "of this call was set", in->s.time, why);
+            return S_ERROR;
+        }
+    }
+    for (size_t i = 0; i < n; i++) in->s.v[vr[i]] = value[i];
+    if (n) in->s.outputs_dirty = 1;
+    return S_OK;
+}
+
+Status layer_enter_init(Instance *in, int tolerance_defined, double tolerance,
+                        double start_time) {
+    Status st = S_OK;
+    if (tolerance_defined && !(tolerance > 0.0 && tolerance < 1.0)) {
+        layer_log(in, S_WARNING, LOG_WARNING, "the experiment tolerance %g is ignored (must be "
+                  "in (0, 1)); using the tolerance parameter", tolerance);
+        tolerance_defined = 0;
+        st = S_WARNING;
+    }
+    if (!isfinite(start_time)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "the start time %g must be finite", start_time);
+        return S_ERROR;
+    }
+    in->s.tolerance_defined = tolerance_defined;
+    in->s.tolerance = tolerance;
+    in->s.time = start_time;
+    in->s.last_successful_time = start_time;
+    in->s.phase = P_INIT;
+    in->s.outputs_dirty = 1;
+    return st;
+}
+
+Status layer_exit_init(Instance *in) {
+    Status st = model_initialize(in);
+    in->s.outputs_dirty = 1;
+    if (st >= S_ERROR) {
+        in->s.phase = P_ERROR;
+        return st;
+    }
+    in->s.phase = in->model_exchange ? P_EVENT : P_STEP;
+    in->s.last_successful_time = in->s.time;
+    return st;
+}
+
+#define TIME_RTOL 1e-9
+
+Status layer_do_step(Instance *in, double t, double h, int *terminal) {
+    *terminal = 0;
+    if (layer_allowed(in, F_DO_STEP, "DoStep")) return S_ERROR;
+    double t_last = in->s.time;
+    if (!(h > 0.0 && h < INFINITY)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep at t = %.17g s: step size %g must be finite "
+                  "and > 0; step refused, state kept", t, h);
+        return S_ERROR;
+    }
+    if (t != t_last && !(fabs(t - t_last) <= TIME_RTOL * (fabs(t_last) > 1.0 ? fabs(t_last)
+                                                          : 1.0))) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep: current time %.17g s is not the last "
+                  "communication point %.17g s; step refused, state kept", t, t_last);
+        return S_ERROR;
+    }
+    double t_end = t + h;
+    Status st = model_do_step(in, t_last, t_end);
+    in->s.outputs_dirty = 1;
+    if (st == S_OK || st == S_WARNING) {
+        in->s.time = t_end;
+        in->s.last_successful_time = t_end;
+        return st;
+    }
+    if (st == S_DISCARD) {  /* terminal event: model_do_step set the time to the event's */
+        in->s.last_successful_time = in->s.time;
+        in->s.terminated = 1;
+        in->s.phase = P_STEP_FAILED;
+        *terminal = 1;
+        return S_DISCARD;
+    }
+    if (st == S_REFUSED) return S_ERROR;  /* refused up front: state and phase kept */
+    in->s.last_successful_time = in->s.time;
+    in->s.phase = P_ERROR;
+    return st;
+}
+
+/* ---------------------------------------------------------------- FMU states */
+#define STATE_MAGIC "TORUSFMU"
+typedef struct {
+    char magic[8];
+    unsigned version, size;
+    char token[64];
+} StateHeader;
+
+Status layer_get_state(Instance *in, void **state) {
+    if (layer_allowed(in, F_GET_STATE, "GetFMUstate")) return S_ERROR;
+    if (!state) return S_ERROR;
+    if (!*state) *state = malloc(sizeof(FmuState));
+    if (!*state) {
+        layer_log(in, S_ERROR, LOG_ERROR, "GetFMUstate: out of memory");
+        return S_ERROR;
+    }
+    memcpy(*state, &in->s, sizeof(FmuState));
+    return S_OK;
+}
+
+Status layer_set_state(Instance *in, const void *state) {
+    if (layer_allowed(in, F_SET_STATE, "SetFMUstate")) return S_ERROR;
+    if (!state) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUstate: NULL state");
+        return S_ERROR;
+    }
+    FmuState saved = in->s;
+    memcpy(&in->s, state, sizeof(FmuState));
+    if (model_restored(in) >= S_ERROR) {
+        in->s = saved;
+        model_restored(in);
+        return S_ERROR;
+    }
+    return S_OK;
+}
+
+Status layer_free_state(Instance *in, void **state) {
+    (void)in;
+    if (state && *state) {
+        free(*state);
+        *state = NULL;
+    }
+    return S_OK;
+}
+
+size_t layer_serialized_size(void) { return sizeof(StateHeader) + sizeof(FmuState); }
+
+Status layer_serialize(Instance *in, const void *state, char *buf, size_t size) {
+    if (!state || !buf || size < layer_serialized_size()) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SerializeFMUstate: NULL state or buffer, or the "
+                  "buffer is shorter than SerializedFMUstateSize (%zu bytes)",
+                  layer_serialized_size());
+        return S_ERROR;
+    }
+    StateHeader h;
+    memset(&h, 0, sizeof h);
+    memcpy(h.magic, STATE_MAGIC, 8);
+    h.version = 1;
+    h.size = (unsigned)sizeof(FmuState);
+    strncpy(h.token, INSTANTIATION_TOKEN, sizeof h.token - 1);
+    memcpy(buf, &h, sizeof h);
+    memcpy(buf + sizeof h, state, sizeof(FmuState));
+    return S_OK;
+}
+
+Status layer_deserialize(Instance *in, const char *buf, size_t size, void **state) {
+    StateHeader h;
+    if (!buf || !state || size != layer_serialized_size()) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DeSerializeFMUstate: %zu bytes given, a state of "
+                  "this FMU has %zu", size, layer_serialized_size());
+        return S_ERROR;
+    }
+    memcpy(&h, buf, sizeof h);
+    if (memcmp(h.magic, STATE_MAGIC, 8) != 0 || h.version != 1
+        || h.size != sizeof(FmuState)
+        || strncmp(h.token, INSTANTIATION_TOKEN, sizeof h.token - 1) != 0) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DeSerializeFMUstate: not a serialized state of this "
+                  "FMU (%s)", INSTANTIATION_TOKEN);
+        return S_ERROR;
+    }
+    FmuState *s = *state ? *state : malloc(sizeof(FmuState));
+    if (!s) return S_ERROR;
+    memcpy(s, buf + sizeof h, sizeof(FmuState));
+    *state = s;
+    return S_OK;
+}
+
+/* ---------------------------------------------------------------- Model Exchange */
+Status layer_set_time(Instance *in, double t) {
+    if (layer_allowed(in, F_SET_TIME, "SetTime")) return S_ERROR;
+    if (!isfinite(t)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SetTime: time %g must be finite", t);
+        return S_ERROR;
+    }
+    in->s.time = t;
+    in->s.outputs_dirty = 1;
+    return S_OK;
+}
+
+static Status check_n(Instance *in, const void *p, size_t n, size_t want, const char *f) {
+    if (n != want || (n && !p)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: %zu values given for %zu (or NULL array)", f, n,
+                  want);
+        return S_ERROR;
+    }
+    return S_OK;
+}
+
+Status layer_set_states(Instance *in, const double x[], size_t n) {
+    if (layer_allowed(in, F_SET_STATES, "SetContinuousStates")) return S_ERROR;
+    if (check_n(in, x, n, N_STATES, "SetContinuousStates")) return S_ERROR;
+    for (size_t i = 0; i < n; i++) {
+        if (!isfinite(x[i])) {
+            layer_log(in, S_ERROR, LOG_ERROR, "SetContinuousStates: state %zu = %g is not "
+                      "finite; states not set", i, x[i]);
+            return S_ERROR;
+        }
+    }
+#if N_STATES > 0
+    model_set_states(in, x);
+#endif
+    in->s.outputs_dirty = 1;
+    return S_OK;
+}
+
+Status layer_get_states(Instance *in, double x[], size_t n) {
+    if (layer_allowed(in, F_GET_STATES, "GetContinuousStates")) return S_ERROR;
+    if (check_n(in, x, n, N_STATES, "GetContinuousStates")) return S_ERROR;
+#if N_STATES > 0
+    model_get_states(in, x);
+#endif
+    return S_OK;
+}
+
+Status layer_get_derivatives(Instance *in, double dx[], size_t n) {
+    if (layer_allowed(in, F_GET_DERIVATIVES, "GetDerivatives")) return S_ERROR;
+    if (check_n(in, dx, n, N_STATES, "GetDerivatives")) return S_ERROR;
+#if N_STATES > 0
+    model_derivatives(in, dx);
+#endif
+    return S_OK;
+}
+
+Status layer_get_indicators(Instance *in, double z[], size_t n) {
+    if (layer_allowed(in, F_GET_INDICATORS, "GetEventIndicators")) return S_ERROR;
+    if (check_n(in, z, n, N_EVENT_INDICATORS, "GetEventIndicators")) return S_ERROR;
+#if N_EVENT_INDICATORS > 0
+    model_indicators(in, z);
+#endif
+    return S_OK;
+}
+
+Status layer_event_update(Instance *in, int *terminate) {
+    *terminate = model_event(in);
+    if (*terminate) in->s.terminated = 1;
+    in->s.outputs_dirty = 1;
+    return S_OK;
+}

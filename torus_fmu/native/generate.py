@@ -1,0 +1,424 @@
+"""Generate the native FMUs' interface from the project's Var tables.
+
+One declaration, three products that cannot drift: from a slave class's ``VARIABLES``
+(:class:`torus_fmu.fmu.base.Var`) this module writes
+
+* ``config.h`` -- the C value references (``VR_<name>``), the variable table the FMI
+  layer checks every set call against (kind, start value, accepted interval and the
+  Python check's own message), the counts and the instantiation token;
+* ``modelDescription.xml`` for FMI 2.0 and for FMI 3.0 (Model Exchange and
+  Co-Simulation): the same names, value references, causalities, units and display
+  units, start values, descriptions and min/max as the pythonfmu FMUs, plus what Model
+  Exchange needs (``der(...)`` of the continuous states, event-indicator variables).
+
+The accepted interval of a parameter comes from its ``check`` function, looked up in
+:data:`CHECKS` by name and verified by probing the function itself; a check this module
+does not know is a build error (never silently unchecked in C).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import uuid
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from ..fmu.base import LOG_CATEGORIES, Var
+from ..fmu.model_description import DISPLAY_UNITS, UNITS
+
+__all__ = ["CHECKS", "NativeModel", "NVar", "config_h", "model_description_fmi2",
+           "model_description_fmi3", "native_variables"]
+
+_HALF_PI = 0.5 * math.pi
+
+#: name of a Var check function -> accepted interval (lo, lo_open, hi, hi_open)
+CHECKS: dict[str, tuple[float | None, bool, float | None, bool]] = {
+    "positive": (0.0, True, None, False),
+    "non_negative": (0.0, False, None, False),
+    "_castor": (-_HALF_PI, True, _HALF_PI, True),
+    "_phi_max": (0.0, True, _HALF_PI, True),
+    "_tolerance": (1e-14, False, 1.0, True),
+}
+
+KINDS = ("KIND_PARAMETER", "KIND_INPUT", "KIND_STATE", "KIND_OUTPUT", "KIND_LOCAL")
+
+
+@dataclass(frozen=True)
+class NVar:
+    """A variable of a native FMU: a project Var, or a Model Exchange local."""
+
+    name: str
+    vr: int
+    causality: str
+    variability: str
+    kind: str
+    unit: str
+    description: str
+    start: float | None
+    initial: str | None = None
+    min: float | None = None
+    max: float | None = None
+    interval: tuple[float | None, bool, float | None, bool] = (None, False, None, False)
+    check_message: str = ""
+    derivative_of: str | None = None
+    depends_on_inputs: bool = False
+
+
+@dataclass(frozen=True)
+class NativeModel:
+    """What the generator needs to know about one native FMU."""
+
+    name: str
+    cls: type
+    description: str
+    #: names of the continuous states (Model Exchange), in state-vector order
+    states: Sequence[str] = ()
+    #: event indicators: (name, unit, description) -- an existing output's name or a new
+    #: local computed by the model
+    indicators: Sequence[tuple[str, str, str]] = ()
+    #: C sources of the model directory (besides the shared layer)
+    sources: Sequence[str] = ("model.c",)
+    headers: Sequence[str] = ("model.h",)
+    #: ME continuous states that are internal (not Vars): (name, unit, description)
+    internal_states: Sequence[tuple[str, str, str]] = ()
+    default_experiment: dict = field(default_factory=dict)
+
+
+def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], str]:
+    """The accepted interval of ``var.check`` and its refusal message (verified)."""
+    if var.check is None:
+        return (None, False, None, False), ""
+    name = getattr(var.check, "__name__", repr(var.check))
+    if name not in CHECKS:
+        raise ValueError(f"{var.name}: the check {name!r} has no C counterpart in "
+                         "torus_fmu.native.generate.CHECKS; add its interval there")
+    lo, lo_open, hi, hi_open = CHECKS[name]
+
+    def accepts(x: float) -> bool:
+        if lo is not None and not (x > lo if lo_open else x >= lo):
+            return False
+        return not (hi is not None and not (x < hi if hi_open else x <= hi))
+
+    probes = [0.0, 1.0, -1.0, 1e-300, -1e-300, 1e300, -1e300, 0.5, 2.0, 1e-14, 1e-15]
+    for b in (lo, hi):
+        if b is not None:
+            probes += [b, math.nextafter(b, math.inf), math.nextafter(b, -math.inf),
+                       b + 1.0, b - 1.0]
+    message = ""
+    for x in probes:
+        ok = var.check(x) is None
+        if ok != accepts(x):
+            raise ValueError(f"{var.name}: the check {name!r} disagrees with its C interval "
+                             f"{CHECKS[name]} at {x!r}")
+        if not ok and not message:
+            message = var.check(x)
+    return (lo, lo_open, hi, hi_open), message
+
+
+def native_variables(model: NativeModel) -> list[NVar]:
+    """The FMU's variables: the class's Vars (value references 0.. in their order), then
+    ``der(state)`` for each continuous state and the new event-indicator locals."""
+    out: list[NVar] = []
+    names = set()
+    for i, v in enumerate(model.cls.VARIABLES):
+        if v.type != "Real":
+            raise ValueError(f"{v.name}: only Real variables are supported natively")
+        if v.causality == "parameter":
+            kind = "KIND_PARAMETER"
+        elif v.causality == "input":
+            kind = "KIND_INPUT"
+        elif v.causality == "output" and v.initial == "exact":
+            kind = "KIND_STATE"
+        elif v.causality == "output":
+            kind = "KIND_OUTPUT"
+        else:
+            kind = "KIND_LOCAL"
+        interval, message = _interval(v)
+        calculated = kind in ("KIND_OUTPUT", "KIND_LOCAL")
+        out.append(NVar(v.name, i, v.causality, v.fmi_variability, kind, v.unit,
+                        v.description, None if calculated else float(v.start),
+                        initial="exact" if kind == "KIND_STATE" else None,
+                        min=v.min, max=v.max, interval=interval, check_message=message,
+                        depends_on_inputs=v.depends_on_inputs))
+        names.add(v.name)
+    vr = len(out)
+    by_name = {v.name: v for v in out}
+    for name, unit, desc in model.internal_states:
+        out.append(NVar(name, vr, "local", "continuous", "KIND_LOCAL", unit, desc, None))
+        by_name[name] = out[-1]
+        vr += 1
+    for s in model.states:
+        if s not in by_name:
+            raise ValueError(f"state {s!r} is not a variable of {model.name}")
+        base = by_name[s].unit
+        unit = {"rad": "rad/s", "m": "m/s", "rad/s": "rad/s2", "m/s": "m/s2"}.get(base, "1")
+        out.append(NVar(f"der({s})", vr, "local", "continuous", "KIND_LOCAL", unit,
+                        f"Time derivative of {s}", None, derivative_of=s))
+        vr += 1
+    for name, unit, desc in model.indicators:
+        if name in names or name in by_name:
+            continue
+        out.append(NVar(name, vr, "local", "continuous", "KIND_LOCAL", unit, desc, None))
+        vr += 1
+    return out
+
+
+def c_name(name: str) -> str:
+    """``der(phi)`` -> ``der_phi`` (the C identifier after ``VR_``)."""
+    return name.replace("(", "_").replace(")", "").replace(".", "_")
+
+
+def _c_float(x: float | None) -> str:
+    if x is None:
+        return "0.0"
+    if math.isinf(x):
+        return "INFINITY" if x > 0 else "(-INFINITY)"
+    return repr(float(x))
+
+
+def _c_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _body(model: NativeModel, nvars: list[NVar]) -> str:
+    lines = [f"#define MODEL_NAME {_c_string(model.name)}",
+             f"#define N_VARS {len(nvars)}",
+             f"#define N_STATES {len(model.states)}",
+             f"#define N_EVENT_INDICATORS {len(model.indicators)}", ""]
+    for v in nvars:
+        lines.append(f"#define VR_{c_name(v.name)} {v.vr}")
+    lines += ["", "#define VAR_TABLE { \\"]
+    for v in nvars:
+        lo, lo_open, hi, hi_open = v.interval
+        lines.append(
+            f"    {{{_c_string(v.name)}, {v.kind}, {_c_float(v.start)}, "
+            f"{int(lo is not None)}, {int(lo_open)}, {int(hi is not None)}, {int(hi_open)}, "
+            f"{_c_float(lo)}, {_c_float(hi)}, {_c_string(v.check_message)}}}, \\")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def instantiation_token(model: NativeModel, nvars: list[NVar], sources: bytes = b"") -> str:
+    """A deterministic GUID: a hash of the interface and the C sources."""
+    digest = hashlib.sha256(_body(model, nvars).encode() + sources
+                            + model.description.encode()).hexdigest()
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "torus_fmu.native/" + digest)) + "}"
+
+
+def config_h(model: NativeModel, nvars: list[NVar], token: str) -> str:
+    """The generated ``config.h`` of a model."""
+    return (f"/* GENERATED by torus_fmu.native.generate from {model.cls.__module__}."
+            f"{model.cls.__qualname__}.VARIABLES -- do not edit */\n"
+            "#ifndef CONFIG_H\n#define CONFIG_H\n\n#include <math.h>\n\n"
+            f"#define MODEL_IDENTIFIER {model.name}\n"
+            f"#define INSTANTIATION_TOKEN {_c_string(token)}\n"
+            + _body(model, nvars) + "\n#endif\n")
+
+
+# ------------------------------------------------------------------ model descriptions
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def _units(root: ET.Element, nvars: list[NVar], fmi3: bool) -> None:
+    used: list[str] = []
+    for v in nvars:
+        if v.unit not in UNITS:
+            raise ValueError(f"{v.name}: unit {v.unit!r} is not in UNITS")
+        if v.unit not in used:
+            used.append(v.unit)
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for unit in used:
+        u = ET.SubElement(ud, "Unit", name=unit)
+        base = UNITS[unit]
+        if base or fmi3:
+            ET.SubElement(u, "BaseUnit", {k: str(val) for k, val in base.items()})
+        if unit in DISPLAY_UNITS:
+            dname, factor = DISPLAY_UNITS[unit]
+            ET.SubElement(u, "DisplayUnit", name=dname, factor=_fmt(factor))
+
+
+def _header(model: NativeModel, fmi3: bool, token: str) -> ET.Element:
+    from .. import __version__
+
+    attrs = {"fmiVersion": "3.0" if fmi3 else "2.0", "modelName": model.name}
+    attrs["instantiationToken" if fmi3 else "guid"] = token
+    attrs.update(description=model.description, author="torus_fmu developers",
+                 version=__version__, license="MIT",
+                 generationTool=f"torus_fmu {__version__} (native C)",
+                 variableNamingConvention="structured")
+    if not fmi3:
+        attrs["numberOfEventIndicators"] = str(len(model.indicators))
+    return ET.Element("fmiModelDescription", attrs)
+
+
+def _log_categories(root: ET.Element) -> None:
+    lc = ET.SubElement(root, "LogCategories")
+    for name, desc in LOG_CATEGORIES.items():
+        ET.SubElement(lc, "Category", name=name, description=desc)
+
+
+def _experiment(root: ET.Element, model: NativeModel) -> None:
+    de = model.default_experiment or getattr(model.cls, "DEFAULT_EXPERIMENT", {})
+    keys = {"start_time": "startTime", "stop_time": "stopTime", "step_size": "stepSize",
+            "tolerance": "tolerance"}
+    if de:
+        ET.SubElement(root, "DefaultExperiment",
+                      {keys[k]: _fmt(v) for k, v in de.items() if v is not None})
+
+
+def _finish(root: ET.Element) -> bytes:
+    ET.indent(root, "  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _dependencies(model: NativeModel, nvars: list[NVar], v: NVar) -> list[NVar]:
+    """What an output or derivative depends on: the states (itself, for a state output)
+    and, with direct feedthrough, the inputs."""
+    by_name = {x.name: x for x in nvars}
+    states = [by_name[s] for s in model.states]
+    inputs = [x for x in nvars if x.causality == "input"]
+    if v.name in model.states:
+        return [v]
+    deps = list(states)
+    if v.depends_on_inputs or v.derivative_of is not None:
+        deps += inputs
+    if not model.states and not v.depends_on_inputs:
+        return []
+    return sorted(deps, key=lambda x: x.vr)
+
+
+def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
+                           sources: Sequence[str]) -> bytes:
+    """FMI 2.0 modelDescription.xml (Model Exchange and Co-Simulation)."""
+    root = _header(model, False, token)
+    flags = {"modelIdentifier": model.name, "canGetAndSetFMUstate": "true",
+             "canSerializeFMUstate": "true", "canNotUseMemoryManagementFunctions": "true",
+             "canBeInstantiatedOnlyOncePerProcess": "false"}
+    me = ET.SubElement(root, "ModelExchange", {**flags,
+                                                "completedIntegratorStepNotNeeded": "true"})
+    cs = ET.SubElement(root, "CoSimulation", {**flags,
+                                               "canHandleVariableCommunicationStepSize": "true",
+                                               "canInterpolateInputs": "false"})
+    for el in (me, cs):
+        sf = ET.SubElement(el, "SourceFiles")
+        for s in sources:
+            ET.SubElement(sf, "File", name=s)
+    _units(root, nvars, False)
+    _log_categories(root)
+    _experiment(root, model)
+    mv = ET.SubElement(root, "ModelVariables")
+    index = {v.name: i + 1 for i, v in enumerate(nvars)}
+    for v in nvars:
+        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial:
+            attrs["initial"] = v.initial
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        real = {"unit": v.unit}
+        if v.unit in DISPLAY_UNITS:
+            real["displayUnit"] = DISPLAY_UNITS[v.unit][0]
+        if v.min is not None:
+            real["min"] = _fmt(v.min)
+        if v.max is not None:
+            real["max"] = _fmt(v.max)
+        if v.derivative_of:
+            real["derivative"] = str(index[v.derivative_of])
+        if v.start is not None:
+            real["start"] = _fmt(v.start)
+        ET.SubElement(sv, "Real", real)
+    ms = ET.SubElement(root, "ModelStructure")
+
+    def unknown(parent: ET.Element, v: NVar, deps: list[NVar] | None) -> None:
+        attrs = {"index": str(index[v.name])}
+        if deps is not None:
+            attrs["dependencies"] = " ".join(str(index[d.name]) for d in deps)
+            if deps:
+                attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
+        ET.SubElement(parent, "Unknown", attrs)
+
+    outputs = [v for v in nvars if v.causality == "output"]
+    if outputs:
+        el = ET.SubElement(ms, "Outputs")
+        for v in outputs:
+            unknown(el, v, _dependencies(model, nvars, v))
+    ders = [v for v in nvars if v.derivative_of]
+    if ders:
+        el = ET.SubElement(ms, "Derivatives")
+        for v in ders:
+            unknown(el, v, _dependencies(model, nvars, v))
+    initial = [v for v in outputs if v.initial != "exact"] + ders
+    if initial:
+        el = ET.SubElement(ms, "InitialUnknowns")
+        for v in sorted(initial, key=lambda x: index[x.name]):
+            unknown(el, v, None)
+    return _finish(root)
+
+
+def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) -> bytes:
+    """FMI 3.0 modelDescription.xml (Model Exchange and Co-Simulation)."""
+    root = _header(model, True, token)
+    flags = {"modelIdentifier": model.name, "canGetAndSetFMUState": "true",
+             "canSerializeFMUState": "true"}
+    ET.SubElement(root, "ModelExchange", {**flags, "needsCompletedIntegratorStep": "false"})
+    ET.SubElement(root, "CoSimulation", {**flags,
+                                         "canHandleVariableCommunicationStepSize": "true",
+                                         "hasEventMode": "false",
+                                         "canReturnEarlyAfterIntermediateUpdate": "false",
+                                         "providesIntermediateUpdate": "false"})
+    _units(root, nvars, True)
+    _log_categories(root)
+    _experiment(root, model)
+    mv = ET.SubElement(root, "ModelVariables")
+    by_name = {v.name: v for v in nvars}
+    for v in nvars:
+        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial:
+            attrs["initial"] = v.initial
+        attrs["unit"] = v.unit
+        if v.unit in DISPLAY_UNITS:
+            attrs["displayUnit"] = DISPLAY_UNITS[v.unit][0]
+        if v.min is not None:
+            attrs["min"] = _fmt(v.min)
+        if v.max is not None:
+            attrs["max"] = _fmt(v.max)
+        if v.derivative_of:
+            attrs["derivative"] = str(by_name[v.derivative_of].vr)
+        if v.start is not None:
+            attrs["start"] = _fmt(v.start)
+        ET.SubElement(mv, "Float64", attrs)
+    ms = ET.SubElement(root, "ModelStructure")
+
+    def unknown(tag: str, v: NVar, deps: list[NVar] | None) -> None:
+        attrs = {"valueReference": str(v.vr)}
+        if deps is not None:
+            attrs["dependencies"] = " ".join(str(d.vr) for d in deps)
+            if deps:
+                attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
+        ET.SubElement(ms, tag, attrs)
+
+    outputs = [v for v in nvars if v.causality == "output"]
+    ders = [v for v in nvars if v.derivative_of]
+    for v in outputs:
+        unknown("Output", v, _dependencies(model, nvars, v))
+    for v in ders:
+        unknown("ContinuousStateDerivative", v, _dependencies(model, nvars, v))
+    for v in sorted([v for v in outputs if v.initial != "exact"] + ders, key=lambda x: x.vr):
+        unknown("InitialUnknown", v, None)
+    for name, _, _ in model.indicators:
+        unknown("EventIndicator", by_name[name], None)
+    return _finish(root)
+
+
+def build_description(model: NativeModel, sources: Sequence[str]) -> bytes:
+    """FMI 3.0 ``sources/buildDescription.xml``."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model.name)
+    fs = ET.SubElement(bc, "SourceFileSet", language="C99")
+    for s in sources:
+        ET.SubElement(fs, "SourceFile", name=s)
+    ET.SubElement(bc, "Library", name="m")
+    return _finish(root)
