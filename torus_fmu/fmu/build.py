@@ -332,6 +332,10 @@ def build_all(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
                 log(f"skipping {spec.model_name}: {spec.source_path()} does not exist")
             continue
         results.append(build_fmu(spec, dest, cross_check=cross_check, log=log))
+    # the native C FMUs beside them (dest/native/fmi2, fmi3), when a C compiler is found
+    from ..native import build_native
+
+    build_native(dest, names=names, log=log)
     return results
 
 

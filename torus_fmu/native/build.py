@@ -147,17 +147,35 @@ def _documentation(model: gen.NativeModel, nvars: list[gen.NVar], version: int) 
             "</table></body></html>")
 
 
+_OBJECTS: dict[str, bytes] = {}  # compiled objects of this process, by content hash
+
+
 def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
-    cfiles = sorted(str(p) for p in stage.glob("*.c"))
-    flags = [f for f in CFLAGS if not (windows and f == "-fPIC")]
-    cmd = [cc, *flags, "-I", str(stage), *cfiles, "-o", str(out)]
-    if not windows:
-        cmd.append("-lm")
-    else:
-        cmd += ["-static-libgcc"]
-    res = subprocess.run(cmd, capture_output=True, text=True)
+    """Compile every ``stage/*.c`` (in parallel, objects cached by content) and link."""
+    flags = [f for f in CFLAGS if f not in ("-shared",) and not (windows and f == "-fPIC")]
+    headers = b"".join(p.name.encode() + p.read_bytes() for p in sorted(stage.glob("*.h")))
+    jobs, objects = [], []
+    for c in sorted(stage.glob("*.c")):
+        key = hashlib.sha256(cc.encode() + " ".join(flags).encode() + headers
+                             + c.read_bytes()).hexdigest()
+        obj = stage / (c.stem + (".obj" if windows else ".o"))
+        objects.append(obj)
+        if key in _OBJECTS:
+            obj.write_bytes(_OBJECTS[key])
+            continue
+        cmd = [cc, *flags, "-c", "-I", str(stage), str(c), "-o", str(obj)]
+        jobs.append((key, obj, cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE,
+                                                     stderr=subprocess.PIPE, text=True)))
+    for key, obj, cmd, proc in jobs:
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling for {out.name} failed:\n{' '.join(cmd)}\n{err}")
+        _OBJECTS[key] = obj.read_bytes()
+    link = [cc, "-shared", *[str(o) for o in objects], "-o", str(out)]
+    link += ["-static-libgcc"] if windows else ["-lm"]
+    res = subprocess.run(link, capture_output=True, text=True)
     if res.returncode != 0:
-        raise RuntimeError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{res.stderr}")
+        raise RuntimeError(f"linking {out.name} failed:\n{' '.join(link)}\n{res.stderr}")
 
 
 def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
@@ -218,8 +236,14 @@ def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
     return fmu
 
 
+#: the FMI versions built
+VERSIONS = (2,)
+#: the models built natively so far
+NATIVE_MODELS = ("RollingTorus",)
+
+
 def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
-                 versions: Sequence[int] = (2, 3), log: Callable[[str], None] | None = print
+                 versions: Sequence[int] = VERSIONS, log: Callable[[str], None] | None = print
                  ) -> list[Path]:
     """Build every native FMU into ``<dest>/native/fmi{2,3}/``; says so when there is no C
     compiler (and builds nothing). Returns the FMUs written."""
@@ -233,7 +257,7 @@ def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = Non
         log("native FMUs: x86_64-w64-mingw32-gcc not found, no Windows binaries "
             "(apt-get install gcc-mingw-w64-x86-64)")
     out = []
-    for name in models():
+    for name in NATIVE_MODELS:
         if names is not None and name not in names:
             continue
         for version in versions:

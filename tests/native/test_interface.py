@@ -1,0 +1,64 @@
+"""The native FMUs have the pythonfmu FMUs' interface: generated from the same Var
+tables, so names, value references, causalities, variabilities, units and display units,
+start values, descriptions and min/max agree variable by variable; the native FMUs add
+only what Model Exchange needs (der(...) of the states, event-indicator locals)."""
+
+from __future__ import annotations
+
+import pytest
+from fmpy import read_model_description
+
+from torus_fmu.native.build import NATIVE_MODELS, VERSIONS, models
+from torus_fmu.native.generate import native_variables
+
+FIELDS = ("valueReference", "causality", "variability", "initial", "unit", "displayUnit",
+          "description", "min", "max")
+
+
+def _vars(path):
+    md = read_model_description(str(path))
+    return md, {v.name: v for v in md.modelVariables}
+
+
+@pytest.mark.parametrize("name", NATIVE_MODELS)
+@pytest.mark.parametrize("version", VERSIONS)
+def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
+    _, py = _vars(built_fmus[name].fmu)
+    md, nat = _vars(native_fmu(name, version))
+    for vname, pv in py.items():
+        assert vname in nat, f"{vname} missing in the native {name}"
+        nv = nat[vname]
+        for f in FIELDS:
+            a, b = getattr(pv, f), getattr(nv, f)
+            if f == "initial" and a is None:
+                continue  # pythonfmu leaves FMI's default implicit
+            assert a == b or (f in ("min", "max") and float(a) == float(b)), (vname, f, a, b)
+        if pv.start is not None and pv.causality != "output" or pv.initial == "exact":
+            assert float(pv.start) == float(nv.start), vname
+    extra = [v for v in nat if v not in py]
+    model = models()[name]
+    allowed = {f"der({s})" for s in model.states} | {n for n, _, _ in model.indicators}
+    allowed |= {n for n, _, _ in model.internal_states}
+    assert set(extra) <= allowed, extra
+    assert all(nat[v].causality == "local" for v in extra)
+
+
+@pytest.mark.parametrize("name", NATIVE_MODELS)
+def test_generated_table_follows_the_var_table(name):
+    """Every Var of the slave class is in the C table, in order, with its start value and
+    the interval its check accepts (a Var added in Python appears in C, or the build
+    fails with the check it cannot translate)."""
+    model = models()[name]
+    nvars = native_variables(model)
+    for i, var in enumerate(model.cls.VARIABLES):
+        nv = nvars[i]
+        assert (nv.name, nv.vr, nv.causality, nv.unit) == (var.name, i, var.causality,
+                                                             var.unit)
+        if nv.start is not None:
+            assert nv.start == var.start
+        if var.check is not None:
+            lo, lo_open, hi, hi_open = nv.interval
+            for x in (-1e9, -1.0, -1e-9, 0.0, 1e-15, 1e-9, 0.5, 1.0, 1.5, 1e9):
+                ok_c = (lo is None or (x > lo if lo_open else x >= lo)) and (
+                    hi is None or (x < hi if hi_open else x <= hi))
+                assert ok_c == (var.check(x) is None), (var.name, x)
