@@ -237,9 +237,9 @@ def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
 
 
 #: the FMI versions built
-VERSIONS = (2,)
+VERSIONS = (2, 3)
 #: the models built natively so far
-NATIVE_MODELS = ("RollingTorus",)
+NATIVE_MODELS = ("RollingTorus", "SteeringController")
 
 
 def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = None,

@@ -223,7 +223,7 @@ def _fmt(x: float) -> str:
 
 
 def _units(root: ET.Element, nvars: list[NVar], fmi3: bool) -> None:
-    used: list[str] = []
+    used: list[str] = ["s"] if fmi3 else []
     for v in nvars:
         if v.unit not in UNITS:
             raise ValueError(f"{v.name}: unit {v.unit!r} is not in UNITS")
@@ -290,6 +290,13 @@ def _dependencies(model: NativeModel, nvars: list[NVar], v: NVar) -> list[NVar]:
     return sorted(deps, key=lambda x: x.vr)
 
 
+def _initial_unknowns(model: NativeModel, nvars: list[NVar]) -> list[NVar]:
+    """Calculated outputs, derivatives and the internal (calculated) states."""
+    internal = {n for n, _, _ in model.internal_states}
+    return [v for v in nvars if (v.causality == "output" and v.initial != "exact")
+            or v.derivative_of or v.name in internal]
+
+
 def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
                            sources: Sequence[str]) -> bytes:
     """FMI 2.0 modelDescription.xml (Model Exchange and Co-Simulation)."""
@@ -349,7 +356,7 @@ def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
         el = ET.SubElement(ms, "Derivatives")
         for v in ders:
             unknown(el, v, _dependencies(model, nvars, v))
-    initial = [v for v in outputs if v.initial != "exact"] + ders
+    initial = _initial_unknowns(model, nvars)
     if initial:
         el = ET.SubElement(ms, "InitialUnknowns")
         for v in sorted(initial, key=lambda x: index[x.name]):
@@ -373,6 +380,10 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
     _experiment(root, model)
     mv = ET.SubElement(root, "ModelVariables")
     by_name = {v.name: v for v in nvars}
+    # FMI 3.0 wants exactly one independent variable (value reference after the others)
+    ET.SubElement(mv, "Float64", name="time", valueReference=str(len(nvars)),
+                  causality="independent", variability="continuous", unit="s",
+                  description="Simulation time")
     for v in nvars:
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
                  "causality": v.causality, "variability": v.variability}
@@ -406,7 +417,7 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
         unknown("Output", v, _dependencies(model, nvars, v))
     for v in ders:
         unknown("ContinuousStateDerivative", v, _dependencies(model, nvars, v))
-    for v in sorted([v for v in outputs if v.initial != "exact"] + ders, key=lambda x: x.vr):
+    for v in _initial_unknowns(model, nvars):
         unknown("InitialUnknown", v, None)
     for name, _, _ in model.indicators:
         unknown("EventIndicator", by_name[name], None)

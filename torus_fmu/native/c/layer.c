@@ -149,6 +149,7 @@ Instance *layer_new(const char *name, const char *token, const char *resources, 
 
 void layer_free(Instance *in) {
     if (!in) return;
+    model_free(in);
     free(in->name);
     free(in->resources);
     free(in);

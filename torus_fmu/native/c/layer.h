@@ -134,6 +134,8 @@ void model_outputs(Instance *in);
 /* CS: integrate [t0, t1]; S_OK, S_DISCARD (terminal event: in->s.time = event time,
  * outputs at the event) or S_ERROR (failed: state of t0 kept) */
 Status model_do_step(Instance *in, double t0, double t1);
+/* release what the model allocated in the cache (fmi*FreeInstance) */
+void model_free(Instance *in);
 /* after an FMU state was restored: rebuild the cache for its parameters */
 Status model_restored(Instance *in);
 /* ME (N_STATES continuous states, N_EVENT_INDICATORS indicators) */

@@ -50,6 +50,8 @@ static const Torus *torus(Instance *in) {
     return &c->torus;
 }
 
+void model_free(Instance *in) { (void)in; }
+
 void model_defaults(Instance *in) {
     in->s.m.ready = 0;
     in->s.m.check_all = 0;

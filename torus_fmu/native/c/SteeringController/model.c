@@ -1,0 +1,440 @@
+/* SteeringController: the scheduled LQR roll/speed law of the rolling torus as a native
+ * FMU -- a C port of torus_fmu/control_law.py (GainSchedule lookup, SteeringLaw) and of
+ * the FMU logic of torus_fmu/fmu/steering_controller.py.
+ *
+ * The gain schedule is data: resources/gain_schedule.txt, designed in Python when the FMU
+ * was built, for one wheel. A wheel parameter that differs from the schedule's makes
+ * initialization fail with fmi*Error and a message saying how to build the FMU for that
+ * wheel (the pythonfmu controller redesigns in Python instead).
+ *
+ * The law's state (reference filters, integrators) lives in the local variables phi_f ...
+ * z_v: Co-Simulation advances it exactly over each communication step as the Python law
+ * does (filters: exact solution; integrators: Euler, frozen while saturated); Model
+ * Exchange exposes it as 8 continuous states with the same equations in continuous
+ * time. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "layer.h"
+
+#define V(name) (in->s.v[VR_##name])
+#define SCHEDULE_FILE "gain_schedule.txt"
+
+static const unsigned STATE_VR[8] = {VR_phi_f, VR_phi_dot_f, VR_phi_ddot_f, VR_v_f,
+                                     VR_v_dot_f, VR_v_ddot_f, VR_z_phi, VR_z_v};
+static const unsigned DER_VR[8] = {VR_der_phi_f, VR_der_phi_dot_f, VR_der_phi_ddot_f,
+                                   VR_der_v_f, VR_der_v_dot_f, VR_der_v_ddot_f,
+                                   VR_der_z_phi, VR_der_z_v};
+static const unsigned WHEEL_VR[7] = {VR_r, VR_rho, VR_m, VR_Ix, VR_Iy, VR_g, VR_castor_angle};
+
+void model_free(Instance *in) {
+    free(in->cache.block);
+    memset(&in->cache, 0, sizeof in->cache);
+}
+
+void model_defaults(Instance *in) {
+    memset(&in->s.m, 0, sizeof in->s.m);
+}
+
+/* ---------------------------------------------------------------- the schedule file */
+static int read_array(Instance *in, char **p, const char *label, double *out, int n) {
+    ModelCache *c = &in->cache;
+    char *end;
+    while (**p == ' ' || **p == '\n' || **p == '\r' || **p == '\t') (*p)++;
+    size_t len = strlen(label);
+    if (strncmp(*p, label, len) != 0 || (*p)[len] != ' ') {
+        snprintf(c->msg, sizeof c->msg, "%s: expected the array \"%s\"", SCHEDULE_FILE, label);
+        return 0;
+    }
+    *p += len;
+    long count = strtol(*p, &end, 10);
+    if (end == *p || (n >= 0 && count != n)) {
+        snprintf(c->msg, sizeof c->msg, "%s: array \"%s\" has %ld values, expected %d",
+                 SCHEDULE_FILE, label, count, n);
+        return 0;
+    }
+    *p = end;
+    for (long i = 0; i < count; i++) {
+        double v = strtod(*p, &end);
+        if (end == *p || !isfinite(v)) {
+            snprintf(c->msg, sizeof c->msg, "%s: array \"%s\": value %ld is not a finite "
+                     "number", SCHEDULE_FILE, label, i);
+            return 0;
+        }
+        out[i] = v;
+        *p = end;
+    }
+    return 1;
+}
+
+static int count_of(char *p, const char *label) {
+    char *q = strstr(p, label);
+    return q ? (int)strtol(q + strlen(label), NULL, 10) : -1;
+}
+
+/* load resources/gain_schedule.txt into the cache (once); 0 with cache.msg on failure */
+static int load_schedule(Instance *in) {
+    ModelCache *c = &in->cache;
+    if (c->loaded) return 1;
+    char path[4096];
+    const char *dir = in->resources ? in->resources : "";
+    size_t dl = strlen(dir);
+    snprintf(path, sizeof path, "%s%s%s", dir, dl && dir[dl - 1] != '/' && dir[dl - 1] != '\\'
+             ? "/" : "", SCHEDULE_FILE);
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        snprintf(c->msg, sizeof c->msg, "cannot read the gain schedule %s (the FMU's "
+                 "resources directory: %s)", path, in->resources ? in->resources : "not given");
+        return 0;
+    }
+    fseek(f, 0, SEEK_END);
+    long size = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *text = malloc((size_t)size + 1);
+    if (!text || fread(text, 1, (size_t)size, f) != (size_t)size) {
+        fclose(f);
+        free(text);
+        snprintf(c->msg, sizeof c->msg, "cannot read %s", path);
+        return 0;
+    }
+    fclose(f);
+    text[size] = 0;
+    int n_phi = count_of(text, "\nphi_grid "), n_v = count_of(text, "\nspeed_grid ");
+    if (n_phi < 2 || n_v < 2 || n_phi > 10000 || n_v > 10000) {
+        free(text);
+        snprintf(c->msg, sizeof c->msg, "%s: malformed (grids)", path);
+        return 0;
+    }
+    size_t np = (size_t)n_phi * n_v;
+    free(c->block);
+    c->block = malloc(sizeof(double) * (n_phi + 2 * n_v + 2 * np + 12 * np + 16 * np));
+    if (!c->block) {
+        free(text);
+        snprintf(c->msg, sizeof c->msg, "out of memory reading %s", path);
+        return 0;
+    }
+    c->phi_grid = c->block;
+    c->speed_grid = c->phi_grid + n_phi;
+    c->phi_max = c->speed_grid + n_v;
+    c->theta_dot = c->phi_max + n_v;
+    c->psi_dot = c->theta_dot + np;
+    c->K = c->psi_dot + np;
+    c->F = c->K + 12 * np;
+    char *p = strchr(text, '\n');
+    int ok = p && read_array(in, &p, "params", c->params, 7)
+        && read_array(in, &p, "phi_grid", c->phi_grid, n_phi)
+        && read_array(in, &p, "speed_grid", c->speed_grid, n_v)
+        && read_array(in, &p, "phi_max", c->phi_max, n_v)
+        && read_array(in, &p, "theta_dot", c->theta_dot, (int)np)
+        && read_array(in, &p, "psi_dot", c->psi_dot, (int)np)
+        && read_array(in, &p, "K", c->K, (int)(12 * np))
+        && read_array(in, &p, "F", c->F, (int)(16 * np));
+    free(text);
+    if (!ok) return 0;
+    for (int i = 0; i + 1 < n_phi; i++) ok = ok && c->phi_grid[i + 1] > c->phi_grid[i];
+    for (int i = 0; i + 1 < n_v; i++) ok = ok && c->speed_grid[i + 1] > c->speed_grid[i];
+    if (!ok) {
+        snprintf(c->msg, sizeof c->msg, "%s: the grids must be strictly increasing", path);
+        return 0;
+    }
+    c->n_phi = n_phi;
+    c->n_v = n_v;
+    c->loaded = 1;
+    return 1;
+}
+
+/* the wheel parameters that differ from the schedule's (GainSchedule.mismatch) */
+static int mismatch(Instance *in, char *buf, size_t len) {
+    static const char *names[7] = {"r", "rho", "m", "Ix", "Iy", "g", "castor_angle"};
+    ModelCache *c = &in->cache;
+    int n = 0;
+    size_t used = 0;
+    buf[0] = 0;
+    for (int i = 0; i < 7; i++) {
+        double a = in->s.v[WHEEL_VR[i]], b = c->params[i];
+        double tol = 1e-9 * (fabs(a) > fabs(b) ? fabs(a) : fabs(b));
+        if (tol < 1e-12) tol = 1e-12;
+        if (!(fabs(a - b) <= tol)) {
+            used += snprintf(buf + used, used < len ? len - used : 0, "%s%s = %.17g (schedule "
+                             "designed for %.17g)", n ? ", " : "", names[i], a, b);
+            n++;
+        }
+    }
+    return n;
+}
+
+/* ---------------------------------------------------------------- the law (control_law.py) */
+static void locate(const double *grid, int n, double x, int *i, double *w) {
+    if (n == 1 || x <= grid[0]) { *i = 0; *w = 0.0; return; }
+    if (x >= grid[n - 1]) { *i = n - 2; *w = 1.0; return; }
+    int lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (grid[mid] <= x) lo = mid; else hi = mid;
+    }
+    *i = lo;
+    *w = (x - grid[lo]) / (grid[lo + 1] - grid[lo]);
+}
+
+static double roll_limit(const ModelCache *c, double v) {
+    int i;
+    double w;
+    locate(c->speed_grid, c->n_v, v, &i, &w);
+    double lim = (1.0 - w) * c->phi_max[i] + w * c->phi_max[i + 1];
+    if (c->phi_grid[c->n_phi - 1] < lim) lim = c->phi_grid[c->n_phi - 1];
+    if (-c->phi_grid[0] < lim) lim = -c->phi_grid[0];
+    return lim;
+}
+
+/* SteeringLaw.references: clamped to the scheduled region */
+static void references(const ModelCache *c, double phi_ref, double v_ref, double *phi,
+                       double *v) {
+    double lo = c->speed_grid[0], hi = c->speed_grid[c->n_v - 1];
+    double vv = v_ref > lo ? v_ref : lo;
+    vv = vv < hi ? vv : hi;
+    double lim = roll_limit(c, vv);
+    double pp = phi_ref > -lim ? phi_ref : -lim;
+    *phi = pp < lim ? pp : lim;
+    *v = vv;
+}
+
+/* GainSchedule.lookup: theta_dot*, psi_dot*, K (2x6), F (4x4), bilinear */
+static void lookup(const ModelCache *c, double phi_r, double v_r, double *thd, double *psid,
+                   double K[12], double F[16]) {
+    int i, j;
+    double wv, wp;
+    locate(c->speed_grid, c->n_v, v_r, &i, &wv);
+    locate(c->phi_grid, c->n_phi, phi_r, &j, &wp);
+    double w00 = (1.0 - wv) * (1.0 - wp), w01 = (1.0 - wv) * wp, w10 = wv * (1.0 - wp),
+           w11 = wv * wp;
+    int n = c->n_phi, a = i * n + j, b = i * n + j + 1, d = (i + 1) * n + j,
+        e = (i + 1) * n + j + 1;
+    *thd = w00 * c->theta_dot[a] + w01 * c->theta_dot[b] + w10 * c->theta_dot[d]
+        + w11 * c->theta_dot[e];
+    *psid = w00 * c->psi_dot[a] + w01 * c->psi_dot[b] + w10 * c->psi_dot[d]
+        + w11 * c->psi_dot[e];
+    for (int k = 0; k < 12; k++)
+        K[k] = w00 * c->K[12 * a + k] + w01 * c->K[12 * b + k] + w10 * c->K[12 * d + k]
+            + w11 * c->K[12 * e + k];
+    for (int k = 0; k < 16; k++)
+        F[k] = w00 * c->F[16 * a + k] + w01 * c->F[16 * b + k] + w10 * c->F[16 * d + k]
+            + w11 * c->F[16 * e + k];
+}
+
+static double phi_dddot_f(Instance *in) {
+    double w = V(roll_ref_omega), phi_t, v_t;
+    references(&in->cache, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
+    return w * w * w * (phi_t - V(phi_f)) - 3.0 * w * w * V(phi_dot_f)
+        - 3.0 * w * V(phi_ddot_f);
+}
+
+/* SteeringLaw._raw_uncached: unsaturated (tau_drive, tau_steer) */
+static void raw(Instance *in, double *u_dr, double *u_st) {
+    const ModelCache *c = &in->cache;
+    double phi_r, v_r, thd_eq, psid_eq, K[12], F[16];
+    references(c, V(phi_f), V(v_f), &phi_r, &v_r);
+    lookup(c, phi_r, v_r, &thd_eq, &psid_eq, K, F);
+    double d[4] = {V(phi_dot_f), V(phi_ddot_f), phi_dddot_f(in), V(v_dot_f)}, ff[4];
+    for (int r = 0; r < 4; r++) {
+        double s = 0.0;
+        for (int k = 0; k < 4; k++) s += F[4 * r + k] * d[k];
+        ff[r] = s;
+    }
+    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), V(theta_dot) - thd_eq - ff[0],
+                   V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
+    double s0 = 0.0, s1 = 0.0;
+    for (int k = 0; k < 6; k++) s0 += K[k] * e[k];
+    for (int k = 0; k < 6; k++) s1 += K[6 + k] * e[k];
+    *u_dr = ff[2] - s0;
+    *u_st = ff[3] - s1;
+}
+
+static double clamp(double x, double lim) {
+    double y = x > -lim ? x : -lim;
+    return y < lim ? y : lim;
+}
+
+static int saturated(Instance *in) {
+    double u_dr, u_st;
+    raw(in, &u_dr, &u_st);
+    return fabs(u_st) >= V(tau_steer_max) || fabs(u_dr) >= V(tau_drive_max);
+}
+
+/* _filter3: exact step of omega^3 / (s + omega)^3 towards target */
+static void filter3(double *x, double *xd, double *xdd, double target, double omega,
+                    double dt) {
+    if (omega * dt > 700.0) {
+        *x = target; *xd = 0.0; *xdd = 0.0;
+        return;
+    }
+    double a = *x - target, b = *xd + omega * a;
+    double c = 0.5 * (*xdd + 2.0 * omega * b - omega * omega * a);
+    double decay = exp(-omega * dt);
+    double p = a + (b + c * dt) * dt, dp = b + 2.0 * c * dt;
+    *x = target + p * decay;
+    *xd = (dp - omega * p) * decay;
+    *xdd = (2.0 * c - 2.0 * omega * dp + omega * omega * p) * decay;
+}
+
+static void set_references(Instance *in) {
+    in->s.m.phi_target = V(phi_ref);
+    in->s.m.v_target = V(speed_ref);
+}
+
+/* SteeringLaw.reset */
+static void reset_law(Instance *in) {
+    set_references(in);
+    double phi, v;
+    references(&in->cache, V(phi_ref), V(speed_ref), &phi, &v);
+    V(phi_f) = phi;
+    V(v_f) = v;
+    V(phi_dot_f) = V(phi_ddot_f) = V(v_dot_f) = V(v_ddot_f) = 0.0;
+    V(z_phi) = V(z_v) = 0.0;
+}
+
+/* the schedule for these parameters, or NULL with a message; how-to on a wheel mismatch */
+static int law_ready(Instance *in, int quiet) {
+    if (!load_schedule(in)) {
+        if (!quiet)
+            layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: %s", in->cache.msg);
+        return 0;
+    }
+    char diff[1024];
+    if (mismatch(in, diff, sizeof diff)) {
+        if (!quiet)
+            layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: the wheel parameters "
+                      "differ from those the gain schedule in resources/%s was designed for (%s). "
+                      "The native controller does not redesign at run time: build a native "
+                      "SteeringController for this wheel with torus_fmu, e.g. python -c \"from "
+                      "torus_fmu.native import build_native; build_native('dist', "
+                      "wheel={'m': 10.0, 'Ix': 0.3})\" (wheel: any of r, rho, m, Ix, Iy, g, "
+                      "castor_angle), or use the pythonfmu SteeringController, which "
+                      "redesigns at initialization", SCHEDULE_FILE, diff);
+        return 0;
+    }
+    return 1;
+}
+
+Status model_initialize(Instance *in) {
+    if (!law_ready(in, 0)) return S_ERROR;
+    reset_law(in);
+    in->s.m.ready = 1;
+    double phi_r, v_r;
+    references(&in->cache, V(phi_ref), V(speed_ref), &phi_r, &v_r);
+    in->s.m.clamped = phi_r != V(phi_ref) || v_r != V(speed_ref);
+    Status st = S_OK;
+    if (in->s.m.clamped) {
+        layer_log(in, S_WARNING, LOG_WARNING, "references clamped to the scheduled region: "
+                  "phi_ref %.17g -> %.17g rad, speed_ref %.17g -> %.17g m/s", V(phi_ref), phi_r,
+                  V(speed_ref), v_r);
+        st = S_WARNING;
+    }
+    layer_log(in, S_OK, LOG_EVENTS, "initialized at t = %.17g s: phi_ref = %.17g rad, "
+              "speed_ref = %.17g m/s", in->s.time, phi_r, v_r);
+    return st;
+}
+
+/* continuous-time right-hand side of the law's state (Model Exchange) */
+static void law_derivatives(Instance *in, double dx[8]) {
+    const ModelCache *c = &in->cache;
+    double phi_t, v_t, phi_r, v_r, w = V(roll_ref_omega), ws = V(speed_ref_omega);
+    set_references(in);
+    references(c, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
+    dx[0] = V(phi_dot_f);
+    dx[1] = V(phi_ddot_f);
+    dx[2] = phi_dddot_f(in);
+    dx[3] = V(v_dot_f);
+    dx[4] = V(v_ddot_f);
+    dx[5] = ws * ws * ws * (v_t - V(v_f)) - 3.0 * ws * ws * V(v_dot_f) - 3.0 * ws * V(v_ddot_f);
+    if (saturated(in)) {
+        dx[6] = dx[7] = 0.0;
+    } else {
+        references(c, V(phi_f), V(v_f), &phi_r, &v_r);
+        dx[6] = V(phi) - phi_r;
+        dx[7] = V(speed) - v_r;
+    }
+}
+
+void model_outputs(Instance *in) {
+    unsigned p = in->s.phase;
+    if (p & P_INSTANTIATED) return;  /* the start values */
+    if (p & P_INIT) {
+        /* initial unknowns: the torques of the law for the current start values */
+        if (!law_ready(in, 1)) return;
+        reset_law(in);
+    }
+    if (!in->cache.loaded) return;
+    set_references(in);
+    double u_dr, u_st, phi_r, v_r, dx[8];
+    raw(in, &u_dr, &u_st);
+    V(tau_steer) = clamp(u_st, V(tau_steer_max));
+    V(tau_drive) = clamp(u_dr, V(tau_drive_max));
+    references(&in->cache, V(phi_f), V(v_f), &phi_r, &v_r);
+    V(phi_ref_filtered) = phi_r;
+    V(speed_ref_filtered) = v_r;
+    law_derivatives(in, dx);
+    for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = dx[i];
+}
+
+Status model_do_step(Instance *in, double t0, double t1) {
+    const ModelCache *c = &in->cache;
+    double phi_r, v_r, dt = t1 - t0;
+    set_references(in);
+    references(c, V(phi_ref), V(speed_ref), &phi_r, &v_r);
+    int clamped = phi_r != V(phi_ref) || v_r != V(speed_ref);
+    Status st = S_OK;
+    if (clamped && !in->s.m.clamped) {
+        layer_log(in, S_WARNING, LOG_WARNING, "t = %.17g s: references outside the scheduled "
+                  "region, clamped (phi_ref %.17g -> %.17g rad, speed_ref %.17g -> %.17g m/s)",
+                  t0, V(phi_ref), phi_r, V(speed_ref), v_r);
+        st = S_WARNING;
+    }
+    in->s.m.clamped = clamped;
+    /* SteeringLaw.advance */
+    if (!saturated(in)) {
+        references(c, V(phi_f), V(v_f), &phi_r, &v_r);
+        V(z_phi) += dt * (V(phi) - phi_r);
+        V(z_v) += dt * (V(speed) - v_r);
+    }
+    double phi_t, v_t;
+    references(c, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
+    filter3(&V(phi_f), &V(phi_dot_f), &V(phi_ddot_f), phi_t, V(roll_ref_omega), dt);
+    filter3(&V(v_f), &V(v_dot_f), &V(v_ddot_f), v_t, V(speed_ref_omega), dt);
+    return st;
+}
+
+Status model_restored(Instance *in) {
+    if (in->s.phase & (P_INSTANTIATED | P_INIT)) return S_OK;
+    if (!law_ready(in, 1)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUstate: the saved parameters do not fit the "
+                  "gain schedule: %s", in->cache.msg[0] ? in->cache.msg : "wheel mismatch");
+        return S_ERROR;
+    }
+    return S_OK;
+}
+
+/* ---------------------------------------------------------------- Model Exchange */
+void model_get_states(Instance *in, double x[]) {
+    for (int i = 0; i < 8; i++) x[i] = in->s.v[STATE_VR[i]];
+}
+
+void model_set_states(Instance *in, const double x[]) {
+    for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = x[i];
+}
+
+void model_derivatives(Instance *in, double dx[]) {
+    if (!in->cache.loaded) {
+        for (int i = 0; i < 8; i++) dx[i] = 0.0;
+        return;
+    }
+    law_derivatives(in, dx);
+}
+
+void model_indicators(Instance *in, double z[]) { (void)in; (void)z; }
+
+int model_event(Instance *in) {
+    (void)in;
+    return 0;
+}

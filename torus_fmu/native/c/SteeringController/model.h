@@ -1,0 +1,21 @@
+/* SteeringController: the model data of an instance (see model.c). */
+#ifndef MODEL_H
+#define MODEL_H
+
+typedef struct {
+    double phi_target, v_target;  /* the references the filters run towards */
+    int ready;                    /* the law is initialized (reset at the references) */
+    int clamped;                  /* references outside the scheduled region (warned) */
+} ModelData;
+
+/* the gain schedule read from resources/gain_schedule.txt */
+typedef struct {
+    int loaded;
+    int n_phi, n_v;
+    double params[7];             /* r rho m Ix Iy g castor_angle */
+    double *phi_grid, *speed_grid, *phi_max, *theta_dot, *psi_dot, *K, *F;
+    double *block;                /* one allocation holding the arrays */
+    char msg[1024];
+} ModelCache;
+
+#endif
