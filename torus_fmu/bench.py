@@ -336,6 +336,10 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["accuracy"] = bench_accuracy(torus, size, report)
     report("[coupled] closed-loop co-simulation")
     results["coupled"] = bench_coupled(fmu_dir, size, report)
+    report("[native] the C FMUs (dist/native)")
+    from .native.bench import bench_native
+
+    results["native"] = bench_native(fmu_dir, size, report)
     report("[scaling] simulated time, instances, memory")
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
@@ -346,6 +350,7 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
         "coupled_at_least_10x_real_time": results["coupled"]["faster_than_real_time"] >= 10.0,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
+        **results["native"].get("targets", {}),
     }
     return results
 

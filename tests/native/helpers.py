@@ -146,6 +146,13 @@ class Native:
                 self.f.enterContinuousTimeMode()
         return st
 
+    def step_status(self, t: float, h: float) -> int:
+        """FMI 2.0 fmi2DoStep's status (fmpy's wrapper drops Warning)."""
+        from ctypes import c_double, c_int
+
+        _CURRENT[0] = self.name
+        return self.f.dll.fmi2DoStep(self.f.component, c_double(t), c_double(h), c_int(1))
+
     def do_step(self, t: float, h: float):
         """FMI 2: status; FMI 3: (status, (eventHandlingNeeded, terminateSimulation,
         earlyReturn, lastSuccessfulTime))."""

@@ -23,7 +23,7 @@ import shutil
 import subprocess
 import tempfile
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from . import generate as gen
@@ -44,6 +44,7 @@ CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
 def _models() -> dict[str, gen.NativeModel]:
     from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from ..fmu.steering_controller import SteeringController
+    from .bench import BenchTrivial
 
     return {
         "RollingTorus": gen.NativeModel(
@@ -70,6 +71,10 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("z_phi", "1", "Integral of the roll error (rad s)"),
                 ("z_v", "m", "Integral of the speed error (m)")),
             sources=("model.c",), headers=("model.h",)),
+        # the benchmark's floor (not part of the build): one input, one state = output
+        "BenchTrivial": gen.NativeModel(
+            name="BenchTrivial", cls=BenchTrivial, description=BenchTrivial.DESCRIPTION,
+            states=("x",)),
     }
 
 
@@ -121,12 +126,14 @@ def sources(model: gen.NativeModel, version: int) -> dict[str, bytes]:
     return files
 
 
-def resources(model: gen.NativeModel) -> dict[str, bytes]:
-    """Files for the FMU's resources/ directory."""
+def resources(model: gen.NativeModel, wheel: Mapping[str, float] | None = None
+              ) -> dict[str, bytes]:
+    """Files for the FMU's resources/ directory (the controller's gain schedule, designed
+    for ``wheel``: names of RollingTorus parameters; default the paper's wheel)."""
     if model.name == "SteeringController":
         from .schedule import schedule_resource
 
-        return {"gain_schedule.txt": schedule_resource().encode()}
+        return {"gain_schedule.txt": schedule_resource(wheel).encode()}
     return {}
 
 
@@ -180,15 +187,18 @@ def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
 
 def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
                      cc: str | None = None, windows: bool | None = None,
+                     wheel: Mapping[str, float] | None = None,
                      log: Callable[[str], None] | None = None) -> Path:
-    """Build ``<dest>/native/fmi<version>/<name>.fmu``; returns its path."""
+    """Build ``<dest>/native/fmi<version>/<name>.fmu``; returns its path. ``wheel``: the
+    wheel parameters the SteeringController's schedule is designed for (default: the
+    paper's wheel, the packaged schedule)."""
     model = models()[name]
     cc = cc or compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC or install gcc)")
     nvars = gen.native_variables(model)
     srcs = sources(model, version)
-    res = resources(model)
+    res = resources(model, wheel)
     blob = b"".join(k.encode() + v for k, v in sorted(srcs.items()))
     blob += b"".join(k.encode() + v for k, v in sorted(res.items()))
     token = gen.instantiation_token(model, nvars, blob)
@@ -243,10 +253,11 @@ NATIVE_MODELS = ("RollingTorus", "SteeringController")
 
 
 def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
-                 versions: Sequence[int] = VERSIONS, log: Callable[[str], None] | None = print
-                 ) -> list[Path]:
+                 versions: Sequence[int] = VERSIONS, wheel: Mapping[str, float] | None = None,
+                 log: Callable[[str], None] | None = print) -> list[Path]:
     """Build every native FMU into ``<dest>/native/fmi{2,3}/``; says so when there is no C
-    compiler (and builds nothing). Returns the FMUs written."""
+    compiler (and builds nothing). ``wheel``: see :func:`build_native_fmu`. Returns the
+    FMUs written."""
     cc = compiler()
     if cc is None:
         if log:
@@ -261,7 +272,7 @@ def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = Non
         if names is not None and name not in names:
             continue
         for version in versions:
-            out.append(build_native_fmu(name, version, dest, cc=cc, log=log))
+            out.append(build_native_fmu(name, version, dest, cc=cc, wheel=wheel, log=log))
     return out
 
 
@@ -272,3 +283,25 @@ def source_digest() -> str:
         if p.is_file():
             h.update(str(p.relative_to(C_DIR)).encode() + p.read_bytes())
     return h.hexdigest()[:16]
+
+
+HOST_SOURCE = Path(__file__).resolve().parent / "host" / "closed_loop.c"
+
+
+def build_host(out_dir: str | Path, cc: str | None = None) -> Path:
+    """Compile the C co-simulation master ``host/closed_loop.c`` (FMI 2.0 headers from
+    fmpy) into ``out_dir/closed_loop``; returns the executable."""
+    cc = cc or compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC or install gcc)")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name, data in fmi_headers(2).items():
+        (out_dir / name).write_bytes(data)
+    exe = out_dir / "closed_loop"
+    cmd = [cc, "-O2", "-std=c99", "-Wall", "-I", str(out_dir), str(HOST_SOURCE), "-ldl", "-lm",
+           "-o", str(exe)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"compiling the C host failed:\n{' '.join(cmd)}\n{res.stderr}")
+    return exe

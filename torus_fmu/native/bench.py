@@ -1,0 +1,178 @@
+"""Benchmark rows of the native FMUs (the ``native`` section of ``torus-fmu bench``).
+
+Measured in one run, as ratios (this machine is small and shared):
+
+* one ``fmi2DoStep`` of the native RollingTorus at 1 ms through fmpy (set the inputs,
+  step, get every output, as a master does), inputs constant and changing every step,
+  against the same loop over a trivial native FMU built the same way (one input, one
+  state that is the one output: the floor of the shared FMI layer plus fmpy's calls) and
+  against the pythonfmu RollingTorus with inputs changing every step;
+* the C host (``host/closed_loop.c``, no Python) running the closed loop of the native
+  RollingTorus and SteeringController, 10 s at 1 ms: wall and CPU time as fractions of
+  the simulated (real) time.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import ClassVar
+
+from ..fmu.base import Var
+
+__all__ = ["BenchTrivial", "bench_native"]
+
+
+class BenchTrivial:
+    """Var table of the trivial native FMU (one input, one state = the one output)."""
+
+    DESCRIPTION: ClassVar[str] = "Benchmark floor: dx/dt = u - x"
+    DEFAULT_EXPERIMENT: ClassVar[dict] = dict(start_time=0.0, stop_time=1.0, step_size=1e-3)
+    VARIABLES: ClassVar[tuple[Var, ...]] = (
+        Var("u", "input", "1", "Input", 0.0),
+        Var("x", "output", "1", "State and output", 1.0, initial="exact"),
+    )
+
+
+class _Loop:
+    """An initialized FMU2Slave; ``run`` does set inputs, doStep, get outputs per step."""
+
+    def __init__(self, path: Path, start: dict[str, float] | None = None) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.unzip = extract(str(path))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName="bench")
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        if start:
+            self.fmu.setReal([vr[k] for k in start], list(start.values()))
+        self.fmu.exitInitializationMode()
+        self.in_vr = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+        self.out_vr = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+        self.t = 0.0
+
+    def run(self, n: int, dt: float, inputs: Callable[[int], Sequence[float]]) -> None:
+        fmu, in_vr, out_vr, t = self.fmu, self.in_vr, self.out_vr, self.t
+        m = len(in_vr)
+        for k in range(n):
+            fmu.setReal(in_vr, inputs(k)[:m])
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            fmu.getReal(out_vr)
+            t += dt
+        self.t = t
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzip, ignore_errors=True)
+
+
+def _per_step(loop: _Loop, n: int, inputs, repeats: int) -> float:
+    import gc
+    import statistics
+
+    times = []
+    for _ in range(repeats):
+        gc.collect()
+        t0 = time.perf_counter()
+        loop.run(n, 1e-3, inputs)
+        times.append((time.perf_counter() - t0) / n)
+    return statistics.median(times)
+
+
+def _const(k: int) -> tuple[float, float]:
+    return (0.0, 0.0)
+
+
+def _varying(k: int) -> tuple[float, float]:
+    # a closed loop's torques: new values every step (small, smooth)
+    return (0.05 * math.sin(0.01 * k), 0.02 * math.cos(0.013 * k))
+
+
+def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """The native rows; ``fmu_dir``: the build's dist (pythonfmu FMUs, native/ below)."""
+    from .build import build_host, build_native_fmu, compiler
+
+    native = Path(fmu_dir) / "native" / "fmi2"
+    if compiler() is None or not (native / "RollingTorus.fmu").exists():
+        report("  native FMUs not built (no C compiler when 'torus-fmu build' ran): skipped")
+        return {"skipped": "no native FMUs"}
+    from ..bench import START
+
+    repeats, span = size["repeats"], size["span_1ms"]
+    n = int(round(span / 1e-3))
+    out: dict = {"steps": n}
+    with tempfile.TemporaryDirectory(prefix="bench_native_") as tmp:
+        trivial = build_native_fmu("BenchTrivial", 2, tmp, log=None)
+        loops = {"trivial": _Loop(trivial),
+                 "native": _Loop(native / "RollingTorus.fmu", START),
+                 "pythonfmu": _Loop(Path(fmu_dir) / "RollingTorus.fmu", START)}
+        try:
+            t_triv = _per_step(loops["trivial"], n, _varying, repeats)
+            t_nat_c = _per_step(loops["native"], n, _const, repeats)
+            t_nat_v = _per_step(loops["native"], n, _varying, repeats)
+            t_py_v = _per_step(loops["pythonfmu"], n, _varying, repeats)
+        finally:
+            for loop in loops.values():
+                loop.close()
+        out.update(trivial_us=t_triv * 1e6, native_const_us=t_nat_c * 1e6,
+                   native_varying_us=t_nat_v * 1e6, pythonfmu_varying_us=t_py_v * 1e6,
+                   ratio_native_varying_to_trivial=t_nat_v / t_triv,
+                   ratio_native_const_to_trivial=t_nat_c / t_triv,
+                   pythonfmu_over_native_varying=t_py_v / t_nat_v)
+        report(f"  doStep at 1 ms via fmpy: trivial native FMU {t_triv * 1e6:.2f} us, native "
+               f"RollingTorus {t_nat_c * 1e6:.2f} us (constant inputs) / {t_nat_v * 1e6:.2f} us "
+               f"(inputs changing) = {t_nat_v / t_triv:.2f}x the trivial one; pythonfmu "
+               f"RollingTorus {t_py_v * 1e6:.2f} us (inputs changing) = "
+               f"{t_py_v / t_nat_v:.1f}x the native one")
+        # the C host: 10 s (full size) of the closed loop at 1 ms
+        host_span = 10.0 if size["repeats"] > 1 else 0.1
+        exe = build_host(Path(tmp) / "host")
+        dirs = []
+        for name in ("RollingTorus", "SteeringController"):
+            d = Path(tmp) / name
+            shutil.unpack_archive(str(native / f"{name}.fmu"), d, "zip")
+            dirs.append(str(d))
+        from scenarios.stabilized_turn import PHI, THETA_DOT, operating_point
+
+        op = operating_point()
+        args = [str(exe), *dirs, repr(PHI + math.radians(1.0)), repr(THETA_DOT),
+                repr(op["psi_dot"]), repr(PHI), repr(op["speed"]), repr(host_span), "0.001",
+                repr(min(5.0, host_span))]
+        runs = []
+        for _ in range(repeats):
+            res = subprocess.run(["env", "-i", *args], capture_output=True, text=True,
+                                 timeout=600)
+            if res.returncode != 0:
+                raise RuntimeError(f"the C host failed: {res.stderr}")
+            runs.append({k: float(v) for k, v in (kv.split("=") for kv in res.stdout.split())})
+        best = min(runs, key=lambda r: r["cpu_s"])
+        wall = sorted(r["wall_s"] for r in runs)[len(runs) // 2]
+        out["c_host"] = {"sim_s": host_span, "step_s": 1e-3, "cpu_s": best["cpu_s"],
+                         "wall_s_median": wall, "cpu_fraction_of_real_time":
+                         best["cpu_s"] / host_span, "wall_fraction_of_real_time":
+                         wall / host_span, "max_roll_error_deg_after_5s":
+                         best["max_roll_error_deg"]}
+        report(f"  C host closed loop {host_span:g} s at 1 ms: CPU {best['cpu_s'] * 1e3:.1f} ms "
+               f"= {100 * best['cpu_s'] / host_span:.2f} % of real time (wall, median: "
+               f"{100 * wall / host_span:.2f} %)")
+    out["targets"] = {
+        "native_doStep_1ms_at_most_1.5x_trivial_native": out[
+            "ratio_native_varying_to_trivial"] <= 1.5,
+        "native_at_least_5x_cheaper_than_pythonfmu_inputs_changing": out[
+            "pythonfmu_over_native_varying"] >= 5.0,
+        "c_host_closed_loop_under_1%_of_real_time": out["c_host"][
+            "cpu_fraction_of_real_time"] < 0.01,
+    }
+    return out
