@@ -1,18 +1,16 @@
 """Native SteeringController: the C law equals the pythonfmu controller's (same schedule,
 same filters and integrators), refuses a wheel it was not designed for with a how-to
-message, passes the checkers; the native closed loop equals the pythonfmu one."""
+message; the native closed loop equals the pythonfmu one. (The compliance checker runs
+it in test_rolling_torus.py.)"""
 
 from __future__ import annotations
 
 import math
-import subprocess
 
 import fmpy
 import numpy as np
-import pytest
 
 from .helpers import ERROR, OK, WARNING, Native
-from .test_rolling_torus import FMU_CHECK
 
 OUTS = ("tau_steer", "tau_drive", "phi_ref_filtered", "speed_ref_filtered")
 INS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed", "phi_ref", "speed_ref")
@@ -107,19 +105,6 @@ def test_model_exchange_close_to_co_simulation(native_fmu):
     assert np.max(np.abs(cs["phi_ref_filtered"] - me["phi_ref_filtered"])) < 1e-8
     assert np.max(np.abs(cs["tau_steer"] - me["tau_steer"])) < 1e-2 * np.max(
         np.abs(cs["tau_steer"]))
-
-
-@pytest.mark.skipif(not FMU_CHECK.exists(), reason=f"{FMU_CHECK} not on this machine")
-@pytest.mark.parametrize("kind", ["cs", "me"])
-def test_compliance_checker_without_preload(native_fmu, tmp_path, kind):
-    fmu = native_fmu("SteeringController", 2)
-    out, log = tmp_path / "out.csv", tmp_path / "log.txt"
-    res = subprocess.run(["env", "-i", str(FMU_CHECK), "-k", kind, "-s", "2", "-h", "0.001",
-                          "-o", str(out), "-e", str(log), str(fmu)],
-                         capture_output=True, text=True, timeout=120)
-    text = log.read_text()
-    assert res.returncode == 0, text[-2000:]
-    assert "0 Warning(s)" in text and "0 Error(s)" in text, text[-2000:]
 
 
 def test_closed_loop_matches_pythonfmu(native_fmu, built_fmus):

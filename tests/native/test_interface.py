@@ -35,7 +35,9 @@ def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
             assert a == b or (f in ("min", "max") and float(a) == float(b)), (vname, f, a, b)
         if pv.start is not None and pv.causality != "output" or pv.initial == "exact":
             assert float(pv.start) == float(nv.start), vname
-    extra = [v for v in nat if v not in py]
+    extra = [v for v in nat if v not in py and not (version == 3 and v == "time")]
+    if version == 3:  # FMI 3.0's one independent variable
+        assert nat["time"].causality == "independent" and nat["time"].unit == "s"
     model = models()[name]
     allowed = {f"der({s})" for s in model.states} | {n for n, _, _ in model.indicators}
     allowed |= {n for n, _, _ in model.internal_states}

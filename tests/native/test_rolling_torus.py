@@ -203,29 +203,24 @@ def test_fmu_state_bit_exact(native_fmu):
             t += 0.033
         state = a.f.getFMUstate()
         blob = a.f.serializeFMUstate(state)
-        ref = []
-        for k in range(40):
-            a.set(tau_steer=-0.02 * k)
-            assert a.do_step(t + 0.07 * k, 0.07)[0] == OK
-            ref.append(a.get(*STATE_OUTPUTS, "F_normal", "energy"))
+
+        def continuation(f):
+            out = []
+            for k in range(40):
+                f.set(tau_steer=-0.02 * k)
+                assert f.do_step(t + 0.07 * k, 0.07)[0] == OK
+                out.append(f.get(*STATE_OUTPUTS, "F_normal", "energy"))
+            return out
+
+        ref = continuation(a)
         a.f.setFMUstate(state)
-        again = []
-        for k in range(40):
-            a.set(tau_steer=-0.02 * k)
-            a.do_step(t + 0.07 * k, 0.07)
-            again.append(a.get(*STATE_OUTPUTS, "F_normal", "energy"))
-        assert again == ref  # bit for bit
+        assert continuation(a) == ref  # bit for bit
         a.f.freeFMUstate(state)
         # a serialized state continues bit for bit in another instance
         assert b.initialize() == OK
         restored = b.f.deSerializeFMUstate(blob)
         b.f.setFMUstate(restored)
-        other = []
-        for k in range(40):
-            b.set(tau_steer=-0.02 * k)
-            b.do_step(t + 0.07 * k, 0.07)
-            other.append(b.get(*STATE_OUTPUTS, "F_normal", "energy"))
-        assert other == ref
+        assert continuation(b) == ref
         b.f.freeFMUstate(restored)
         bad = bytes(blob[:8]) + b"x" * (len(blob) - 8)
         assert b.call("deSerializeFMUstate", bad)[0] == ERROR
@@ -260,9 +255,11 @@ def test_fmpy_validate(native_fmu):
 
 @pytest.mark.skipif(not FMU_CHECK.exists(), reason=f"{FMU_CHECK} (FMU Compliance Checker) "
                     "not on this machine")
+@pytest.mark.parametrize("name", ["RollingTorus", "SteeringController"])
 @pytest.mark.parametrize("kind", ["cs", "me"])
-def test_compliance_checker_without_preload(native_fmu, tmp_path, kind):
-    fmu = native_fmu("RollingTorus", 2)
+def test_compliance_checker_without_preload(native_fmu, tmp_path, name, kind):
+    """0 errors, 0 warnings, simulated to the end, in an empty environment (no preload)."""
+    fmu = native_fmu(name, 2)
     out, log = tmp_path / "out.csv", tmp_path / "log.txt"
     res = subprocess.run(["env", "-i", str(FMU_CHECK), "-k", kind, "-s", "2", "-h", "0.001",
                           "-o", str(out), "-e", str(log), str(fmu)],

@@ -336,7 +336,7 @@ def build_all(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
     # the native C FMUs beside them (dest/native/fmi2, fmi3), when a C compiler is found
     from ..native import build_native
 
-    build_native(dest, names=names, log=log)
+    build_native(dest, names=[r.spec.model_name for r in results], log=log)
     return results
 
 

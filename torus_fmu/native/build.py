@@ -157,18 +157,63 @@ def _documentation(model: gen.NativeModel, nvars: list[gen.NVar], version: int) 
 _OBJECTS: dict[str, bytes] = {}  # compiled objects of this process, by content hash
 
 
+def _cache_dir() -> Path | None:
+    """A per-user object cache (like ccache): $TORUS_FMU_CACHE, else
+    $XDG_CACHE_HOME/torus_fmu/objects or ~/.cache/torus_fmu/objects; None if unusable."""
+    base = os.environ.get("TORUS_FMU_CACHE")
+    if base is None:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        base = str(Path(xdg) / "torus_fmu" / "objects")
+    try:
+        path = Path(base)
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+    except OSError:
+        return None
+
+
+def _cached_object(key: str) -> bytes | None:
+    if key in _OBJECTS:
+        return _OBJECTS[key]
+    cache = _cache_dir()
+    if cache is not None and (cache / f"{key}.o").is_file():
+        try:
+            _OBJECTS[key] = (cache / f"{key}.o").read_bytes()
+            return _OBJECTS[key]
+        except OSError:
+            return None
+    return None
+
+
+def _store_object(key: str, data: bytes) -> None:
+    _OBJECTS[key] = data
+    cache = _cache_dir()
+    if cache is None:
+        return
+    try:  # write then rename: concurrent builds never see a partial object
+        tmp = cache / f"{key}.{os.getpid()}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, cache / f"{key}.o")
+    except OSError:
+        pass
+
+
 def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
-    """Compile every ``stage/*.c`` (in parallel, objects cached by content) and link."""
+    """Compile every ``stage/*.c`` (in parallel; objects cached by the content of the
+    source, the headers, the flags and the compiler binary) and link."""
     flags = [f for f in CFLAGS if f not in ("-shared",) and not (windows and f == "-fPIC")]
     headers = b"".join(p.name.encode() + p.read_bytes() for p in sorted(stage.glob("*.h")))
+    st = os.stat(os.path.realpath(cc))  # the compiler itself (an upgrade changes the key)
+    compiler_id = f"{os.path.realpath(cc)}:{st.st_size}:{st.st_mtime_ns}"
     jobs, objects = [], []
     for c in sorted(stage.glob("*.c")):
-        key = hashlib.sha256(cc.encode() + " ".join(flags).encode() + headers
+        key = hashlib.sha256(compiler_id.encode() + " ".join(flags).encode() + headers
                              + c.read_bytes()).hexdigest()
         obj = stage / (c.stem + (".obj" if windows else ".o"))
         objects.append(obj)
-        if key in _OBJECTS:
-            obj.write_bytes(_OBJECTS[key])
+        cached = _cached_object(key)
+        if cached is not None:
+            obj.write_bytes(cached)
             continue
         cmd = [cc, *flags, "-c", "-I", str(stage), str(c), "-o", str(obj)]
         jobs.append((key, obj, cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE,
@@ -177,7 +222,7 @@ def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
         _, err = proc.communicate()
         if proc.returncode != 0:
             raise RuntimeError(f"compiling for {out.name} failed:\n{' '.join(cmd)}\n{err}")
-        _OBJECTS[key] = obj.read_bytes()
+        _store_object(key, obj.read_bytes())
     link = [cc, "-shared", *[str(o) for o in objects], "-o", str(out)]
     link += ["-static-libgcc"] if windows else ["-lm"]
     res = subprocess.run(link, capture_output=True, text=True)
