@@ -141,7 +141,11 @@ def test_bench_smoke_tiny(work):
     assert out["floor"]["empty_us_per_step"] > 0.0
     assert set(out["targets"]) == {
         "doStep_1ms_at_most_2x_empty", "cost_per_sim_s_100ms_at_most_1/20_of_1ms",
-        "coupled_at_least_10x_real_time", "stability_chart_under_5s"}
+        "coupled_at_least_10x_real_time", "stability_chart_under_5s",
+        # the native FMUs' rows (torus_fmu.native.bench)
+        "native_doStep_1ms_at_most_1.5x_trivial_native",
+        "native_at_least_5x_cheaper_than_pythonfmu_inputs_changing",
+        "c_host_closed_loop_under_1%_of_real_time"}
 
 
 def test_demo_builds_validates_and_runs_the_flagship(tmp_path):

@@ -64,3 +64,21 @@ def test_generated_table_follows_the_var_table(name):
                 ok_c = (lo is None or (x > lo if lo_open else x >= lo)) and (
                     hi is None or (x < hi if hi_open else x <= hi))
                 assert ok_c == (var.check(x) is None), (var.name, x)
+
+
+@pytest.mark.parametrize("name", NATIVE_MODELS)
+def test_c_model_implements_every_var(name):
+    """Every Var of the Python slave is used by the C model (``VR_<name>`` or the
+    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python
+    without C support fails here by name instead of becoming a silently ignored native
+    variable."""
+    import re
+
+    from torus_fmu.native.build import C_DIR
+    from torus_fmu.native.generate import c_name
+
+    model = models()[name]
+    text = "".join(p.read_text() for p in (C_DIR / name).glob("*.c"))
+    used = {a or b for a, b in re.findall(r"\bVR_(\w+)|\bV\((\w+)\)", text)}
+    lacking = [v.name for v in model.cls.VARIABLES if c_name(v.name) not in used]
+    assert not lacking, f"the native {name} lacks these Vars of the Python FMU: {lacking}"

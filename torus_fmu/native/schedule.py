@@ -1,8 +1,9 @@
 """The SteeringController's gain schedule as data for the native FMU's resources.
 
-The schedule is designed in Python at build time (:mod:`torus_fmu.control`; the packaged
-one for the paper's wheel, or :func:`torus_fmu.control_law.design_schedule_stdlib` with
-the packaged grids and weights for another wheel) and written as plain text that the C
+The schedule is designed in Python at build time (the packaged one,
+:func:`torus_fmu.control_law.packaged_schedule`, for the paper's wheel, or
+:func:`torus_fmu.control_design.design_schedule` with the packaged grids and weights for
+another wheel) and written as plain text that the C
 run-time law (``c/SteeringController/model.c``) reads at initialization: one line per
 array, ``<label> <count> <values...>``, every value with 17 significant digits (read back
 exactly by ``strtod``).
@@ -22,26 +23,28 @@ WHEEL_ORDER = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle")
 
 def schedule_data(wheel: Mapping[str, float] | None = None) -> dict:
     """The schedule dict for ``wheel`` (None or the packaged wheel: the packaged one)."""
-    from ..control_schedule import schedule
+    from ..control_law import packaged_schedule
 
-    data = schedule()
+    data = packaged_schedule()
     if not wheel:
         return data
-    params = {**data["params"], **{k: float(v) for k, v in wheel.items()}}
     unknown = set(wheel) - set(WHEEL_ORDER)
     if unknown:
         raise ValueError(f"unknown wheel parameters {sorted(unknown)}; use {WHEEL_ORDER}")
-    if GainSchedule(data).mismatch(params) == []:
+    params = {**data["params"], **{k: float(v) for k, v in wheel.items()}}
+    packaged = GainSchedule(data)
+    if packaged.mismatch(params) == []:
         return data
-    from ..control_law import design_schedule_stdlib
+    from ..control_design import design_schedule
     from ..dynamics import TorusModel, TorusParameters
     from ..profiles import StandardTorus
 
     model = TorusModel(TorusParameters(
         m=params["m"], Ix=params["Ix"], Iy=params["Iy"], g=params["g"],
         castor_angle=params["castor_angle"], profile=StandardTorus(params["r"], params["rho"])))
-    return design_schedule_stdlib(model, data["phi_grid"], data["speed_grid"], data["weights"],
-                                  params)
+    return design_schedule(model, packaged.phi_grid, packaged.speed_grid, packaged.weights,
+                           description="designed at build time for the native "
+                           "SteeringController (torus_fmu.native.schedule)")
 
 
 def _line(label: str, values) -> str:

@@ -29,6 +29,10 @@ static char *uri_to_path(const char *uri) {
     const char *p = uri + 5;
     if (strncmp(p, "///", 3) == 0) p += 2;
     else if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    /* file:///C:/dir -> C:/dir on Windows */
+    if (p[0] == '/' && ((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z'))
+        && p[2] == ':')
+        p++;
     char *out = malloc(strlen(p) + 1), *o = out;
     if (!out) return NULL;
     while (*p) {

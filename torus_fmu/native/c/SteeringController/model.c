@@ -74,6 +74,29 @@ static int count_of(char *p, const char *label) {
     return q ? (int)strtol(q + strlen(label), NULL, 10) : -1;
 }
 
+/* control_law._slopes: node derivatives, three-point formula inside, secants at the ends;
+ * values[k * stride] over grid[0..n-1] */
+static void slopes(const double *grid, int n, const double *values, int stride,
+                   double *out) {
+#define VAL(k) values[(k) * stride]
+    out[0] = (VAL(1) - VAL(0)) / (grid[1] - grid[0]);
+    for (int k = 1; k < n - 1; k++) {
+        double h0 = grid[k] - grid[k - 1], h1 = grid[k + 1] - grid[k];
+        out[k * stride] = (h0 * h0 * (VAL(k + 1) - VAL(k)) + h1 * h1 * (VAL(k) - VAL(k - 1)))
+            / (h0 * h1 * (h0 + h1));
+    }
+    out[(n - 1) * stride] = (VAL(n - 1) - VAL(n - 2)) / (grid[n - 1] - grid[n - 2]);
+#undef VAL
+}
+
+/* GainSchedule._eq: slopes of an equilibrium table [v][phi] along phi (rows) and v */
+static void equilibrium_slopes(ModelCache *c, const double *tab, double *d_phi, double *d_v) {
+    for (int i = 0; i < c->n_v; i++)
+        slopes(c->phi_grid, c->n_phi, tab + i * c->n_phi, 1, d_phi + i * c->n_phi);
+    for (int j = 0; j < c->n_phi; j++)
+        slopes(c->speed_grid, c->n_v, tab + j, c->n_phi, d_v + j);
+}
+
 /* load resources/gain_schedule.txt into the cache (once); 0 with cache.msg on failure */
 static int load_schedule(Instance *in) {
     ModelCache *c = &in->cache;
@@ -109,7 +132,8 @@ static int load_schedule(Instance *in) {
     }
     size_t np = (size_t)n_phi * n_v;
     free(c->block);
-    c->block = malloc(sizeof(double) * (n_phi + 2 * n_v + 2 * np + 12 * np + 16 * np));
+    c->block = malloc(sizeof(double) * (n_phi + 2 * n_v + 2 * np + 12 * np + 16 * np
+                                        + 4 * np));
     if (!c->block) {
         free(text);
         snprintf(c->msg, sizeof c->msg, "out of memory reading %s", path);
@@ -122,6 +146,10 @@ static int load_schedule(Instance *in) {
     c->psi_dot = c->theta_dot + np;
     c->K = c->psi_dot + np;
     c->F = c->K + 12 * np;
+    c->dphi_thd = c->F + 16 * np;
+    c->dv_thd = c->dphi_thd + np;
+    c->dphi_psid = c->dv_thd + np;
+    c->dv_psid = c->dphi_psid + np;
     char *p = strchr(text, '\n');
     int ok = p && read_array(in, &p, "params", c->params, 7)
         && read_array(in, &p, "phi_grid", c->phi_grid, n_phi)
@@ -141,6 +169,8 @@ static int load_schedule(Instance *in) {
     }
     c->n_phi = n_phi;
     c->n_v = n_v;
+    equilibrium_slopes(c, c->theta_dot, c->dphi_thd, c->dv_thd);
+    equilibrium_slopes(c, c->psi_dot, c->dphi_psid, c->dv_psid);
     c->loaded = 1;
     return 1;
 }
@@ -200,7 +230,28 @@ static void references(const ModelCache *c, double phi_ref, double v_ref, double
     *v = vv;
 }
 
-/* GainSchedule.lookup: theta_dot*, psi_dot*, K (2x6), F (4x4), bilinear */
+/* control_law._hermite: cubic Hermite weights of (f0, f1, f0', f1') on a cell of width h */
+static void hermite(double t, double h, double *w) {
+    double t2 = t * t, t3 = t2 * t;
+    w[0] = 2.0 * t3 - 3.0 * t2 + 1.0;
+    w[1] = 3.0 * t2 - 2.0 * t3;
+    w[2] = h * (t3 - 2.0 * t2 + t);
+    w[3] = h * (t3 - t2);
+}
+
+/* the tensor-product cubic Hermite value of an equilibrium table (GainSchedule.lookup) */
+static double smooth(const ModelCache *c, const double *tab, const double *dp, const double *dv,
+                     int i, int j, const double *a, const double *cc) {
+    int n = c->n_phi, lo = i * n, hi = (i + 1) * n;
+    return a[0] * (cc[0] * tab[lo + j] + cc[1] * tab[lo + j + 1] + cc[2] * dp[lo + j]
+                   + cc[3] * dp[lo + j + 1])
+        + a[1] * (cc[0] * tab[hi + j] + cc[1] * tab[hi + j + 1] + cc[2] * dp[hi + j]
+                  + cc[3] * dp[hi + j + 1])
+        + a[2] * (cc[0] * dv[lo + j] + cc[1] * dv[lo + j + 1])
+        + a[3] * (cc[0] * dv[hi + j] + cc[1] * dv[hi + j + 1]);
+}
+
+/* GainSchedule.lookup: theta_dot*, psi_dot* (cubic Hermite), K (2x6), F (4x4) bilinear */
 static void lookup(const ModelCache *c, double phi_r, double v_r, double *thd, double *psid,
                    double K[12], double F[16]) {
     int i, j;
@@ -211,10 +262,11 @@ static void lookup(const ModelCache *c, double phi_r, double v_r, double *thd, d
            w11 = wv * wp;
     int n = c->n_phi, a = i * n + j, b = i * n + j + 1, d = (i + 1) * n + j,
         e = (i + 1) * n + j + 1;
-    *thd = w00 * c->theta_dot[a] + w01 * c->theta_dot[b] + w10 * c->theta_dot[d]
-        + w11 * c->theta_dot[e];
-    *psid = w00 * c->psi_dot[a] + w01 * c->psi_dot[b] + w10 * c->psi_dot[d]
-        + w11 * c->psi_dot[e];
+    double hv[4], hp[4];
+    hermite(wv, c->speed_grid[i + 1] - c->speed_grid[i], hv);
+    hermite(wp, c->phi_grid[j + 1] - c->phi_grid[j], hp);
+    *thd = smooth(c, c->theta_dot, c->dphi_thd, c->dv_thd, i, j, hv, hp);
+    *psid = smooth(c, c->psi_dot, c->dphi_psid, c->dv_psid, i, j, hv, hp);
     for (int k = 0; k < 12; k++)
         K[k] = w00 * c->K[12 * a + k] + w01 * c->K[12 * b + k] + w10 * c->K[12 * d + k]
             + w11 * c->K[12 * e + k];
@@ -339,7 +391,7 @@ Status model_initialize(Instance *in) {
 /* continuous-time right-hand side of the law's state (Model Exchange) */
 static void law_derivatives(Instance *in, double dx[8]) {
     const ModelCache *c = &in->cache;
-    double phi_t, v_t, phi_r, v_r, w = V(roll_ref_omega), ws = V(speed_ref_omega);
+    double phi_t, v_t, phi_r, v_r, ws = V(speed_ref_omega);
     set_references(in);
     references(c, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
     dx[0] = V(phi_dot_f);

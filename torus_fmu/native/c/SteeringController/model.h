@@ -14,6 +14,8 @@ typedef struct {
     int n_phi, n_v;
     double params[7];             /* r rho m Ix Iy g castor_angle */
     double *phi_grid, *speed_grid, *phi_max, *theta_dot, *psi_dot, *K, *F;
+    /* node slopes of theta_dot and psi_dot along phi and along v (cubic Hermite) */
+    double *dphi_thd, *dv_thd, *dphi_psid, *dv_psid;
     double *block;                /* one allocation holding the arrays */
     char msg[1024];
 } ModelCache;
