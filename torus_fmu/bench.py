@@ -399,6 +399,10 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["accuracy"] = bench_accuracy(torus, size, report)
     report("[coupled] closed-loop co-simulation")
     results["coupled"] = bench_coupled(fmu_dir, size, report)
+    report("[native] the C FMUs (dist/native)")
+    from .native.bench import bench_native
+
+    results["native"] = bench_native(fmu_dir, size, report)
     report("[scaling] simulated time, instances, memory")
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
@@ -417,6 +421,7 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
         "coupled_at_least_20x_real_time": coupled["faster_than_real_time"] >= 20.0,
         "coupled_step_at_most_2.5x_empty_twins": coupled["ratio_to_empty_twins"] <= 2.5,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
+        **results["native"].get("targets", {}),
     }
     if size_name == "full":  # the 35 s flagship (tiny draws 1 s and opens no browser)
         results["targets"]["viewer_mp4_of_35s_under_60s"] = \
