@@ -14,7 +14,20 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu.cosim import CoSimResult, Master, Unit, connect_by_name, find_fmu
+from torus_fmu import plotting, results
+from torus_fmu.cli import finite as number
+from torus_fmu.cli import positive
+from torus_fmu.cosim import CoSimResult, FMUNotFoundError, Unit
+from torus_fmu.messages import EXIT_STATUS, MessageLog, run_end
+from torus_fmu.systems import (
+    CONTROLLER,
+    TORUS,
+    closed_loop,
+    controller_unit,
+    run,
+    torus_unit,
+)
+from torus_fmu.viewer.command import add_view_options, views_for
 
 __all__ = [
     "CONTROLLER",
@@ -24,21 +37,25 @@ __all__ = [
     "closed_loop",
     "controller_unit",
     "deg",
+    "describe_end",
+    "number",
+    "positive",
+    "execute",
     "figure",
     "measure_frequency",
     "measure_growth_rate",
     "out_path",
     "save_figure",
+    "say_end",
     "torus_unit",
     "ground_track",
     "time_axes",
     "torque_panel",
     "run",
+    "views",
     "write_result",
 ]
 
-TORUS = "torus"
-CONTROLLER = "controller"
 #: the inputs of an open-loop torus: no torques
 NO_TORQUE = {f"{TORUS}.tau_drive": 0.0, f"{TORUS}.tau_steer": 0.0}
 
@@ -48,30 +65,28 @@ def deg(x: Any) -> Any:
     return np.degrees(x)
 
 
-def torus_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
-    """The RollingTorus instance ``torus`` with start values (initial state, parameters)."""
-    return Unit(TORUS, find_fmu(fmu_dir, "RollingTorus"), dict(start))
-
-
-def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
-    """The SteeringController instance ``controller`` with start values (e.g. references)."""
-    return Unit(CONTROLLER, find_fmu(fmu_dir, "SteeringController"), dict(start))
-
-
-def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:
-    """Connections by name in both directions: torus outputs -> controller inputs of the
-    same name, the controller's tau_* -> the torus."""
-    return connect_by_name(torus, controller)
-
-
-def arg_parser(doc: str | None, duration: float) -> argparse.ArgumentParser:
-    """The command line every scenario shares: ``--out``, ``--dist``, ``--duration``."""
-    p = argparse.ArgumentParser(description=(doc or "").splitlines()[0] if doc else None)
+def arg_parser(doc: str | None, duration: float, step: float,
+               prog: str | None = None) -> argparse.ArgumentParser:
+    """The command line every scenario shares: ``--out``, ``--dist``, ``--duration``,
+    ``--step`` (each scenario adds its own options: every argument of its ``run``)."""
+    p = argparse.ArgumentParser(prog=prog,
+                                description=(doc or "").splitlines()[0] if doc else None,
+                                epilog="Exit status: 0 done, 2 bad arguments or FMUs not "
+                                       "built, 3 a run the scenario needs ended early.")
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--dist", default="dist", help="folder of the built FMUs (dist)")
-    p.add_argument("--duration", type=float, default=duration,
+    p.add_argument("--duration", type=positive, default=duration,
                    help=f"simulated time in s ({duration:g})")
+    p.add_argument("--step", dest="step_size", type=positive, default=step,
+                   help=f"communication step in s ({step:g})")
+    add_view_options(p)  # --animate, --html (torus_fmu.viewer)
     return p
+
+
+def views(args: argparse.Namespace, summary: Mapping[str, Any]) -> list[Path]:
+    """The videos (``--animate``) and HTML viewers (``--html``) of a scenario's CSVs."""
+    csvs = summary.get("csv") or []
+    return views_for([csvs] if isinstance(csvs, str) else csvs, args.animate, args.html)
 
 
 def out_path(out_dir: str | os.PathLike, name: str) -> Path:
@@ -81,30 +96,82 @@ def out_path(out_dir: str | os.PathLike, name: str) -> Path:
     return d / name
 
 
-def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str) -> Path:
-    """Write a result as ``out_dir/<name>.csv`` in fmpy's CSV format."""
-    return result.write_csv(out_path(out_dir, name + ".csv"))
+def describe_end(result: CoSimResult, stop_time: float, label: str = "") -> dict[str, Any]:
+    """How a co-simulation run ended, from its FMUs' messages: ``{"status": "completed" |
+    "ended_early" | "failed", "end_time": s, "message": the cause in words}``."""
+    t_last = float(result.time[-1]) if len(result.data) else 0.0
+    log = MessageLog().add_lines(result.log)
+    end = run_end(log, t_last, stop_time)
+    if end.status == "completed" and result.status != "ok":  # the master saw more than the log
+        end = type(end)(results.status_of(result.status), t_last, stop_time, result.message)
+    warnings = [str(m) for m in log.important() if m.status == 1]
+    return {"label": label, "status": end.status, "end_time": end.end_time,
+            "stop_time": float(stop_time), "message": end.cause, "sentence": end.sentence,
+            "warnings": warnings}
+
+
+def say_end(name: str, what: str, end: Mapping[str, Any]) -> None:
+    """Print a run's FMU warnings and, when it did not reach its stop time, how it ended
+    (cause and time): ``[name] what ended early at t = ... s ...``."""
+    for w in end.get("warnings", ()):
+        print(f"[{name}] {what}: {w}")
+    if end["status"] != "completed":
+        print(f"[{name}] {what} {end['sentence']}")
+
+
+def model_description(fmu: Any) -> Any:
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu), validate=False)
+
+
+def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str,
+                 units: Sequence[Unit], stop_time: float, model: str,
+                 inputs: Mapping[str, Any] | None = None) -> Path:
+    """Write a run as ``out_dir/<name>.csv`` (fmpy's format) with its sidecar
+    ``<name>.meta.json`` (:mod:`torus_fmu.results`): units of every column, each unit's
+    parameters and start values, the inputs, how the run ended."""
+    unit_of: dict[str, str] = {}
+    params: dict[str, Any] = {}
+    for u in units:
+        md = model_description(u.fmu)
+        unit_of.update(results.fmu_units(md, prefix=u.name + "."))
+        params[u.name] = results.fmu_parameters(md, u.start_values)
+    end = describe_end(result, stop_time)
+    return results.write_result(
+        out_path(out_dir, name + ".csv"), result.data, model=model, units=unit_of,
+        parameters=params, start_values={u.name: dict(u.start_values) for u in units},
+        inputs={k: (v if isinstance(v, (int, float)) else "signal (see the scenario)")
+                for k, v in (inputs or {}).items()},
+        status=end["status"], message=end["message"], end_time=end["end_time"])
+
+
+def execute(parser: argparse.ArgumentParser, run_fn: Any, args: Any = None,
+            **kwargs: Any) -> int:
+    """Run a scenario for its command line: a missing FMU or a bad value is one line on
+    stderr and exit status 2; then the views ``args`` asks for (``--animate``, ``--html``);
+    otherwise the exit status from the summary (see
+    :data:`torus_fmu.messages.EXIT_STATUS`: 3 when a run the scenario needs ended early)."""
+    import sys
+
+    try:
+        summary = run_fn(**kwargs)
+    except (FMUNotFoundError, ValueError) as err:
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 2
+    if args is not None:
+        views(args, summary)  # --animate / --html
+    return EXIT_STATUS.get(summary.get("status", "completed"), 0)
 
 
 def figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Any, Any]:
-    """A matplotlib figure on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt.subplots(nrows, ncols, **kw)
+    """A matplotlib figure in the project's style (:func:`torus_fmu.plotting.figure`)."""
+    return plotting.figure(nrows, ncols, **kw)
 
 
 def save_figure(fig: Any, out_dir: str | os.PathLike, name: str) -> Path:
     """Save ``fig`` as ``out_dir/<name>.png`` and close it."""
-    import matplotlib.pyplot as plt
-
-    path = out_path(out_dir, name + ".png")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return plotting.save(fig, out_path(out_dir, name + ".png"), dpi=110)
 
 
 def time_axes(*axes: Any) -> None:
@@ -184,11 +251,3 @@ def measure_growth_rate(t: np.ndarray, y: np.ndarray, hi: float) -> tuple[float,
     return float(sol.x), float(t[n - 1])
 
 
-def run(units: Sequence[Unit], connections: Sequence[tuple[str, str]], stop_time: float,
-        step_size: float, ordering: str = "gauss-seidel",
-        inputs: Mapping[str, Any] | None = None, record: Sequence[str] | None = None,
-        record_interval: int = 1) -> CoSimResult:
-    """One master run (FMUs extracted, simulated, cleaned up)."""
-    with Master(units, connections, step_size, ordering=ordering) as m:
-        return m.simulate(stop_time, inputs=inputs, record=record,
-                          record_interval=record_interval)
