@@ -21,22 +21,8 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import ClassVar
 
-from ..fmu.base import Var
-
-__all__ = ["BenchTrivial", "bench_native"]
-
-
-class BenchTrivial:
-    """Var table of the trivial native FMU (one input, one state = the one output)."""
-
-    DESCRIPTION: ClassVar[str] = "Benchmark floor: dx/dt = u - x"
-    DEFAULT_EXPERIMENT: ClassVar[dict] = dict(start_time=0.0, stop_time=1.0, step_size=1e-3)
-    VARIABLES: ClassVar[tuple[Var, ...]] = (
-        Var("u", "input", "1", "Input", 0.0),
-        Var("x", "output", "1", "State and output", 1.0, initial="exact"),
-    )
+__all__ = ["bench_native"]
 
 
 class _Loop:
@@ -144,9 +130,10 @@ def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> di
             d = Path(tmp) / name
             shutil.unpack_archive(str(native / f"{name}.fmu"), d, "zip")
             dirs.append(str(d))
-        from scenarios.stabilized_turn import PHI, THETA_DOT, operating_point
+        from ..systems import FLAGSHIP_TURN, green_turn
 
-        op = operating_point()
+        PHI, THETA_DOT = FLAGSHIP_TURN
+        op = green_turn(PHI, THETA_DOT)
         args = [str(exe), *dirs, repr(PHI + math.radians(1.0)), repr(THETA_DOT),
                 repr(op["psi_dot"]), repr(PHI), repr(op["speed"]), repr(host_span), "0.001",
                 repr(min(5.0, host_span))]

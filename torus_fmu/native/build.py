@@ -25,7 +25,9 @@ import tempfile
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import ClassVar
 
+from ..fmu.base import Var
 from . import generate as gen
 
 __all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler", "fmi_headers",
@@ -41,10 +43,21 @@ PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
 CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
 
 
+class BenchTrivial:
+    """Var table of the trivial native FMU (one input, one state = the one output)."""
+
+    DESCRIPTION: ClassVar[str] = "Benchmark floor: dx/dt = u - x"
+    DEFAULT_EXPERIMENT: ClassVar[dict] = dict(start_time=0.0, stop_time=1.0, step_size=1e-3)
+    VARIABLES: ClassVar[tuple[Var, ...]] = (
+        Var("u", "input", "1", "Input", 0.0),
+        Var("x", "output", "1", "State and output", 1.0, initial="exact"),
+    )
+
+
+
 def _models() -> dict[str, gen.NativeModel]:
     from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from ..fmu.steering_controller import SteeringController
-    from .bench import BenchTrivial
 
     return {
         "RollingTorus": gen.NativeModel(
