@@ -352,6 +352,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench.main(["--size", args.size, "--dist", args.dist, "--out", args.out])
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep.command import run_command
+
+    return run_command(args, CLIError)
+
+
 # --------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -408,6 +414,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("bench", cmd_bench, "run the benchmarks (table + JSON)")
     p.add_argument("--size", choices=["tiny", "full"], default="full", help="problem size")
     p.add_argument("--out", default="bench/results", help="output folder (bench/results)")
+
+    from .sweep.command import add_arguments as sweep_arguments
+
+    sweep_arguments(add("sweep", cmd_sweep, "run a built-in sweep of many co-simulations on "
+                        "dask (table + picture; see --list)"))
     return parser
 
 

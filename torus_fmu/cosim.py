@@ -297,14 +297,19 @@ class Master:
     fmu_logging:
         instantiate with ``loggingOn``: the FMUs' log messages are collected in
         ``CoSimResult.log`` (and quoted in the message of a Discard), not printed.
+    reuse_instances:
+        keep each unit's instance after a run and ``fmi2Reset`` it for the next
+        :meth:`simulate` instead of instantiating anew (many runs in one process, e.g.
+        a sweep's worker); an instance that ended in Error is freed, never reused.
 
-    The FMUs are extracted once (``close()`` or a ``with`` block removes the copies);
-    every :meth:`simulate` call creates fresh instances.
+    The FMUs are extracted once (``close()`` or a ``with`` block removes the copies and
+    frees kept instances); without ``reuse_instances`` every :meth:`simulate` call
+    creates fresh instances.
     """
 
     def __init__(self, units: Sequence[Unit], connections: Iterable[tuple[str, str]],
                  step_size: float, ordering: str = "gauss-seidel",
-                 fmu_logging: bool = True) -> None:
+                 fmu_logging: bool = True, reuse_instances: bool = False) -> None:
         from fmpy import extract, read_model_description
 
         if ordering not in ORDERINGS:
@@ -319,6 +324,10 @@ class Master:
         self.step_size = float(step_size)
         self.ordering = ordering
         self.fmu_logging = bool(fmu_logging)
+        self.reuse_instances = bool(reuse_instances)
+        self._kept: dict[str, Any] = {}          # unit name -> terminated FMU2Slave
+        self._kept_log: list[str] = []           # their logger's list (one per Master)
+        self._kept_callbacks: Any = None
         self._extracted: dict[str, str] = {}
         self._md: dict[str, Any] = {}
         for u in self.units:
@@ -356,7 +365,13 @@ class Master:
 
     # -------------------------------------------------------------- housekeeping
     def close(self) -> None:
-        """Remove the extracted FMUs."""
+        """Free kept instances and remove the extracted FMUs."""
+        for fmu in self._kept.values():
+            try:
+                fmu.freeInstance()
+            except Exception:  # pragma: no cover - best effort
+                pass
+        self._kept.clear()
         for d in self._extracted.values():
             shutil.rmtree(d, ignore_errors=True)
         self._extracted.clear()
@@ -455,8 +470,14 @@ class Master:
         n_rows = n_steps // record_interval + 1
         table = np.full((n_rows, len(record) + 1), np.nan)
         row = 0
-        log: list[str] = []
-        callbacks = _make_callbacks(log)
+        if self.reuse_instances:  # kept instances log through the callbacks they got
+            if self._kept_callbacks is None:
+                self._kept_callbacks = _make_callbacks(self._kept_log)
+            log, callbacks = self._kept_log, self._kept_callbacks
+            log.clear()
+        else:
+            log = []
+            callbacks = _make_callbacks(log)
         status, message, steps_done = "ok", "", 0
         t0 = float(start_time)
         wall0 = _time.perf_counter()
@@ -483,10 +504,14 @@ class Master:
         try:
             # -------- instantiate, start values before initialization
             for x in insts:
-                x.fmu = FMU2Slave(guid=x.md.guid, unzipDirectory=x.unzipdir,
-                                  modelIdentifier=x.md.coSimulation.modelIdentifier,
-                                  instanceName=x.name)
-                x.fmu.instantiate(callbacks=callbacks, loggingOn=self.fmu_logging)
+                x.fmu = self._kept.pop(x.name, None)
+                if x.fmu is not None:   # reuse_instances: terminated last run, reset
+                    x.fmu.reset()
+                else:
+                    x.fmu = FMU2Slave(guid=x.md.guid, unzipDirectory=x.unzipdir,
+                                      modelIdentifier=x.md.coSimulation.modelIdentifier,
+                                      instanceName=x.name)
+                    x.fmu.instantiate(callbacks=callbacks, loggingOn=self.fmu_logging)
                 x.component = x.fmu.component
                 x.fmu.setupExperiment(startTime=t0, stopTime=float(stop_time))
                 values = dict(x.unit.start_values)
@@ -555,6 +580,10 @@ class Master:
                         x.fmu.terminate()
                 except Exception as err:  # terminate may fail after an error
                     log.append(f"{x.name}: terminate failed: {err}")
+                    x.initialized = False
+                if self.reuse_instances and x.initialized:
+                    self._kept[x.name] = x.fmu
+                    continue
                 try:
                     x.fmu.freeInstance()
                 except Exception as err:  # pragma: no cover
@@ -566,7 +595,7 @@ class Master:
             data[n] = table[:row, j]
         return CoSimResult(data=data, status=status, message=message, steps=steps_done,
                            step_size=h, ordering=self.ordering, wall_time=wall,
-                           engine="master", log=log)
+                           engine="master", log=list(log))
 
 
 def _set_values(x: _Instance, values: Mapping[str, float | int | bool]) -> None:

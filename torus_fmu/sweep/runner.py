@@ -1,0 +1,260 @@
+"""Running a sweep on dask.distributed (or serially in this process).
+
+:func:`run_sweep` sends every case not yet recorded to a dask cluster as one task
+(:func:`torus_fmu.sweep.runtime.run_case`), records each finished row as it arrives
+(:class:`torus_fmu.sweep.store.ResultStore`), shows a progress bar, and at the end
+merges the table and draws the sweep's picture.
+
+Which cluster:
+
+* ``scheduler=None`` and no ``DASK_SCHEDULER_ADDRESS``: an embedded
+  :class:`distributed.LocalCluster` of ``workers`` processes (default: one per CPU),
+  one thread each (pythonfmu FMUs share their host interpreter: one case at a time per
+  process), closed at the end;
+* ``scheduler="tcp://HOST:PORT"`` (or the environment variable): an existing cluster,
+  left running; ``workers=N`` then waits until N workers have joined.
+* ``serial=True``: no dask at all, every case in this process, in order (the reference
+  the distributed runs are compared with).
+
+A worker that dies takes its running case with it; the scheduler gives that case to
+another worker (dask's ``allowed-failures``, default 3 retries), and a case that kills
+every worker it meets is recorded as failed. An interrupt (Ctrl-C) cancels what is
+queued and keeps every finished row; ``resume=True`` runs only the missing cases.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .cases import Case, case_key, normalize
+from .runtime import FMUSet, Scenario, run_case
+from .store import ResultStore
+
+__all__ = ["Sweep", "SweepRun", "native_fmu_dir", "run_sweep"]
+
+#: where the `native` build puts the native (C) FMI 2.0 FMUs, relative to the dist folder
+NATIVE_SUBDIR = Path("native") / "fmi2"
+
+
+@dataclass
+class Sweep:
+    """A sweep: a name, its cases, the scenario function that runs one, its FMUs.
+
+    ``scenario(case, env) -> metrics`` runs one case (a flat mapping of inputs) through
+    the FMUs (``env``: :class:`torus_fmu.sweep.runtime.CaseEnv`) and returns a flat
+    record of metrics (numbers, strings, booleans); it must be importable by the
+    workers (a module-level function, or a ``functools.partial`` of one). ``plot(table,
+    out_dir, name)`` draws the sweep's picture(s) and returns their paths.
+    """
+
+    name: str
+    cases: Sequence[Case]
+    scenario: Scenario
+    fmus: tuple[str, ...] = ("RollingTorus", "SteeringController")
+    plot: Callable[[Any, Path, str], list[Path]] | None = None
+    description: str = ""
+    summary: Callable[[Any], str] | None = None
+
+
+@dataclass
+class SweepRun:
+    """What :func:`run_sweep` did: the table and where it is, counts and times."""
+
+    table: Any
+    path: Path
+    csv: Path | None
+    pictures: list[Path]
+    n_cases: int
+    n_previous: int
+    n_run: int
+    n_failed: int
+    wall_s: float
+    workers: int
+    dashboard: str | None = None
+    interrupted: bool = False
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        """Every case is in the table."""
+        return len(self.table) == self.n_cases
+
+
+def native_fmu_dir(fmu_dir: str | os.PathLike = "dist") -> Path:
+    """``<fmu_dir>/native/fmi2``: the folder of the native FMUs."""
+    return Path(fmu_dir) / NATIVE_SUBDIR
+
+
+def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool) -> FMUSet:
+    if native:
+        d = native_fmu_dir(fmu_dir)
+        return FMUSet.from_dir(d, sweep.fmus, hint=(
+            f"--native needs the native (C) FMUs in {d}/; build them with the project's "
+            f"native build (see the README, section on non-Python tools), or run without "
+            f"--native to use the pythonfmu FMUs"))
+    return FMUSet.from_dir(fmu_dir, sweep.fmus)
+
+
+def _connect(scheduler: str | None, workers: int | None,
+             report: Callable[[str], None]) -> tuple[Any, Any]:
+    """``(client, cluster)``; cluster is None for an existing scheduler."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if address:
+        client = Client(address, timeout="30s")
+        if workers:
+            report(f"waiting for {workers} worker(s) at {address} ...")
+            client.wait_for_workers(workers, timeout=300)
+        return client, None
+    n = workers or os.cpu_count() or 1
+    dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=dashboard, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def _failure(index: int, key: str, inputs: Case, message: str) -> dict[str, Any]:
+    return {"case": index, "case_key": key, **inputs, "status": "failed", "message": message,
+            "wall_s": math.nan, "worker": ""}
+
+
+class _Progress:
+    """A tqdm bar (cases done, failed, ETA) on stderr, or nothing."""
+
+    def __init__(self, enabled: bool, total: int, initial: int, name: str) -> None:
+        self.bar = None
+        self.failed = 0
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, desc=name, unit="case",
+                            file=sys.stderr, dynamic_ncols=True, smoothing=0.05)
+
+    def update(self, failed: bool) -> None:
+        self.failed += bool(failed)
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"failed {self.failed}", refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
+              scheduler: str | None = None, workers: int | None = None,
+              serial: bool = False, resume: bool = False, csv: bool = False,
+              native: bool = False, fmu_dir: str | os.PathLike = "dist",
+              progress: bool = True, plot: bool = True, flush_every: float = 2.0,
+              report: Callable[[str], None] | None = None,
+              on_row: Callable[[Mapping[str, Any]], None] | None = None) -> SweepRun:
+    """Run ``sweep``; write ``out_dir/<name>.parquet`` (and ``.csv`` with ``csv``) and
+    its picture; return a :class:`SweepRun`. See the module docstring for the cluster.
+
+    ``report`` receives one-line messages (default: stderr); ``on_row`` is called with
+    each newly recorded row (in this process, in completion order).
+    """
+    if report is None:
+        def report(msg: str) -> None:
+            print(msg, file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    fmus = _fmu_set(sweep, fmu_dir, native)
+    cases = [normalize(c) for c in sweep.cases]
+    keys = [case_key(i, c) for i, c in enumerate(cases)]
+    out = Path(out_dir)
+    store = ResultStore(out / f"{sweep.name}.parquet", resume=resume, csv=csv,
+                        flush_every=flush_every)
+    known = set(keys)
+    stale = store.done - known
+    if stale:
+        raise ValueError(f"{store.path} holds {len(stale)} case(s) that are not cases of "
+                         f"this sweep (a different --size or definition): use another "
+                         f"--out or run without --resume")
+    todo = [i for i, k in enumerate(keys) if k not in store.done]
+    if resume:
+        report(f"[{sweep.name}] resuming: {store.n_previous} of {len(cases)} cases already "
+               f"recorded, {len(todo)} to run")
+    bar = _Progress(False, 0, 0, "")
+    n_run = n_failed = 0
+    interrupted = False
+    dashboard = None
+    n_workers = 1
+    client = cluster = None
+    futures: list[Any] = []
+
+    def record(row: Mapping[str, Any]) -> None:
+        nonlocal n_run, n_failed
+        if store.add(row):
+            n_run += 1
+            n_failed += row["status"] != "ok"
+            bar.update(row["status"] != "ok")
+            if on_row is not None:
+                on_row(row)
+
+    try:
+        if serial:
+            bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
+            for i in todo:
+                record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+        elif todo:
+            from distributed import as_completed
+
+            client, cluster = _connect(scheduler, workers, report)
+            n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
+            try:
+                dashboard = client.dashboard_link if importlib.util.find_spec("bokeh") else None
+            except Exception:  # noqa: BLE001 - no dashboard is not an error
+                dashboard = None
+            report(f"[{sweep.name}] {len(todo)} case(s) on {n_workers} worker(s) "
+                   f"({client.scheduler.address})"
+                   + (f"; dashboard {dashboard}" if dashboard else ""))
+            shared = client.scatter(fmus, broadcast=True, hash=False)
+            bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
+            by_key: dict[str, int] = {}
+            for i in todo:
+                f = client.submit(run_case, sweep.scenario, shared, i, keys[i], cases[i],
+                                  key=f"{sweep.name}-{i}-{keys[i]}", pure=False)
+                by_key[f.key] = i
+                futures.append(f)
+            for f in as_completed(futures):
+                i = by_key[f.key]
+                try:
+                    row = f.result()
+                except Exception as err:  # noqa: BLE001 - e.g. KilledWorker
+                    row = _failure(i, keys[i], cases[i], f"{type(err).__name__}: {err}")
+                record(row)
+                f.release()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+        if client is not None:
+            try:
+                client.cancel(futures)
+            except Exception:  # noqa: BLE001 - best effort when shutting down
+                pass
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        table = store.finalize()
+    pictures: list[Path] = []
+    if plot and sweep.plot is not None and (table["status"] == "ok").any() and not interrupted:
+        pictures = sweep.plot(table, out, sweep.name)
+    run = SweepRun(table=table, path=store.path,
+                   csv=store.path.with_suffix(".csv") if csv else None, pictures=pictures,
+                   n_cases=len(cases), n_previous=store.n_previous, n_run=n_run,
+                   n_failed=n_failed, wall_s=time.perf_counter() - t0,
+                   workers=1 if serial else n_workers, dashboard=dashboard,
+                   interrupted=interrupted)
+    return run

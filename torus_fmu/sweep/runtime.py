@@ -1,0 +1,181 @@
+"""What runs inside a sweep's worker process: FMUs loaded once, one case at a time.
+
+The client reads the sweep's FMU files into an :class:`FMUSet` (name -> bytes, with
+their SHA-256) and sends it to every worker once, so a worker on another machine needs
+no shared file system. In each process, :class:`CaseEnv` writes each FMU once to a
+private folder, and :meth:`CaseEnv.master` keeps one :class:`torus_fmu.cosim.Master`
+per system (FMUs extracted once, instances created on the first case and ``fmi2Reset``
+between cases: ``reuse_instances``). pythonfmu FMUs run inside the host interpreter and
+share its modules, so a worker process runs one case at a time (one thread per worker).
+
+:func:`run_case` is the task a worker runs: the scenario function on one case, its
+metrics or -- when it raises -- the exception as a recorded failure.
+"""
+
+from __future__ import annotations
+
+import atexit
+import hashlib
+import os
+import shutil
+import socket
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["CaseEnv", "FMUSet", "run_case"]
+
+#: the signature of a scenario function: one case in, a flat record of metrics out
+Scenario = Callable[[Mapping[str, Any], "CaseEnv"], Mapping[str, Any]]
+
+
+@dataclass(frozen=True)
+class FMUSet:
+    """The FMU files a sweep needs, as bytes: ``{model name: (sha256, bytes)}``."""
+
+    files: Mapping[str, tuple[str, bytes]]
+    origin: str = ""
+
+    @classmethod
+    def from_dir(cls, fmu_dir: str | os.PathLike, names: Sequence[str],
+                 hint: str = "build them first with `torus-fmu build`") -> FMUSet:
+        """Read ``<fmu_dir>/<name>.fmu`` for each name; a missing file is an error
+        whose message ends with ``hint``."""
+        from ..cosim import FMUNotFoundError
+
+        files = {}
+        for n in names:
+            p = Path(fmu_dir) / f"{n}.fmu"
+            if not p.is_file():
+                raise FMUNotFoundError(f"{p} not found: {hint}")
+            data = p.read_bytes()
+            files[n] = (hashlib.sha256(data).hexdigest(), data)
+        return cls(files, str(fmu_dir))
+
+    @property
+    def digest(self) -> str:
+        """One hash of every file (names and contents)."""
+        h = hashlib.sha256()
+        for n in sorted(self.files):
+            h.update(n.encode() + b"\0" + self.files[n][0].encode())
+        return h.hexdigest()[:16]
+
+
+class CaseEnv:
+    """Per-process home of a sweep's FMUs: files written once, masters kept.
+
+    Scenario functions call :meth:`fmu` for a file path and :meth:`master` for a
+    co-simulation master that is built on first use and reused by later cases.
+    """
+
+    def __init__(self, fmus: FMUSet) -> None:
+        self.fmus = fmus
+        self.folder = Path(tempfile.mkdtemp(prefix=f"torus_sweep_{fmus.digest}_"))
+        self._paths: dict[str, Path] = {}
+        self._masters: dict[Any, Any] = {}
+        self._starts: dict[str, dict[str, Any]] = {}
+        self.cases_run = 0
+
+    def fmu(self, name: str) -> Path:
+        """Path of the FMU ``name`` in this process (written on first use)."""
+        if name not in self._paths:
+            if name not in self.fmus.files:
+                raise KeyError(f"the sweep's FMUs are {sorted(self.fmus.files)}, not {name!r}")
+            sha, data = self.fmus.files[name]
+            p = self.folder / sha[:12] / f"{name}.fmu"
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(data)
+            self._paths[name] = p
+        return self._paths[name]
+
+    def start_values(self, name: str) -> dict[str, Any]:
+        """The start values of the FMU ``name``'s variables, from its model description."""
+        if name not in self._starts:
+            from fmpy import read_model_description
+
+            md = read_model_description(str(self.fmu(name)), validate=False)
+            self._starts[name] = {v.name: v.start for v in md.modelVariables}
+        return self._starts[name]
+
+    def master(self, units: Sequence[tuple[str, str]], connections: Sequence[tuple[str, str]]
+               | Callable[[list[Any]], Sequence[tuple[str, str]]], step_size: float,
+               ordering: str = "gauss-seidel") -> Any:
+        """The kept :class:`~torus_fmu.cosim.Master` of ``units = [(instance, model)]``.
+
+        ``connections`` are ``(source, target)`` pairs, or a function of the
+        :class:`~torus_fmu.cosim.Unit` list returning them (e.g. ``connect_by_name``),
+        called once. Start values are given per case to ``Master.simulate``.
+        """
+        from ..cosim import Master, Unit
+
+        key = (tuple(units), step_size, ordering,
+               connections if callable(connections) else tuple(connections))
+        m = self._masters.get(key)
+        if m is None:
+            us = [Unit(inst, self.fmu(model)) for inst, model in units]
+            conns = connections(us) if callable(connections) else connections
+            m = Master(us, conns, step_size, ordering=ordering, reuse_instances=True)
+            self._masters[key] = m
+        return m
+
+    def close(self) -> None:
+        """Free the kept instances and remove this process's FMU copies."""
+        for m in self._masters.values():
+            m.close()
+        self._masters.clear()
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+_ENVS: dict[str, CaseEnv] = {}
+
+
+def _close_all() -> None:
+    for env in _ENVS.values():
+        try:
+            env.close()
+        except Exception:  # pragma: no cover - best effort at process exit
+            pass
+    _ENVS.clear()
+
+
+atexit.register(_close_all)
+
+
+def env_for(fmus: FMUSet) -> CaseEnv:
+    """This process's :class:`CaseEnv` for ``fmus`` (created on first use)."""
+    env = _ENVS.get(fmus.digest)
+    if env is None:
+        env = _ENVS[fmus.digest] = CaseEnv(fmus)
+    return env
+
+
+def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
+             inputs: Mapping[str, Any]) -> dict[str, Any]:
+    """Run one case: ``{case, case_key, **inputs, **metrics, status, message, wall_s, worker}``.
+
+    A scenario that raises gives ``status = "failed"`` and the exception (type, message
+    and the line it came from) as ``message``; the metrics are then absent (NaN in the
+    table). A metric must not reuse an input's name or a bookkeeping column's.
+    """
+    t0 = time.perf_counter()
+    status, message, metrics = "ok", "", {}
+    try:
+        metrics = dict(scenario(dict(inputs), env_for(fmus)))
+        env_for(fmus).cases_run += 1
+    except Exception as err:  # noqa: BLE001 - an exception is a recorded failure
+        status = "failed"
+        where = traceback.extract_tb(err.__traceback__)[-1:]
+        at = f" (at {Path(where[0].filename).name}:{where[0].lineno})" if where else ""
+        message = f"{type(err).__name__}: {err}{at}"
+    clash = set(metrics) & (set(inputs) | {"case", "case_key", "status", "message",
+                                            "wall_s", "worker"})
+    if clash:
+        status, metrics = "failed", {}
+        message = f"the scenario's metrics reuse the column names {sorted(clash)}"
+    return {"case": int(index), "case_key": key, **inputs, **metrics, "status": status,
+            "message": message, "wall_s": time.perf_counter() - t0,
+            "worker": f"{socket.gethostname()}:{os.getpid()}"}

@@ -1,0 +1,281 @@
+"""The built-in sweeps: ``basin``, ``robustness``, ``fig3-by-simulation``.
+
+* ``basin`` -- the closed loop (RollingTorus + SteeringController, Gauss-Seidel, 5 ms)
+  at the flagship turn (green branch of (10), ``phi = 18 deg``, ``|theta_dot| = 135
+  deg/s``, unstable in open loop) started with a roll kick, a roll-rate kick and a speed
+  kick; a case *recovers* when it is inside ``18 +- 0.2 deg`` from 5 s on to the end.
+* ``robustness`` -- the same closed loop from a +1 deg roll kick with the plant's wheel
+  (m, Ix, Iy, rho) scaled by 0.7 .. 1.3 (Latin hypercube) and the controller designed
+  for the paper's wheel; a case *holds the turn* when it recovers and ends within 1 % of
+  the reference speed.
+* ``fig3-by-simulation`` -- every steady turn of the Fig. 3 grid (roll 0..40 deg by 2,
+  40 speeds 0..350 deg/s, both branches of (10) where they exist) simulated undriven
+  through the RollingTorus FMU from a ``1e-7`` rad roll perturbation; the signed
+  natural frequency measured from the roll rate
+  (:func:`torus_fmu.sweep.measure.signed_frequency_from_samples`) beside the
+  linearization's (:func:`torus_fmu.analysis.branch_lambda_squared`).
+
+Each has a ``tiny`` size (a handful of short cases, for smoke tests) and a ``full`` one
+(the study). :data:`SWEEPS` maps the name to ``make(size) -> Sweep``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+from .cases import grid, product, sample
+from .runner import Sweep
+
+__all__ = ["SIZES", "SWEEPS", "FlagshipTurn", "flagship_turn", "make_sweep", "steady_turn",
+           "turn_recovery"]
+
+SIZES = ("tiny", "full")
+
+#: the flagship turn (the stabilized-turn scenario's): roll and pitch rate, green branch
+PHI_DEG, THETA_DOT_DEG_S = 18.0, -135.0
+#: the recovery band and the time by which a case must be inside it for good
+BAND_DEG, HOLD_FROM_S = 0.2, 5.0
+#: the wheel parameters the robustness sweep scales in the plant
+PLANT = ("m", "Ix", "Iy", "rho")
+
+TORUS, CONTROLLER = ("torus", "RollingTorus"), ("controller", "SteeringController")
+
+
+class FlagshipTurn(NamedTuple):
+    """The flagship steady turn (SI): roll, pitch rate, yaw rate, speed."""
+
+    phi: float
+    theta_dot: float
+    psi_dot: float
+    speed: float
+
+
+@functools.cache
+def flagship_turn() -> FlagshipTurn:
+    """The green steady turn (10) of the paper's wheel at 18 deg, 135 deg/s."""
+    from .. import paper_wheel
+    from ..steady import steady_yaw_rates
+
+    model = paper_wheel()
+    phi, thd = math.radians(PHI_DEG), math.radians(THETA_DOT_DEG_S)
+    psid = steady_yaw_rates(model, phi, thd)[0]
+    return FlagshipTurn(phi, thd, psid, model.speed(phi, thd, psid))
+
+
+def _closed_loop(units: list[Any]) -> list[tuple[str, str]]:
+    """torus outputs -> controller inputs of the same name, controller torques -> torus."""
+    from ..cosim import connect_by_name
+
+    torus, ctrl = units
+    return connect_by_name(torus, ctrl) + connect_by_name(ctrl, torus)
+
+
+def _check_inputs(case: Mapping[str, Any], allowed: set[str]) -> None:
+    unknown = set(case) - allowed
+    if unknown:
+        raise KeyError(f"unknown case inputs {sorted(unknown)}; this scenario reads "
+                       f"{sorted(allowed)}")
+
+
+TURN_INPUTS = {"roll_kick_deg", "roll_rate_kick_deg_s", "speed_kick_rel"} | {
+    f"{p}_scale" for p in PLANT}
+
+
+def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
+                  step_size: float = 0.005) -> dict[str, Any]:
+    """One closed-loop run at the flagship turn; metrics of its recovery.
+
+    Inputs (all optional): ``roll_kick_deg`` (added to phi), ``roll_rate_kick_deg_s``
+    (phi_dot), ``speed_kick_rel`` (theta_dot and psi_dot scaled by ``1 + k``, so the
+    speed too), ``m_scale``, ``Ix_scale``, ``Iy_scale``, ``rho_scale`` (the plant's wheel
+    relative to the wheel the controller is designed for: its start values). The controller's references are the turn's roll
+    and speed. A fall (Discard) is a result (``fell``); an FMU error raises.
+    """
+    import numpy as np
+
+    _check_inputs(case, TURN_INPUTS)
+    op = flagship_turn()
+    k = 1.0 + float(case.get("speed_kick_rel", 0.0))
+    design = env.start_values("SteeringController")   # the wheel the design is for
+    torus = {"phi": op.phi + math.radians(float(case.get("roll_kick_deg", 0.0))),
+             "phi_dot": math.radians(float(case.get("roll_rate_kick_deg_s", 0.0))),
+             "theta_dot": op.theta_dot * k, "psi_dot": op.psi_dot * k}
+    for p in PLANT:
+        if f"{p}_scale" in case:
+            torus[p] = float(design[p]) * float(case[f"{p}_scale"])
+    master = env.master([TORUS, CONTROLLER], _closed_loop, step_size)
+    res = master.simulate(duration, record=["torus.phi", "torus.speed",
+                                            "controller.tau_steer", "controller.tau_drive"],
+                          start_values={"torus": torus, "controller": {
+                              "phi_ref": op.phi, "speed_ref": op.speed}})
+    if res.status == "error":
+        raise RuntimeError(res.message)
+    t = res.time
+    err = np.degrees(np.abs(res["torus.phi"] - op.phi))
+    fell = res.status == "discard"
+    outside = np.nonzero(err > BAND_DEG)[0]
+    if fell or (len(outside) and outside[-1] == len(t) - 1):
+        settle = math.inf
+    else:
+        settle = float(t[outside[-1] + 1]) if len(outside) else 0.0
+    late = t >= HOLD_FROM_S - 1e-9
+    speed_err = float(abs(res["torus.speed"][-1] - op.speed) / op.speed)
+    recovered = (not fell) and settle <= HOLD_FROM_S
+    return {
+        "fell": fell,
+        "t_end_s": float(t[-1]),
+        "settling_time_s": settle,
+        "recovered": recovered,
+        "holds_turn": recovered and speed_err <= 0.01,
+        "max_roll_error_after_5s_deg": float(err[late].max()) if late.any() else math.nan,
+        "final_roll_error_deg": float(err[-1]),
+        "final_speed_error_rel": speed_err,
+        "peak_tau_steer_Nm": float(np.abs(res["controller.tau_steer"]).max()),
+        "peak_tau_drive_Nm": float(np.abs(res["controller.tau_drive"]).max()),
+    }
+
+
+@functools.cache
+def _boundaries_deg(phi_deg: float, branch: str) -> tuple[float, ...]:
+    """Speeds |theta_dot| (deg/s) where the branch is born (critical speed) or changes
+    stability (:func:`torus_fmu.analysis.stability_boundaries`)."""
+    from .. import analysis, paper_wheel
+
+    model = paper_wheel()
+    phi = math.radians(phi_deg)
+    crit = analysis.critical_pitch_rate(model, phi)
+    found = analysis.stability_boundaries(model, phi, branch)
+    return tuple(math.degrees(s) for s in [crit, *found])
+
+
+def steady_turn(case: Mapping[str, Any], env: Any, duration: float = 4.0,
+                step_size: float = 0.005, delta_phi: float = 1e-7,
+                linear_limit: float = 1e-4) -> dict[str, Any]:
+    """One steady turn of Fig. 3 through the RollingTorus FMU; measured vs linearized.
+
+    Inputs: ``phi_deg``, ``speed_deg_s`` (|theta_dot|, forward), ``branch``
+    (``"green"``/``"blue"``). The FMU starts on the turn with roll ``phi + delta_phi``
+    (tolerance 1e-10), undriven; the signed frequency is measured from the roll rate
+    while ``|phi - phi_turn| <= linear_limit`` (the linear regime).
+    """
+    import numpy as np
+
+    from .. import analysis, paper_wheel
+    from .measure import signed_frequency_from_samples
+
+    _check_inputs(case, {"phi_deg", "speed_deg_s", "branch"})
+    model = paper_wheel()
+    phi_deg, speed_deg, branch = float(case["phi_deg"]), float(case["speed_deg_s"]), \
+        str(case["branch"])
+    phi, thd = math.radians(phi_deg), -math.radians(speed_deg)
+    psid = analysis.branch_yaw_rate(model, phi, thd, branch)
+    if not math.isfinite(psid):
+        raise ValueError(f"no {branch} steady turn at {phi_deg} deg, {speed_deg} deg/s")
+    pred = analysis.signed_frequency(analysis.equilibrium_lambda_squared(model, phi, thd,
+                                                                         psid))
+    master = env.master([TORUS], [], step_size)
+    res = master.simulate(duration, record=["torus.phi", "torus.phi_dot"], start_values={
+        "torus": {"phi": phi + delta_phi, "theta_dot": thd, "psi_dot": psid,
+                  "tolerance": 1e-10, "max_step": 0.01}})
+    if res.status == "error":
+        raise RuntimeError(res.message)
+    dev = np.abs(res["torus.phi"] - phi)
+    over = np.nonzero(dev > linear_limit)[0]
+    n = int(over[0]) if len(over) else len(dev)
+    meas, lag = signed_frequency_from_samples(res["torus.phi_dot"][:n], step_size)
+    bounds = _boundaries_deg(phi_deg, branch)
+    return {
+        "psi_dot": psid,
+        "predicted_signed_frequency": pred,
+        "measured_signed_frequency": meas,
+        "difference": meas - pred,
+        "rel_difference": abs(meas - pred) / abs(pred) if pred != 0.0 else math.nan,
+        "boundary_distance_deg_s": min(abs(speed_deg - b) for b in bounds),
+        "samples_used": n,
+        "lag": lag,
+        "fell": res.status == "discard",
+        "t_end_s": float(res.time[-1]),
+    }
+
+
+# ------------------------------------------------------------------------- the sweeps
+def _basin(size: str) -> Sweep:
+    from .pictures import plot_basin, summary_basin
+
+    if size == "tiny":
+        cases = grid(speed_kick_rel=[0.0, 0.1], roll_rate_kick_deg_s=[0.0, 40.0],
+                     roll_kick_deg=[1.0, 10.0])
+        scen = functools.partial(turn_recovery, duration=1.0)
+    else:
+        cases = grid(speed_kick_rel=[-0.2, 0.0, 0.2],
+                     roll_rate_kick_deg_s=[-90.0 + 7.5 * i for i in range(25)],
+                     roll_kick_deg=[-15.0 + 1.25 * i for i in range(25)])
+        scen = turn_recovery
+    return Sweep("basin", cases, scen, plot=plot_basin, summary=summary_basin,
+                 description="closed loop at the flagship turn: roll, roll-rate and speed "
+                             "kicks; recovered = inside 18 +- 0.2 deg from 5 s on")
+
+
+def _robustness(size: str) -> Sweep:
+    from .pictures import plot_robustness, summary_robustness
+
+    bounds = {f"{p}_scale": (0.7, 1.3) for p in PLANT}
+    if size == "tiny":
+        cases = sample(4, bounds, seed=15)
+        scen = functools.partial(turn_recovery, duration=1.0)
+    else:
+        cases = sample(400, bounds, seed=15)
+        scen = turn_recovery
+    cases = product(cases, [{"roll_kick_deg": 1.0}])
+    return Sweep("robustness", cases, scen, plot=plot_robustness, summary=summary_robustness,
+                 description="plant wheel (m, Ix, Iy, rho) x 0.7..1.3, controller for the "
+                             "paper's wheel, +1 deg roll kick at the flagship turn")
+
+
+def fig3_cases(phis_deg: Any, speeds_deg: Any) -> list[dict[str, Any]]:
+    """The existing steady turns on the grid: ``{phi_deg, speed_deg_s, branch}``."""
+    from .. import analysis, paper_wheel
+
+    model = paper_wheel()
+    return [c for c in grid(phi_deg=[float(p) for p in phis_deg],
+                            speed_deg_s=[float(s) for s in speeds_deg],
+                            branch=["green", "blue"])
+            if math.isfinite(analysis.branch_yaw_rate(
+                model, math.radians(c["phi_deg"]), -math.radians(c["speed_deg_s"]),
+                c["branch"]))]
+
+
+def _fig3(size: str) -> Sweep:
+    import numpy as np
+
+    from .pictures import plot_fig3, summary_fig3
+
+    if size == "tiny":
+        cases = fig3_cases([18.0], [112.0, 135.0, 200.0])
+        scen = functools.partial(steady_turn, duration=1.0)
+    else:
+        cases = fig3_cases(range(0, 41, 2), np.linspace(0.0, 350.0, 40))
+        scen = steady_turn
+    return Sweep("fig3-by-simulation", cases, scen, fmus=("RollingTorus",), plot=plot_fig3,
+                 summary=summary_fig3,
+                 description="the steady turns of Fig. 3 simulated from a 1e-7 rad "
+                             "perturbation: measured vs linearized signed frequency")
+
+
+SWEEPS: dict[str, Callable[[str], Sweep]] = {
+    "basin": _basin,
+    "robustness": _robustness,
+    "fig3-by-simulation": _fig3,
+}
+
+
+def make_sweep(name: str, size: str = "full") -> Sweep:
+    """The built-in sweep ``name`` (see :data:`SWEEPS`) at ``size`` (``tiny``/``full``)."""
+    if name not in SWEEPS:
+        raise KeyError(f"unknown sweep {name!r}; built-in: {', '.join(SWEEPS)}")
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {SIZES}, got {size!r}")
+    return SWEEPS[name](size)
