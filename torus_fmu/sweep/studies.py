@@ -91,8 +91,9 @@ def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
     Inputs (all optional): ``roll_kick_deg`` (added to phi), ``roll_rate_kick_deg_s``
     (phi_dot), ``speed_kick_rel`` (theta_dot and psi_dot scaled by ``1 + k``, so the
     speed too), ``m_scale``, ``Ix_scale``, ``Iy_scale``, ``rho_scale`` (the plant's wheel
-    relative to the wheel the controller is designed for: its start values). The controller's references are the turn's roll
-    and speed. A fall (Discard) is a result (``fell``); an FMU error raises.
+    relative to the wheel the controller is designed for: its start values). The
+    controller's references are the turn's roll and speed. A fall (Discard) is a result
+    (``fell``); an FMU error raises.
     """
     import numpy as np
 
