@@ -50,6 +50,13 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
         for name in SWEEPS:
             print(f"{name}: {make_sweep(name, 'tiny').description}")
         return 0
+    import importlib.util
+
+    need = ["pandas", "pyarrow"] + ([] if args.serial else ["distributed"]) + (
+        [] if args.no_progress else ["tqdm"])
+    missing = [m for m in need if importlib.util.find_spec(m) is None]
+    if missing:
+        raise error(f"sweeps need {', '.join(missing)}: pip install 'torus-fmu[sweep]'")
     if args.workers is not None and args.workers < 1:
         raise error("--workers must be >= 1")
     sweep = make_sweep(args.name, args.size)
