@@ -17,7 +17,9 @@ Sections (issue 6):
 * ``coupled``: the closed-loop scenario (torus + controller) at 1 ms;
 * ``scaling``: wall time against simulated time and against the number of
   instances stepped in one process; peak memory;
-* ``stability_chart``: the physics core's Fig. 3 computation.
+* ``stability_chart``: the physics core's Fig. 3 computation;
+* ``sweep``: closed-loop cases on 1 and 2 dask workers, the per-case overhead, the
+  ``fig3-by-simulation`` sweep (:mod:`torus_fmu.sweep.bench`).
 """
 
 from __future__ import annotations
@@ -340,12 +342,20 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
     results["stability_chart"] = bench_chart(size, report)
+    report("[sweep] cases on dask workers")
+    from .sweep.bench import bench_sweep
+
+    results["sweep"] = bench_sweep(fmu_dir, size_name, report)
+    sw = results["sweep"]
     results["targets"] = {
         "doStep_1ms_at_most_2x_empty": results["floor"]["ratio_1ms_to_empty"] <= 2.0,
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
         "coupled_at_least_10x_real_time": results["coupled"]["faster_than_real_time"] >= 10.0,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
+        "sweep_2_workers_at_least_1.7x_1_worker": sw["speedup_2_over_1"] >= 1.7,
+        "sweep_overhead_per_case_under_5%": sw["overhead_fraction"] < 0.05,
+        "fig3_by_simulation_under_10_min": sw["fig3"]["wall_s"] < 600.0,
     }
     return results
 
