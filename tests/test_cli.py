@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench")
+SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench",
+               "sweep")
 
 
 def cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -136,12 +137,15 @@ def test_bench_smoke_tiny(work):
               timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
     out = json.loads((work / "bench" / "bench_tiny.json").read_text())
-    for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart"):
+    for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart",
+                    "sweep"):
         assert section in out
     assert out["floor"]["empty_us_per_step"] > 0.0
     assert set(out["targets"]) == {
         "doStep_1ms_at_most_2x_empty", "cost_per_sim_s_100ms_at_most_1/20_of_1ms",
-        "coupled_at_least_10x_real_time", "stability_chart_under_5s"}
+        "coupled_at_least_10x_real_time", "stability_chart_under_5s",
+        "sweep_2_workers_at_least_1.7x_1_worker", "sweep_overhead_per_case_under_5%",
+        "fig3_by_simulation_under_10_min"}
 
 
 def test_demo_builds_validates_and_runs_the_flagship(tmp_path):
