@@ -62,12 +62,16 @@ def dask_cluster(tmp_path_factory):
                                "--idle-timeout", "600s"], **common)]
     try:
         deadline = time.monotonic() + 120.0
-        while not sched_file.exists():
+        address = None
+        while address is None:
             if time.monotonic() > deadline or procs[0].poll() is not None:
                 raise RuntimeError("dask scheduler did not start: "
                                    + (tmp / "log.txt").read_text()[-2000:])
             time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
+            try:  # the file may exist before it is completely written
+                address = json.loads(sched_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                pass
         workers = [subprocess.Popen([DASK, "worker", address, "--nthreads", "1",
                                      "--no-nanny", "--no-dashboard", "--name", f"w{i}",
                                      "--host", "127.0.0.1", "--death-timeout", "60s",
