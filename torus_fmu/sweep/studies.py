@@ -212,8 +212,8 @@ def _basin(size: str) -> Sweep:
         scen = functools.partial(turn_recovery, duration=1.0)
     else:
         cases = grid(speed_kick_rel=[-0.2, 0.0, 0.2],
-                     roll_rate_kick_deg_s=[-90.0 + 7.5 * i for i in range(25)],
-                     roll_kick_deg=[-15.0 + 1.25 * i for i in range(25)])
+                     roll_rate_kick_deg_s=[-80.0 + 10.0 * i for i in range(17)],
+                     roll_kick_deg=[-16.0 + 2.0 * i for i in range(17)])
         scen = turn_recovery
     return Sweep("basin", cases, scen, plot=plot_basin, summary=summary_basin,
                  description="closed loop at the flagship turn: roll, roll-rate and speed "
