@@ -101,24 +101,24 @@ class CaseEnv:
             self._starts[name] = {v.name: v.start for v in md.modelVariables}
         return self._starts[name]
 
-    def master(self, units: Sequence[tuple[str, str]], connections: Sequence[tuple[str, str]]
-               | Callable[[list[Any]], Sequence[tuple[str, str]]], step_size: float,
+    def master(self, units: Sequence[tuple[str, str]],
+               connections: Sequence[tuple[str, str]] | str, step_size: float,
                ordering: str = "gauss-seidel") -> Any:
         """The kept :class:`~torus_fmu.cosim.Master` of ``units = [(instance, model)]``.
 
-        ``connections`` are ``(source, target)`` pairs, or a function of the
-        :class:`~torus_fmu.cosim.Unit` list returning them (e.g. ``connect_by_name``),
-        called once. Start values are given per case to ``Master.simulate``.
+        ``connections``: ``(source, target)`` pairs or ``"by_name"`` (every input fed by
+        the other units' output of the same name). Start values are given per case to
+        ``Master.simulate``; the master is built on the first call and reused after.
         """
         from ..cosim import Master, Unit
 
-        key = (tuple(units), step_size, ordering,
-               connections if callable(connections) else tuple(connections))
+        key = (tuple(units), connections if isinstance(connections, str)
+               else tuple(connections), step_size, ordering)
         m = self._masters.get(key)
         if m is None:
             us = [Unit(inst, self.fmu(model)) for inst, model in units]
-            conns = connections(us) if callable(connections) else connections
-            m = Master(us, conns, step_size, ordering=ordering, reuse_instances=True)
+            m = Master(us, connections, step_size, ordering=ordering, reuse_instances=True,
+                       strict=True)
             self._masters[key] = m
         return m
 

@@ -65,14 +65,6 @@ def flagship_turn() -> FlagshipTurn:
     return FlagshipTurn(phi, thd, psid, model.speed(phi, thd, psid))
 
 
-def _closed_loop(units: list[Any]) -> list[tuple[str, str]]:
-    """torus outputs -> controller inputs of the same name, controller torques -> torus."""
-    from ..cosim import connect_by_name
-
-    torus, ctrl = units
-    return connect_by_name(torus, ctrl) + connect_by_name(ctrl, torus)
-
-
 def _check_inputs(case: Mapping[str, Any], allowed: set[str]) -> None:
     unknown = set(case) - allowed
     if unknown:
@@ -107,7 +99,7 @@ def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
     for p in PLANT:
         if f"{p}_scale" in case:
             torus[p] = float(design[p]) * float(case[f"{p}_scale"])
-    master = env.master([TORUS, CONTROLLER], _closed_loop, step_size)
+    master = env.master([TORUS, CONTROLLER], "by_name", step_size)
     res = master.simulate(duration, record=["torus.phi", "torus.speed",
                                             "controller.tau_steer", "controller.tau_drive"],
                           start_values={"torus": torus, "controller": {
@@ -180,7 +172,7 @@ def steady_turn(case: Mapping[str, Any], env: Any, duration: float = 4.0,
     master = env.master([TORUS], [], step_size)
     res = master.simulate(duration, record=["torus.phi", "torus.phi_dot"], start_values={
         "torus": {"phi": phi + delta_phi, "theta_dot": thd, "psi_dot": psid,
-                  "tolerance": 1e-10, "max_step": 0.01}})
+                  "tolerance": 1e-10, "max_step": 0.01, "tau_drive": 0.0, "tau_steer": 0.0}})
     if res.status == "error":
         raise RuntimeError(res.message)
     dev = np.abs(res["torus.phi"] - phi)
