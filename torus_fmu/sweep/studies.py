@@ -136,10 +136,11 @@ def _boundaries_deg(phi_deg: float, branch: str) -> tuple[float, ...]:
     """Speeds |theta_dot| (deg/s) where the branch is born (critical speed) or changes
     stability (:func:`torus_fmu.analysis.stability_boundaries`)."""
     from .. import analysis, paper_wheel
+    from ..steady import critical_pitch_rate
 
     model = paper_wheel()
     phi = math.radians(phi_deg)
-    crit = analysis.critical_pitch_rate(model, phi)
+    crit = critical_pitch_rate(model, phi)
     found = analysis.stability_boundaries(model, phi, branch)
     return tuple(math.degrees(s) for s in [crit, *found])
 
