@@ -141,9 +141,11 @@ def test_bench_smoke_tiny(work):
                     "sweep"):
         assert section in out
     assert out["floor"]["empty_us_per_step"] > 0.0
+    assert out["coupled"]["empty_twins_us_per_step"] > 0.0
     assert set(out["targets"]) == {
-        "doStep_1ms_at_most_2x_empty", "cost_per_sim_s_100ms_at_most_1/20_of_1ms",
-        "coupled_at_least_10x_real_time", "stability_chart_under_5s",
+        "doStep_1ms_at_most_1.5x_empty", "doStep_1ms_changing_inputs_at_most_2x_empty",
+        "cost_per_sim_s_100ms_at_most_1/20_of_1ms", "coupled_at_least_20x_real_time",
+        "coupled_step_at_most_2.5x_empty_twins", "stability_chart_under_5s",
         "sweep_2_workers_at_least_1.7x_1_worker", "sweep_overhead_per_case_under_5%",
         "fig3_by_simulation_under_10_min"}
 
