@@ -402,6 +402,10 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["accuracy"] = bench_accuracy(torus, size, report)
     report("[coupled] closed-loop co-simulation")
     results["coupled"] = bench_coupled(fmu_dir, size, report)
+    report("[native] the C FMUs (dist/native)")
+    from .native.bench import bench_native
+
+    results["native"] = bench_native(fmu_dir, size, report)
     report("[scaling] simulated time, instances, memory")
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
@@ -410,6 +414,10 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     from .sweep.bench import bench_sweep
 
     results["sweep"] = bench_sweep(fmu_dir, size_name, report)
+    from .viewer.bench import bench_viewer
+
+    report("[viewer] the flagship as MP4 and as the HTML viewer")
+    results["viewer"] = bench_viewer(fmu_dir, size_name, report)
     floor, coupled, sw = results["floor"], results["coupled"], results["sweep"]
     results["targets"] = {
         "doStep_1ms_at_most_1.5x_empty": floor["ratio_1ms_to_empty"] <= 1.5,
@@ -423,7 +431,13 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
         "sweep_2_workers_at_least_1.7x_1_worker": sw["speedup_2_over_1"] >= 1.7,
         "sweep_overhead_per_case_under_5%": sw["overhead_fraction"] < 0.05,
         "fig3_by_simulation_under_10_min": sw["fig3"]["wall_s"] < 600.0,
+        **results["native"].get("targets", {}),
     }
+    if size_name == "full":  # the 35 s flagship (tiny draws 1 s and opens no browser)
+        results["targets"]["viewer_mp4_of_35s_under_60s"] = \
+            results["viewer"]["mp4"]["wall_s"] < 60.0
+        results["targets"]["viewer_html_opens_and_plays_under_5s"] = \
+            results["viewer"]["html"].get("open_and_play_s", math.inf) < 5.0
     return results
 
 

@@ -439,6 +439,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep_arguments(add("sweep", cmd_sweep, "run a built-in sweep of many co-simulations on "
                         "dask (table + picture; see --list)"))
+
+    from .viewer.command import add_animate  # torus-fmu animate (torus_fmu.viewer)
+
+    add_animate(add)
     return parser
 
 
