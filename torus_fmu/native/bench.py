@@ -144,9 +144,10 @@ def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> di
             d = Path(tmp) / name
             shutil.unpack_archive(str(native / f"{name}.fmu"), d, "zip")
             dirs.append(str(d))
-        from scenarios.stabilized_turn import PHI, THETA_DOT, operating_point
+        from ..systems import FLAGSHIP_TURN, green_turn
 
-        op = operating_point()
+        PHI, THETA_DOT = FLAGSHIP_TURN  # noqa: N806 - the paper's symbols
+        op = green_turn(PHI, THETA_DOT)
         args = [str(exe), *dirs, repr(PHI + math.radians(1.0)), repr(THETA_DOT),
                 repr(op["psi_dot"]), repr(PHI), repr(op["speed"]), repr(host_span), "0.001",
                 repr(min(5.0, host_span))]
