@@ -55,6 +55,12 @@ def roll_reference(pattern: str, amplitude: float, period: float,
     raise ValueError(f"pattern must be 'steps' or 'slalom', got {pattern!r}")
 
 
+def _settle(step: dict[str, Any], prefix: str = "") -> str:
+    """The settling time in words (a step cut by the end of the run has none)."""
+    t = step["settling_time_2pct_s"]
+    return f"{prefix}{t:.3f} s" if math.isfinite(t) else "not within the run"
+
+
 def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "dist",
         duration: float = 16.0, step_size: float = 0.005, speed: float = 1.5,
         pattern: str = "steps", amplitude: float = 15.0 * DEG, period: float = 4.0,
@@ -66,11 +72,12 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     ctrl = C.controller_unit(fmu_dir, phi_ref=0.0, speed_ref=speed)
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,
                 inputs={"controller.phi_ref": ref})
+    end = C.describe_end(res, duration)
     t, phi = res.time, res["torus.phi"]
     speed_err = np.abs(res["torus.speed"] - speed) / speed
     summary: dict[str, Any] = {
         "scenario": NAME, "pattern": pattern, "speed_ref_m_s": speed,
-        "step_size_s": step_size, "status": res.status, "message": res.message,
+        "step_size_s": step_size, "status": end["status"], "message": end["message"],
         "t_end_s": float(t[-1]), "max_speed_error_rel": float(speed_err.max()),
         "peak_tau_steer_Nm": float(np.abs(res["controller.tau_steer"]).max()),
         "peak_tau_drive_Nm": float(np.abs(res["controller.tau_drive"]).max())}
@@ -97,19 +104,24 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
             summary["max_roll_error_vs_filtered_ref_deg"] = float(
                 np.degrees(np.max(np.abs(phi - res["controller.phi_ref_filtered"]))))
 
-    csv = C.write_result(res, out_dir, NAME)
+    csv = C.write_result(res, out_dir, NAME, [torus, ctrl], duration, model="LeanManoeuvre",
+                         inputs={"controller.phi_ref": f"{pattern} (see the scenario)"})
     fig, ax = C.figure(2, 2, figsize=(12, 8))
     ax[0, 0].plot(t, C.deg(res["controller.phi_ref"]), "k--", lw=0.9, label="phi_ref")
-    if "controller.phi_ref_filtered" in res.names:
-        ax[0, 0].plot(t, C.deg(res["controller.phi_ref_filtered"]), ":", color="gray",
-                      label="filtered reference")
-    ax[0, 0].plot(t, C.deg(phi), label="phi")
+    ax[0, 0].plot(t, C.deg(phi), lw=2.0, label="phi")
+    if "controller.phi_ref_filtered" in res.names:  # on top: phi follows it closely
+        ax[0, 0].plot(t, C.deg(res["controller.phi_ref_filtered"]), ":", color="tab:red",
+                      lw=1.3, label="phi_ref after the controller's reference filter")
     ax[0, 0].set_ylabel("roll (deg)")
     ax[0, 0].legend(fontsize=7)
     if steps:
-        ax[0, 0].set_title("; ".join(f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f}: "
-                                     f"{s['settling_time_2pct_s']:.2f} s, "
-                                     f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
+        ax[0, 0].set_title("settling (2 %), overshoot: " + "; ".join(
+            f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f} deg: {_settle(s)}, "
+            f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
+    if not steps and "max_roll_error_vs_filtered_ref_deg" in summary:
+        ax[0, 0].set_title(f"|phi - filtered reference| <= "
+                           f"{summary['max_roll_error_vs_filtered_ref_deg']:.3f} deg; the lag "
+                           "behind phi_ref is the reference filter's", fontsize=8)
     ax[1, 0].plot(t, 100.0 * (res["torus.speed"] - speed) / speed)
     ax[1, 0].set_ylabel("speed error (% of speed_ref)")
     ax[1, 0].set_title(f"speed_ref = {speed:g} m/s, max |error| "
@@ -125,9 +137,9 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     summary["png"] = [str(png)]
     if not quiet:
         if steps:
-            body = "; ".join(f"{s['from_deg']:+.0f} -> {s['to_deg']:+.0f} deg settles (2 %) in "
-                             f"{s['settling_time_2pct_s']:.3f} s, overshoot "
-                             f"{s['overshoot_pct']:.2f} %" for s in steps)
+            body = "; ".join(f"{s['from_deg']:+.0f} -> {s['to_deg']:+.0f} deg settles (2 %) "
+                             f"{_settle(s, 'in ')}, overshoot {s['overshoot_pct']:.2f} %"
+                             for s in steps)
         else:
             body = (f"slalom +-{math.degrees(amplitude):.0f} deg, period {period:g} s: max roll "
                     f"error {summary['max_roll_error_deg']:.2f} deg, RMS after the first period "
@@ -135,20 +147,25 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                     f"controller's filtered reference: max "
                     f"{summary.get('max_roll_error_vs_filtered_ref_deg', math.nan):.3f} deg)")
         print(f"[{NAME}] at {speed:g} m/s: {body}; max speed error "
-              f"{100 * summary['max_speed_error_rel']:.3f} %"
-              + (f"; {res.message}" if res.message else ""))
+              f"{100 * summary['max_speed_error_rel']:.3f} %")
+        C.say_end(NAME, "the run", end)
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     """Command line: ``python -m scenarios.lean_manoeuvre [--pattern steps|slalom] ...``."""
-    p = C.arg_parser(__doc__, duration=16.0)
-    p.add_argument("--speed", type=float, default=1.5, help="speed reference (m/s)")
-    p.add_argument("--pattern", choices=("steps", "slalom"), default="steps")
+    p = C.arg_parser(__doc__, duration=16.0, step=0.005, prog=prog)
+    p.add_argument("--speed", type=C.positive, default=1.5, help="speed reference in m/s (1.5)")
+    p.add_argument("--pattern", choices=("steps", "slalom"), default="steps",
+                   help="roll reference: steps 0 -> A -> -A -> 0, or a slalom (steps)")
+    p.add_argument("--amplitude", type=C.positive, default=15.0,
+                   help="roll reference amplitude A in deg (15)")
+    p.add_argument("--period", type=C.positive, default=4.0,
+                   help="slalom period in s (4)")
     a = p.parse_args(argv)
-    C.views(a, run(out_dir=a.out, fmu_dir=a.dist, duration=a.duration, speed=a.speed,
-                   pattern=a.pattern))
-    return 0
+    return C.execute(p, run, args=a, out_dir=a.out, fmu_dir=a.dist, duration=a.duration,
+                     step_size=a.step_size, speed=a.speed, pattern=a.pattern,
+                     amplitude=a.amplitude * DEG, period=a.period)
 
 
 if __name__ == "__main__":

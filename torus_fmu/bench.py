@@ -331,16 +331,15 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
     """
     import math as _math
 
-    from scenarios import _common as C
-    from scenarios import stabilized_turn as S
-
+    from . import systems as C
     from .cosim import Unit
 
     span = size["coupled"]
-    op = S.operating_point()
-    torus = C.torus_unit(fmu_dir, phi=S.PHI + _math.radians(1.0), theta_dot=S.THETA_DOT,
+    phi, theta_dot = C.FLAGSHIP_TURN
+    op = C.green_turn(phi, theta_dot)
+    torus = C.torus_unit(fmu_dir, phi=phi + _math.radians(1.0), theta_dot=theta_dot,
                          psi_dot=op["psi_dot"])
-    ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
+    ctrl = C.controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
     connections = C.closed_loop(torus, ctrl)
     with tempfile.TemporaryDirectory() as tmp:
         twins = [Unit(u.name, build_empty_slave(Path(tmp) / u.name, like=Path(u.fmu)),
@@ -452,9 +451,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"bench_{args.size}.json"
     path.write_text(json.dumps(results, indent=2))
-    print(f"\ntargets (size {args.size}):")
-    for name, ok in results["targets"].items():
-        print(f"  {'met   ' if ok else 'MISSED'} {name}")
+    if args.size == "full":
+        print(f"\ntargets (size {args.size}):")
+        for name, ok in results["targets"].items():
+            print(f"  {'met   ' if ok else 'MISSED'} {name}")
+    else:  # a smoke run: too short to judge a target by
+        print(f"\nsize {args.size} is a smoke run (every section runs once, briefly); its "
+              "numbers are not measurements, so the targets are judged only with --size full")
     print(path)
     return 0
 
