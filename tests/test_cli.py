@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench")
+SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench",
+               "sweep")
 
 
 def cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -215,7 +216,8 @@ def test_bench_smoke_tiny(work):
     assert res.returncode == 0, res.stdout + res.stderr
     assert "MISSED" not in res.stdout and "smoke run" in res.stdout
     out = json.loads((work / "bench" / "bench_tiny.json").read_text())
-    for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart"):
+    for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart",
+                    "sweep"):
         assert section in out
     assert out["floor"]["empty_us_per_step"] > 0.0
     assert out["coupled"]["empty_twins_us_per_step"] > 0.0
@@ -223,6 +225,8 @@ def test_bench_smoke_tiny(work):
         "doStep_1ms_at_most_1.5x_empty", "doStep_1ms_changing_inputs_at_most_2x_empty",
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms", "coupled_at_least_20x_real_time",
         "coupled_step_at_most_2.5x_empty_twins", "stability_chart_under_5s",
+        "sweep_2_workers_at_least_1.7x_1_worker", "sweep_overhead_per_case_under_5%",
+        "fig3_by_simulation_under_10_min",
         # the native FMUs' rows (torus_fmu.native.bench)
         "native_doStep_1ms_at_most_1.5x_trivial_native",
         "native_at_least_5x_cheaper_than_pythonfmu_inputs_changing",

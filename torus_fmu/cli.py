@@ -577,6 +577,12 @@ def cmd_docs(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep.command import run_command
+
+    return run_command(args, CLIError)
+
+
 # --------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -647,6 +653,11 @@ def build_parser() -> argparse.ArgumentParser:
             "(warnings are errors; executes the example notebooks)")
     p.add_argument("--out", default=str(Path("docs") / "_build" / "html"),
                    help="output folder (docs/_build/html)")
+
+    from .sweep.command import add_arguments as sweep_arguments
+
+    sweep_arguments(add("sweep", cmd_sweep, "run a built-in sweep of many co-simulations on "
+                        "dask (table + picture; see --list)"))
 
     from .viewer.command import add_animate  # torus-fmu animate (torus_fmu.viewer)
 

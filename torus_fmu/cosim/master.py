@@ -244,13 +244,18 @@ class _Instance:
 
     # -------------------------------------------------------------- FMI calls
     def instantiate(self, callbacks: Any, logging_on: bool, t0: float, t1: float,
-                    values: Mapping[str, float | int | bool]) -> None:
+                    values: Mapping[str, float | int | bool], kept: Any = None) -> None:
+        """Instantiate (or ``fmi2Reset`` the ``kept`` instance of an earlier run), set up."""
         from fmpy.fmi2 import FMU2Slave
 
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=self.name)
-        self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
+        self.fmu = kept
+        if kept is not None:
+            kept.reset()
+        else:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                 instanceName=self.name)
+            self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
         self.fmu.setupExperiment(startTime=t0, stopTime=t1)
         for name, value in values.items():
             v = self.var(name)
@@ -281,7 +286,8 @@ class _Instance:
         if self.n_out:
             self.get_real(self.c, self.out_vr, self.n_out, self.out_buf)
 
-    def free(self, log: list[str]) -> None:
+    def free(self, log: list[str], keep: dict[str, Any] | None = None) -> None:
+        """Terminate; then free the instance, or put it in ``keep`` for a later run."""
         if self.fmu is None:
             return
         try:
@@ -289,6 +295,11 @@ class _Instance:
                 self.fmu.terminate()
         except Exception as err:  # terminate may fail after an error
             log.append(f"{self.name}: terminate failed: {err}")
+            self.initialized = False
+        if keep is not None and self.initialized:  # never an instance that ended in Error
+            keep[self.name] = self.fmu
+            self.fmu = None
+            return
         try:
             self.fmu.freeInstance()
         except Exception as err:  # pragma: no cover
@@ -350,14 +361,20 @@ class Master:
     strict:
         refuse (``ValueError``) to simulate with an input left unconnected, instead of
         warning.
+    reuse_instances:
+        keep each unit's instance after a run and ``fmi2Reset`` it for the next
+        :meth:`simulate` instead of instantiating anew (many runs in one process, e.g. a
+        sweep's worker); an instance that ended in Error is freed, never reused.
 
-    The FMUs are extracted once (``close()`` or a ``with`` block removes the copies);
-    every :meth:`simulate` call creates fresh instances.
+    The FMUs are extracted once (``close()`` or a ``with`` block removes the copies and
+    frees kept instances); without ``reuse_instances`` every :meth:`simulate` call
+    creates fresh instances.
     """
 
     def __init__(self, units: Sequence[Unit], connections: Iterable[tuple[str, str]] | str,
                  step_size: float, ordering: str = "gauss-seidel",
-                 fmu_logging: bool = True, strict: bool = False) -> None:
+                 fmu_logging: bool = True, strict: bool = False,
+                 reuse_instances: bool = False) -> None:
         from fmpy import extract, read_model_description
 
         if ordering not in ORDERINGS:
@@ -372,6 +389,10 @@ class Master:
         self.ordering = ordering
         self.fmu_logging = bool(fmu_logging)
         self.strict = bool(strict)
+        self.reuse_instances = bool(reuse_instances)
+        self._kept: dict[str, Any] = {}      # unit name -> instance terminated by a run
+        self._kept_log: list[str] = []       # the list the kept instances' logger fills
+        self._kept_callbacks: Any = None
         self._extracted: dict[str, str] = {}
         self._md: dict[str, Any] = {}
         for u in self.units:
@@ -414,7 +435,13 @@ class Master:
 
     # -------------------------------------------------------------- housekeeping
     def close(self) -> None:
-        """Remove the extracted FMUs."""
+        """Free kept instances and remove the extracted FMUs."""
+        for fmu in self._kept.values():
+            try:
+                fmu.freeInstance()
+            except Exception:  # pragma: no cover - best effort
+                pass
+        self._kept.clear()
         for d in self._extracted.values():
             shutil.rmtree(d, ignore_errors=True)
         self._extracted.clear()
@@ -485,7 +512,8 @@ class Master:
                         n_steps // record_interval + 1)
         for x in insts:
             x.allocate()
-        log: list[str] = []
+        log: list[str] = self._kept_log if self.reuse_instances else []
+        log.clear()
         status, message, steps = "ok", "", 0
         wall0 = _time.perf_counter()
         try:
@@ -508,10 +536,11 @@ class Master:
                        + (f". {err}" if str(err) else ""))
         finally:
             for x in insts:
-                x.free(log)
+                x.free(log, self._kept if self.reuse_instances else None)
         return CoSimResult(data=rec.data(), status=status, message=message, steps=steps,
                            step_size=h, ordering=self.ordering,
-                           wall_time=_time.perf_counter() - wall0, engine="master", log=log)
+                           wall_time=_time.perf_counter() - wall0, engine="master",
+                           log=list(log))
 
     def _check_unconnected(self, inputs: Mapping[str, Any],
                            start_values: Mapping[str, Mapping[str, Any]]) -> None:
@@ -545,13 +574,19 @@ class Master:
 
     def _instantiate(self, insts: list[_Instance], t0: float, t1: float,
                      start_values: Mapping[str, Mapping[str, Any]], log: list[str]) -> None:
-        callbacks = _make_callbacks(log)
+        if self.reuse_instances:  # kept instances log through the callbacks they got
+            if self._kept_callbacks is None:
+                self._kept_callbacks = _make_callbacks(log)
+            callbacks = self._kept_callbacks
+        else:
+            callbacks = _make_callbacks(log)
         self._callbacks = callbacks  # alive as long as the instances
         for dst, pos, src, sp in self._pending:  # buffers exist now (allocate)
             dst.links.append((pos, src.out_buf, sp))
         for x in insts:
             x.instantiate(callbacks, self.fmu_logging, t0, t1,
-                          {**x.unit.start_values, **start_values.get(x.name, {})})
+                          {**x.unit.start_values, **start_values.get(x.name, {})},
+                          self._kept.pop(x.name, None))
         self._log = log
 
     @staticmethod

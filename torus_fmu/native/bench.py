@@ -132,7 +132,7 @@ def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> di
             dirs.append(str(d))
         from ..systems import FLAGSHIP_TURN, green_turn
 
-        PHI, THETA_DOT = FLAGSHIP_TURN
+        PHI, THETA_DOT = FLAGSHIP_TURN  # noqa: N806 - the paper's symbols
         op = green_turn(PHI, THETA_DOT)
         args = [str(exe), *dirs, repr(PHI + math.radians(1.0)), repr(THETA_DOT),
                 repr(op["psi_dot"]), repr(PHI), repr(op["speed"]), repr(host_span), "0.001",
