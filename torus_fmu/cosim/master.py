@@ -350,13 +350,13 @@ class Master:
         the FMU instances, in stepping order for Gauss-Seidel (torus before controller).
     connections:
         ``(source, target)`` pairs of ``"<unit>.<variable>"`` names, output -> input, or
-        ``"by_name"``: :func:`connect_by_name` over all units.
+        the string ``"by_name"`` for :func:`connect_by_name` over all units.
     step_size:
         the communication step (s).
     ordering:
         ``"gauss-seidel"`` or ``"jacobi"``.
     fmu_logging:
-        instantiate with ``loggingOn``: the FMUs' log messages are collected in
+        instantiate with ``loggingOn``; the FMUs' log messages are collected in
         ``CoSimResult.log`` (and quoted in the message of a Discard), not printed.
     strict:
         refuse (``ValueError``) to simulate with an input left unconnected, instead of
@@ -366,6 +366,8 @@ class Master:
         :meth:`simulate` instead of instantiating anew (many runs in one process, e.g. a
         sweep's worker); an instance that ended in Error is freed, never reused.
 
+    Notes
+    -----
     The FMUs are extracted once (``close()`` or a ``with`` block removes the copies and
     frees kept instances); without ``reuse_instances`` every :meth:`simulate` call
     creates fresh instances.
