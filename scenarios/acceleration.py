@@ -53,7 +53,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
             return v1
         return v0 + (v1 - v0) * (t - t_ramp0) / ramp_time
 
-    torus = C.torus_unit(fmu_dir, phi=PHI, theta_dot=thd0, psi_dot=psid0)
+    torus = C.torus_unit(fmu_dir, phi_start=PHI, theta_dot_start=thd0, psi_dot_start=psid0)
     ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v0)
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,
                 inputs={"controller.speed_ref": speed_ref})
@@ -93,7 +93,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
             k = min(int(round(tt / step_size)), n - 1)
             return float(tau[k])
 
-        torus = C.torus_unit(fmu_dir, phi=PHI, theta_dot=thd0, psi_dot=psid0)
+        torus = C.torus_unit(fmu_dir, phi_start=PHI, theta_dot_start=thd0, psi_dot_start=psid0)
         ol = C.run([torus], [], duration, step_size,
                    inputs={"torus.tau_drive": tau_drive, "torus.tau_steer": 0.0})
         ol_err = np.abs(ol["torus.phi"] - PHI)

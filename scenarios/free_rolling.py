@@ -35,7 +35,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         duration: float = 10.0, step_size: float = 0.01, phi0: float = math.radians(20.0),
         theta_dot0: float = -6.0, quiet: bool = False) -> dict[str, Any]:
     """Run the scenario, write ``free_rolling.csv`` and ``free_rolling.png``; return the summary."""
-    torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=theta_dot0, tolerance=1e-10)
+    torus = C.torus_unit(fmu_dir, phi_start=phi0, theta_dot_start=theta_dot0, tolerance=1e-10)
     res: CoSimResult = C.run([torus], [], duration, step_size, inputs=C.NO_TORQUE)
     t = res.time
     phi, phid = res["torus.phi"], res["torus.phi_dot"]

@@ -62,7 +62,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     """Run the manoeuvre; write ``lean_manoeuvre.csv`` and ``.png``; return the summary."""
     ref, levels = roll_reference(pattern, amplitude, period, duration)
     thd0 = control.steady_turn_at_speed(paper_wheel(), 0.0, speed)[0]
-    torus = C.torus_unit(fmu_dir, theta_dot=thd0)
+    torus = C.torus_unit(fmu_dir, theta_dot_start=thd0)
     ctrl = C.controller_unit(fmu_dir, phi_ref=0.0, speed_ref=speed)
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration, step_size,
                 inputs={"controller.phi_ref": ref})

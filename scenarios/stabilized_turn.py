@@ -50,6 +50,28 @@ def operating_point() -> dict[str, float]:
             "lambda": float(np.max(ev.real))}
 
 
+def flagship_units(fmu_dir: str | os.PathLike, disturbance_deg: float = 1.0
+                   ) -> tuple[Any, Any]:
+    """The torus at the turn with the roll kick (initial state as ``*_start`` parameters)
+    and the controller with the turn as its constant references."""
+    op = operating_point()
+    torus = C.torus_unit(fmu_dir, phi_start=PHI + math.radians(disturbance_deg),
+                         theta_dot_start=THETA_DOT, psi_dot_start=op["psi_dot"])
+    return torus, C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=op["speed"])
+
+
+def write_flagship_ssp(path: str | os.PathLike, fmu_dir: str | os.PathLike,
+                       stop_time: float = 35.0, step_size: float = 0.005,
+                       disturbance_deg: float = 1.0) -> Any:
+    """The closed loop as a self-contained SSP 1.0 file: both FMUs, connections by name,
+    the parameter sets (the initial state and the references), the experiment."""
+    torus, ctrl = flagship_units(fmu_dir, disturbance_deg)
+    return write_ssp(path, [torus, ctrl], C.closed_loop(torus, ctrl), step_size,
+                     stop_time=stop_time, system_name="StabilizedTurn",
+                     description="RollingTorus + SteeringController: the unstable turn at "
+                     f"18 deg, 135 deg/s after a {disturbance_deg:g} deg roll kick")
+
+
 def closed_loop_metrics(res: Any, speed_ref: float, t_hold: float = 5.0) -> dict[str, float]:
     """Settling time into the 0.2 deg band, largest roll error after ``t_hold``, speed error."""
     t = res.time
@@ -89,15 +111,11 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     v_ref = op["speed"]
     runs: dict[str, Any] = {}
     for sign in (+1.0, -1.0):
-        phi0 = PHI + sign * math.radians(disturbance_deg)
         key = "plus" if sign > 0 else "minus"
-        torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
-        runs[f"open_{key}"] = C.run([torus], [], duration, step_size,
-                                     inputs=C.NO_TORQUE)
-        torus = C.torus_unit(fmu_dir, phi=phi0, theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
-        ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v_ref)
-        conns = C.closed_loop(torus, ctrl)
-        runs[f"closed_{key}"] = C.run([torus, ctrl], conns, duration, step_size)
+        torus, ctrl = flagship_units(fmu_dir, sign * disturbance_deg)
+        runs[f"open_{key}"] = C.run([torus], [], duration, step_size, inputs=C.NO_TORQUE)
+        runs[f"closed_{key}"] = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration,
+                                      step_size)
 
     summary: dict[str, Any] = {
         "scenario": NAME, "phi_ref_deg": 18.0, "theta_dot_deg_s": math.degrees(THETA_DOT),
@@ -170,13 +188,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         summary["engines"] = "skipped: libcosimpy (OSP libcosim) is not installed"
     if engines:
         t_eng = min(duration, engine_duration if engine_duration is not None else duration)
-        torus = C.torus_unit(fmu_dir, phi=PHI + math.radians(disturbance_deg),
-                             theta_dot=THETA_DOT, psi_dot=op["psi_dot"])
-        ctrl = C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=v_ref)
-        ssp = write_ssp(C.out_path(out_dir, NAME + ".ssp"), [torus, ctrl],
-                        C.closed_loop(torus, ctrl), step_size, stop_time=t_eng,
-                        system_name="StabilizedTurn",
-                        description="RollingTorus + SteeringController, 18 deg / 135 deg/s")
+        ssp = write_flagship_ssp(C.out_path(out_dir, NAME + ".ssp"), fmu_dir, t_eng,
+                                 step_size, disturbance_deg)
         jac = run_ssp_master(ssp, ordering="jacobi")
         lco = run_ssp_libcosim(ssp)
         names = ["torus.phi", "torus.phi_dot", "torus.theta_dot", "torus.psi_dot",

@@ -57,8 +57,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     for d in points_deg_s:
         thd = -math.radians(d)
         pred = prediction(model, PHI, thd)
-        torus = C.torus_unit(fmu_dir, phi=PHI + delta_phi, theta_dot=thd,
-                             psi_dot=pred["psi_dot"], tolerance=1e-10, max_step=0.01)
+        torus = C.torus_unit(fmu_dir, phi_start=PHI + delta_phi, theta_dot_start=thd,
+                             psi_dot_start=pred["psi_dot"], tolerance=1e-10, max_step=0.01)
         res = C.run([torus], [], duration, step_size, inputs=C.NO_TORQUE,
                     record=[f"torus.{n}" for n in ("phi", "phi_dot", "theta_dot", "psi_dot",
                                                    "x", "y", "speed", "energy")])

@@ -55,7 +55,7 @@ def test_build_writes_both_fmus_and_validate_finds_no_problems(work):
 
 
 @pytest.mark.parametrize("args, message", [
-    (("simulate", "--start", "phi=abc"), "is not a number"),
+    (("simulate", "--start", "phi_start=abc"), "is not a number"),
     (("simulate", "--start", "phi"), "NAME=VALUE"),
     (("simulate", "--start", "nosuch=1"), "no such variable"),
     (("simulate", "--start", "tau_drive=1"), "is an input"),
@@ -86,7 +86,8 @@ def test_missing_fmus_point_to_build(tmp_path):
 
 def test_simulate_with_start_values_and_constant_input(work):
     res = cli("simulate", "--dist", "dist", "--stop-time", "1", "--step", "0.01",
-              "--start", "phi=5deg", "--start", "theta_dot=-12", "--input", "tau_drive=-0.5",
+              "--start", "phi_start=5deg", "--start", "theta_dot_start=-12",
+              "--input", "tau_drive=-0.5",
               "--out", "sim1", cwd=work)
     assert res.returncode == 0, res.stderr
     data = np.genfromtxt(work / "sim1" / "RollingTorus_simulate.csv", delimiter=",",

@@ -45,7 +45,7 @@ INPUTS = ("tau_drive", "tau_steer")
 #: a representative motion: leaned, rolling and turning, oscillating in roll (undriven it
 #: is periodic, see analysis.period_by_events); the default start (straight upright
 #: rolling) is an equilibrium the integrator crosses in a few huge steps
-START = {"phi": 0.2, "theta_dot": -12.0, "psi_dot": 0.5}
+START = {"phi_start": 0.2, "theta_dot_start": -12.0, "psi_dot_start": 0.5}
 
 _EMPTY_SLAVE = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -233,7 +233,8 @@ def bench_accuracy(torus: Path, size: dict, report: Callable[[str], None]) -> di
     def torque(t: float) -> tuple[float, float]:
         return (0.5, 0.2) if 0.5 * span <= t < 0.8 * span else (0.0, 0.0)
 
-    y0 = [start["phi"], 0.0, 0.0, 0.0, 0.0, 0.0, start["theta_dot"], start["psi_dot"]]
+    y0 = [start["phi_start"], 0.0, 0.0, 0.0, 0.0, 0.0, start["theta_dot_start"],
+          start["psi_dot_start"]]
     schedule = [(t, torque(t)) for t in (0.0, 0.5 * span, 0.8 * span)]
     phi_ref = float(simulate(paper_wheel(), y0, (0.0, span), u=schedule).y[0, -1])
     rows = []
@@ -292,8 +293,8 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
 
     span = size["coupled"]
     op = S.operating_point()
-    torus = C.torus_unit(fmu_dir, phi=S.PHI + _math.radians(1.0), theta_dot=S.THETA_DOT,
-                         psi_dot=op["psi_dot"])
+    torus = C.torus_unit(fmu_dir, phi_start=S.PHI + _math.radians(1.0),
+                         theta_dot_start=S.THETA_DOT, psi_dot_start=op["psi_dot"])
     ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
     t0 = time.perf_counter()
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 1e-3)

@@ -380,7 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=_positive, default=0.01,
                    help="communication step in s (0.01)")
     p.add_argument("--start", action="append", metavar="NAME=VALUE",
-                   help="start value or parameter, e.g. phi=5deg or theta_dot=-12 (repeatable)")
+                   help="start value or parameter, e.g. phi_start=5deg or theta_dot_start=-12 "
+                   "(repeatable)")
     p.add_argument("--input", action="append", metavar="NAME=VALUE",
                    help="constant input, e.g. tau_drive=0.5 (repeatable)")
     p.add_argument("--input-csv", metavar="FILE",

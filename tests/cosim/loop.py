@@ -20,19 +20,28 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Re
 
 
 class Integrator(Fmi2Slave):
-    """x' = u, exact for a held u; Discard when |x| > x_max."""
+    """x' = u from x(0) = x_start, exact for a held u; Discard when |x| > x_max."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.u = 0.0
         self.x = 1.0
         self.x_max = 1e300
+        self.x_start = 1.0
         self.register_variable(Real("u", causality=Fmi2Causality.input))
         self.register_variable(Real("x", causality=Fmi2Causality.output,
                                     variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact))
+                                    initial=Fmi2Initial.calculated))
         self.register_variable(Real("x_max", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed))
+        self.register_variable(Real("x_start", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed))
+
+    def enter_initialization_mode(self):  # x is readable in initialization mode
+        self.x = self.x_start
+
+    def exit_initialization_mode(self):
+        self.x = self.x_start
 
     def do_step(self, current_time, step_size):
         self.x += step_size * self.u
@@ -85,7 +94,7 @@ def build_loop_fmus(dest: Path) -> dict[str, Path]:
 
 def loop(fmus: dict[str, Path], x0: float = X0, g: float = G, **plant: float
          ) -> tuple[list[Unit], list[tuple[str, str]]]:
-    units = [Unit("plant", fmus["Integrator"], {"x": x0, **plant}),
+    units = [Unit("plant", fmus["Integrator"], {"x_start": x0, **plant}),
              Unit("ctrl", fmus["Gain"], {"g": g})]
     return units, [("plant.x", "ctrl.x"), ("ctrl.y", "plant.u")]
 

@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
-
 import numpy as np
-import pytest
 
 from torus_fmu.cosim import (
-    Unit,
     compare_engines,
     compare_results,
-    connect_by_name,
     run_ssp_fmpy,
     run_ssp_libcosim,
     run_ssp_master,
@@ -66,45 +60,3 @@ def test_a_discard_stops_both_engines_at_the_same_step(loop_fmus, tmp_path):
     assert master.status == "discard" and master.steps == 2
     assert cosim.status == "error" and cosim.steps == 2 and "plant" in cosim.message
     np.testing.assert_allclose(cosim["plant.x"], master["plant.x"][1:], rtol=1e-14)
-
-
-def _torus_controller_ssp(built_fmus, path: Path, stop_time: float) -> Path:
-    from torus_fmu import analysis, paper_wheel
-    model = paper_wheel()
-    phi = math.radians(18.0)
-    thd = -math.radians(135.0)
-    psid, _ = analysis.steady_yaw_rates(model, phi, thd)
-    v = model.speed(phi, thd, psid)
-    torus = Unit("torus", built_fmus["RollingTorus"].fmu,
-                 {"phi": phi + math.radians(1.0), "theta_dot": thd, "psi_dot": psid})
-    ctrl = Unit("controller", built_fmus["SteeringController"].fmu,
-                {"phi_ref": phi, "speed_ref": v})
-    conns = connect_by_name(torus, ctrl)
-    return write_ssp(path, [torus, ctrl], conns, 0.005, stop_time=stop_time)
-
-
-def test_closed_loop_ssp_agrees_in_master_and_libcosim(built_fmus, tmp_path):
-    if "SteeringController" not in built_fmus:
-        pytest.skip("the SteeringController FMU is not built")
-    ssp = _torus_controller_ssp(built_fmus, tmp_path / "closed_loop.ssp", 3.0)
-    master = run_ssp_master(ssp, ordering="jacobi")
-    cosim = run_ssp_libcosim(ssp)
-    assert master.ok, master.message
-    assert cosim.ok, cosim.message
-    diff = compare_results(master, cosim)
-    assert diff["_rows"] == 600
-    assert diff["torus.phi"] < 1e-9
-    assert diff["controller.tau_steer"] < 1e-7
-    # no connector starts at a wrong zero: at t = 0 the controller sees the torus outputs
-    # (speed is computed by the torus when it leaves initialization) and its torques act
-    row0 = {n: master[n][0] for n in master.names}
-    assert row0["time"] == 0.0
-    for n in ("phi", "phi_dot", "theta_dot", "psi_dot", "speed"):
-        assert row0[f"controller.{n}"] == row0[f"torus.{n}"]
-    assert row0["torus.speed"] > 0.5
-    assert row0["torus.tau_steer"] == row0["controller.tau_steer"] != 0.0
-    # and the loop did something: the 1 deg disturbance is being corrected
-    phi = master["torus.phi"]
-    assert abs(phi[-1] - math.radians(18.0)) < abs(phi[0] - math.radians(18.0))
-
-

@@ -2,17 +2,37 @@
 
 from __future__ import annotations
 
+from fmpy.util import read_csv
+
 from torus_fmu.cosim import write_ssp
 from torus_fmu.cosim.__main__ import main
 
 from .loop import H, loop
 
 
-def test_command_line_compares_engines(loop_fmus, tmp_path, capsys):
+def test_command_line_writes_each_engine_and_explains_the_differences(loop_fmus, tmp_path,
+                                                                     capsys):
+    units, conns = loop(loop_fmus)
+    ssp = write_ssp(tmp_path / "loop.ssp", units, conns, H, stop_time=2.0)
+    assert main([str(ssp), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    for engine in ("master", "libcosim", "fmpy_ssp"):
+        csv = tmp_path / "out" / f"loop_{engine}.csv"
+        assert len(read_csv(csv)) >= 20, engine
+    assert (tmp_path / "out" / "loop_engines.png").stat().st_size > 10_000
+    lines = {ln.split(" vs ")[0]: ln for ln in out.splitlines() if " vs master:" in ln}
+    # libcosim: the same algorithm, so round-off, and the reason is given
+    assert "agree to round-off" in lines["libcosim"] and "integer nanoseconds" in lines["libcosim"]
+    # fmpy.ssp: the zero-started connectors, named as the cause, with where and when
+    assert "starts every connector at 0.0" in lines["fmpy.ssp"]
+    assert "largest difference" in lines["fmpy.ssp"] and "at t = " in lines["fmpy.ssp"]
+    assert "round-off" not in lines["fmpy.ssp"]
+
+
+def test_command_line_with_chosen_engines(loop_fmus, tmp_path, capsys):
     units, conns = loop(loop_fmus)
     ssp = write_ssp(tmp_path / "loop.ssp", units, conns, H, stop_time=1.0)
-    assert main([str(ssp), "--engines", "master,libcosim"]) == 0
+    assert main([str(ssp), "--engines", "master,master-gs"]) == 0
     out = capsys.readouterr().out
-    assert "libcosim: ok 10 steps" in out and "libcosim vs master: max |diff|" in out
-
-
+    assert "master: ok, 10 steps" in out and "Gauss-Seidel steps the units in order" in out
+    assert (tmp_path / "loop_master_gs.csv").is_file()

@@ -45,7 +45,7 @@ def test_outputs_are_exchanged_at_initialization(loop_fmus):
 
 
 def test_input_signals_are_sampled_and_held(loop_fmus):
-    units = [Unit("plant", loop_fmus["Integrator"], {"x": 0.0})]
+    units = [Unit("plant", loop_fmus["Integrator"], {"x_start": 0.0})]
     with Master(units, [], 0.01) as m:
         res = m.simulate(1.0, inputs={"plant.u": lambda t: 1.0 if t >= 0.5 - 1e-12 else 0.0})
     assert res.ok
@@ -57,7 +57,7 @@ def test_start_values_override_per_run(loop_fmus):
     units, conns = loop(loop_fmus)
     with Master(units, conns, H) as m:
         a = m.simulate(0.5)
-        b = m.simulate(0.5, start_values={"plant": {"x": 3.0}})
+        b = m.simulate(0.5, start_values={"plant": {"x_start": 3.0}})
     assert a["plant.x"][0] == X0 and b["plant.x"][0] == 3.0
     np.testing.assert_allclose(b["plant.x"], 3.0 * a["plant.x"], rtol=1e-12)
 
@@ -111,7 +111,7 @@ def test_csv_is_in_fmpy_format(loop_fmus, tmp_path):
 
 def test_torus_fall_ends_the_run_with_the_fmu_reason(built_fmus):
     torus = Unit("torus", built_fmus["RollingTorus"].fmu,
-                 {"phi": math.radians(30.0), "theta_dot": -1.0, "tau_drive": 0.0,
+                 {"phi_start": math.radians(30.0), "theta_dot_start": -1.0, "tau_drive": 0.0,
                   "tau_steer": 0.0})  # slow: it falls over
     with Master([torus], [], 0.01) as m:
         res = m.simulate(10.0)

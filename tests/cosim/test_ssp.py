@@ -40,13 +40,13 @@ def test_ssp_is_standard_and_self_contained(loop_fmus, tmp_path):
     assert validate_ssp(ssp) == []
     c = read_ssp(ssp, tmp_path / "x")
     assert [(u.name, u.start_values) for u in c.units] == [
-        ("plant", {"x": 0.7}), ("ctrl", {"g": 2.0})]
+        ("plant", {"x_start": 0.7}), ("ctrl", {"g": 2.0})]
     assert c.connections == conns and (c.step_size, c.start_time, c.stop_time) == (H, 0.0, 2.0)
     kw = fmpy_arguments(ssp)
     assert (kw["start_time"], kw["stop_time"], kw["step_size"]) == (0.0, 2.0, H)
     ps = read_ssv(str(ssp), "resources/Loop.ssv")
-    assert {p.name: float(p.value) for p in ps.parameters} == {"plant.x": 0.7, "ctrl.g": 2.0}
-    assert {p.name for p in kw["parameter_set"].parameters} == {"plant.x", "ctrl.g"}
+    assert {p.name: float(p.value) for p in ps.parameters} == {"plant.x_start": 0.7, "ctrl.g": 2.0}
+    assert {p.name for p in kw["parameter_set"].parameters} == {"plant.x_start", "ctrl.g"}
 
 
 def test_ssp_validation_and_disagreeing_parameter_sets_are_reported(loop_fmus, tmp_path):
@@ -62,7 +62,7 @@ def test_ssp_validation_and_disagreeing_parameter_sets_are_reported(loop_fmus, t
                 data = data.replace(b'value="1.0"', b'value="2.0"')
             out.writestr(n, data)
     assert validate_ssp(bad) == []
-    with pytest.raises(ValueError, match="plant.x is 1.0 in the system"):
+    with pytest.raises(ValueError, match="plant.x_start is 1.0 in the system"):
         read_ssp(bad, tmp_path / "b")
     broken = tmp_path / "broken.ssp"
     with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(broken, "w") as out:

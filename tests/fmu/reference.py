@@ -46,7 +46,7 @@ def run_fmu_lowlevel(fmu, step: float, duration: float = DURATION, y0=None,
     """Run the FMU through FMU2Slave with the inputs held over each step; states per point."""
     inst = open_fmu(fmu)
     try:
-        start = dict(y0 or Y0)
+        start = {f"{k}_start": v for k, v in (y0 or Y0).items()}
         start.update(params)
         inst.initialize(experiment_tolerance=experiment_tolerance, **start)
         n = int(round(duration / step))

@@ -20,7 +20,7 @@ from .test_state import _run
 def _undisturbed(torus_fmu, n=40):
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         return _run(inst, 0, n)
     finally:
         inst.close()
@@ -36,7 +36,7 @@ def test_non_finite_torque_is_refused_and_the_run_continues(torus_fmu, name, bad
     ref = _undisturbed(torus_fmu)
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         rows = _run(inst, 0, 20)
         before = inst.state()
         old = inst.get(name)[0]
@@ -66,7 +66,7 @@ def test_bad_step_is_refused_without_losing_state(torus_fmu, call, word):
     ref = _undisturbed(torus_fmu)
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         rows = _run(inst, 0, 20)
         before = inst.state()
         with pytest.raises(FMICallException) as info:
@@ -85,9 +85,11 @@ INVALID = [
     ({"m": 0.0}, "m"), ({"m": -1.0}, "m"), ({"Ix": 0.0}, "Ix"), ({"Iy": -0.5}, "Iy"),
     ({"rho": -0.01}, "rho"), ({"r": -0.1}, "r"), ({"r": 0.0, "rho": 0.0}, "no size"),
     ({"m": math.nan}, "m"), ({"g": -9.81}, "g"), ({"castor_angle": 2.0}, "castor_angle"),
-    ({"phi": 1.2}, "phi_max"), ({"phi": -1.3}, "phi_max"), ({"phi_max": 0.5, "phi": 0.5}, "phi"),
+    ({"phi_start": 1.2}, "phi_max"), ({"phi_start": -1.3}, "phi_max"),
+    ({"phi_max": 0.5, "phi_start": 0.5}, "phi"), ({"phi_start": 1.6}, "phi_start"),
+    ({"phi": 0.1}, "set phi_start"), ({"theta_dot": -3.0}, "set theta_dot_start"),
     ({"phi_max": 2.0}, "phi_max"), ({"k2": -3.0}, "rho"), ({"tolerance": 0.0}, "tolerance"),
-    ({"max_step": 0.0}, "max_step"), ({"phi": math.inf}, "phi"),
+    ({"max_step": 0.0}, "max_step"), ({"phi_start": math.inf}, "phi"),
 ]
 
 
@@ -117,7 +119,7 @@ def test_a_refused_parameter_can_be_corrected_before_initialization(torus_fmu):
         inst.set(m=-1.0)
         assert any("m = -1.0 refused" in m for m in _errors(inst)), inst.messages
         assert inst.get("m") == [14.7]
-        inst.set(m=14.7, phi=0.05)
+        inst.set(m=14.7, phi_start=0.05)
         inst.slave.enterInitializationMode()
         inst.slave.exitInitializationMode()
         assert _run(inst, 0, 10) == ref
@@ -129,14 +131,16 @@ def test_fixed_parameters_and_calculated_outputs_cannot_be_set_while_running(tor
     ref = _undisturbed(torus_fmu)
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         rows = _run(inst, 0, 20)
         inst.set(m=20.0)
+        inst.set(phi_start=0.3)
         inst.set(phi=0.3)
         inst.set(F_normal=1.0)
         errors = _errors(inst)
         assert any("m can only be set before" in m for m in errors), errors
-        assert any("phi can only be set before" in m for m in errors), errors
+        assert any("phi_start can only be set before" in m for m in errors), errors
+        assert any("phi is a calculated output" in m for m in errors), errors
         assert any("F_normal is a calculated output" in m for m in errors), errors
         assert inst.get("m")[0] == 14.7
         inst.slave.setReal([9999], [1.0])  # no such variable

@@ -43,8 +43,9 @@ def _remove_extracted_fmus():
 
 
 #: typical size of the variables whose nominal value is 0
-SCALE = {"phi": 0.5, "theta": 10.0, "psi": 10.0, "x": 100.0, "y": 100.0, "phi_dot": 2.0,
-         "psi_dot": 2.0, "castor_angle": 0.5, "k2": 1.0, "k4": 1.0, "tau_drive": 2.0,
+SCALE = {"phi": 0.5, "phi_dot": 2.0, "psi_dot": 2.0, "phi_start": 0.5, "theta_start": 10.0,
+         "psi_start": 10.0, "x_start": 100.0, "y_start": 100.0, "phi_dot_start": 2.0,
+         "psi_dot_start": 2.0, "castor_angle": 0.5, "k2": 1.0, "k4": 1.0, "tau_drive": 2.0,
          "tau_steer": 2.0, "phi_ref": 0.3}
 
 
@@ -70,8 +71,9 @@ MODELS = {
         "params": {"r": 0.2, "rho": 0.1, "m": 14.7, "Ix": 0.38, "Iy": 0.64, "g": 9.81,
                    "castor_angle": 0.0, "k2": 0.0, "k4": 0.0, "phi_max": 1.2,
                    "tolerance": 1e-8, "max_step": 0.05},
-        "starts": {"phi": 0.0, "theta": 0.0, "psi": 0.0, "x": 0.0, "y": 0.0, "phi_dot": 0.0,
-                   "theta_dot": -10.0, "psi_dot": 0.0},
+        "starts": {"phi_start": 0.0, "theta_start": 0.0, "psi_start": 0.0, "x_start": 0.0,
+                   "y_start": 0.0, "phi_dot_start": 0.0, "theta_dot_start": -10.0,
+                   "psi_dot_start": 0.0},
         "inputs": {"tau_drive": 0.0, "tau_steer": 0.0},
         # below this max_step a 1 s step takes > 10^4 internal steps (slow, not hostile)
         "floor": {"max_step": 1e-4},

@@ -34,7 +34,7 @@ import torus_fmu
 assert getattr(torus_fmu, "FAKE", False), torus_fmu.__file__
 import fmpy
 res = fmpy.simulate_fmu({fmu!r}, stop_time=1.0, output_interval=0.01,
-                        start_values={{"phi": 0.05, "tau_drive": 0.5, "tau_steer": 0.2}},
+                        start_values={{"phi_start": 0.05, "tau_drive": 0.5, "tau_steer": 0.2}},
                         output={names!r})
 print(json.dumps({{"final": [float(res[n][-1]) for n in {names!r}], "n": len(res),
                   "host": torus_fmu.__file__,
@@ -63,7 +63,7 @@ def test_a_different_torus_fmu_in_the_host_changes_nothing(torus_build, tmp_path
     import fmpy
 
     res = fmpy.simulate_fmu(str(torus_build.fmu), stop_time=1.0, output_interval=0.01,
-                            start_values={"phi": 0.05, "tau_drive": 0.5, "tau_steer": 0.2},
+                            start_values={"phi_start": 0.05, "tau_drive": 0.5, "tau_steer": 0.2},
                             output=list(STATE_NAMES))
     assert got["n"] == len(res) == 101
     assert got["final"] == [float(res[n][-1]) for n in STATE_NAMES]
@@ -89,7 +89,7 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
     def alone(fmu):
         inst = open_fmu(fmu)
         try:
-            inst.initialize(phi=0.05)
+            inst.initialize(phi_start=0.05)
             return _run(inst, 0, 40)
         finally:
             inst.close()
@@ -100,8 +100,8 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
     a = open_fmu(torus_build.fmu, instance_name="a")
     b = open_fmu(modified_build.fmu, instance_name="b")
     try:
-        a.initialize(phi=0.05)
-        b.initialize(phi=0.05)
+        a.initialize(phi_start=0.05)
+        b.initialize(phi_start=0.05)
         rows_a, rows_b = [], []
         for k in range(40):  # interleaved in one process
             rows_a += _run(a, k, 1)
@@ -118,7 +118,7 @@ def test_beside_the_steering_controller_fmu(built_fmus, torus_build):
         pytest.skip("SteeringController is not registered/built yet")
     inst = open_fmu(torus_build.fmu)
     try:
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         ref = _run(inst, 0, 40)
     finally:
         inst.close()
@@ -126,7 +126,7 @@ def test_beside_the_steering_controller_fmu(built_fmus, torus_build):
     torus = open_fmu(torus_build.fmu, instance_name="torus")
     try:
         ctrl.initialize()
-        torus.initialize(phi=0.05)
+        torus.initialize(phi_start=0.05)
         rows = []
         for k in range(40):
             ctrl.slave.doStep(k * 0.01, 0.01)

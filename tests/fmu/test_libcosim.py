@@ -34,7 +34,7 @@ def _run_libcosim(fmu):
     manipulator = CosimManipulator.create_override()
     execution.add_manipulator(manipulator)
     for name, value in Y0.items():
-        assert execution.real_initial_value(index, vr[name], value)
+        assert execution.real_initial_value(index, vr[name + "_start"], value)
     states = [vr[n] for n in STATE_NAMES]
     rows = []
     for k in range(int(round(DURATION / STEP))):

@@ -36,11 +36,11 @@ def _input_at(t):
 
 def test_simulate_fmu_with_input_signal_equals_a_manual_run(torus_fmu):
     res = fmpy.simulate_fmu(str(torus_fmu), stop_time=2.0, output_interval=0.01, input=INPUT,
-                            start_values={"phi": 0.05}, output=list(STATE_NAMES) + ["speed"])
+                            start_values={"phi_start": 0.05}, output=list(STATE_NAMES) + ["speed"])
     assert res["time"][-1] == pytest.approx(2.0)
     assert len(res) == 201
     quiet = fmpy.simulate_fmu(str(torus_fmu), stop_time=2.0, output_interval=0.01,
-                              start_values={"phi": 0.05}, output=list(STATE_NAMES))
+                              start_values={"phi_start": 0.05}, output=list(STATE_NAMES))
     # the input acts: drive torque changes the pitch rate, steer torque the heading
     assert abs(res["theta_dot"][50] - quiet["theta_dot"][50]) > 1e-2
     assert abs(res["psi"][-1] - quiet["psi"][-1]) > 1e-3
@@ -48,7 +48,7 @@ def test_simulate_fmu_with_input_signal_equals_a_manual_run(torus_fmu):
     inst = open_fmu(torus_fmu)
     try:
         # fmpy applies the inputs before initialization too (the initial step size follows)
-        inst.initialize(phi=0.05, tau_drive=1.0, tau_steer=0.3)
+        inst.initialize(phi_start=0.05, tau_drive=1.0, tau_steer=0.3)
         rows = [inst.state()]
         for k in range(200):
             t = k * 0.01
@@ -71,7 +71,7 @@ def test_low_level_api_start_values_parameters_and_outputs(torus_fmu):
         assert inst.get("r", "rho", "m", "Ix", "Iy", "g", "castor_angle") == [
             0.2, 0.1, 14.7, 0.38, 0.64, 9.81, 0.0]
         assert inst.get("theta_dot", "phi", "tau_drive") == [-10.0, 0.0, 0.0]
-        inst.initialize(phi=0.1, psi_dot=0.3, x=1.0, m=10.0)
+        inst.initialize(phi_start=0.1, psi_dot_start=0.3, x_start=1.0, m=10.0)
         assert inst.get("phi", "psi_dot", "x", "m") == [0.1, 0.3, 1.0, 10.0]
         model = paper_wheel(m=10.0)
         y = [inst.get(n)[0] for n in STATE_NAMES]
@@ -102,8 +102,9 @@ def test_calculated_outputs_follow_start_values_during_initialization(torus_fmu)
     inst = open_fmu(torus_fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
-        inst.set(m=10.0, phi=0.2, phi_dot=0.5)
+        inst.set(m=10.0, phi_start=0.2, phi_dot_start=0.5)
         inst.slave.enterInitializationMode()
+        assert inst.get("phi", "phi_dot", "theta_dot") == [0.2, 0.5, -10.0]  # = *_start
         model = paper_wheel(m=10.0)
         want = model.outputs([0.2, 0.0, 0.0, 0.0, 0.0, 0.5, -10.0, 0.0])
         assert inst.get("F_normal", "energy", "speed") == pytest.approx(
@@ -121,12 +122,12 @@ def test_default_start_is_stable_upright_rolling(torus_fmu):
     threshold = math.sqrt(m * g * r * Ix / (Iy * (Iy + m * (r + rho) ** 2)))
     assert 10.0 > 3 * threshold
     fast = fmpy.simulate_fmu(str(torus_fmu), stop_time=10.0, output_interval=0.01,
-                             start_values={"phi": 0.02}, output=["phi", "speed"])
+                             start_values={"phi_start": 0.02}, output=["phi", "speed"])
     assert fast["time"][-1] == pytest.approx(10.0)
     assert np.max(np.abs(fast["phi"])) < 0.05
     assert np.min(fast["speed"]) > 2.9
     slow = fmpy.simulate_fmu(str(torus_fmu), stop_time=10.0, output_interval=0.01,
-                             start_values={"phi": 0.02, "theta_dot": -0.3 * threshold},
+                             start_values={"phi_start": 0.02, "theta_dot_start": -0.3 * threshold},
                              output=["phi"])
     assert slow["time"][-1] < 10.0
     assert abs(slow["phi"][-1]) == pytest.approx(1.2, abs=1e-6)
@@ -136,7 +137,7 @@ def test_default_start_is_stable_upright_rolling(torus_fmu):
 def test_falling_over_discards_at_the_last_valid_state(torus_fmu, phi_max):
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.1, theta_dot=-1.0, phi_max=phi_max)
+        inst.initialize(phi_start=0.1, theta_dot_start=-1.0, phi_max=phi_max)
         t, h, status = 0.0, 0.01, None
         for _ in range(1000):
             try:
@@ -171,14 +172,14 @@ def test_falling_over_discards_at_the_last_valid_state(torus_fmu, phi_max):
 def test_losing_contact_discards_with_zero_normal_load(torus_fmu):
     # rolling the wheel over fast sideways: F_normal = m (g - r cos(phi) phi_dot^2 + ...) -> 0
     res = fmpy.simulate_fmu(str(torus_fmu), stop_time=1.0, output_interval=0.001,
-                            start_values={"theta_dot": 0.0, "phi_dot": 6.9},
+                            start_values={"theta_dot_start": 0.0, "phi_dot_start": 6.9},
                             output=["phi", "F_normal"])
     assert res["time"][-1] < 0.1
     assert abs(res["F_normal"][-1]) < 1e-6 * 14.7 * 9.81
     assert np.all(res["F_normal"][:-1] > 0.0)
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(theta_dot=0.0, phi_dot=6.9)
+        inst.initialize(theta_dot_start=0.0, phi_dot_start=6.9)
         with pytest.raises(FMICallException) as info:
             for k in range(100):
                 inst.slave.doStep(k * 0.01, 0.01)

@@ -152,7 +152,7 @@ def _ctrl_run(inst, k0, n, scale):
     return rows
 
 
-RUNS = {"RollingTorus": (_torus_run, {"phi": 0.05}, {"phi": -0.03, "m": 10.0}),
+RUNS = {"RollingTorus": (_torus_run, {"phi_start": 0.05}, {"phi_start": -0.03, "m": 10.0}),
         "SteeringController": (_ctrl_run, {}, {"roll_ref_omega": 3.0})}
 
 
@@ -229,7 +229,7 @@ os._exit(0)  # pythonfmu's exit-time destructor may abort the process (torus_fmu
 """
 
 RUN_SPEC = {
-    "RollingTorus": ({"phi": 0.05, "tau_drive": 0.5, "tau_steer": 0.2},
+    "RollingTorus": ({"phi_start": 0.05, "tau_drive": 0.5, "tau_steer": 0.2},
                      ["phi", "theta", "psi", "x", "y", "speed", "energy"]),
     "SteeringController": ({"phi": 0.02, "phi_ref": 0.1},
                            ["tau_steer", "tau_drive", "phi_ref_filtered"]),

@@ -42,7 +42,7 @@ def _ctrl_inputs(k):
 
 
 CASES = {
-    "RollingTorus": (_torus_inputs, {"phi": 0.05}),
+    "RollingTorus": (_torus_inputs, {"phi_start": 0.05}),
     "SteeringController": (_ctrl_inputs, {}),
 }
 

@@ -27,7 +27,7 @@ def _run(inst, k0, n, inputs=manoeuvre_inputs, h=H):
 @pytest.fixture
 def running(torus_fmu):
     inst = open_fmu(torus_fmu)
-    inst.initialize(phi=0.05)
+    inst.initialize(phi_start=0.05)
     _run(inst, 0, 95)  # stop mid-segment: the solver has looked ahead past t
     yield inst
     inst.close()
@@ -68,7 +68,7 @@ def test_state_restores_parameters_too(torus_fmu):
     a = open_fmu(torus_fmu, instance_name="a")
     b = open_fmu(torus_fmu, instance_name="b")
     try:
-        a.initialize(m=10.0, k2=0.3, phi=0.1)
+        a.initialize(m=10.0, k2=0.3, phi_start=0.1)
         _run(a, 0, 10)
         blob = a.slave.serializeFMUstate(a.slave.getFMUstate())
         first = _run(a, 10, 20)
@@ -84,7 +84,7 @@ def test_state_restores_parameters_too(torus_fmu):
 def test_state_before_a_fall_undoes_the_termination(torus_fmu):
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.1, theta_dot=-1.0)
+        inst.initialize(phi_start=0.1, theta_dot_start=-1.0)
         state = inst.slave.getFMUstate()
         with pytest.raises(FMICallException):
             for k in range(1000):
@@ -105,12 +105,12 @@ def test_state_before_a_fall_undoes_the_termination(torus_fmu):
 def test_reset_gives_a_fresh_instance(torus_fmu):
     inst = open_fmu(torus_fmu)
     try:
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         first = _run(inst, 0, 50)
         inst.slave.reset()
         # back to the default start values
         assert inst.get("phi", "theta", "tau_drive") == [0.0, 0.0, 0.0]
-        inst.initialize(phi=0.05)
+        inst.initialize(phi_start=0.05)
         assert _run(inst, 0, 50) == first
     finally:
         inst.close()

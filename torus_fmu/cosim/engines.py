@@ -92,7 +92,6 @@ def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None
     ``start + step``. ``log_level`` sets libcosim's console log level (``TRACE`` ..
     ``FATAL``; its default prints every FMI call).
     """
-    from libcosimpy.CosimEnums import CosimVariableCausality
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -110,25 +109,14 @@ def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None
                  else CosimExecution.from_ssp_file(ssp, step_size=h_ns))
     slaves: dict[str, int] = {}
     refs: dict[str, dict[str, int]] = {}
-    causality: dict[str, dict[str, int]] = {}
     for info in execution.slave_infos():
         name = info.name.decode()
         slaves[name] = info.index
-        variables = execution.slave_variables(info.index)
-        refs[name] = {v.name.decode(): v.reference for v in variables}
-        causality[name] = {v.name.decode(): v.causality for v in variables}
+        refs[name] = {v.name.decode(): v.reference
+                      for v in execution.slave_variables(info.index)}
     missing = {u.name for u in c.units} - set(slaves)
     if missing:
         raise RuntimeError(f"libcosim did not load the components {sorted(missing)}")
-    # the loader applies parameter-set entries of parameters and inputs only; start
-    # values of outputs (initial conditions of FMUs without start parameters) go through
-    # real_initial_value, which libcosim sets before fmi2EnterInitializationMode
-    settable = (CosimVariableCausality.PARAMETER.value, CosimVariableCausality.INPUT.value)
-    for u in c.units:
-        for n, v in u.start_values.items():
-            if causality[u.name][n] not in settable and isinstance(v, float):
-                if not execution.real_initial_value(slaves[u.name], refs[u.name][n], v):
-                    raise RuntimeError(f"libcosim refused the initial value {u.name}.{n}")
     if record is None:
         record = list(dict.fromkeys(q for conn in c.connections for q in conn))
     record = list(record)

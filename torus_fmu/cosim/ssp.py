@@ -8,9 +8,10 @@
   ``FixedStepAlgorithm`` annotation that libcosim reads);
 * both FMUs under ``resources/``;
 * the start values of each unit (parameters, initial-state parameters, constant input
-  values) as ``resources/<unit>.ssv``, bound by a ``ParameterBinding`` of its component
-  (bare names: what component-level tools such as libcosim apply), and all of them once
-  more as ``resources/<system>.ssv``, bound to the system with hierarchical names
+  values; an output's start value is refused: SSP tools set only parameters and inputs)
+  as ``resources/<unit>.ssv``, bound by a ``ParameterBinding`` of its component (bare
+  names: what component-level tools such as libcosim apply), and all of them once more
+  as ``resources/<system>.ssv``, bound to the system with hierarchical names
   (``torus.phi_start``: the form ``fmpy.ssp.simulation.simulate_ssp`` takes as its
   ``parameter_set``). Both are written from the same values; :func:`read_ssp` refuses an
   archive where they disagree.
@@ -115,6 +116,12 @@ def write_ssp(path: str | os.PathLike, units: Sequence[Unit],
         for n, v in u.start_values.items():
             if n not in variables[u.name]:
                 raise KeyError(f"{u.name}: the FMU {Path(u.fmu).name} has no variable {n!r}")
+            causality = variables[u.name][n].causality
+            if causality not in ("parameter", "input"):
+                hint = (f"; set the parameter {n}_start instead"
+                        if f"{n}_start" in variables[u.name] else "")
+                raise ValueError(f"{u.name}.{n} is an {causality}: SSP tools apply parameter "
+                                 f"sets to parameters and inputs only{hint}")
             typed[u.name].append((n, _TYPES[variables[u.name][n].type], v))
     sources: dict[str, str] = {}   # fmu path -> archive name
     for u in units:

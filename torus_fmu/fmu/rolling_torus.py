@@ -32,11 +32,20 @@ from torus_fmu.defaults import (
     TOLERANCE,
 )
 from torus_fmu.dynamics import TorusModel, TorusParameters
-from torus_fmu.fmu.base import STEPPING, FmuSlaveBase, Var, non_negative, positive
+from torus_fmu.fmu.base import (
+    INITIALIZATION,
+    INSTANTIATED,
+    STEPPING,
+    FmuSlaveBase,
+    Var,
+    non_negative,
+    positive,
+)
 from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
-__all__ = ["RollingTorus", "PARAMETER_NAMES", "STATE_OUTPUTS", "DERIVED_OUTPUTS"]
+__all__ = ["RollingTorus", "PARAMETER_NAMES", "START_PARAMETERS", "STATE_OUTPUTS",
+           "DERIVED_OUTPUTS"]
 
 _HALF_PI = 0.5 * math.pi
 _WHEEL = PAPER_WHEEL  # names as the parameters
@@ -66,6 +75,10 @@ def _tolerance(value: float) -> str | None:
 
 #: order of the integrator state (= torus_fmu.dynamics.STATE_NAMES)
 STATE_OUTPUTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
+#: the initial-state parameters, in the same order (Modelica's ``<state>_start``)
+START_PARAMETERS = tuple(n + "_start" for n in STATE_OUTPUTS)
+_START_OF = dict(zip(STATE_OUTPUTS, START_PARAMETERS))
+_STATE_OF = dict(zip(START_PARAMETERS, STATE_OUTPUTS))
 PARAMETER_NAMES = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle", "k2", "k4",
                    "phi_max", "tolerance", "max_step")
 DERIVED_OUTPUTS = ("z", "speed", "x_contact", "y_contact", "F_long", "F_lat", "F_normal",
@@ -78,8 +91,20 @@ def _param(name: str, unit: str, start: float, description: str, check=None,
 
 
 def _state(name: str, unit: str, start: float, description: str) -> Var:
-    return Var(name, "output", unit, description + " (start value = initial condition)",
-               start, initial="exact")
+    """A state output: calculated; until the first step it equals ``<name>_start``."""
+    return Var(name, "output", unit, f"{description} (initial value: parameter {name}_start)",
+               start)
+
+
+def _start(name: str, unit: str, start: float, description: str, check=None,
+           min: float | None = None, max: float | None = None) -> Var:
+    """The initial-state parameter ``<name>_start`` of the state output ``name``."""
+    return Var(name + "_start", "parameter", unit, f"Initial value of {name}: {description}",
+               start, check=check, min=min, max=max)
+
+
+def _roll_start(value: float) -> str | None:
+    return None if abs(value) < _HALF_PI else "must satisfy |phi_start| < pi/2"
 
 
 def _derived(name: str, unit: str, description: str, feedthrough: bool = False) -> Var:
@@ -147,6 +172,17 @@ class RollingTorus(FmuSlaveBase):
                  "|tangential| / normal force", True),
         _derived("energy", "J", "Total mechanical energy (kinetic + potential, zero at ground)"),
         _derived("power", "W", "Power supplied by the drive and steer torques", True),
+        # the initial state (appended: the value references above are unchanged)
+        _start("phi", "rad", 0.0, "roll angle at the start time", _roll_start,
+               min=-_HALF_PI, max=_HALF_PI),
+        _start("theta", "rad", 0.0, "pitch (spin) angle at the start time"),
+        _start("psi", "rad", 0.0, "heading angle at the start time"),
+        _start("x", "m", 0.0, "north position of the centre of mass at the start time"),
+        _start("y", "m", 0.0, "east position of the centre of mass at the start time"),
+        _start("phi_dot", "rad/s", 0.0, "roll rate at the start time"),
+        _start("theta_dot", "rad/s", THETA_DOT_START, "pitch rate at the start time "
+               "(negative = forward rolling)"),
+        _start("psi_dot", "rad/s", 0.0, "yaw rate at the start time"),
     )
 
     DOC_NOTES: ClassVar[str] = f"""
@@ -168,6 +204,15 @@ an event inside such a step is located with Dormand-Prince.
 Inputs are held constant over a communication step. The accuracy does not depend on the
 communication step (measured: about 3e-9 rad in phi after 5 s of a driven manoeuvre
 at communication steps of 1, 10 and 100 ms, against a DOP853 reference at rtol 1e-12).</p>
+<h2>Initial state</h2>
+<p>The state at the start time is given by the eight parameters <code>phi_start</code>,
+<code>theta_start</code>, <code>psi_start</code>, <code>x_start</code>, <code>y_start</code>,
+<code>phi_dot_start</code>, <code>theta_dot_start</code>, <code>psi_dot_start</code> (the
+Modelica convention; fixed parameters, so every FMI and SSP tool can set them before
+initialization). The state outputs <code>phi</code> ... <code>psi_dot</code> are calculated:
+until the first step they equal their start parameter. Setting a state output is refused
+with an error that names its start parameter, and the FMU then does not initialize (every
+fmi2DoStep returns fmi2Discard), so an old-style start value never runs silently.</p>
 <h2>Limits of validity</h2>
 <ul>
 <li>Rigid wheel, point contact, rolling <b>without slipping</b> on flat horizontal ground:
@@ -179,7 +224,7 @@ normal load <code>F_normal</code> reaches zero (the wheel would leave the road).
 (c4 &gt; 0) for |phi| &lt;= phi_max; otherwise initialization fails.</li>
 <li>Straight upright rolling is stable above a pitch rate of
 <code>theta_dot^2 &gt; m g r Ix / (Iy (Iy + m R^2))</code>, R = r + rho (about 2.95 rad/s
-for the default wheel); the default start (theta_dot = {THETA_DOT_START!r} rad/s,
+for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r} rad/s,
 {SPEED_START!r} m/s) is stable.</li>
 </ul>
 <h2>Status codes</h2>
@@ -268,9 +313,11 @@ logged error.</p>
         problems = self._build()
         if problems:
             return problems
-        y0 = [getattr(self, n) for n in STATE_OUTPUTS]
+        y0 = [getattr(self, n) for n in START_PARAMETERS]
+        (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
+         self.psi_dot) = y0
         if not abs(y0[0]) < self.phi_max:
-            return [f"initial roll angle |phi| = {abs(y0[0])!r} rad is at or beyond "
+            return [f"initial roll angle |phi_start| = {abs(y0[0])!r} rad is at or beyond "
                     f"phi_max = {self.phi_max!r} rad"]
         args = (self.tau_drive, self.tau_steer)
         rtol, atol = self._tolerances()
@@ -297,6 +344,23 @@ logged error.</p>
         return Stepper(solver, self._events,
                        extrapolation=Extrapolation(rhs, rtol=rtol, atol=atol,
                                                    h_max=self.max_step))
+
+    def _set_one(self, vr: int, value, kind: str) -> str | None:
+        """The initial state is set through ``<state>_start`` only: a set start parameter
+        shows at once in its state output (readable in initialization mode); setting a
+        state output before initialization is an error that also makes initialization
+        fail, so an importer using the old way cannot run with a state it did not ask for."""
+        msg = super()._set_one(vr, value, kind)
+        if self.phase not in (INSTANTIATED, INITIALIZATION) or not 0 <= vr < len(self._specs):
+            return msg
+        name = self._specs[vr].name
+        if msg is None and name in _STATE_OF:
+            setattr(self, _STATE_OF[name], getattr(self, name))
+        elif msg is not None and name in _START_OF:
+            hint = f"the initial value of the output {name} is the parameter {_START_OF[name]}"
+            self._refused[name] = f"cannot be set: {hint}; set {_START_OF[name]} instead"
+            msg += f" ({hint}: set {_START_OF[name]} = {value!r} instead)"
+        return msg
 
     # ------------------------------------------------------------------ stepping
     def check_step(self, t0: float, t1: float) -> str | None:
