@@ -72,9 +72,15 @@ def test_model_description_is_complete(torus_fmu):
     assert by_name["phi"].find("Real").get("displayUnit") == "deg"
     assert by_name["psi_dot"].find("Real").get("displayUnit") == "deg/s"
     for name in ("phi", "theta", "psi", "phi_dot", "theta_dot", "psi_dot", "x", "y"):
+        # the state outputs are calculated; the initial state is the parameter <name>_start
         assert by_name[name].get("causality") == "output"
-        assert by_name[name].get("initial") == "exact"
-    assert float(by_name["theta_dot"].find("Real").get("start")) < 0
+        assert by_name[name].get("initial") is None
+        assert by_name[name].find("Real").get("start") is None
+        start = by_name[name + "_start"]
+        assert (start.get("causality"), start.get("variability")) == ("parameter", "fixed")
+        assert start.find("Real").get("unit") == by_name[name].find("Real").get("unit")
+    assert float(by_name["theta_dot_start"].find("Real").get("start")) < 0
+    assert float(by_name["phi_start"].find("Real").get("max")) == pytest.approx(math.pi / 2)
     for name in ("tau_drive", "tau_steer"):
         assert by_name[name].get("causality") == "input"
         assert by_name[name].find("Real").get("unit") == "N.m"
@@ -88,9 +94,10 @@ def test_model_description_is_complete(torus_fmu):
     assert set(deps[index["F_long"]].split()) == {str(index["tau_drive"]),
                                                   str(index["tau_steer"])}
     initial = {int(u.get("index")) for u in root.find("ModelStructure/InitialUnknowns")}
-    assert initial == {index[n] for n in ("z", "speed", "x_contact", "y_contact", "F_long",
-                                          "F_lat", "F_normal", "mu_required", "energy",
-                                          "power")}
+    assert initial == {index[n] for n in ("phi", "theta", "psi", "x", "y", "phi_dot",
+                                          "theta_dot", "psi_dot", "z", "speed", "x_contact",
+                                          "y_contact", "F_long", "F_lat", "F_normal",
+                                          "mu_required", "energy", "power")}
 
 
 def test_integer_and_boolean_variables_are_never_continuous(built_fmus):
