@@ -68,7 +68,7 @@ def long_run(fmu: str | Path, steps: int, h: float = 1e-3, trace_steps: int = 0,
     vr_in = [inst.vr["tau_drive"], inst.vr["tau_steer"]]
     vr_out = [inst.vr[n] for n in ("phi", "speed", "energy")]
     try:
-        inst.initialize(phi=0.02)
+        inst.initialize(phi_start=0.02)
         e0 = inst.get("energy")[0]
         k = 0
 
@@ -151,12 +151,12 @@ def one_cycle(fmus: dict[str, Path], i: int, logging: bool = True) -> tuple[str,
     h = 0.01
     try:
         if kind == "normal":
-            inst.initialize(**({"phi": 0.02} if torus else {}))
+            inst.initialize(**({"phi_start": 0.02} if torus else {}))
             for k in range(20):
                 st.append(inst.call("doStep", k * h, h)[0])
         elif kind == "fall":
             if torus:
-                inst.initialize(phi=0.3, theta_dot=0.0)
+                inst.initialize(phi_start=0.3, theta_dot_start=0.0)
             else:  # the controller has no fall: a roll measurement far outside instead
                 inst.initialize()
                 inst.set(phi=1.4)

@@ -149,7 +149,7 @@ def test_a_state_of_the_other_fmu_or_tampered_bytes_are_refused(built_fmus):
     torus = Slave(built_fmus["RollingTorus"].fmu, "torus")
     ctrl = Slave(built_fmus["SteeringController"].fmu, "ctrl")
     try:
-        torus.initialize(phi=0.05)
+        torus.initialize(phi_start=0.05)
         ctrl.initialize()
         blob_t = torus.slave.serializeFMUstate(torus.slave.getFMUstate())
         blob_c = ctrl.slave.serializeFMUstate(ctrl.slave.getFMUstate())

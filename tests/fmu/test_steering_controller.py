@@ -59,7 +59,7 @@ def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_sta
     tor = open_fmu(torus_path, "torus")
     ctl = open_fmu(ctrl_path, "controller")
     try:
-        tor.initialize(**dict(zip(STATE_NAMES, y0)))
+        tor.initialize(**{f"{n}_start": v for n, v in zip(STATE_NAMES, y0)})
         m = tor.get(*MEAS)
         pr, vr = refs(0.0)
         ctl.initialize(phi_ref=pr, speed_ref=vr, **dict(zip(MEAS, m)), **(ctrl_start or {}))
@@ -356,7 +356,7 @@ def test_another_wheel_is_redesigned_at_initialization_and_controlled(torus_path
     tor = open_fmu(torus_path, "torus")
     ctl = open_fmu(ctrl_fmu, "controller")
     try:
-        tor.initialize(**dict(zip(STATE_NAMES, y0)), **wheel)
+        tor.initialize(**{f"{n}_start": v for n, v in zip(STATE_NAMES, y0)}, **wheel)
         m = tor.get(*MEAS)
         ctl.initialize(phi_ref=PHI18, speed_ref=v, **dict(zip(MEAS, m)), **wheel)
         assert any("redesigned" in msg for msg in ctl.texts(category="logEvents"))
