@@ -144,7 +144,11 @@ def test_bench_smoke_tiny(work):
     assert set(out["targets"]) == {
         "doStep_1ms_at_most_1.5x_empty", "doStep_1ms_changing_inputs_at_most_2x_empty",
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms", "coupled_at_least_20x_real_time",
-        "coupled_step_at_most_2.5x_empty_twins", "stability_chart_under_5s"}
+        "coupled_step_at_most_2.5x_empty_twins", "stability_chart_under_5s",
+        # the native FMUs' rows (torus_fmu.native.bench)
+        "native_doStep_1ms_at_most_1.5x_trivial_native",
+        "native_at_least_5x_cheaper_than_pythonfmu_inputs_changing",
+        "c_host_closed_loop_under_1%_of_real_time"}
 
 
 def test_demo_builds_validates_and_runs_the_flagship(tmp_path):
