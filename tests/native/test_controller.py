@@ -117,8 +117,8 @@ def test_closed_loop_matches_pythonfmu(native_fmu, built_fmus):
     res = {}
     for key, d in (("native", native_fmu("RollingTorus", 2).parent),
                    ("python", built_fmus["RollingTorus"].fmu.parent)):
-        torus = C.torus_unit(d, phi=PHI + math.radians(1.0), theta_dot=THETA_DOT,
-                             psi_dot=op["psi_dot"])
+        torus = C.torus_unit(d, phi_start=PHI + math.radians(1.0), theta_dot_start=THETA_DOT,
+                             psi_dot_start=op["psi_dot"])
         ctrl = C.controller_unit(d, phi_ref=PHI, speed_ref=op["speed"])
         res[key] = C.run([torus, ctrl], C.closed_loop(torus, ctrl), 6.0, 0.005)
     a, b = res["native"], res["python"]

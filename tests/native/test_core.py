@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from torus_fmu.dynamics import TorusModel, TorusParameters
-from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, STATE_OUTPUTS
+from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, START_PARAMETERS, STATE_OUTPUTS
 from torus_fmu.profiles import profile_from_parameters
 
 from .helpers import OK, Native
@@ -75,8 +75,11 @@ def test_rhs_and_outputs_match_python(native_fmu, wheel):
 def test_state_outputs_are_the_states(native_fmu):
     """In Model Exchange the 8 continuous states are the outputs of STATE_OUTPUTS."""
     with Native(native_fmu("RollingTorus", 2), "ModelExchange", logging=False) as fmu:
-        assert fmu.initialize(phi=0.1, theta_dot=-7.0) == OK
+        assert fmu.initialize(phi_start=0.1, theta_dot_start=-7.0) == OK
         x, back = np.linspace(0.1, 0.8, 8), np.zeros(8)
+        fmu.f.getContinuousStates(back.ctypes.data_as(POINTER(c_double)), 8)
+        assert back.tolist() == fmu.get(*START_PARAMETERS)  # the initial state
+        assert back[0] == 0.1 and back[6] == -7.0
         fmu.f.setContinuousStates(x.ctypes.data_as(POINTER(c_double)), 8)
         assert fmu.get(*STATE_OUTPUTS) == x.tolist()
         fmu.f.getContinuousStates(back.ctypes.data_as(POINTER(c_double)), 8)

@@ -16,8 +16,8 @@ from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
 
 from .helpers import DISCARD, ERROR, OK, Native
 
-START = {"phi": 0.3, "psi_dot": 1.0}
-FALL = {"phi": 0.3, "theta_dot": 0.0}
+START = {"phi_start": 0.3, "psi_dot_start": 1.0}
+FALL = {"phi_start": 0.3, "theta_dot_start": 0.0}
 
 
 @pytest.mark.parametrize("name", ["RollingTorus", "SteeringController"])
@@ -80,7 +80,7 @@ def test_terminal_event_early_return(native_fmu, early):
 def test_fmi3_statuses_and_state(native_fmu):
     with Native(native_fmu("RollingTorus", 3)) as f:
         assert f.set(rho=-1.0) == ERROR
-        assert f.initialize(phi=0.1) == OK
+        assert f.initialize(phi_start=0.1) == OK
         assert f.set(tau_steer=math.nan) == ERROR
         assert f.set(Ix=1.0) == ERROR
         assert _raw_step(f, 0.0, -1.0)[0] == ERROR

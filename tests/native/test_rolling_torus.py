@@ -46,13 +46,14 @@ SCENARIOS = {
     # polynomial profile, castor, leaned start, steering
     "polynomial_castor": ([(0.0, {"tau_steer": 0.3, "tau_drive": 0.5}),
                            (1.0, {"tau_steer": -0.6})], 3.0, 0.02,
-                          {"k2": 0.5, "k4": -0.1, "castor_angle": 0.2, "phi": 0.2,
-                           "psi_dot": 0.5}),
+                          {"k2": 0.5, "k4": -0.1, "castor_angle": 0.2, "phi_start": 0.2,
+                           "psi_dot_start": 0.5}),
     # the wheel falls: an event inside a communication step
-    "fall": ([(0.0, {"tau_steer": 0.0})], 2.0, 0.05, {"phi": 0.3, "theta_dot": 0.0}),
+    "fall": ([(0.0, {"tau_steer": 0.0})], 2.0, 0.05, {"phi_start": 0.3, "theta_dot_start": 0.0}),
     # undriven leaned rolling (the paper's periodic motions), disk profile
     "disk_free": ([(0.0, {"tau_drive": 0.0})], 4.0, 0.01,
-                  {"rho": 0.0, "r": 0.3, "phi": 0.4, "theta_dot": -8.0, "psi_dot": 1.0}),
+                  {"rho": 0.0, "r": 0.3, "phi_start": 0.4, "theta_dot_start": -8.0,
+                   "psi_dot_start": 1.0}),
 }
 
 
@@ -90,7 +91,7 @@ def test_model_exchange_agrees_with_co_simulation(native_fmu):
     for n in ANGLES:
         assert np.max(np.abs(cs[n] - me[n])) < 1e-6, n
     # the fall: CVode's root finder and the stepper's bisection find the same event
-    start = {"phi": 0.3, "theta_dot": 0.0}
+    start = {"phi_start": 0.3, "theta_dot_start": 0.0}
     cs = fmpy.simulate_fmu(fmu, stop_time=2.0, output_interval=0.01, start_values=start)
     me = fmpy.simulate_fmu(fmu, fmi_type="ModelExchange", stop_time=2.0, output_interval=0.01,
                            start_values=start, relative_tolerance=1e-10)
@@ -108,7 +109,14 @@ def test_bad_values_get_error_at_the_call(native_fmu):
         assert f.set(m=math.nan) == ERROR
         assert f.set(z=1.0) == ERROR and "calculated output" in f.texts(ERROR)[-1]
         assert f.get("r", "phi_max", "m") == [0.2, 1.2, 14.7]  # values kept
-        assert f.initialize(phi=0.1) == OK
+        # the initial state is the *_start parameters: a state output cannot be set
+        assert f.set(phi=0.3) == ERROR
+        assert "set phi_start instead" in f.texts(ERROR)[-1]
+        assert f.set(phi_start=1.6) == ERROR and "|phi_start| < pi/2" in f.texts(ERROR)[-1]
+        assert f.set(phi_start=0.2, psi_dot_start=0.7) == OK
+        assert f.get("phi", "psi_dot") == [0.2, 0.7]  # read as their start before a step
+        assert f.initialize(phi_start=0.1) == OK
+        assert f.get("phi", "psi_dot") == [0.1, 0.7]
         assert f.set(tau_drive=math.inf) == ERROR
         assert f.set(tau_drive=1.0, tau_steer=math.nan) == ERROR
         assert f.get("tau_drive", "tau_steer") == [0.0, 0.0]  # all or nothing
@@ -122,9 +130,9 @@ def test_bad_values_get_error_at_the_call(native_fmu):
 
 @pytest.mark.parametrize("start,text", [
     ({"r": 0.0, "rho": 0.0}, "r + rho must be > 0"),
-    ({"phi": 1.3}, "at or beyond phi_max"),
+    ({"phi_start": 1.3}, "at or beyond phi_max"),
     ({"k2": -3.0}, "curvature radius"),
-    ({"theta_dot": -200.0, "phi_dot": 80.0, "phi": 0.5}, "no normal load"),
+    ({"theta_dot_start": -200.0, "phi_dot_start": 80.0, "phi_start": 0.5}, "no normal load"),
 ])
 def test_invalid_configuration_errors_at_exit_initialization(native_fmu, start, text):
     with Native(native_fmu("RollingTorus", 2)) as f:
@@ -138,7 +146,7 @@ def test_invalid_configuration_errors_at_exit_initialization(native_fmu, start, 
 
 def test_bad_steps_are_refused_with_the_state_kept(native_fmu):
     with Native(native_fmu("RollingTorus", 2)) as f:
-        assert f.initialize(phi=0.05) == OK
+        assert f.initialize(phi_start=0.05) == OK
         assert f.do_step(0.0, 0.1)[0] == OK
         before = f.get(*STATE_OUTPUTS)
         for t, h in ((0.1, 0.0), (0.1, -0.01), (0.1, math.nan), (0.1, math.inf), (0.3, 0.1),
@@ -154,7 +162,7 @@ def test_bad_steps_are_refused_with_the_state_kept(native_fmu):
 
 def test_event_discard_and_last_successful_time(native_fmu):
     with Native(native_fmu("RollingTorus", 2)) as f:
-        assert f.initialize(phi=0.3, theta_dot=0.0) == OK
+        assert f.initialize(phi_start=0.3, theta_dot_start=0.0) == OK
         t, st = 0.0, OK
         while st == OK:
             st = f.do_step(t, 0.25)[0]
@@ -195,7 +203,7 @@ def test_wrong_guid_is_refused(native_fmu):
 def test_fmu_state_bit_exact(native_fmu):
     fmu = native_fmu("RollingTorus", 2)
     with Native(fmu) as a, Native(fmu) as b:
-        assert a.initialize(phi=0.1, psi_dot=0.4) == OK
+        assert a.initialize(phi_start=0.1, psi_dot_start=0.4) == OK
         t = 0.0
         for k in range(30):
             a.set(tau_steer=0.01 * k)
@@ -231,14 +239,14 @@ def test_fmu_state_bit_exact(native_fmu):
 def test_logging_per_category(native_fmu):
     fmu = native_fmu("RollingTorus", 2)
     with Native(fmu, logging=False) as f:
-        assert f.initialize(phi=0.3, theta_dot=0.0) == OK
+        assert f.initialize(phi_start=0.3, theta_dot_start=0.0) == OK
         f.do_step(0.0, 1.0)
         assert f.texts(category="logEvents") == []  # logging off: no events
         assert f.set(tau_drive=math.nan) == ERROR
         assert f.texts(ERROR)  # errors always reach the importer
     with Native(fmu, logging=False) as f:
         f.call("setDebugLogging", True, ["logEvents"])
-        assert f.initialize(phi=0.3, theta_dot=0.0) == OK
+        assert f.initialize(phi_start=0.3, theta_dot_start=0.0) == OK
         assert any("initialized" in m for m in f.texts(category="logEvents"))
         assert f.do_step(0.0, 1.0)[0] == DISCARD
         assert any("fell over" in m for m in f.texts(category="logEvents"))

@@ -38,6 +38,7 @@ CHECKS: dict[str, tuple[float | None, bool, float | None, bool]] = {
     "positive": (0.0, True, None, False),
     "non_negative": (0.0, False, None, False),
     "_castor": (-_HALF_PI, True, _HALF_PI, True),
+    "_roll_start": (-_HALF_PI, True, _HALF_PI, True),
     "_phi_max": (0.0, True, _HALF_PI, True),
     "_tolerance": (1e-14, False, 1.0, True),
 }
@@ -122,6 +123,7 @@ def native_variables(model: NativeModel) -> list[NVar]:
     ``der(state)`` for each continuous state and the new event-indicator locals."""
     out: list[NVar] = []
     names = set()
+    parameters = {v.name for v in model.cls.VARIABLES if v.causality == "parameter"}
     for i, v in enumerate(model.cls.VARIABLES):
         if v.type != "Real":
             raise ValueError(f"{v.name}: only Real variables are supported natively")
@@ -129,13 +131,17 @@ def native_variables(model: NativeModel) -> list[NVar]:
             kind = "KIND_PARAMETER"
         elif v.causality == "input":
             kind = "KIND_INPUT"
-        elif v.causality == "output" and v.initial == "exact":
+        elif v.name in model.states and v.initial == "exact":
             kind = "KIND_STATE"
         elif v.causality == "output":
             kind = "KIND_OUTPUT"
         else:
             kind = "KIND_LOCAL"
         interval, message = _interval(v)
+        if kind == "KIND_OUTPUT" and v.name in model.states and v.name + "_start" in parameters:
+            # a calculated state output: its initial value is a parameter (layer.c says so)
+            message = (f"its initial value is the parameter {v.name}_start: set "
+                       f"{v.name}_start instead")
         calculated = kind in ("KIND_OUTPUT", "KIND_LOCAL")
         out.append(NVar(v.name, i, v.causality, v.fmi_variability, kind, v.unit,
                         v.description, None if calculated else float(v.start),
@@ -297,6 +303,13 @@ def _initial_unknowns(model: NativeModel, nvars: list[NVar]) -> list[NVar]:
             or v.derivative_of or v.name in internal]
 
 
+def _initial_dependencies(model: NativeModel, nvars: list[NVar], v: NVar) -> list[NVar] | None:
+    """What an initial unknown depends on: a calculated state output on its ``<name>_start``
+    parameter only; anything else on every known (None)."""
+    start = {x.name: x for x in nvars}.get(v.name + "_start")
+    return [start] if v.name in model.states and start is not None else None
+
+
 def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
                            sources: Sequence[str]) -> bytes:
     """FMI 2.0 modelDescription.xml (Model Exchange and Co-Simulation)."""
@@ -360,7 +373,7 @@ def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
     if initial:
         el = ET.SubElement(ms, "InitialUnknowns")
         for v in sorted(initial, key=lambda x: index[x.name]):
-            unknown(el, v, None)
+            unknown(el, v, _initial_dependencies(model, nvars, v))
     return _finish(root)
 
 
@@ -418,7 +431,7 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
     for v in ders:
         unknown("ContinuousStateDerivative", v, _dependencies(model, nvars, v))
     for v in _initial_unknowns(model, nvars):
-        unknown("InitialUnknown", v, None)
+        unknown("InitialUnknown", v, _initial_dependencies(model, nvars, v))
     for name, _, _ in model.indicators:
         unknown("EventIndicator", by_name[name], None)
     return _finish(root)

@@ -200,8 +200,9 @@ static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_
     case KIND_INPUT:
         break;
     default:
-        snprintf(buf, len, "%s is a calculated %s: it cannot be set", v->name,
-                 v->kind == KIND_OUTPUT ? "output" : "variable");
+        snprintf(buf, len, "%s is a calculated %s: it cannot be set%s%s%s", v->name,
+                 v->kind == KIND_OUTPUT ? "output" : "variable", *v->check_message ? " (" : "",
+                 v->check_message, *v->check_message ? ")" : "");
         return buf;
     }
     if (!isfinite(x)) {

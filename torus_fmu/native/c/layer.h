@@ -25,7 +25,8 @@ typedef struct {
     /* the values the FMU accepts (from the Var's check): lo < v (lo_open) or lo <= v, ... */
     int has_lo, lo_open, has_hi, hi_open;
     double lo, hi;
-    const char *check_message;   /* the Python check's message for a refused value */
+    const char *check_message;   /* the Python check's message for a refused value (for a
+                                  * calculated state output: which parameter to set) */
 } VarInfo;
 
 extern const VarInfo VARS[N_VARS];

@@ -140,7 +140,8 @@ int main(int argc, char **argv) {
     for (int i = 0; i < 5; i++) { t_out[i] = vr(&t, meas[i]); c_in[i] = vr(&c, meas[i]); }
     t_tau[0] = vr(&t, "tau_steer"); t_tau[1] = vr(&t, "tau_drive");
     c_tau[0] = vr(&c, "tau_steer"); c_tau[1] = vr(&c, "tau_drive");
-    t_start[0] = vr(&t, "phi"); t_start[1] = vr(&t, "theta_dot"); t_start[2] = vr(&t, "psi_dot");
+    t_start[0] = vr(&t, "phi_start"); t_start[1] = vr(&t, "theta_dot_start");
+    t_start[2] = vr(&t, "psi_dot_start");
     c_ref[0] = vr(&c, "phi_ref"); c_ref[1] = vr(&c, "speed_ref");
     double x0[3] = {phi0, thd0, psid0}, refs[2] = {phi_ref, speed_ref};
     int good = ok(t.setup(t.c, fmi2False, 0.0, 0.0, fmi2False, 0.0))

@@ -6,7 +6,8 @@
  * and dense output; the fall (|phi| reaching phi_max) and the lift-off (F_normal reaching
  * zero) end the run with a Discard at the located event time. Model Exchange exposes
  * the 8 states (phi, theta, psi, x, y, phi_dot, theta_dot, psi_dot) and those two
- * events as event indicators. */
+ * events as event indicators. The initial state is the parameters <state>_start: the
+ * state outputs are calculated and read as them until initialization ends. */
 #include <math.h>
 #include <string.h>
 
@@ -18,6 +19,10 @@
 
 static const unsigned STATE_VR[8] = {VR_phi, VR_theta, VR_psi, VR_x, VR_y,
                                      VR_phi_dot, VR_theta_dot, VR_psi_dot};
+/* the initial-state parameters <state>_start, in the same order */
+static const unsigned START_VR[8] = {VR_phi_start, VR_theta_start, VR_psi_start, VR_x_start,
+                                     VR_y_start, VR_phi_dot_start, VR_theta_dot_start,
+                                     VR_psi_dot_start};
 static const unsigned DERIVED_VR[TORUS_N_DERIVED] = {
     VR_z, VR_speed, VR_x_contact, VR_y_contact, VR_F_long, VR_F_lat, VR_F_normal,
     VR_mu_required, VR_energy, VR_power};
@@ -30,8 +35,15 @@ static const unsigned PARAM_VR[12] = {VR_r, VR_rho, VR_m, VR_Ix, VR_Iy, VR_g,
 
 #define V(name) (in->s.v[VR_##name])
 
+/* the state: until initialization ends, the <state>_start parameters */
 static void state_vector(Instance *in, double *y) {
-    for (int i = 0; i < 8; i++) y[i] = in->s.v[STATE_VR[i]];
+    const unsigned *vr = in->s.phase & (P_INSTANTIATED | P_INIT) ? START_VR : STATE_VR;
+    for (int i = 0; i < 8; i++) y[i] = in->s.v[vr[i]];
+}
+
+/* the state outputs (and the ME states) start as their <state>_start parameters */
+static void start_states(Instance *in) {
+    for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = in->s.v[START_VR[i]];
 }
 
 /* the torus for the current parameters; NULL (message in cache.msg) when invalid */
@@ -69,17 +81,12 @@ Status model_initialize(Instance *in) {
         return S_ERROR;
     }
     double y[8], f[8];
+    start_states(in);
     state_vector(in, y);
-    for (int i = 0; i < 8; i++) {
-        if (!isfinite(y[i])) {
-            layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: the start value of %s "
-                      "is not finite", VARS[STATE_VR[i]].name);
-            return S_ERROR;
-        }
-    }
     if (!(fabs(y[0]) < V(phi_max))) {
-        layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: initial roll angle |phi| = "
-                  "%.17g rad is at or beyond phi_max = %.17g rad", fabs(y[0]), V(phi_max));
+        layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: initial roll angle "
+                  "|phi_start| = %.17g rad is at or beyond phi_max = %.17g rad", fabs(y[0]),
+                  V(phi_max));
         return S_ERROR;
     }
     torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
@@ -107,6 +114,7 @@ Status model_initialize(Instance *in) {
 }
 
 void model_outputs(Instance *in) {
+    if (in->s.phase & (P_INSTANTIATED | P_INIT)) start_states(in);
     const Torus *t = torus(in);
     if (!t) return;  /* invalid parameters: the outputs keep their values */
     double y[8], out[TORUS_N_DERIVED], f[8];
