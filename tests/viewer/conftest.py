@@ -38,8 +38,8 @@ def turn_csv(fmu_dir, tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("turn")
     op = S.operating_point()
-    torus = C.torus_unit(fmu_dir, phi=S.PHI + math.radians(1.0), theta_dot=S.THETA_DOT,
-                         psi_dot=op["psi_dot"])
+    torus = C.torus_unit(fmu_dir, phi_start=S.PHI + math.radians(1.0), theta_dot_start=S.THETA_DOT,
+                         psi_dot_start=op["psi_dot"])
     ctrl = C.controller_unit(fmu_dir, phi_ref=S.PHI, speed_ref=op["speed"])
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), 3.0, 0.01)
     assert res.ok

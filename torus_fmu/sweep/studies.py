@@ -93,9 +93,9 @@ def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
     op = flagship_turn()
     k = 1.0 + float(case.get("speed_kick_rel", 0.0))
     design = env.start_values("SteeringController")   # the wheel the design is for
-    torus = {"phi": op.phi + math.radians(float(case.get("roll_kick_deg", 0.0))),
-             "phi_dot": math.radians(float(case.get("roll_rate_kick_deg_s", 0.0))),
-             "theta_dot": op.theta_dot * k, "psi_dot": op.psi_dot * k}
+    torus = {"phi_start": op.phi + math.radians(float(case.get("roll_kick_deg", 0.0))),
+             "phi_dot_start": math.radians(float(case.get("roll_rate_kick_deg_s", 0.0))),
+             "theta_dot_start": op.theta_dot * k, "psi_dot_start": op.psi_dot * k}
     for p in PLANT:
         if f"{p}_scale" in case:
             torus[p] = float(design[p]) * float(case[f"{p}_scale"])
@@ -172,7 +172,7 @@ def steady_turn(case: Mapping[str, Any], env: Any, duration: float = 4.0,
                                                                          psid))
     master = env.master([TORUS], [], step_size)
     res = master.simulate(duration, record=["torus.phi", "torus.phi_dot"], start_values={
-        "torus": {"phi": phi + delta_phi, "theta_dot": thd, "psi_dot": psid,
+        "torus": {"phi_start": phi + delta_phi, "theta_dot_start": thd, "psi_dot_start": psid,
                   "tolerance": 1e-10, "max_step": 0.01, "tau_drive": 0.0, "tau_steer": 0.0}})
     if res.status == "error":
         raise RuntimeError(res.message)

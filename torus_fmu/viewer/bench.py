@@ -30,8 +30,8 @@ def bench_viewer(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -
     span = SPANS[size_name]
     phi, theta_dot = C.FLAGSHIP_TURN
     op = C.green_turn(phi, theta_dot)
-    torus = C.torus_unit(fmu_dir, phi=phi + math.radians(1.0), theta_dot=theta_dot,
-                         psi_dot=op["psi_dot"])
+    torus = C.torus_unit(fmu_dir, phi_start=phi + math.radians(1.0), theta_dot_start=theta_dot,
+                         psi_dot_start=op["psi_dot"])
     ctrl = C.controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 0.005)
     out: dict = {"sim_s": span}
