@@ -19,6 +19,16 @@ def built_fmus(tmp_path_factory):
     return {r.spec.model_name: r for r in results}
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _remove_extracted_fmus():
+    """torus_fmu.fmi_driver extracts each FMU once per process: remove the folders at the
+    end of the session."""
+    yield
+    from torus_fmu.fmi_driver import cleanup_extracted
+
+    cleanup_extracted()
+
+
 def pytest_collection_modifyitems(config, items):
     """Tests marked ``slow`` run only when asked for with ``-m slow`` (pyproject markers)."""
     if "slow" in (config.getoption("-m") or ""):

@@ -4,7 +4,7 @@ Run ``torus-fmu bench`` (or ``python bench/run.py``); ``--size tiny`` is the CI
 smoke test (not timed there). Everything is measured in one run and reported
 as ratios, since this machine is small and noisy: medians of repeats.
 
-Sections (issue 6):
+Sections:
 
 * ``floor``: an empty pythonfmu slave with the same number of inputs and
   outputs as RollingTorus, stepped through fmpy's FMU2Slave with the same
@@ -33,6 +33,8 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from .fmi_driver import Slave, cleanup_extracted
 
 __all__ = ["main", "run_benchmarks"]
 
@@ -101,46 +103,17 @@ def build_empty_slave(out_dir: Path) -> Path:
     return Path(FmuBuilder.build_FMU(src, dest=out_dir))
 
 
-class _Slave:
-    """An instantiated, initialized FMU2Slave with pre-resolved value references."""
+def _slave(path: Path, start: dict[str, float] | None = None,
+           instance: str = "bench") -> Slave:
+    """An instantiated, initialized instance (no logging, as a production master)."""
+    slave = Slave(path, instance, logging=False)
+    slave.initialize(**(start or {}))
+    return slave
 
-    def __init__(self, path: Path, start: dict[str, float] | None = None,
-                 instance: str = "bench") -> None:
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
 
-        self.md = read_model_description(str(path))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.unzip = extract(str(path))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=instance)
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        if start:
-            self.fmu.setReal([self.vr[k] for k in start], list(start.values()))
-        self.fmu.exitInitializationMode()
-        self.in_vr = [self.vr[n] for n in INPUTS]
-        self.out_vr = [self.vr[n] for n in ROLLING_TORUS_OUTPUTS]
-        self.t = 0.0
-
-    def run(self, n: int, dt: float, inputs: Callable[[int], Sequence[float]]) -> None:
-        fmu, in_vr, out_vr = self.fmu, self.in_vr, self.out_vr
-        t = self.t
-        for k in range(n):
-            fmu.setReal(in_vr, inputs(k))
-            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-            fmu.getReal(out_vr)
-            t += dt
-        self.t = t
-
-    def close(self) -> None:
-        import shutil
-
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzip, ignore_errors=True)
+def _run(slave: Slave, n: int, dt: float, inputs: Callable[[int], Sequence[float]]) -> None:
+    """n steps as a master does them: set the inputs, doStep, get every output."""
+    slave.run(n, dt, inputs, INPUTS, ROLLING_TORUS_OUTPUTS)
 
 
 def _const_inputs(k: int) -> tuple[float, float]:
@@ -157,9 +130,9 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
     repeats = size["repeats"]
     span = size["span_1ms"]
     out: dict = {"rows": []}
-    empty_slave = _Slave(empty)
+    empty_slave = _slave(empty)
     n = int(round(span / 1e-3))
-    t_empty = _median_time(lambda: empty_slave.run(n, 1e-3, _const_inputs), repeats) / n
+    t_empty = _median_time(lambda: _run(empty_slave, n, 1e-3, _const_inputs), repeats) / n
     empty_slave.close()
     out["empty_us_per_step"] = t_empty * 1e6
     report(f"  empty slave: {t_empty * 1e6:.1f} us/doStep")
@@ -167,8 +140,8 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
                                                                 _varying_inputs)):
         for dt in (1e-3, 1e-2, 1e-1):
             nsteps = max(2, int(round(span / 1e-3 * (1e-3 / dt) ** 0.5)))
-            slave = _Slave(torus, START)
-            per = _median_time(lambda s=slave, n_=nsteps, d=dt, f=inputs: s.run(n_, d, f),
+            slave = _slave(torus, START)
+            per = _median_time(lambda s=slave, n_=nsteps, d=dt, f=inputs: _run(s, n_, d, f),
                                repeats) / nsteps
             slave.close()
             row = {"inputs": label, "step_s": dt, "us_per_step": per * 1e6,
@@ -240,12 +213,11 @@ def bench_accuracy(torus: Path, size: dict, report: Callable[[str], None]) -> di
     for tol in size["tolerances"]:
         for dt in (1e-3, 1e-2, 1e-1):
             n = int(round(span / dt))
-            slave = _Slave(torus, dict(start, tolerance=tol))
-            vr_phi = slave.vr["phi"]
+            slave = _slave(torus, dict(start, tolerance=tol))
             t0 = time.perf_counter()
-            slave.run(n, dt, lambda k, dt=dt: torque(k * dt))
+            _run(slave, n, dt, lambda k, dt=dt: torque(k * dt))
             wall = time.perf_counter() - t0
-            err = abs(slave.fmu.getReal([vr_phi])[0] - phi_ref)
+            err = abs(slave.get("phi")[0] - phi_ref)
             slave.close()
             rows.append({"tolerance": tol, "step_s": dt, "phi_error_rad": err, "wall_s": wall})
             report(f"  tol {tol:g} dt {dt:g}: |phi error| {err:.2e} rad, wall {wall * 1e3:.1f} ms")
@@ -257,22 +229,22 @@ def bench_scaling(torus: Path, size: dict, report: Callable[[str], None]) -> dic
     rows_t, rows_n = [], []
     dt = 1e-2
     for span in size["spans"]:
-        slave = _Slave(torus, START)
+        slave = _slave(torus, START)
         n = int(round(span / dt))
         t0 = time.perf_counter()
-        slave.run(n, dt, _const_inputs)
+        _run(slave, n, dt, _const_inputs)
         wall = time.perf_counter() - t0
         slave.close()
         rows_t.append({"sim_s": span, "wall_s": wall, "wall_per_sim_s": wall / span})
         report(f"  {span:g} s simulated at dt {dt:g}: {wall:.3f} s wall")
     span = size["spans"][0]
     for count in size["instances"]:
-        slaves = [_Slave(torus, START, instance=f"i{i}") for i in range(count)]
+        slaves = [_slave(torus, START, instance=f"i{i}") for i in range(count)]
         n = int(round(span / dt))
         t0 = time.perf_counter()
         for _ in range(n):
             for s in slaves:
-                s.run(1, dt, _const_inputs)
+                _run(s, 1, dt, _const_inputs)
         wall = time.perf_counter() - t0
         for s in slaves:
             s.close()
@@ -340,6 +312,7 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     results["scaling"] = bench_scaling(torus, size, report)
     report("[stability_chart]")
     results["stability_chart"] = bench_chart(size, report)
+    cleanup_extracted()
     results["targets"] = {
         "doStep_1ms_at_most_2x_empty": results["floor"]["ratio_1ms_to_empty"] <= 2.0,
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms":

@@ -7,9 +7,8 @@ import math
 import numpy as np
 
 from torus_fmu import paper_wheel
+from torus_fmu.fmi_driver import STATE_NAMES, Slave
 from torus_fmu.reference import simulate
-
-from .helpers import STATE_NAMES, open_fmu
 
 #: inputs change every SEGMENT seconds (a multiple of every communication step tested)
 SEGMENT = 0.1
@@ -44,7 +43,7 @@ def run_fmu_lowlevel(fmu, step: float, duration: float = DURATION, y0=None,
                      inputs=manoeuvre_inputs, experiment_tolerance=None,
                      **params) -> tuple[np.ndarray, list]:
     """Run the FMU through FMU2Slave with the inputs held over each step; states per point."""
-    inst = open_fmu(fmu)
+    inst = Slave(fmu)
     try:
         start = dict(y0 or Y0)
         start.update(params)
@@ -60,3 +59,15 @@ def run_fmu_lowlevel(fmu, step: float, duration: float = DURATION, y0=None,
         return np.array(rows), inst.messages
     finally:
         inst.close()
+
+
+def run_steps(inst, k0, n, inputs=manoeuvre_inputs, h=0.01):
+    """n steps of h from communication point k0 * h; states and some outputs after each."""
+    rows = []
+    for k in range(k0, k0 + n):
+        t = k * h
+        tau_dr, tau_st = inputs(t)
+        inst.set(tau_drive=tau_dr, tau_steer=tau_st)
+        inst.slave.doStep(t, h)
+        rows.append(inst.state() + inst.get("F_normal", "energy", "power"))
+    return rows

@@ -13,12 +13,13 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Discard, fmi2Error
 
-from .helpers import open_fmu
-from .test_state import _run
+from torus_fmu.fmi_driver import Slave
+
+from .reference import run_steps as _run
 
 
 def _undisturbed(torus_fmu, n=40):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.05)
         return _run(inst, 0, n)
@@ -34,7 +35,7 @@ def _errors(inst):
 @pytest.mark.parametrize("name", ["tau_drive", "tau_steer"])
 def test_non_finite_torque_is_refused_and_the_run_continues(torus_fmu, name, bad):
     ref = _undisturbed(torus_fmu)
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.05)
         rows = _run(inst, 0, 20)
@@ -64,7 +65,7 @@ def test_bad_step_is_refused_without_losing_state(torus_fmu, call, word):
     """A non-positive/non-finite step size, or a step from another time than the last
     communication point: fmi2Discard, logged, state kept, and the run continues."""
     ref = _undisturbed(torus_fmu)
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.05)
         rows = _run(inst, 0, 20)
@@ -93,7 +94,7 @@ INVALID = [
 
 @pytest.mark.parametrize("values,word", INVALID)
 def test_invalid_parameters_are_refused(torus_fmu, values, word):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(**values)
         errors = _errors(inst)
@@ -111,7 +112,7 @@ def test_invalid_parameters_are_refused(torus_fmu, values, word):
 
 def test_a_refused_parameter_can_be_corrected_before_initialization(torus_fmu):
     ref = _undisturbed(torus_fmu, 10)
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.set(m=-1.0)
@@ -127,7 +128,7 @@ def test_a_refused_parameter_can_be_corrected_before_initialization(torus_fmu):
 
 def test_fixed_parameters_and_calculated_outputs_cannot_be_set_while_running(torus_fmu):
     ref = _undisturbed(torus_fmu)
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.05)
         rows = _run(inst, 0, 20)
@@ -148,7 +149,7 @@ def test_fixed_parameters_and_calculated_outputs_cannot_be_set_while_running(tor
 
 
 def test_step_before_initialization_and_after_terminate_is_refused(torus_fmu):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.slave.enterInitializationMode()

@@ -8,9 +8,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
 
+from torus_fmu.fmi_driver import Slave
 from torus_fmu.fmu.build import FmuSpec, build_fmu
-
-from .helpers import open_fmu
 
 TINY = '''
 """A counter: every step adds gain * u to x; Integer and Boolean variables."""
@@ -74,7 +73,7 @@ def test_tiny_fmu_validates_with_discrete_integer_and_boolean(tiny):
 
 
 def test_integer_boolean_set_get_validation_and_event(tiny):
-    inst = open_fmu(tiny.fmu)
+    inst = Slave(tiny.fmu)
     s, vr = inst.slave, inst.vr
     try:
         s.setupExperiment(startTime=0.0)
@@ -110,7 +109,7 @@ def test_integer_boolean_set_get_validation_and_event(tiny):
 
 
 def test_setup_model_problems_block_stepping(tiny):
-    inst = open_fmu(tiny.fmu)
+    inst = Slave(tiny.fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.slave.setInteger([inst.vr["limit"]], [500])

@@ -11,21 +11,13 @@ from __future__ import annotations
 
 import pytest
 
-from .driver import DISCARD, ERROR, FATAL, OK, Slave, cleanup_extracted
+from torus_fmu.fmi_driver import DISCARD, ERROR, FATAL, OK, Slave
 
 MODELS = ["RollingTorus", "SteeringController"]
 # a fixed parameter and an input of each FMU (name, a valid new value)
 PARAM = {"RollingTorus": ("m", 20.0), "SteeringController": ("tau_steer_max", 5.0)}
 INPUT = {"RollingTorus": ("tau_drive", 0.1), "SteeringController": ("phi", 0.01)}
 H = 0.01
-
-@pytest.fixture(scope="module", autouse=True)
-def _remove_extracted_fmus():
-    """The driver extracts each FMU once; remove the folders after this module (the test
-    session ends with os._exit, see tests/conftest.py, so atexit would not run)."""
-    yield
-    cleanup_extracted()
-
 
 
 @pytest.fixture(params=MODELS)

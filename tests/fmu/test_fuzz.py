@@ -28,18 +28,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from .driver import DISCARD, ERROR, FATAL, OK, WARNING, Slave, cleanup_extracted
+from torus_fmu.fmi_driver import DISCARD, ERROR, FATAL, OK, WARNING, Slave
 
 HOSTILE = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, -5e-324, 1e-300, 1e300,
            -1e300, 1.7976931348623157e308, -1.0]
-
-@pytest.fixture(scope="module", autouse=True)
-def _remove_extracted_fmus():
-    """The driver extracts each FMU once; remove the folders after this module (the test
-    session ends with os._exit, see tests/conftest.py, so atexit would not run)."""
-    yield
-    cleanup_extracted()
-
 
 
 #: typical size of the variables whose nominal value is 0
@@ -307,8 +299,7 @@ test_fuzz_steering_controller_wide = pytest.mark.slow(
 # ---------------------------------------------------------------------- found by fuzzing
 HOSTILE_SCRIPT = r"""
 import json, math, sys, time
-sys.path.insert(0, {root!r})
-from tests.fmu.driver import Slave
+from torus_fmu.fmi_driver import Slave
 out = {{}}
 def case(name, fmu, start, steps, inputs=None, t_start=0.0):
     s = Slave(fmu, name)
@@ -350,12 +341,10 @@ def test_hostile_calls_found_by_fuzzing_neither_hang_nor_report_ok_with_bad_outp
     import json
     import subprocess
     import sys
-    from pathlib import Path
 
-    root = str(Path(__file__).resolve().parents[2])
     sc = str(built_fmus["SteeringController"].fmu) if "SteeringController" in built_fmus \
         else ""
-    script = HOSTILE_SCRIPT.format(root=root, rt=str(built_fmus["RollingTorus"].fmu), sc=sc)
+    script = HOSTILE_SCRIPT.format(rt=str(built_fmus["RollingTorus"].fmu), sc=sc)
     res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          timeout=120, check=False)
     assert res.returncode == 0, res.stderr[-2000:]

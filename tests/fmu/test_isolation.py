@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from torus_fmu.fmi_driver import STATE_NAMES, Slave
 from torus_fmu.fmu.build import FmuSpec, build_fmu
 
-from .helpers import STATE_NAMES, open_fmu
-from .test_state import _run
+from .reference import run_steps as _run
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -86,7 +86,7 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
     assert modified_build.module != torus_build.module
 
     def alone(fmu):
-        inst = open_fmu(fmu)
+        inst = Slave(fmu)
         try:
             inst.initialize(phi=0.05)
             return _run(inst, 0, 40)
@@ -96,8 +96,8 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
     ref_a = alone(torus_build.fmu)
     ref_b = alone(modified_build.fmu)
     assert ref_a != ref_b
-    a = open_fmu(torus_build.fmu, instance_name="a")
-    b = open_fmu(modified_build.fmu, instance_name="b")
+    a = Slave(torus_build.fmu, "a")
+    b = Slave(modified_build.fmu, "b")
     try:
         a.initialize(phi=0.05)
         b.initialize(phi=0.05)
@@ -115,14 +115,14 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
 def test_beside_the_steering_controller_fmu(built_fmus, torus_build):
     if "SteeringController" not in built_fmus:
         pytest.skip("SteeringController is not registered/built yet")
-    inst = open_fmu(torus_build.fmu)
+    inst = Slave(torus_build.fmu)
     try:
         inst.initialize(phi=0.05)
         ref = _run(inst, 0, 40)
     finally:
         inst.close()
-    ctrl = open_fmu(built_fmus["SteeringController"].fmu, instance_name="controller")
-    torus = open_fmu(torus_build.fmu, instance_name="torus")
+    ctrl = Slave(built_fmus["SteeringController"].fmu, "controller")
+    torus = Slave(torus_build.fmu, "torus")
     try:
         ctrl.initialize()
         torus.initialize(phi=0.05)

@@ -13,8 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torus_fmu import paper_wheel
-
-from .helpers import STATE_NAMES, open_fmu
+from torus_fmu.fmi_driver import STATE_NAMES, Slave
 
 
 def _signal(rows):
@@ -45,7 +44,7 @@ def test_simulate_fmu_with_input_signal_equals_a_manual_run(torus_fmu):
     assert abs(res["theta_dot"][50] - quiet["theta_dot"][50]) > 1e-2
     assert abs(res["psi"][-1] - quiet["psi"][-1]) > 1e-3
     # the same inputs set by hand at each communication point give the same numbers
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         # fmpy applies the inputs before initialization too (the initial step size follows)
         inst.initialize(phi=0.05, tau_drive=1.0, tau_steer=0.3)
@@ -65,7 +64,7 @@ def test_simulate_fmu_with_input_signal_equals_a_manual_run(torus_fmu):
 
 
 def test_low_level_api_start_values_parameters_and_outputs(torus_fmu):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         # defaults readable before initialization: the paper's wheel, upright at 3 m/s
         assert inst.get("r", "rho", "m", "Ix", "Iy", "g", "castor_angle") == [
@@ -99,7 +98,7 @@ def test_low_level_api_start_values_parameters_and_outputs(torus_fmu):
 
 
 def test_calculated_outputs_follow_start_values_during_initialization(torus_fmu):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.set(m=10.0, phi=0.2, phi_dot=0.5)
@@ -134,7 +133,7 @@ def test_default_start_is_stable_upright_rolling(torus_fmu):
 
 @pytest.mark.parametrize("phi_max", [1.2, 0.6])
 def test_falling_over_discards_at_the_last_valid_state(torus_fmu, phi_max):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.1, theta_dot=-1.0, phi_max=phi_max)
         t, h, status = 0.0, 0.01, None
@@ -176,7 +175,7 @@ def test_losing_contact_discards_with_zero_normal_load(torus_fmu):
     assert res["time"][-1] < 0.1
     assert abs(res["F_normal"][-1]) < 1e-6 * 14.7 * 9.81
     assert np.all(res["F_normal"][:-1] > 0.0)
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(theta_dot=0.0, phi_dot=6.9)
         with pytest.raises(FMICallException) as info:

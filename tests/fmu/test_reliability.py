@@ -1,8 +1,8 @@
-"""Reliability (issue 7): long runs, many lifecycles, independent instances, isolation.
+"""Reliability: long runs, many lifecycles, independent instances, isolation.
 
 The long parts (10^6 steps, 200 lifecycles) are marked ``slow`` (``pytest -m slow``) and
 also run by ``python bench/stress.py``; a reduced version of each runs by default. The
-measuring code is bench/stress.py's (one implementation for the script and the tests).
+measuring code is :mod:`torus_fmu.stress` (one implementation for the script and the tests).
 
 Memory bounds (measured numbers in the issue report): a long run must not grow the
 Python heap (tracemalloc, after a warm-up) by more than 1 MB per 10^6 steps; a lifecycle
@@ -14,7 +14,6 @@ work-around in base.py it was about 60 kB of heap and 40 kB of RSS per instantia
 from __future__ import annotations
 
 import ast
-import importlib.util
 import json
 import math
 import os
@@ -28,31 +27,11 @@ from pathlib import Path
 
 import pytest
 
-from .driver import DISCARD, ERROR, OK, Slave, cleanup_extracted, extracted
+from torus_fmu import stress
+from torus_fmu.fmi_driver import DISCARD, ERROR, OK, Slave, extracted
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ["RollingTorus", "SteeringController"]
-
-@pytest.fixture(scope="module", autouse=True)
-def _remove_extracted_fmus():
-    """The driver extracts each FMU once; remove the folders after this module (the test
-    session ends with os._exit, see tests/conftest.py, so atexit would not run)."""
-    yield
-    cleanup_extracted()
-
-
-
-@pytest.fixture(scope="module")
-def stress():
-    """bench/stress.py, sharing this package's driver (one logger router, one cache)."""
-    from . import driver
-
-    sys.modules.setdefault("tests.fmu.driver", driver)
-    spec = importlib.util.spec_from_file_location("torus_stress", ROOT / "bench" / "stress.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.Slave is Slave
-    return mod
 
 
 @pytest.fixture(scope="module")
@@ -74,14 +53,14 @@ def _check_long_run(r, steps):
     assert abs(r["final"]["energy_rel_change"]) <= 1e-5  # no input: energy conserved
 
 
-def test_long_run_reduced_no_memory_growth(stress, fmus):
+def test_long_run_reduced_no_memory_growth(fmus):
     """2 x 10^4 steps in one instance (the second half under tracemalloc)."""
     r = stress.long_run(fmus["RollingTorus"], 10_000, trace_steps=10_000, warmup=2000)
     _check_long_run(r, 20_000)
 
 
 @pytest.mark.slow
-def test_a_million_steps_without_memory_growth_or_slowing_down(stress, fmus):
+def test_a_million_steps_without_memory_growth_or_slowing_down(fmus):
     r = stress.long_run(fmus["RollingTorus"], 1_000_000, trace_steps=100_000)
     _check_long_run(r, 1_000_000)
     assert r["rss_growth"] <= 2**20 and r["rss_max_growth"] <= 2**20, r
@@ -98,14 +77,14 @@ def _check_lifecycles(c):
     assert c["py_growth"] <= 4 * 1024 * c["cycles"], c
 
 
-def test_lifecycles_reduced_including_failed_steps(stress, fmus):
+def test_lifecycles_reduced_including_failed_steps(fmus):
     c = stress.lifecycles(fmus, 24)
     _check_lifecycles(c)
     assert sum(c["counts"].values()) == 2 * 24
 
 
 @pytest.mark.slow
-def test_200_lifecycles_in_one_process_including_failures(stress, fmus):
+def test_200_lifecycles_in_one_process_including_failures(fmus):
     c = stress.lifecycles(fmus, 200)
     _check_lifecycles(c)
     assert c["rss_growth"] <= 8 * 1024 * 200, c  # measured ~5.6 kB per cycle

@@ -14,17 +14,9 @@ import math
 
 import pytest
 
-from .driver import DISCARD, ERROR, OK, Slave, cleanup_extracted
+from torus_fmu.fmi_driver import DISCARD, ERROR, OK, Slave
 
 H = 0.01
-
-@pytest.fixture(scope="module", autouse=True)
-def _remove_extracted_fmus():
-    """The driver extracts each FMU once; remove the folders after this module (the test
-    session ends with os._exit, see tests/conftest.py, so atexit would not run)."""
-    yield
-    cleanup_extracted()
-
 
 
 def _torus_inputs(k):

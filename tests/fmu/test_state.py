@@ -6,27 +6,17 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Terminated
 
-from .helpers import open_fmu
-from .reference import manoeuvre_inputs
+from torus_fmu.fmi_driver import Slave
+
+from .reference import run_steps as _run
 
 H = 0.01
 
 
-def _run(inst, k0, n, inputs=manoeuvre_inputs, h=H):
-    """n steps of h from communication point k0 * h; states and some outputs after each."""
-    rows = []
-    for k in range(k0, k0 + n):
-        t = k * h
-        tau_dr, tau_st = inputs(t)
-        inst.set(tau_drive=tau_dr, tau_steer=tau_st)
-        inst.slave.doStep(t, h)
-        rows.append(inst.state() + inst.get("F_normal", "energy", "power"))
-    return rows
-
 
 @pytest.fixture
 def running(torus_fmu):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     inst.initialize(phi=0.05)
     _run(inst, 0, 95)  # stop mid-segment: the solver has looked ahead past t
     yield inst
@@ -52,7 +42,7 @@ def test_serialized_state_restores_into_a_fresh_instance(torus_fmu, running):
     blob = running.slave.serializeFMUstate(state)
     assert isinstance(blob, bytes) and len(blob) > 100
     first = _run(running, 95, 30)
-    fresh = open_fmu(torus_fmu, instance_name="fresh")
+    fresh = Slave(torus_fmu, "fresh")
     try:
         fresh.initialize()  # default start values: the state must bring everything
         restored = fresh.slave.deSerializeFMUstate(blob)
@@ -65,8 +55,8 @@ def test_serialized_state_restores_into_a_fresh_instance(torus_fmu, running):
 
 
 def test_state_restores_parameters_too(torus_fmu):
-    a = open_fmu(torus_fmu, instance_name="a")
-    b = open_fmu(torus_fmu, instance_name="b")
+    a = Slave(torus_fmu, "a")
+    b = Slave(torus_fmu, "b")
     try:
         a.initialize(m=10.0, k2=0.3, phi=0.1)
         _run(a, 0, 10)
@@ -82,7 +72,7 @@ def test_state_restores_parameters_too(torus_fmu):
 
 
 def test_state_before_a_fall_undoes_the_termination(torus_fmu):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.1, theta_dot=-1.0)
         state = inst.slave.getFMUstate()
@@ -103,7 +93,7 @@ def test_state_before_a_fall_undoes_the_termination(torus_fmu):
 
 
 def test_reset_gives_a_fresh_instance(torus_fmu):
-    inst = open_fmu(torus_fmu)
+    inst = Slave(torus_fmu)
     try:
         inst.initialize(phi=0.05)
         first = _run(inst, 0, 50)

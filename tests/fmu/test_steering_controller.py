@@ -28,8 +28,7 @@ from fmpy.fmi2 import fmi2Discard, fmi2Error
 from fmpy.validation import validate_fmu
 
 from torus_fmu import analysis, control, paper_wheel
-
-from .helpers import STATE_NAMES, open_fmu
+from torus_fmu.fmi_driver import STATE_NAMES, Slave
 
 DEG = math.pi / 180.0
 PHI18 = 18.0 * DEG
@@ -56,8 +55,8 @@ def turn():
 
 def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_start=None):
     """Run the coupled FMUs; returns arrays of t, the measurements and the torques."""
-    tor = open_fmu(torus_path, "torus")
-    ctl = open_fmu(ctrl_path, "controller")
+    tor = Slave(torus_path, "torus")
+    ctl = Slave(ctrl_path, "controller")
     try:
         tor.initialize(**dict(zip(STATE_NAMES, y0)))
         m = tor.get(*MEAS)
@@ -260,8 +259,8 @@ def _ctrl_run(inst, k0, n, h=0.01):
 
 
 def test_state_get_set_and_serialize_continue_bit_for_bit(ctrl_fmu):
-    inst = open_fmu(ctrl_fmu)
-    fresh = open_fmu(ctrl_fmu, instance_name="fresh")
+    inst = Slave(ctrl_fmu)
+    fresh = Slave(ctrl_fmu, "fresh")
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         _ctrl_run(inst, 0, 45)
@@ -283,13 +282,13 @@ def test_state_get_set_and_serialize_continue_bit_for_bit(ctrl_fmu):
 
 @pytest.mark.parametrize("name", ["phi", "theta_dot", "speed", "phi_ref", "speed_ref"])
 def test_non_finite_input_is_refused_and_the_run_continues(ctrl_fmu, name):
-    ref_inst = open_fmu(ctrl_fmu)
+    ref_inst = Slave(ctrl_fmu)
     try:
         ref_inst.initialize(phi_ref=0.3, speed_ref=0.54)
         ref = _ctrl_run(ref_inst, 0, 30)
     finally:
         ref_inst.close()
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         rows = _ctrl_run(inst, 0, 15)
@@ -308,7 +307,7 @@ def test_non_finite_input_is_refused_and_the_run_continues(ctrl_fmu, name):
 
 @pytest.mark.parametrize("step", [0.0, -0.005, math.nan])
 def test_bad_step_is_refused_without_losing_state(ctrl_fmu, step):
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         _ctrl_run(inst, 0, 10)
@@ -330,7 +329,7 @@ def test_bad_step_is_refused_without_losing_state(ctrl_fmu, step):
     ({"roll_ref_omega": 0.0}, "must be > 0"),
 ])
 def test_invalid_parameters_are_refused_at_initialization(ctrl_fmu, values, word):
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(**values)
         errors = inst.texts(status=fmi2Error)
@@ -353,8 +352,8 @@ def test_another_wheel_is_redesigned_at_initialization_and_controlled(torus_path
     assert np.max(ev.real) > 0.5  # unstable open loop for this wheel too
     v = model.speed(PHI18, thd, psid)
     y0 = [PHI18 + 1.0 * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, thd, psid]
-    tor = open_fmu(torus_path, "torus")
-    ctl = open_fmu(ctrl_fmu, "controller")
+    tor = Slave(torus_path, "torus")
+    ctl = Slave(ctrl_fmu, "controller")
     try:
         tor.initialize(**dict(zip(STATE_NAMES, y0)), **wheel)
         m = tor.get(*MEAS)
@@ -397,7 +396,7 @@ def test_constant_references_from_start_values_with_simulate_fmu(ctrl_fmu):
 def test_torques_are_computed_in_initialization_mode(ctrl_fmu):
     """Initial unknowns: a master exchanging values in initialization mode sees the torques
     the law gives for the start values, the same as right after initialization."""
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.set(phi_ref=0.3, speed_ref=0.54)
@@ -415,7 +414,7 @@ def test_torques_are_computed_in_initialization_mode(ctrl_fmu):
 def test_references_outside_the_schedule_are_clamped_with_a_warning(ctrl_fmu):
     from fmpy.fmi2 import fmi2Warning
 
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.0, speed_ref=0.54, theta_dot=-1.8, speed=0.54)
         for k in range(200):
