@@ -32,6 +32,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from torus_fmu.process import exit_process
-
-    exit_process(main())  # not sys.exit: the cross-check run loads the FMU (torus_fmu.process)
+    sys.exit(main())

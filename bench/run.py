@@ -1,7 +1,8 @@
 """Run the benchmarks: ``python bench/run.py [--size tiny|full]`` (same as ``torus-fmu bench``)."""
 
+import sys
+
 from torus_fmu.bench import main
-from torus_fmu.process import exit_process
 
 if __name__ == "__main__":
-    exit_process(main())  # not sys.exit: see torus_fmu.process
+    sys.exit(main())

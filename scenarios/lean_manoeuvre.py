@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -151,6 +152,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from torus_fmu.process import exit_process
-
-    exit_process(main())  # not sys.exit: see torus_fmu.process
+    sys.exit(main())

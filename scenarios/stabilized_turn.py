@@ -26,6 +26,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -251,6 +252,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from torus_fmu.process import exit_process
-
-    exit_process(main())  # not sys.exit: see torus_fmu.process
+    sys.exit(main())

@@ -37,25 +37,3 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
-
-
-# ---------------------------------------------------------------------- process exit
-# pythonfmu 0.7.0's FMU binary runs a faulty library destructor at process exit
-# (finalizePythonInterpreter in _dl_fini, after Python is finalized; upstream
-# NTNU-IHB/PythonFMU issue 229) that sometimes aborts the process: a green test session
-# would then exit with -6. Like the project's own commands (torus_fmu.process), the test
-# session ends with os._exit and the exit status pytest computed, after pytest has written
-# its summary; nothing else is skipped.
-_EXIT_STATUS: dict[str, int] = {}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT_STATUS["status"] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    if "status" in _EXIT_STATUS and not hasattr(config, "workerinput"):
-        from torus_fmu.process import exit_process
-
-        exit_process(_EXIT_STATUS["status"])

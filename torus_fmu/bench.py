@@ -342,6 +342,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from .process import exit_process
-
-    exit_process(main())  # not sys.exit: see torus_fmu.process
+    sys.exit(main())

@@ -445,11 +445,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """Console-script entry point: :func:`main`, then leave without the C library's exit
-    handlers (see :mod:`torus_fmu.process`: pythonfmu's destructor can abort at exit)."""
-    from .process import exit_process
-
-    exit_process(main())
+    """Console-script entry point: :func:`main`'s status is the exit status."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -36,6 +36,9 @@ TOLERANCE = 1e-8
 MAX_STEP = 0.1
 #: roll angle (rad) whose reaching ends the run: the wheel fell over
 PHI_MAX = 1.2
+#: friction coefficient of the road (a dry road) the validity monitor checks mu_required
+#: against
+MU_ROAD = 1.0
 
 # ----------------------------------------------------------------- the steering controller
 #: torque limits (N m): |tau_steer| and |tau_drive| are saturated there; also the torque

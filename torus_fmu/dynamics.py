@@ -318,6 +318,17 @@ class TorusModel:
         rho, c2, c3 = p.profile.geometry(phi)
         return _normal_load(p.m, p.g, rho, c2, c3, phid, phidd)
 
+    def contact_force_of(self, y: list, f: list) -> tuple[float, float, float]:
+        """The contact force ``(F_long, F_lat, F_normal)`` (N) at the full state ``y`` whose
+        derivative ``f`` (the right-hand side, accelerations in ``f[5:8]``) is known:
+        :meth:`contact_force` without solving (6) again (the FMU's validity monitor
+        evaluates it at every internal step)."""
+        p = self.params
+        phi = y[0]
+        rho, c2, c3, c4 = self.geometry(phi)
+        return _contact_force(p.m, p.g, rho, math.sin(phi), c2, c3, c4, y[5], y[6], y[7],
+                              f[5], f[6], f[7])
+
     def mu_required(self, phi: float, phid: float, thd: float, psid: float,
                     tau_dr: float = 0.0, tau_st: float = 0.0) -> float:
         """Friction coefficient the no-slip assumption needs, |tangential| / normal (1).

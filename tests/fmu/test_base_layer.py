@@ -57,7 +57,7 @@ def tiny(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("tiny")
     src = tmp / "tiny_slave.py"
     src.write_text(TINY)
-    return build_fmu(FmuSpec("Tiny", "torus_fmu.fmu.tiny_slave", core_modules=(), source=src),
+    return build_fmu(FmuSpec("Tiny", "torus_fmu.fmu.tiny_slave", source=src),
                      tmp / "dist", cross_check=False)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import html
 import math
 import subprocess
 import sys
@@ -66,6 +67,9 @@ def test_model_description_is_complete(torus_fmu):
     for sv in svs:
         spec = specs[sv.get("name")]
         assert sv.get("description"), spec.name
+        if spec.type != "Real":  # Integer, Boolean: no unit
+            assert sv.find(spec.type) is not None and sv.find("Real") is None, spec.name
+            continue
         real = sv.find("Real")
         assert real.get("unit") == spec.unit and real.get("unit") in units, spec.name
     by_name = {sv.get("name"): sv for sv in svs}
@@ -90,7 +94,7 @@ def test_model_description_is_complete(torus_fmu):
     initial = {int(u.get("index")) for u in root.find("ModelStructure/InitialUnknowns")}
     assert initial == {index[n] for n in ("z", "speed", "x_contact", "y_contact", "F_long",
                                           "F_lat", "F_normal", "mu_required", "energy",
-                                          "power")}
+                                          "power", "no_slip")}
 
 
 def test_integer_and_boolean_variables_are_never_continuous(built_fmus):
@@ -118,8 +122,13 @@ def test_the_fmu_carries_its_own_hashed_core_and_no_torus_fmu_import(torus_build
                    if n.startswith(f"resources/{torus_build.package}/") and n.endswith(".py")}
     assert module == torus_build.module and module.startswith("rolling_torus_")
     assert torus_build.package.startswith("_tfcore_")
+    layer = ("base", "lifecycle", "pythonfmu_compat", "variables")
     assert {f"resources/{torus_build.package}/{m}.py" for m in
-            ("base", "profiles", "dynamics", "integrator")} <= set(sources)
+            ("defaults", "profiles", "dynamics", "integrator")} | {
+        f"resources/{torus_build.package}/fmu/{m}.py" for m in layer} <= set(sources)
+    # the build derives the list from the slave's import closure: exactly these
+    assert torus_build.spec.vendored_modules == (
+        "defaults", "dynamics", *(f"fmu.{m}" for m in layer), "integrator", "profiles")
     for src in [slave_src, *sources.values()]:
         for node in ast.walk(ast.parse(src)):
             if isinstance(node, ast.ImportFrom) and node.module:
@@ -175,3 +184,21 @@ def test_build_all_skips_missing_slaves_and_refuses_unvendored_imports(tmp_path,
         build_fmu(FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", source=bad_src),
                   tmp_path, cross_check=False)
     assert not (tmp_path / "RollingTorus.fmu").exists()
+
+
+def test_the_status_table_is_written_once(built_fmus):
+    """torus_fmu.fmu.status.STATUS_TABLE is the one description of the FMI statuses: the
+    README and docs/behaviour.md carry it verbatim, every FMU's documentation has it, and
+    no slave describes statuses on its own."""
+    from torus_fmu.fmu.status import STATUS_TABLE, markdown_table
+
+    for doc in (ROOT / "README.md", ROOT / "docs" / "behaviour.md"):
+        text = doc.read_text()
+        block = text.split("<!-- status-table -->\n", 1)[1].split("<!-- /status-table -->")[0]
+        assert block == markdown_table(), doc
+    for result in built_fmus.values():
+        with zipfile.ZipFile(result.fmu) as z:
+            page = z.read("documentation/index.html").decode()
+        assert page.count("<h2>Status codes</h2>") == 1, result.fmu
+        for case, outcome in STATUS_TABLE:
+            assert html.escape(case) in page and html.escape(outcome) in page

@@ -1,4 +1,4 @@
-"""FMI call sequence (issue 7): calls made in the wrong state are refused with a message.
+"""FMI call sequence: calls made in the wrong state are refused with a message.
 
 pythonfmu 0.7.0's wrapper returns fmi2OK from every call except doStep (Discard) and an
 escaping exception (Fatal, which must never happen), so "refused" means: the call

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of both FMUs through the FMI interface (issue 7, hypothesis).
+"""Property-based fuzzing of both FMUs through the FMI interface (hypothesis).
 
 Each example instantiates the FMU through fmpy (the extracted folder is reused), sets
 fuzzed parameters and start values (mostly near the nominal ones, often hostile: NaN,
@@ -280,7 +280,7 @@ def _fuzz_test(model, n_default, n_slow, slow):
         STATS.pop(model, None)
         run()
         s = STATS[model]
-        with capsys.disabled():  # the counts of the report (issue 7)
+        with capsys.disabled():  # the counts, for the reliability report
             print(f"\n[fuzz{' wide' if slow else ''}] {model}: {s['examples']} examples, "
                   f"{s['calls']} FMI calls, {s['non_ok']} non-OK statuses, "
                   f"{s['init_failed']} failed initializations, {s['resets']} resets, "
@@ -324,9 +324,7 @@ case("rt_huge_start_time", rt, {{}}, [(1e300, 0.01)], t_start=1e300)
 if sc:
     case("sc_step_1e300", sc, {{}}, [(0.0, 1e300)], {{"speed_ref": 0.0}})
 print(json.dumps(out))
-import os
-sys.stdout.flush()
-os._exit(0)  # pythonfmu's exit-time destructor may abort the process (torus_fmu.process)
+sys.exit(0)
 """
 
 

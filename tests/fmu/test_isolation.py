@@ -39,9 +39,7 @@ res = fmpy.simulate_fmu({fmu!r}, stop_time=1.0, output_interval=0.01,
 print(json.dumps({{"final": [float(res[n][-1]) for n in {names!r}], "n": len(res),
                   "host": torus_fmu.__file__,
                   "core": sorted(m for m in sys.modules if m.startswith("_tfcore_"))}}))
-import os  # end like torus_fmu.process (which the fake host cannot import): pythonfmu's
-sys.stdout.flush()  # library destructor can abort a normal exit
-os._exit(0)
+sys.exit(0)  # a normal end (the FMUs make it safe, see torus_fmu.fmu.pythonfmu_compat)
 """
 
 
@@ -59,7 +57,8 @@ def test_a_different_torus_fmu_in_the_host_changes_nothing(torus_build, tmp_path
     assert got["host"].startswith(str(fake))
     assert got["core"] == [torus_build.package] + [
         f"{torus_build.package}.{m}"
-        for m in ("base", "defaults", "dynamics", "integrator", "profiles")]
+        for m in ("defaults", "dynamics", "fmu", "fmu.base", "fmu.lifecycle",
+                  "fmu.pythonfmu_compat", "fmu.variables", "integrator", "profiles")]
     import fmpy
 
     res = fmpy.simulate_fmu(str(torus_build.fmu), stop_time=1.0, output_interval=0.01,
@@ -74,10 +73,10 @@ def modified_build(tmp_path_factory):
     """RollingTorus built from a modified slave (drive torque doubled): same names, new code."""
     tmp = tmp_path_factory.mktemp("modified")
     src = (ROOT / "torus_fmu/fmu/rolling_torus.py").read_text()
-    old = "ev = st.advance(t1, (self.tau_drive, self.tau_steer))"
-    assert old in src
+    old = "args = (self.tau_drive, self.tau_steer)\n        if args != st.solver.args"
+    assert src.count(old) == 1
     path = tmp / "rolling_torus.py"
-    path.write_text(src.replace(old, "ev = st.advance(t1, (2.0 * self.tau_drive, self.tau_steer))"))
+    path.write_text(src.replace(old, old.replace("(self.tau_drive", "(2.0 * self.tau_drive")))
     return build_fmu(FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", source=path),
                      tmp / "dist", cross_check=False)
 

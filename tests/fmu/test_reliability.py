@@ -202,9 +202,7 @@ for name, (unzipdir, start, outputs) in {runs!r}.items():
 out["core"] = sorted(m for m in sys.modules if m.startswith("_tfcore_"))
 out["host"] = torus_fmu.__file__
 print(json.dumps(out))
-import os
-sys.stdout.flush()
-os._exit(0)  # pythonfmu's exit-time destructor may abort the process (torus_fmu.process)
+sys.exit(0)
 """
 
 RUN_SPEC = {
@@ -341,19 +339,24 @@ def _vendored_sources(fmu: Path) -> dict[str, str]:
 
 
 DANGEROUS = {"eval", "exec", "compile", "__import__", "execfile", "input", "breakpoint"}
+#: the one module allowed ctypes and os: the exit-time fix dlopens the FMU binary that is
+#: already loaded (RTLD_NOLOAD) and reads /proc/self/maps (torus_fmu.fmu.pythonfmu_compat)
+EXIT_FIX_MODULE = "/fmu/pythonfmu_compat.py"
+EXIT_FIX_IMPORTS = {"ctypes", "os"}
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_the_fmu_never_evaluates_strings(fmus, model):
     """No eval/exec/compile/__import__ anywhere in the FMU's Python code (the vendored core,
     the slave module and the bundled pythonfmu package), and no importlib/pickle/
-    subprocess/os/json-free ``loads`` in the project's own part; no String variables (so
+    subprocess/json-free ``loads`` in the project's own part, nor ctypes/os outside the
+    exit-time fix (EXIT_FIX_MODULE); no String variables (so
     no string from a parameter can reach code at all), fmi2SetString is refused and a
     payload string set through it has no effect."""
     _need(fmus, model)
     sources = _vendored_sources(fmus[model])
     assert any(n.startswith("resources/_tfcore_") for n in sources)
-    found = []
+    found, exit_fix = [], set()
     for name, src in sources.items():
         ours = not name.startswith("resources/pythonfmu/")
         for node in ast.walk(ast.parse(src)):
@@ -371,10 +374,15 @@ def test_the_fmu_never_evaluates_strings(fmus, model):
                 mods = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                     [node.module or ""]
                 for mod in mods:
-                    if mod.split(".")[0] in {"pickle", "marshal", "subprocess", "importlib",
-                                             "ctypes", "shelve", "os"}:
-                        found.append(f"{name}:{node.lineno}: import {mod}")
+                    top = mod.split(".")[0]
+                    if top in {"pickle", "marshal", "subprocess", "importlib", "ctypes",
+                               "shelve", "os"}:
+                        if top in EXIT_FIX_IMPORTS and name.endswith(EXIT_FIX_MODULE):
+                            exit_fix.add(top)
+                        else:
+                            found.append(f"{name}:{node.lineno}: import {mod}")
     assert found == []
+    assert exit_fix == EXIT_FIX_IMPORTS  # the exit-time fix is there, and only there
     with zipfile.ZipFile(fmus[model]) as z:
         md = z.read("modelDescription.xml").decode()
     assert "<String" not in md

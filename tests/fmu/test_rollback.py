@@ -1,4 +1,4 @@
-"""Rollback as masters use it (issue 7), for both FMUs, bit for bit.
+"""Rollback as masters use it, for both FMUs, bit for bit.
 
 A master with step rejection or an iterative coupling does: get the state at t_k, step
 to t_k + h, find the step unacceptable, set the state back, step again with a different

@@ -90,10 +90,10 @@ def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_sta
 # ---------------------------------------------------------------------- interface
 def test_validates_clean(ctrl_fmu):
     assert validate_fmu(str(ctrl_fmu)) == []
-    out = subprocess.run([sys.executable, "-m", "fmpy.command_line", "validate", str(ctrl_fmu)],
-                         capture_output=True, text=True)
-    if out.returncode == 0:
-        assert "No problems found" in out.stdout
+    out = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(ctrl_fmu)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "No problems found" in out.stdout
 
 
 def test_interface_matches_the_rolling_torus(ctrl_fmu, torus_path):
@@ -152,8 +152,7 @@ def test_runs_with_torus_fmu_unimportable_in_the_host(ctrl_fmu, tmp_path):
         f"r = fmpy.simulate_fmu({str(ctrl_fmu)!r}, stop_time=0.1, output_interval=0.01,\n"
         "    start_values={'phi': 0.02, 'speed': 2.9}, output=['tau_steer', 'tau_drive'])\n"
         "print(float(r['tau_steer'][-1]), float(r['tau_drive'][-1]))\n"
-        # end like torus_fmu.process (unimportable here): pythonfmu's destructor can abort
-        "import os; sys.stdout.flush(); os._exit(0)\n")
+        "sys.exit(0)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr

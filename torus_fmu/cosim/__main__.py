@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 
 from .engines import ENGINES, compare_engines
@@ -32,6 +33,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from torus_fmu.process import exit_process
-
-    exit_process(main())  # not sys.exit: see torus_fmu.process
+    sys.exit(main())

@@ -1,62 +1,24 @@
 """The shared FMI 2.0 co-simulation layer of the project's pythonfmu slaves.
 
 Every FMU of the project (``RollingTorus``, ``SteeringController``) derives from
-:class:`FmuSlaveBase` and declares its interface once, as a tuple of :class:`Var`
-in the class attribute ``VARIABLES`` (name, causality, unit, description, start,
-...). This module then does everything FMI-specific that is not physics:
+:class:`FmuSlaveBase` and declares its interface once, as a tuple of
+:class:`~torus_fmu.fmu.variables.Var` in the class attribute ``VARIABLES``. This module
+does everything FMI-specific that is not physics, from four smaller ones:
 
-* registers the variables with pythonfmu and keeps their values as plain instance
-  attributes (``self.<name>``), with fast list-based ``get_real``/``set_real``;
-* the lifecycle: instantiated -> initialization -> stepping -> terminated, with the
-  rules of which variable may be set when (FMI 2.0 section 4.2.4);
-* validation at the call that brings a bad value (non-finite reals, the ``check``
-  of a :class:`Var`, wrong-phase sets, wrong time or step in ``do_step``);
-* never lets a Python exception escape into pythonfmu's C wrapper (that would be
-  fmi2Fatal and leaves the instance in a state where freeing it can crash the host);
-* logging in the categories FMI tools expect (:data:`LOG_CATEGORIES`);
-* the FMU state (get/set/serialize) as a JSON-safe dict: all variables, the
-  lifecycle, and the model's own internals from :meth:`FmuSlaveBase.get_model_state`.
+* :mod:`torus_fmu.fmu.variables` -- the ``Var`` declaration and value checks;
+* :mod:`torus_fmu.fmu.lifecycle` -- the call-state table and its one check;
+* :mod:`torus_fmu.fmu.status` -- the status each failure gives, written once (the FMU
+  documentation and the README are made from or checked against it);
+* :mod:`torus_fmu.fmu.pythonfmu_compat` -- every work-around for pythonfmu 0.7.0's C
+  wrapper (the ``<0.8`` pin has that one file to revisit).
 
-What FMI status each failure gives (pythonfmu 0.7.0's wrapper can only return
-fmi2OK, fmi2Discard -- ``do_step`` returned False, the FMU then reports
-terminated -- or fmi2Fatal for an escaping exception, which we never allow):
-
-=============================================  ==================================
-bad input                                      what happens
-=============================================  ==================================
-non-finite real, value failing ``Var.check``,  refused (old value kept), logged
-set of a fixed parameter after initialization  with fmi2Error in logStatusError;
-or of a calculated output                      the set call itself returns fmi2OK
-                                               (wrapper limitation). A refused
-                                               *input* blocks the next do_step
-                                               (fmi2Discard, state kept) until a
-                                               valid value is set; a refused
-                                               *parameter/start value* makes
-                                               exit_initialization_mode log an
-                                               error and every do_step discard.
-invalid parameter combination                  exit_initialization_mode logs
-(:meth:`FmuSlaveBase.setup_model` problems)    fmi2Error; every do_step returns
-                                               fmi2Discard, nothing integrated.
-do_step with step_size <= 0 / non-finite, or   logged fmi2Error, fmi2Discard,
-current_time != last communication point, or   state unchanged (a corrected call
-a step :meth:`FmuSlaveBase.check_step` refuses continues normally).
-(e.g. one that would not finish)
-call in the wrong state: fmi2SetupExperiment   refused with a logged fmi2Error
-after fmi2EnterInitializationMode, enter twice (the call returns fmi2OK, wrapper
-or after initialization, exit without enter,   limitation), nothing changes; doStep
-doStep before initialization or after          before/after: fmi2Discard as above.
-terminate
-an FMU state that is unreadable, of another    fmi2SetFMUstate logs fmi2Error and
-FMU, or has wrong types (tampered bytes)       keeps the current state.
-terminal event in :meth:`advance`              state/outputs at the event, logged
-                                               (logEvents + logStatusDiscard),
-                                               fmi2Discard, terminated.
-exception in the model (solver failure), or    logged fmi2Error, fmi2Discard,
-a step whose outputs are not finite            outputs at the last communication
-(``VALIDATE_OUTPUTS``)                         point, terminated.
-non-finite outputs at the initial state        exit_initialization_mode logs
-                                               fmi2Error; every do_step discards.
-=============================================  ==================================
+Here: registration of the variables with pythonfmu (values live in plain instance
+attributes ``self.<name>``, with fast list-based ``get_real``/``set_real``); validation
+at the call that brings a bad value; no Python exception ever escapes into the C wrapper
+(that would be fmi2Fatal and leaves the instance in a state where freeing it can crash
+the host); logging in the categories FMI tools expect (:data:`LOG_CATEGORIES`); the FMU
+state (get/set/serialize) as a JSON-safe dict: all variables, the lifecycle, and the
+model's own internals from :meth:`FmuSlaveBase.get_model_state`.
 
 A subclass implements (all optional except :meth:`advance`):
 
@@ -78,58 +40,45 @@ A subclass implements (all optional except :meth:`advance`):
     a message refuses the step before it starts (state kept, not terminated),
     e.g. when it could not finish in reasonable time.
 
-With ``VALIDATE_OUTPUTS = True`` (the default) every completed step computes the
-lazy outputs and checks that all Real outputs are finite (a model may switch it
-off and check cheaper itself); exit_initialization_mode always checks them.
+With ``VALIDATE_OUTPUTS = True`` (the default) every completed step computes the lazy
+outputs and checks that all Real outputs are finite, the model state being saved before
+each step and restored when they are not (a model may switch it off and check cheaper
+itself); exit_initialization_mode always checks them.
 
-With ``VALIDATE_OUTPUTS`` the model state is saved before each step and restored when
-the outputs fail the check. Messages of one kind (status, category, first words) are
-capped at ``MAX_REPEATED_MESSAGES`` per instance (the last one says so).
-
-Work-arounds for pythonfmu 0.7.0's C wrapper (measured, see tests/fmu/test_reliability.py
-and bench/stress.py):
-
-* on every fmi2Instantiate it inserts the resources folder into ``sys.path`` again
-  (``__init__`` removes the duplicates) and re-executes the slave module's source with
-  the module namespace as globals and a fresh dict as locals (``findClass``). That scan
-  leaks a list and two strings per MRO entry of every class in the fresh dict, so each
-  instantiation used to leak a whole new slave class (about 40 kB RSS). The metaclass of
-  :class:`FmuSlaveBase` returns the class defined the first time instead and drops the
-  other classes from that dict; about 1.5 kB per instantiation remain.
-* ``findClass`` also Py_DECREFs the borrowed module namespace once per instantiation
-  (its reference count falls by one per instance); the leaked classes used to mask
-  this, now the metaclass keeps one reference per re-execution (else the namespace is
-  freed after a few instances and the host crashes).
-* the wrapper never releases the text of a logged message (about 150 B per message),
-  hence the cap on repeated messages.
-* ``Fmi2Slave.__init__`` calls ``uuid1()``, which makes libuuid open
-  ``/var/lib/libuuid/clock.txt`` for writing, outside the FMU's folder: ``__init__``
-  sets the same attributes with ``uuid4()``.
-
-A slave module should define no classes besides its slave class (each would be
-scanned at every instantiation).
-
-This module imports only the standard library and pythonfmu: the build copies it
-into each FMU (under a content-hashed package name) next to the physics core.
+This module imports only the standard library, pythonfmu and its sibling modules: the
+build copies them into each FMU (under a content-hashed package name) next to the
+physics core.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import sys
-import uuid
-from collections import OrderedDict
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
+from .lifecycle import (
+    INITIALIZATION,
+    INSTANTIATED,
+    INVALID,
+    PHASES,
+    SET_FIXED,
+    STEPPING,
+    TERMINATED,
+    refusal,
+)
+from .pythonfmu_compat import CompatSlave
+from .variables import Var, finite, non_negative, positive, typed
+
 __all__ = [
+    "INITIALIZATION",
+    "INSTANTIATED",
+    "INVALID",
     "LOG_CATEGORIES",
+    "STEPPING",
+    "TERMINATED",
     "FmuSlaveBase",
     "Var",
     "finite",
@@ -147,11 +96,6 @@ LOG_CATEGORIES: dict[str, str] = {
     "logAll": "All messages.",
 }
 
-# lifecycle phases
-INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, INVALID = (
-    "instantiated", "initialization", "stepping", "terminated", "invalid")
-
-_PHASES = (INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, INVALID)
 #: version of the FMU state layout (``_get_fmu_state``); a state of another layout is refused
 STATE_FORMAT = 1
 
@@ -160,131 +104,7 @@ _VARIABILITY = {v.name: v for v in Fmi2Variability}
 _INITIAL = {i.name: i for i in Fmi2Initial}
 
 
-def finite(value: float) -> str | None:
-    """``Var.check`` helper: None when finite (non-finite reals are always refused)."""
-    return None if math.isfinite(value) else "must be finite"
-
-
-def positive(value: float) -> str | None:
-    """``Var.check`` helper: the value must be > 0."""
-    return None if value > 0.0 else "must be > 0"
-
-
-def non_negative(value: float) -> str | None:
-    """``Var.check`` helper: the value must be >= 0."""
-    return None if value >= 0.0 else "must be >= 0"
-
-
-@dataclass(frozen=True)
-class Var:
-    """One scalar variable of an FMU interface.
-
-    Parameters
-    ----------
-    name:
-        FMI name, also the instance attribute holding the value.
-    causality:
-        ``"parameter"``, ``"input"``, ``"output"`` or ``"local"``.
-    unit:
-        unit name of the model description's UnitDefinitions (see
-        :data:`torus_fmu.fmu.model_description.UNITS`), e.g. ``"rad"``, ``"N.m"``;
-        ``"1"`` for dimensionless; ignored for Integer/Boolean.
-    description:
-        one line for the model description and the HTML documentation.
-    start:
-        start value (parameters, inputs, outputs with ``initial="exact"``); for
-        calculated outputs the value before the first step.
-    variability:
-        default: ``"fixed"`` for parameters, ``"continuous"`` for real inputs and
-        outputs, ``"discrete"`` for Integer/Boolean inputs and outputs.
-    initial:
-        ``"exact"`` for outputs whose start value is the initial condition (then
-        settable before exit_initialization_mode); default None (pythonfmu /
-        FMI default: exact for parameters, calculated for outputs).
-    type:
-        ``"Real"``, ``"Integer"`` or ``"Boolean"``.
-    check:
-        optional ``f(value) -> message | None``; a message refuses the value.
-    lazy:
-        output computed by ``compute_outputs()`` on demand (at most once per step).
-    depends_on_inputs:
-        output with direct feedthrough from the inputs (model structure).
-    min, max:
-        optional bounds written into the model description.
-    """
-
-    name: str
-    causality: str
-    unit: str = "1"
-    description: str = ""
-    start: float = 0.0
-    variability: str | None = None
-    initial: str | None = None
-    type: str = "Real"
-    check: Callable[[float], str | None] | None = None
-    lazy: bool = False
-    depends_on_inputs: bool = False
-    min: float | None = None
-    max: float | None = None
-
-    @property
-    def fmi_variability(self) -> str:
-        """The variability written to the model description."""
-        if self.variability is not None:
-            return self.variability
-        if self.causality == "parameter":
-            return "fixed"
-        return "continuous" if self.type == "Real" else "discrete"
-
-    @property
-    def settable_before_init_only(self) -> bool:
-        """Fixed parameters and exact outputs: settable only before initialization ends."""
-        return (self.causality == "parameter" and self.fmi_variability == "fixed") or (
-            self.causality == "output" and self.initial == "exact")
-
-
-#: (id of the defining module namespace, qualname) -> slave class (see _SlaveMeta)
-_DEFINED: dict[tuple[int, str], type] = {}
-#: one reference to the module namespace per re-execution by the wrapper (see _SlaveMeta)
-_WRAPPER_REFS: list[dict] = []
-
-
-class _SlaveMeta(type(Fmi2Slave)):
-    """Metaclass of the slaves: a class statement executed again in the same module
-    namespace (pythonfmu's wrapper re-executes the slave module on every instantiation)
-    gives the class it defined the first time instead of a new, leaked class."""
-
-    def __new__(mcls, name, bases, namespace, **kwargs):
-        frame = sys._getframe(1)
-        defining = frame.f_globals
-        key = (id(defining), namespace.get("__qualname__", name))
-        old = _DEFINED.get(key)
-        if (old is not None and frame.f_locals is not defining
-                and old.__module__ == namespace.get("__module__")):
-            # the wrapper's re-execution: module namespace as globals, a fresh dict as
-            # locals. It also Py_DECREFs the borrowed module dict once per execution
-            # (measured: the dict's reference count falls by one per instantiation); the
-            # leaked classes used to hold that reference, now this list does.
-            _WRAPPER_REFS.append(defining)
-            # the wrapper then leaks a list and two strings per MRO entry of every class
-            # in that fresh locals dict: drop the imported ones (later code of the module
-            # finds them in the module namespace all the same)
-            try:
-                scope = frame.f_locals
-                for n in [n for n, v in scope.items() if isinstance(v, type)]:
-                    del scope[n]
-            except Exception:  # noqa: BLE001 - housekeeping only
-                pass
-            cell = namespace.get("__classcell__")  # zero-argument super() in the body
-            if cell is not None:
-                cell.cell_contents = old
-            return old
-        cls = super().__new__(mcls, name, bases, namespace, **kwargs)
-        _DEFINED[key] = cls
-        return cls
-
-
-class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
+class FmuSlaveBase(CompatSlave):
     """Base of the project's pythonfmu co-simulation slaves (see the module doc).
 
     Subclasses set ``VARIABLES`` (tuple of :class:`Var`) and optionally
@@ -309,24 +129,7 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
     log_categories = dict(LOG_CATEGORIES)
 
     def __init__(self, **kwargs: Any) -> None:
-        # Fmi2Slave.__init__ (pythonfmu 0.7.0), except for its ``self.guid = uuid1()``: at
-        # every instantiation uuid1 lets libuuid open /var/lib/libuuid/clock.txt with
-        # O_RDWR|O_CREAT, a file write outside the FMU's folder (seen with strace). The
-        # GUID is only used when building; uuid4 needs no file.
-        self.vars = OrderedDict()
-        self.instance_name = kwargs["instance_name"]
-        self.resources = kwargs.get("resources", None)
-        self.visible = kwargs.get("visible", False)
-        self.log_queue = []
-        self.guid = uuid.uuid4()
-        self.author: str | None = None
-        self.license: str | None = None
-        self.version: str | None = None
-        self.copyright: str | None = None
-        self.modelName: str | None = self.__class__.__name__
-        self.description: str | None = None
-        self.default_experiment = None
-        _dedupe_sys_path(kwargs.get("resources"))
+        super().__init__(**kwargs)
         cls = type(self)
         self.author = cls.AUTHOR
         self.version = cls.VERSION
@@ -341,9 +144,8 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         self._attr: list[str] = []
         self._kind: list[str] = []
         self._lazy_vr: set[int] = set()
-        self._input_vr: set[int] = set()
         for spec in cls.VARIABLES:
-            setattr(self, spec.name, _typed(spec.type, spec.start))
+            setattr(self, spec.name, typed(spec.type, spec.start))
             kwargs_v = dict(causality=_CAUSALITY[spec.causality],
                             variability=_VARIABILITY[spec.fmi_variability],
                             description=spec.description or None)
@@ -356,8 +158,6 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
             self._kind.append(spec.type)
             if spec.lazy:
                 self._lazy_vr.add(len(self._specs) - 1)
-            if spec.causality == "input":
-                self._input_vr.add(len(self._specs) - 1)
         self._by_name = {s.name: i for i, s in enumerate(self._specs)}
         self._fast_inputs = {i: s.name for i, s in enumerate(self._specs)
                              if s.causality == "input" and s.type == "Real" and s.check is None}
@@ -371,30 +171,8 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         self._outputs_dirty = bool(self._lazy_vr)
         #: names refused at a set call and not corrected since -> message
         self._refused: dict[str, str] = {}
-        #: message kind -> count (see log: repeated messages are capped)
-        self._log_counts: dict[tuple, int] = {}
 
     # ------------------------------------------------------------------ logging
-    #: messages of one kind (status, category, first words) logged before the rest are
-    #: suppressed: pythonfmu 0.7.0's wrapper never releases a logged message's text, so a
-    #: master repeating a refused call for ever would otherwise grow the memory for ever
-    MAX_REPEATED_MESSAGES: ClassVar[int] = 100
-
-    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None,
-            debug: Any = None) -> None:
-        """pythonfmu's log, with ``%`` escaped: the wrapper passes the text to the FMI
-        logger callback as a printf format string. Repeated kinds are capped (above)."""
-        text = str(msg)
-        key = (int(status), category, text[:24])
-        n = self._log_counts.get(key, 0) + 1
-        if n > self.MAX_REPEATED_MESSAGES:
-            return
-        self._log_counts[key] = n
-        if n == self.MAX_REPEATED_MESSAGES:
-            text += (f" [message {n} of this kind: further ones are suppressed until "
-                     "fmi2Reset]")
-        super().log(text.replace("%", "%%"), status, category)
-
     def log_error(self, msg: str) -> None:
         """Log with status fmi2Error in logStatusError."""
         self.log(msg, Fmi2Status.error, "logStatusError")
@@ -436,10 +214,6 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         return None
 
     # ------------------------------------------------------------------ helpers
-    def spec(self, name: str) -> Var:
-        """The :class:`Var` of a variable name."""
-        return self._specs[self._by_name[name]]
-
     def mark_outputs_dirty(self) -> None:
         """The lazy outputs must be recomputed before the next read."""
         self._outputs_dirty = True
@@ -463,13 +237,20 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         return bad
 
     # ------------------------------------------------------------------ lifecycle
+    def _refused_call(self, call: str, args: str = "") -> bool:
+        """The one call-state check (:data:`~torus_fmu.fmu.lifecycle.ALLOWED`): log and
+        return True when ``call`` is not allowed now (``args``: said after its name)."""
+        phase = self.phase
+        why = refusal(call, phase, f" at t = {self.time!r}" if phase == TERMINATED else "")
+        if why is None:
+            return False
+        self.log_error(f"{call}{args}: refused, {why}; nothing changed")
+        return True
+
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
         try:
-            if self.phase != INSTANTIATED:
-                self.log_error(f"fmi2SetupExperiment(startTime = {start_time!r}): refused, only "
-                               "allowed before fmi2EnterInitializationMode (now "
-                               f"{self.phase}); nothing changed")
+            if self._refused_call("fmi2SetupExperiment", f"(startTime = {start_time!r})"):
                 return
             if not math.isfinite(start_time):
                 self.log_error(f"fmi2SetupExperiment: start time {start_time!r} is not finite;"
@@ -489,17 +270,12 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
             self.log_error(f"fmi2SetupExperiment failed: {exc!r}")
 
     def enter_initialization_mode(self) -> None:
-        if self.phase != INSTANTIATED:
-            self.log_error("fmi2EnterInitializationMode: refused, only allowed once after "
-                           f"instantiation or fmi2Reset (now {self.phase}); nothing changed")
+        if self._refused_call("fmi2EnterInitializationMode"):
             return
         self.phase = INITIALIZATION
 
     def exit_initialization_mode(self) -> None:
-        if self.phase != INITIALIZATION:
-            self.log_error("fmi2ExitInitializationMode: refused, not in initialization mode "
-                           f"(now {self.phase}; call fmi2EnterInitializationMode first); "
-                           "nothing changed")
+        if self._refused_call("fmi2ExitInitializationMode"):
             return
         try:
             problems = [f"{name}: {msg}" for name, msg in self._refused.items()]
@@ -528,17 +304,8 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
     # ------------------------------------------------------------------ stepping
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; False = fmi2Discard (see the module doc table)."""
-        phase = self.phase
-        if phase != STEPPING:
-            if phase == INVALID:
-                self.log_error(f"fmi2DoStep at t = {current_time!r}: refused, the "
-                               "configuration is invalid (see the error at initialization)")
-            elif phase == TERMINATED:
-                self.log_error(f"fmi2DoStep at t = {current_time!r}: refused, the FMU has "
-                               f"terminated at t = {self.time!r}")
-            else:
-                self.log_error(f"fmi2DoStep at t = {current_time!r}: refused, "
-                               "initialization mode has not been exited")
+        if self.phase != STEPPING and self._refused_call("fmi2DoStep",
+                                                          f" at t = {current_time!r}"):
             return False
         t_last = self.time
         if not (step_size > 0.0 and step_size < math.inf):
@@ -626,6 +393,8 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         return ["" for _ in vrs]
 
     def _get_typed(self, vrs: list[int], kind: str, dummy: Any) -> list:
+        if self._outputs_dirty and not self._lazy_vr.isdisjoint(vrs):
+            self._safe_compute_outputs()
         out = []
         for vr in vrs:
             if 0 <= vr < len(self._attr) and self._kind[vr] == kind:
@@ -679,9 +448,10 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
         phase = self.phase
         if spec.causality == "output" and spec.initial != "exact" or spec.causality == "local":
             return f"fmi2Set{kind}: {name} is a calculated {spec.causality} and cannot be set"
-        if spec.settable_before_init_only and phase not in (INSTANTIATED, INITIALIZATION):
-            return (f"fmi2Set{kind}: {name} can only be set before fmi2ExitInitializationMode"
-                    f" (now {phase}); value {value!r} refused")
+        if spec.settable_before_init_only:
+            why = refusal(SET_FIXED, phase)
+            if why is not None:
+                return f"fmi2Set{kind}: {name} {why}; value {value!r} refused"
         if kind == "Real":
             value = float(value)
             if not math.isfinite(value):
@@ -760,7 +530,7 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
                     raise TypeError(f"{name} = {value!r} in the state is not a boolean")
                 values[name] = value
         phase = state["phase"]
-        if phase not in _PHASES:
+        if phase not in PHASES:
             raise ValueError(f"unknown lifecycle phase {phase!r} in the state")
         times = [_finite_float(state[k], k) for k in ("time", "start_time")]
         stop = state["stop_time"]
@@ -797,28 +567,8 @@ class FmuSlaveBase(Fmi2Slave, metaclass=_SlaveMeta):
             return {}
 
 
-def _dedupe_sys_path(entry: Any) -> None:
-    """Keep only the first ``sys.path`` occurrence of ``entry`` (the wrapper adds one per
-    instantiation)."""
-    if not isinstance(entry, str) or not entry:
-        return
-    try:
-        if sys.path.count(entry) > 1:
-            first = sys.path.index(entry)
-            sys.path[first + 1:] = [p for p in sys.path[first + 1:] if p != entry]
-    except Exception:  # noqa: BLE001 - housekeeping only, never fatal
-        pass
-
-
 def _finite_float(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ValueError(f"{what} = {value!r} in the state is not a finite number")
     return float(value)
 
-
-def _typed(kind: str, value: Any) -> Any:
-    if kind == "Real":
-        return float(value)
-    if kind == "Integer":
-        return int(value)
-    return bool(value)

@@ -4,22 +4,24 @@ Every FMU is one :class:`FmuSpec` in :data:`REGISTRY`. Adding an FMU is one entr
 
     FmuSpec(model_name="SteeringController",
             slave_module="torus_fmu.fmu.steering_controller",
-            core_modules=("profiles", "dynamics", "integrator"),
             cross_check=None)          # or a CrossCheck manoeuvre
 
 :func:`build_fmu` for one spec:
 
-1. *Vendoring.* The slave source, ``torus_fmu/fmu/base.py`` and the listed core
-   modules (``torus_fmu/<name>.py``; they must import only the standard library and
-   each other, relatively) are copied into a package named after the hash of their
-   content (``_tfcore_<hash>``); the slave's ``from torus_fmu.<mod> import ...`` and
-   ``from torus_fmu.fmu.base import ...`` become ``from _tfcore_<hash>.<mod> import``,
+1. *Vendoring.* The modules the FMU carries are the import closure of the slave source
+   (:func:`import_closure`): its ``from torus_fmu.<mod> import ...`` statements and,
+   recursively, the relative imports of those modules. Core modules (``torus_fmu/<mod>.py``)
+   may import only the standard library and each other; the FMI layer
+   (``torus_fmu/fmu/<mod>.py``) also pythonfmu. They are copied, in the same layout,
+   into a package named after the hash of their content (``_tfcore_<hash>``); the
+   slave's ``from torus_fmu.<mod> import`` become ``from _tfcore_<hash>.<mod> import``,
    and the slave module itself is named ``<slave>_<hash>``. pythonfmu FMUs share the
    host's ``sys.modules`` (first imported wins), so a content-unique name is what
    makes two FMUs, or an FMU and a different ``torus_fmu`` in the host, not collide.
    Any other ``torus_fmu`` import left in the slave is a build error.
 2. pythonfmu's :class:`FmuBuilder` packs it, with ``documentation/index.html``
-   generated from the slave's ``VARIABLES`` and ``DOC_NOTES``.
+   generated from the slave's ``VARIABLES`` and ``DOC_NOTES`` and the status table of
+   :mod:`torus_fmu.fmu.status`.
 3. :func:`~torus_fmu.fmu.model_description.complete_model_description` rewrites
    ``modelDescription.xml`` (units, descriptions, ModelStructure, flags).
 4. With a :class:`CrossCheck`, the built FMU is simulated with fmpy and the FMI
@@ -45,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .model_description import complete_model_description
+from .status import html_table
 
 __all__ = [
     "REGISTRY",
@@ -52,6 +55,7 @@ __all__ = [
     "CrossCheck",
     "FmuSpec",
     "build_all",
+    "import_closure",
     "build_fmu",
     "spec_by_name",
 ]
@@ -85,7 +89,6 @@ class FmuSpec:
 
     ``model_name``: the slave class name = modelIdentifier = ``<model_name>.fmu``.
     ``slave_module``: dotted name of the slave source (inside ``torus_fmu``).
-    ``core_modules``: ``torus_fmu/<name>.py`` files vendored beside ``base.py``.
     ``cross_check``: reference manoeuvre for the cross-check files, or None.
     ``source``: optional path of the slave source file, overriding the one of
     ``slave_module`` (out-of-tree or modified slaves, e.g. in tests).
@@ -93,7 +96,6 @@ class FmuSpec:
 
     model_name: str
     slave_module: str
-    core_modules: tuple[str, ...] = ("defaults", "profiles", "dynamics", "integrator")
     cross_check: CrossCheck | None = None
     source: Path | None = None
 
@@ -109,6 +111,17 @@ class FmuSpec:
     def exists(self) -> bool:
         """True when the slave source file is there."""
         return self.source_path().is_file()
+
+    @property
+    def vendored_modules(self) -> tuple[str, ...]:
+        """Every module the FMU carries, relative to ``torus_fmu`` (e.g. ``"dynamics"``,
+        ``"fmu.base"``): the import closure of the slave source."""
+        return import_closure(self.source_path().read_text(encoding="utf-8"))
+
+    @property
+    def core_modules(self) -> tuple[str, ...]:
+        """The physics-core modules the FMU carries (``torus_fmu/<name>.py``)."""
+        return tuple(m for m in self.vendored_modules if "." not in m)
 
 
 @dataclass(frozen=True)
@@ -136,11 +149,8 @@ def _rolling_torus_manoeuvre() -> CrossCheck:
 
 #: every FMU of the project; build_all builds those whose slave module exists
 REGISTRY: list[FmuSpec] = [
-    FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus",
-            ("defaults", "profiles", "dynamics", "integrator"), _rolling_torus_manoeuvre()),
-    FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller",
-            ("defaults", "profiles", "dynamics", "steady", "control_law", "control_schedule"),
-            None),
+    FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", _rolling_torus_manoeuvre()),
+    FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller", None),
 ]
 
 
@@ -153,43 +163,70 @@ def spec_by_name(name: str) -> FmuSpec:
 
 
 # ---------------------------------------------------------------------- vendoring
-_IMPORT_RE = re.compile(r"^(\s*from\s+)torus_fmu\.(fmu\.base|[A-Za-z_]\w*)(\s+import\b)",
+_IMPORT_RE = re.compile(r"^(\s*from\s+)torus_fmu\.([A-Za-z_][\w.]*)(\s+import\b)",
                         re.MULTILINE)
 
 
 def _imports(src: str) -> list[tuple[str, int]]:
-    """(module, level) of every import statement in a source."""
+    """(module, level) of every import statement in a source; ``from . import a, b``
+    gives ``("a", 1), ("b", 1)``."""
     out = []
     for node in ast.walk(ast.parse(src)):
         if isinstance(node, ast.Import):
             out.extend((a.name, 0) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
-            out.append((node.module or "", node.level))
+            if node.module is None:
+                out.extend((a.name, node.level) for a in node.names)
+            else:
+                out.append((node.module, node.level))
     return out
 
 
-def _check_core(name: str, src: str, allowed_relative: set[str]) -> None:
-    for mod, level in _imports(src):
-        if level:
-            if mod.split(".")[0] not in allowed_relative:
-                raise ValueError(f"core module {name}: relative import of {mod!r} not vendored")
-        elif mod.split(".")[0] not in _STDLIB:
-            raise ValueError(f"core module {name} imports {mod!r}: only the standard library "
-                             "is allowed (the FMU carries a copy)")
+def _module_path(name: str) -> Path:
+    """``torus_fmu/<name with / for .>.py``."""
+    return PACKAGE_DIR.joinpath(*name.split(".")).with_suffix(".py")
+
+
+def import_closure(slave_src: str) -> tuple[str, ...]:
+    """The modules (relative to ``torus_fmu``, sorted) a slave source needs: its
+    ``from torus_fmu.<mod> import`` and, recursively, their relative imports. Raises
+    ValueError when one of them imports anything but the standard library, pythonfmu
+    (FMI layer only) and each other."""
+    todo = [mod[len("torus_fmu."):] for mod, level in _imports(slave_src)
+            if not level and mod.startswith("torus_fmu.")]
+    seen: set[str] = set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        path = _module_path(name)
+        if not path.is_file():
+            raise ValueError(f"torus_fmu.{name} is not a module file of torus_fmu "
+                             f"({path} missing)")
+        seen.add(name)
+        package = name.split(".")[:-1]
+        layer = package == ["fmu"]
+        allowed = _STDLIB | ({"pythonfmu"} if layer else set())
+        for mod, level in _imports(path.read_text(encoding="utf-8")):
+            if level:
+                if level - 1 > len(package):
+                    raise ValueError(f"torus_fmu.{name}: relative import {mod!r} leaves "
+                                     "the package")
+                todo.append(".".join(package[:len(package) - (level - 1)] + [mod]))
+            elif mod.split(".")[0] not in allowed:
+                raise ValueError(f"torus_fmu.{name} imports {mod!r}: only the standard "
+                                 "library" + (" and pythonfmu are" if layer else " is")
+                                 + " allowed (the FMU carries a copy)")
+    return tuple(sorted(seen))
 
 
 def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
     """Write the hashed package and slave module into ``stage``; return names and path."""
     slave_src = spec.source_path().read_text(encoding="utf-8")
-    base_src = (PACKAGE_DIR / "fmu" / "base.py").read_text(encoding="utf-8")
-    core = {m: (PACKAGE_DIR / f"{m}.py").read_text(encoding="utf-8") for m in spec.core_modules}
-    for m, src in core.items():
-        _check_core(m, src, set(core))
-    for mod, level in _imports(base_src):
-        if not level and mod.split(".")[0] not in _STDLIB | {"pythonfmu"}:
-            raise ValueError(f"base.py imports {mod!r}: only stdlib and pythonfmu allowed")
+    modules = {m: _module_path(m).read_text(encoding="utf-8")
+               for m in import_closure(slave_src)}
     h = hashlib.sha256()
-    for label, src in [("slave", slave_src), ("base", base_src), *sorted(core.items())]:
+    for label, src in [("slave", slave_src), *sorted(modules.items())]:
         h.update(label.encode() + b"\0" + src.encode("utf-8") + b"\0")
     digest = h.hexdigest()[:12]
     package = f"_tfcore_{digest}"
@@ -197,25 +234,21 @@ def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
 
     def repl(match: re.Match) -> str:
         head, target, tail = match.groups()
-        if target == "fmu.base":
-            return f"{head}{package}.base{tail}"
-        if target in core:
-            return f"{head}{package}.{target}{tail}"
-        raise ValueError(f"{spec.slave_module} imports torus_fmu.{target}, which is not "
-                         f"vendored (core_modules = {spec.core_modules})")
+        return f"{head}{package}.{target}{tail}"
 
     new_src = _IMPORT_RE.sub(repl, slave_src)
     for mod, _ in _imports(new_src):
         if mod.split(".")[0] == "torus_fmu":
-            raise ValueError(f"{spec.slave_module} still imports {mod!r} after vendoring")
+            raise ValueError(f"{spec.slave_module} still imports {mod!r} after vendoring "
+                             "(use 'from torus_fmu.<module> import ...')")
     pkg_dir = stage / package
-    pkg_dir.mkdir()
-    (pkg_dir / "__init__.py").write_text(
-        f'"""Vendored torus_fmu core of the {spec.model_name} FMU (content hash {digest})."""\n',
-        encoding="utf-8")
-    (pkg_dir / "base.py").write_text(base_src, encoding="utf-8")
-    for m, src in core.items():
-        (pkg_dir / f"{m}.py").write_text(src, encoding="utf-8")
+    for sub in {(), *(tuple(m.split(".")[:-1]) for m in modules)}:
+        (pkg_dir.joinpath(*sub)).mkdir(parents=True, exist_ok=True)
+        (pkg_dir.joinpath(*sub) / "__init__.py").write_text(
+            f'"""Vendored torus_fmu core of the {spec.model_name} FMU (content hash '
+            f'{digest})."""\n', encoding="utf-8")
+    for m, src in modules.items():
+        pkg_dir.joinpath(*m.split(".")).with_suffix(".py").write_text(src, encoding="utf-8")
     slave_path = stage / f"{module}.py"
     slave_path.write_text(new_src, encoding="utf-8")
     return package, module, slave_path
@@ -247,6 +280,7 @@ degrees.</p>
 {chr(10).join(rows)}
 </table>
 {getattr(cls, "DOC_NOTES", "")}
+{html_table()}
 </body></html>
 """
 

@@ -11,6 +11,15 @@ Two terminal events end the run with fmi2Discard at the last valid state:
 ``F_normal = m (g + c2 phi_ddot + (rho - c3) phi_dot^2)`` reaching zero (the
 wheel leaves the road), ``phi_ddot`` being the derivative the event sees.
 
+The validity monitor watches the model's own assumption, rolling without slipping: an
+episode starts where the friction the contact needs, ``mu_required = |F_tangential| /
+F_normal``, exceeds the road's ``mu_road``, or the normal load falls below
+:data:`LOW_LOAD` x m g (located like the other events, on the dense output). The FMU
+then logs a warning with the time (once per episode; the episode ends when
+``mu_required`` is back below ``(1 - MONITOR_HYSTERESIS) mu_road`` and the load above
+the threshold), or, with ``slip_ends_run``, ends the run there like a fall. The output
+``no_slip`` says whether the assumption holds at the current state.
+
 This file is the slave *source*. The build (:mod:`torus_fmu.fmu.build`) rewrites
 its ``torus_fmu.*`` imports to the FMU's own content-hashed copy of the core, so
 the FMU never imports the host's ``torus_fmu``.
@@ -25,6 +34,7 @@ from torus_fmu.defaults import (
     K2,
     K4,
     MAX_STEP,
+    MU_ROAD,
     PAPER_WHEEL,
     PHI_MAX,
     SPEED_START,
@@ -36,7 +46,8 @@ from torus_fmu.fmu.base import STEPPING, FmuSlaveBase, Var, non_negative, positi
 from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
-__all__ = ["RollingTorus", "PARAMETER_NAMES", "STATE_OUTPUTS", "DERIVED_OUTPUTS"]
+__all__ = ["RollingTorus", "LOW_LOAD", "MONITOR_HYSTERESIS", "PARAMETER_NAMES",
+           "STATE_OUTPUTS"]
 
 _HALF_PI = 0.5 * math.pi
 _WHEEL = PAPER_WHEEL  # names as the parameters
@@ -49,6 +60,12 @@ MAX_STEPS_PER_DOSTEP = 1_000_000
 #: ordinary size -- parameters within 1e-6..1e6 -- they cannot overflow)
 _SCREEN = 1e6
 _SCREEN2 = _SCREEN * _SCREEN
+#: the validity monitor's "normal load close to zero": F_normal below this fraction of m g
+LOW_LOAD = 0.01
+#: an episode of the monitor ends when mu_required is below (1 - this) mu_road again (and
+#: the load above LOW_LOAD / (1 - this) m g): no warning storm at the threshold
+MONITOR_HYSTERESIS = 0.01
+_MONITOR_EVENTS = ("slip", "slip_end")
 # (no classes besides the slave here: see the pythonfmu notes in torus_fmu.fmu.base)
 
 
@@ -67,9 +84,7 @@ def _tolerance(value: float) -> str | None:
 #: order of the integrator state (= torus_fmu.dynamics.STATE_NAMES)
 STATE_OUTPUTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
 PARAMETER_NAMES = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle", "k2", "k4",
-                   "phi_max", "tolerance", "max_step")
-DERIVED_OUTPUTS = ("z", "speed", "x_contact", "y_contact", "F_long", "F_lat", "F_normal",
-                   "mu_required", "energy", "power")
+                   "phi_max", "tolerance", "max_step", "mu_road", "slip_ends_run")
 
 
 def _param(name: str, unit: str, start: float, description: str, check=None,
@@ -147,6 +162,16 @@ class RollingTorus(FmuSlaveBase):
                  "|tangential| / normal force", True),
         _derived("energy", "J", "Total mechanical energy (kinetic + potential, zero at ground)"),
         _derived("power", "W", "Power supplied by the drive and steer torques", True),
+        _param("mu_road", "1", MU_ROAD, "Friction coefficient of the road: the validity "
+               "monitor flags mu_required above it (and a normal load below 1 % of m g)",
+               non_negative, min=0.0),
+        Var("slip_ends_run", "parameter", description="Validity monitor: true ends the run "
+            "(fmi2Discard, like a fall) where the no-slip assumption fails; false (default) "
+            "only logs a warning with the time, once per episode", start=False,
+            type="Boolean"),
+        Var("no_slip", "output", description="Validity monitor: true while rolling without "
+            "slipping holds at this state (mu_required <= mu_road and F_normal >= 1 % of "
+            "m g)", start=True, type="Boolean", lazy=True, depends_on_inputs=True),
     )
 
     DOC_NOTES: ClassVar[str] = f"""
@@ -170,8 +195,13 @@ communication step (measured: about 3e-9 rad in phi after 5 s of a driven manoeu
 at communication steps of 1, 10 and 100 ms, against a DOP853 reference at rtol 1e-12).</p>
 <h2>Limits of validity</h2>
 <ul>
-<li>Rigid wheel, point contact, rolling <b>without slipping</b> on flat horizontal ground:
-check <code>mu_required</code> against the friction coefficient of the road.</li>
+<li>Rigid wheel, point contact, rolling <b>without slipping</b> on flat horizontal ground.
+The validity monitor checks <code>mu_required</code> against the road's
+<code>mu_road</code> (default {MU_ROAD!r}) and the normal load against
+{LOW_LOAD!r} m g: where either fails it logs a warning with the time, once per episode
+(<code>logStatusWarning</code>), or with <code>slip_ends_run</code> = true ends the run
+there (fmi2Discard, like a fall). The output <code>no_slip</code> says whether the
+assumption holds at the current state.</li>
 <li>|phi| &lt; pi/2. The run ends with fmi2Discard (FMU terminated, outputs at the last
 valid state) when |phi| reaches <code>phi_max</code> (default {PHI_MAX!r} rad) or the
 normal load <code>F_normal</code> reaches zero (the wheel would leave the road).</li>
@@ -182,18 +212,6 @@ normal load <code>F_normal</code> reaches zero (the wheel would leave the road).
 for the default wheel); the default start (theta_dot = {THETA_DOT_START!r} rad/s,
 {SPEED_START!r} m/s) is stable.</li>
 </ul>
-<h2>Status codes</h2>
-<p>pythonfmu's wrapper returns fmi2OK from every set call: a refused value (non-finite,
-out of range, wrong phase) is logged with fmi2Error (category logStatusError) and the old
-value kept. Invalid parameters make fmi2ExitInitializationMode log an error; every
-fmi2DoStep then returns fmi2Discard. A non-finite torque blocks fmi2DoStep (fmi2Discard,
-state kept) until a finite value is set. A wrong step size or communication point gives
-fmi2Discard with the state kept, and so does a step that would need more than 10^6
-internal steps (step size &gt; 10^6 max_step). A step whose state or outputs overflow
-(absurd torques or rates) gives fmi2Discard, terminated, outputs of the last
-communication point. Calls in the wrong state (fmi2SetupExperiment or
-fmi2EnterInitializationMode after initialization, exit without enter) are refused with a
-logged error.</p>
 """
 
     def __init__(self, **kwargs) -> None:
@@ -204,6 +222,8 @@ logged error.</p>
         self._work = [0]  # internal steps of the current doStep (counted by the fall event)
         self._max_span = MAX_STEPS_PER_DOSTEP * MAX_STEP  # longest step check_step accepts
         self._check_all = False  # wheel parameters of unusual size: check every step
+        self._slipping = False  # validity monitor: inside an episode (no-slip fails)
+        self._monitor: tuple[Event, Event] | None = None  # (episode start, episode end)
 
     # ------------------------------------------------------------------ set-up
     def _parameter_key(self) -> tuple:
@@ -243,10 +263,28 @@ logged error.</p>
             # F_normal from the state and its derivative (phi_ddot = f[5])
             return normal_load(y[0], y[5], f[5])
 
+        force = model.contact_force_of
+        mu_road, low, keep = self.mu_road, LOW_LOAD * self.m * self.g, 1.0 - MONITOR_HYSTERESIS
+
+        def g_slip(y, f):
+            # > 0 while rolling without slipping is plausible: an episode starts at zero
+            fl, ft, fn = force(y, f)
+            return min(mu_road * fn - math.hypot(fl, ft), fn - low)
+
+        def g_slip_end(y, f):
+            # > 0 during an episode; it ends inside the thresholds by the hysteresis
+            fl, ft, fn = force(y, f)
+            return -min(keep * mu_road * fn - math.hypot(fl, ft), keep * fn - low)
+
+        self._monitor = (
+            Event("slip", g_slip, f"the no-slip assumption fails: mu_required reached "
+                  f"mu_road = {mu_road!r} or F_normal fell to {LOW_LOAD!r} m g"),
+            Event("slip_end", g_slip_end, "rolling without slipping holds again"))
         self._events = [
             Event("fall", g_fall, f"the wheel fell over: |phi| reached phi_max = {phi_max!r} rad"),
             Event("lift_off", g_contact, "the wheel leaves the road: the normal load F_normal "
                   "reached zero"),
+            self._monitor[0],
         ]
         self._model_key = self._parameter_key()
         self._max_span = MAX_STEPS_PER_DOSTEP * self.max_step
@@ -280,10 +318,17 @@ logged error.</p>
         if not fn > 0.0:
             return [f"the initial state has no normal load (F_normal = {fn!r} N): the wheel "
                     "would leave the road at once"]
+        slipping = not self._monitor[0].g(y0, f0) > 0.0
+        if slipping and self.slip_ends_run:
+            return ["the no-slip assumption fails at the initial state ("
+                    + self._contact_summary(y0) + ") and slip_ends_run is set"]
         try:
             self.stepper = self._make_stepper(rhs, start_time, y0, args)
         except Exception as exc:  # noqa: BLE001
             return [f"the integrator could not start: {exc!r}"]
+        self._slipping = False
+        if slipping:
+            self._monitor_switch(self._monitor[0], start_time, y0)
         self.log_event(f"initialized at t = {start_time!r} s with rtol = {rtol!r}, "
                        f"atol = {atol!r}, max_step = {self.max_step!r} s")
         return []
@@ -311,7 +356,14 @@ logged error.</p>
         st = self.stepper
         t_prev, y_prev = st.t_comm, st.y_comm
         self._work[0] = 0
-        ev = st.advance(t1, (self.tau_drive, self.tau_steer))
+        args = (self.tau_drive, self.tau_steer)
+        if args != st.solver.args and self._monitor_jump(t0, st.y_comm, args):
+            return self._terminal(self._monitor[0], t0, st.y_comm)  # slip_ends_run
+        ev = st.advance(t1, args)
+        while ev is not None and ev.name in _MONITOR_EVENTS and not (
+                ev.name == "slip" and self.slip_ends_run):
+            self._monitor_switch(ev, st.t_comm, st.y_comm)  # warn, then go on to t1
+            ev = st.advance(t1, args)
         y = st.y_comm
         # the rates and torques decide whether a derived output can overflow; angles and
         # positions only when near the float limit (cheap tests on the hot path)
@@ -336,8 +388,47 @@ logged error.</p>
         if ev is None:
             return None
         self.time = st.t_comm
-        return (f"{ev.message} at t = {st.t_comm!r} s (phi = {self.phi!r} rad); the FMU "
+        return self._terminal(ev, st.t_comm, y)
+
+    def _terminal(self, ev: Event, t: float, y: list) -> str:
+        """The message of a terminal event at ``t`` (state ``y``)."""
+        detail = f"; {self._contact_summary(y)}" if ev.name == "slip" else ""
+        return (f"{ev.message} at t = {t!r} s (phi = {y[0]!r} rad{detail}); the FMU "
                 "terminated: the outputs hold this last valid state")
+
+    def _monitor_jump(self, t: float, y: list, args: tuple) -> bool:
+        """New inputs at ``t`` may start or end an episode at once (no crossing inside a
+        step to locate): check there. True when the run must end (slip_ends_run)."""
+        f = self.stepper.solver.fun(y, *args)
+        watched = self._monitor[1 if self._slipping else 0]
+        if watched.g(y, f) > 0.0:
+            return False
+        if not self._slipping and self.slip_ends_run:
+            return True
+        self._monitor_switch(watched, t, y)
+        return False
+
+    def _contact_summary(self, y: list) -> str:
+        fl, ft, fn = self.model.contact_force(y[0], y[5], y[6], y[7], self.tau_drive,
+                                              self.tau_steer)
+        mu = math.hypot(fl, ft) / fn if fn > 0.0 else math.inf
+        return f"mu_required = {mu:.6g}, mu_road = {self.mu_road!r}, F_normal = {fn:.6g} N"
+
+    def _monitor_switch(self, ev: Event, t: float, y: list) -> None:
+        """An episode of the validity monitor starts or ends at ``t``: say so, and watch
+        for the opposite crossing from here on."""
+        start = ev.name == "slip"
+        self._slipping = start
+        if self.stepper is not None:
+            self.stepper.events[2] = self._monitor[1 if start else 0]
+        if start:
+            self.log_warning(f"t = {t!r} s: the no-slip assumption does not hold ("
+                             + self._contact_summary(y) + f", threshold {LOW_LOAD!r} m g): "
+                             "the motion is not physical while this lasts (warned once per "
+                             "episode; slip_ends_run = true ends the run instead)")
+        else:
+            self.log_event(f"t = {t!r} s: rolling without slipping holds again ("
+                           + self._contact_summary(y) + ")")
 
     def on_failure(self) -> None:
         st = self.stepper
@@ -357,10 +448,13 @@ logged error.</p>
         self.__dict__.update(self.model.outputs(
             [self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
              self.psi_dot], self.tau_drive, self.tau_steer))
+        self.no_slip = (self.mu_required <= self.mu_road
+                        and self.F_normal >= LOW_LOAD * self.m * self.g)
 
     # ------------------------------------------------------------------ state
     def get_model_state(self) -> dict:
-        return {"stepper": None if self.stepper is None else self.stepper.get_state()}
+        return {"stepper": None if self.stepper is None else self.stepper.get_state(),
+                "slipping": self._slipping}
 
     def set_model_state(self, state: dict) -> None:
         st = state.get("stepper")
@@ -376,3 +470,5 @@ logged error.</p>
             self.stepper = self._make_stepper(self.model.make_rhs(), st["t_comm"],
                                               st["y_comm"], tuple(st["solver"]["args"]))
         self.stepper.set_state(st)
+        self._slipping = bool(state.get("slipping", False))
+        self.stepper.events[2] = self._monitor[1 if self._slipping else 0]

@@ -156,11 +156,6 @@ With other wheel parameters, fmi2ExitInitializationMode redesigns the whole
 schedule (same grids and weights) in plain Python (about 1 s; logged in logEvents).
 If no design exists for that wheel (no steady turns, not stabilizable) initialization
 fails with a logged error and every step is discarded.</p>
-<h2>Status codes</h2>
-<p>A non-finite input is refused (logged fmi2Error, old value kept) and blocks
-fmi2DoStep (fmi2Discard, state kept) until a finite value is set. A wrong step size or
-communication point gives fmi2Discard with the state kept. Invalid parameters make
-fmi2ExitInitializationMode log an error; every fmi2DoStep then returns fmi2Discard.</p>
 """
 
     def __init__(self, **kwargs) -> None:

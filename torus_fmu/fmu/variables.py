@@ -1,0 +1,114 @@
+"""The declaration of one FMU variable (:class:`Var`) and the value checks it can carry.
+
+A slave declares its interface once, as a tuple of :class:`Var` in its class attribute
+``VARIABLES`` (name, causality, unit, description, start, ...): the FMI layer
+(:mod:`torus_fmu.fmu.base`) registers them with pythonfmu and validates the values set,
+the build (:mod:`torus_fmu.fmu.model_description`) writes units, descriptions and the
+model structure from them, and the FMU documentation lists them. ``RollingTorus.VARIABLES``
+and ``SteeringController.VARIABLES`` are the readable tables other tools (the native
+models' generator, the README check) use.
+
+Standard library only: the build copies this module into each FMU.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["Var", "finite", "non_negative", "positive", "typed"]
+
+
+def finite(value: float) -> str | None:
+    """``Var.check`` helper: None when finite (non-finite reals are always refused)."""
+    return None if math.isfinite(value) else "must be finite"
+
+
+def positive(value: float) -> str | None:
+    """``Var.check`` helper: the value must be > 0."""
+    return None if value > 0.0 else "must be > 0"
+
+
+def non_negative(value: float) -> str | None:
+    """``Var.check`` helper: the value must be >= 0."""
+    return None if value >= 0.0 else "must be >= 0"
+
+
+@dataclass(frozen=True)
+class Var:
+    """One scalar variable of an FMU interface.
+
+    Parameters
+    ----------
+    name:
+        FMI name, also the instance attribute holding the value.
+    causality:
+        ``"parameter"``, ``"input"``, ``"output"`` or ``"local"``.
+    unit:
+        unit name of the model description's UnitDefinitions (see
+        :data:`torus_fmu.fmu.model_description.UNITS`), e.g. ``"rad"``, ``"N.m"``;
+        ``"1"`` for dimensionless; ignored for Integer/Boolean.
+    description:
+        one line for the model description and the HTML documentation.
+    start:
+        start value (parameters, inputs, outputs with ``initial="exact"``); for
+        calculated outputs the value before the first step.
+    variability:
+        default: ``"fixed"`` for parameters, ``"continuous"`` for real inputs and
+        outputs, ``"discrete"`` for Integer/Boolean inputs and outputs.
+    initial:
+        ``"exact"`` for outputs whose start value is the initial condition (then
+        settable before exit_initialization_mode); default None (pythonfmu /
+        FMI default: exact for parameters, calculated for outputs).
+    type:
+        ``"Real"``, ``"Integer"`` or ``"Boolean"``.
+    check:
+        optional ``f(value) -> message | None``; a message refuses the value.
+    lazy:
+        output computed by ``compute_outputs()`` on demand (at most once per step).
+    depends_on_inputs:
+        output with direct feedthrough from the inputs (model structure).
+    min, max:
+        optional bounds written into the model description.
+    """
+
+    name: str
+    causality: str
+    unit: str = "1"
+    description: str = ""
+    start: float = 0.0
+    variability: str | None = None
+    initial: str | None = None
+    type: str = "Real"
+    check: Callable[[float], str | None] | None = None
+    lazy: bool = False
+    depends_on_inputs: bool = False
+    min: float | None = None
+    max: float | None = None
+
+    @property
+    def fmi_variability(self) -> str:
+        """The variability written to the model description."""
+        if self.variability is not None:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+    @property
+    def settable_before_init_only(self) -> bool:
+        """Fixed parameters and exact outputs: settable only before initialization ends."""
+        return (self.causality == "parameter" and self.fmi_variability == "fixed") or (
+            self.causality == "output" and self.initial == "exact")
+
+
+
+def typed(kind: str, value: Any) -> Any:
+    """``value`` as the Python type of an FMI ``kind`` ("Real", "Integer", "Boolean")."""
+    if kind == "Real":
+        return float(value)
+    if kind == "Integer":
+        return int(value)
+    return bool(value)
