@@ -6,8 +6,8 @@ register the binary's own ``finalizePythonInterpreter`` as an exit handler so th
 cannot happen (:mod:`torus_fmu.fmu.pythonfmu_compat`, item 6). Checked as users meet it:
 a plain fmpy + scipy script under valgrind and many times over, the FMU Compliance
 Checker and a small C host (libpython preloaded). The default run repeats each host a
-few times (in parallel); ``-m slow`` runs the full counts (50 script runs, 20 per
-non-Python host and FMU).
+few times (in parallel) and runs valgrind on the C host; ``-m slow`` runs the full
+counts (50 script runs, 20 per non-Python host and FMU) and valgrind on the script.
 """
 
 from __future__ import annotations
@@ -96,6 +96,8 @@ def _valgrind(cmd: list[str], env=None, timeout=600) -> tuple[int, str, str]:
 
 
 # ---------------------------------------------------------------------- a user's script
+@pytest.mark.slow  # about 60 s of CPU (CPython, numpy and scipy under valgrind); the
+# default run has the same valgrind check on the C host below (both FMU binaries)
 def test_a_plain_user_script_has_no_invalid_access_in_the_fmu_binaries(fmus, tmp_path):
     """valgrind on the script: no invalid read or write in either FMU binary at exit
     (before the fix: one invalid read in finalizePythonInterpreter per binary, every

@@ -90,6 +90,8 @@ class FmuSpec:
     ``model_name``: the slave class name = modelIdentifier = ``<model_name>.fmu``.
     ``slave_module``: dotted name of the slave source (inside ``torus_fmu``).
     ``cross_check``: reference manoeuvre for the cross-check files, or None.
+    ``data_files``: ``torus_fmu/<name>`` data files copied beside the vendored core
+    modules (so into the FMU's resources, where the core reads them beside itself).
     ``source``: optional path of the slave source file, overriding the one of
     ``slave_module`` (out-of-tree or modified slaves, e.g. in tests).
     """
@@ -98,6 +100,7 @@ class FmuSpec:
     slave_module: str
     cross_check: CrossCheck | None = None
     source: Path | None = None
+    data_files: tuple[str, ...] = ()
 
     def source_path(self) -> Path:
         """Path of the slave source file."""
@@ -150,7 +153,8 @@ def _rolling_torus_manoeuvre() -> CrossCheck:
 #: every FMU of the project; build_all builds those whose slave module exists
 REGISTRY: list[FmuSpec] = [
     FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", _rolling_torus_manoeuvre()),
-    FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller", None),
+    FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller", None,
+            data_files=("gain_schedule.json",)),
 ]
 
 
@@ -225,8 +229,9 @@ def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
     slave_src = spec.source_path().read_text(encoding="utf-8")
     modules = {m: _module_path(m).read_text(encoding="utf-8")
                for m in import_closure(slave_src)}
+    data = {n: (PACKAGE_DIR / n).read_text(encoding="utf-8") for n in spec.data_files}
     h = hashlib.sha256()
-    for label, src in [("slave", slave_src), *sorted(modules.items())]:
+    for label, src in [("slave", slave_src), *sorted(modules.items()), *sorted(data.items())]:
         h.update(label.encode() + b"\0" + src.encode("utf-8") + b"\0")
     digest = h.hexdigest()[:12]
     package = f"_tfcore_{digest}"
@@ -249,6 +254,8 @@ def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
             f'{digest})."""\n', encoding="utf-8")
     for m, src in modules.items():
         pkg_dir.joinpath(*m.split(".")).with_suffix(".py").write_text(src, encoding="utf-8")
+    for n, src in data.items():
+        (pkg_dir / n).write_text(src, encoding="utf-8")
     slave_path = stage / f"{module}.py"
     slave_path.write_text(new_src, encoding="utf-8")
     return package, module, slave_path
