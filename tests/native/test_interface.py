@@ -9,7 +9,7 @@ import pytest
 from fmpy import read_model_description
 
 from torus_fmu.native.build import NATIVE_MODELS, VERSIONS, models
-from torus_fmu.native.generate import native_variables
+from torus_fmu.native.generate import NOT_NATIVE, native_variables
 
 FIELDS = ("valueReference", "causality", "variability", "initial", "unit", "displayUnit",
           "description", "min", "max")
@@ -25,6 +25,11 @@ def _vars(path):
 def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
     _, py = _vars(built_fmus[name].fmu)
     md, nat = _vars(native_fmu(name, version))
+    # the native interface is the pythonfmu one minus exactly NOT_NATIVE: nothing else drifts
+    skipped = NOT_NATIVE.get(name, ())
+    assert set(skipped) <= set(py), skipped
+    assert not set(skipped) & set(nat), skipped
+    py = {k: v for k, v in py.items() if k not in skipped}
     for vname, pv in py.items():
         assert vname in nat, f"{vname} missing in the native {name}"
         nv = nat[vname]
@@ -52,7 +57,11 @@ def test_generated_table_follows_the_var_table(name):
     fails with the check it cannot translate)."""
     model = models()[name]
     nvars = native_variables(model)
-    for i, var in enumerate(model.cls.VARIABLES):
+    skipped = NOT_NATIVE.get(name, ())
+    shared = model.cls.VARIABLES[:len(model.cls.VARIABLES) - len(skipped)]
+    assert [v.name for v in model.cls.VARIABLES[len(shared):]] == list(skipped)
+    assert not {nv.name for nv in nvars} & set(skipped)
+    for i, var in enumerate(shared):
         nv = nvars[i]
         assert (nv.name, nv.vr, nv.causality, nv.unit) == (var.name, i, var.causality,
                                                              var.unit)
@@ -68,10 +77,10 @@ def test_generated_table_follows_the_var_table(name):
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_c_model_implements_every_var(name):
-    """Every Var of the Python slave is used by the C model (``VR_<name>`` or the
-    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python
-    without C support fails here by name instead of becoming a silently ignored native
-    variable."""
+    """Every Var of the Python slave but exactly those :data:`NOT_NATIVE` declares is
+    used by the C model (``VR_<name>`` or the ``V(<name>)`` accessor appears in the
+    model's C sources): a Var added in Python without C support fails here by name
+    instead of becoming a silently ignored native variable."""
     import re
 
     from torus_fmu.native.build import C_DIR
@@ -80,5 +89,7 @@ def test_c_model_implements_every_var(name):
     model = models()[name]
     text = "".join(p.read_text() for p in (C_DIR / name).glob("*.c"))
     used = {a or b for a, b in re.findall(r"\bVR_(\w+)|\bV\((\w+)\)", text)}
-    lacking = [v.name for v in model.cls.VARIABLES if c_name(v.name) not in used]
-    assert not lacking, f"the native {name} lacks these Vars of the Python FMU: {lacking}"
+    lacking = tuple(v.name for v in model.cls.VARIABLES if c_name(v.name) not in used)
+    assert lacking == NOT_NATIVE.get(name, ()), (
+        f"the native {name} lacks these Vars of the Python FMU: {lacking}; "
+        f"declared as not native: {NOT_NATIVE.get(name, ())}")

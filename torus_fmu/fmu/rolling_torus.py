@@ -46,8 +46,8 @@ from torus_fmu.fmu.base import STEPPING, FmuSlaveBase, Var, non_negative, positi
 from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
-__all__ = ["RollingTorus", "LOW_LOAD", "MONITOR_HYSTERESIS", "PARAMETER_NAMES",
-           "STATE_OUTPUTS"]
+__all__ = ["RollingTorus", "DERIVED_OUTPUTS", "LOW_LOAD", "MONITOR_HYSTERESIS",
+           "PARAMETER_NAMES", "STATE_OUTPUTS"]
 
 _HALF_PI = 0.5 * math.pi
 _WHEEL = PAPER_WHEEL  # names as the parameters
@@ -85,6 +85,8 @@ def _tolerance(value: float) -> str | None:
 STATE_OUTPUTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
 PARAMETER_NAMES = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle", "k2", "k4",
                    "phi_max", "tolerance", "max_step", "mu_road", "slip_ends_run")
+DERIVED_OUTPUTS = ("z", "speed", "x_contact", "y_contact", "F_long", "F_lat", "F_normal",
+                   "mu_required", "energy", "power")
 
 
 def _param(name: str, unit: str, start: float, description: str, check=None,

@@ -28,8 +28,9 @@ from dataclasses import dataclass, field
 from ..fmu.base import LOG_CATEGORIES, Var
 from ..fmu.model_description import DISPLAY_UNITS, UNITS
 
-__all__ = ["CHECKS", "NativeModel", "NVar", "config_h", "model_description_fmi2",
-           "model_description_fmi3", "native_variables"]
+__all__ = ["CHECKS", "NOT_NATIVE", "NativeModel", "NVar", "config_h",
+           "model_description_fmi2", "model_description_fmi3", "native_variables",
+           "native_vars"]
 
 _HALF_PI = 0.5 * math.pi
 
@@ -40,6 +41,15 @@ CHECKS: dict[str, tuple[float | None, bool, float | None, bool]] = {
     "_castor": (-_HALF_PI, True, _HALF_PI, True),
     "_phi_max": (0.0, True, _HALF_PI, True),
     "_tolerance": (1e-14, False, 1.0, True),
+}
+
+#: model name -> the pythonfmu variables the native model does not implement yet; they are
+#: left out of its native FMUs (and a test asserts that the native interface is the
+#: pythonfmu one minus exactly these). They must be the last Vars of their class, so every
+#: variable both FMUs have keeps the same value reference (its Var index).
+NOT_NATIVE: dict[str, tuple[str, ...]] = {
+    # the no-slip validity monitor is not ported to C yet
+    "RollingTorus": ("mu_road", "slip_ends_run", "no_slip"),
 }
 
 KINDS = ("KIND_PARAMETER", "KIND_INPUT", "KIND_STATE", "KIND_OUTPUT", "KIND_LOCAL")
@@ -117,12 +127,28 @@ def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], 
     return (lo, lo_open, hi, hi_open), message
 
 
+def native_vars(model: NativeModel) -> tuple[Var, ...]:
+    """The class's Vars the native model implements: all but :data:`NOT_NATIVE`, which
+    must be the trailing Vars (so the others keep their value references)."""
+    skipped = NOT_NATIVE.get(model.name, ())
+    cls_vars = model.cls.VARIABLES
+    unknown = set(skipped) - {v.name for v in cls_vars}
+    if unknown:
+        raise ValueError(f"NOT_NATIVE[{model.name!r}] names no Var: {sorted(unknown)}")
+    kept = cls_vars[:len(cls_vars) - len(skipped)]
+    if any(v.name in skipped for v in kept):
+        raise ValueError(f"NOT_NATIVE[{model.name!r}] must be the last Vars of "
+                         f"{model.cls.__name__} (value references would shift)")
+    return kept
+
+
 def native_variables(model: NativeModel) -> list[NVar]:
-    """The FMU's variables: the class's Vars (value references 0.. in their order), then
-    ``der(state)`` for each continuous state and the new event-indicator locals."""
+    """The FMU's variables: the class's Vars (value references 0.. in their order, without
+    :data:`NOT_NATIVE`), then ``der(state)`` for each continuous state and the new
+    event-indicator locals."""
     out: list[NVar] = []
     names = set()
-    for i, v in enumerate(model.cls.VARIABLES):
+    for i, v in enumerate(native_vars(model)):
         if v.type != "Real":
             raise ValueError(f"{v.name}: only Real variables are supported natively")
         if v.causality == "parameter":
