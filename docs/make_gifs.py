@@ -51,6 +51,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from torus_fmu.process import exit_process
-
-    exit_process(main())
+    raise SystemExit(main())

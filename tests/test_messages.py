@@ -80,7 +80,7 @@ def test_plain_fmpy_script_sees_the_fall_and_its_time(torus_fmu_path):
 
     log = MessageLog()
     res = simulate_fmu(torus_fmu_path, stop_time=3.0, output_interval=0.01,
-                       start_values={"theta_dot": -1.0, "phi": 0.05},
+                       start_values={"theta_dot_start": -1.0, "phi_start": 0.05},
                        debug_logging=True, logger=log.logger)
     assert res["time"][-1] == res["time"][-2]  # fmpy's relabelled last row
     end = run_end(log, float(res["time"][-1]), 3.0)

@@ -36,6 +36,8 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .fmi_driver import Slave, cleanup_extracted
+
 __all__ = ["main", "run_benchmarks"]
 
 ROLLING_TORUS_OUTPUTS = (
@@ -120,46 +122,19 @@ def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
     return Path(FmuBuilder.build_FMU(src, dest=out_dir))
 
 
-class _Slave:
-    """An instantiated, initialized FMU2Slave with pre-resolved value references."""
+class _Slave(Slave):
+    """An instantiated, initialized instance (no logging, as a production master), stepped
+    with RollingTorus's set/get pattern (:mod:`torus_fmu.fmi_driver` underneath)."""
 
     def __init__(self, path: Path, start: dict[str, float] | None = None,
                  instance: str = "bench") -> None:
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
+        super().__init__(path, instance, logging=False)
+        self.initialize(**(start or {}))
 
-        self.md = read_model_description(str(path))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.unzip = extract(str(path))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=instance)
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        if start:
-            self.fmu.setReal([self.vr[k] for k in start], list(start.values()))
-        self.fmu.exitInitializationMode()
-        self.in_vr = [self.vr[n] for n in INPUTS]
-        self.out_vr = [self.vr[n] for n in ROLLING_TORUS_OUTPUTS]
-        self.t = 0.0
-
-    def run(self, n: int, dt: float, inputs: Callable[[int], Sequence[float]]) -> None:
-        fmu, in_vr, out_vr = self.fmu, self.in_vr, self.out_vr
-        t = self.t
-        for k in range(n):
-            fmu.setReal(in_vr, inputs(k))
-            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-            fmu.getReal(out_vr)
-            t += dt
-        self.t = t
-
-    def close(self) -> None:
-        import shutil
-
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzip, ignore_errors=True)
+    def run(self, n: int, dt: float,  # type: ignore[override]
+            inputs: Callable[[int], Sequence[float]]) -> None:
+        """n steps: set the inputs, doStep, get RollingTorus's outputs."""
+        super().run(n, dt, inputs, INPUTS, ROLLING_TORUS_OUTPUTS)
 
 
 def _const_inputs(k: int) -> tuple[float, float]:
@@ -284,7 +259,7 @@ def bench_accuracy(torus: Path, size: dict, report: Callable[[str], None]) -> di
             t0 = time.perf_counter()
             slave.run(n, dt, lambda k, dt=dt: torque(k * dt))
             wall = time.perf_counter() - t0
-            err = abs(slave.fmu.getReal([vr_phi])[0] - phi_ref)
+            err = abs(slave.slave.getReal([vr_phi])[0] - phi_ref)
             slave.close()
             rows.append({"tolerance": tol, "step_s": dt, "phi_error_rad": err, "wall_s": wall})
             report(f"  tol {tol:g} dt {dt:g}: |phi error| {err:.2e} rad, wall {wall * 1e3:.1f} ms")
@@ -414,6 +389,7 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
     from .sweep.bench import bench_sweep
 
     results["sweep"] = bench_sweep(fmu_dir, size_name, report)
+    cleanup_extracted()
     from .viewer.bench import bench_viewer
 
     report("[viewer] the flagship as MP4 and as the HTML viewer")
@@ -464,6 +440,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from .process import exit_process
-
-    exit_process(main())  # not sys.exit: see torus_fmu.process
+    sys.exit(main())

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from torus_fmu.fmi_driver import STATE_NAMES, Slave
 from torus_fmu.fmu.build import FmuSpec, build_fmu
 
-from .helpers import STATE_NAMES, open_fmu
-from .test_state import _run
+from .reference import run_steps as _run
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,9 +39,7 @@ res = fmpy.simulate_fmu({fmu!r}, stop_time=1.0, output_interval=0.01,
 print(json.dumps({{"final": [float(res[n][-1]) for n in {names!r}], "n": len(res),
                   "host": torus_fmu.__file__,
                   "core": sorted(m for m in sys.modules if m.startswith("_tfcore_"))}}))
-import os  # end like torus_fmu.process (which the fake host cannot import): pythonfmu's
-sys.stdout.flush()  # library destructor can abort a normal exit
-os._exit(0)
+sys.exit(0)  # a normal end (the FMUs make it safe, see torus_fmu.fmu.pythonfmu_compat)
 """
 
 
@@ -59,7 +57,8 @@ def test_a_different_torus_fmu_in_the_host_changes_nothing(torus_build, tmp_path
     assert got["host"].startswith(str(fake))
     assert got["core"] == [torus_build.package] + [
         f"{torus_build.package}.{m}"
-        for m in ("base", "defaults", "dynamics", "integrator", "profiles")]
+        for m in ("defaults", "dynamics", "fmu", "fmu.base", "fmu.lifecycle",
+                  "fmu.pythonfmu_compat", "fmu.variables", "integrator", "profiles")]
     import fmpy
 
     res = fmpy.simulate_fmu(str(torus_build.fmu), stop_time=1.0, output_interval=0.01,
@@ -74,10 +73,10 @@ def modified_build(tmp_path_factory):
     """RollingTorus built from a modified slave (drive torque doubled): same names, new code."""
     tmp = tmp_path_factory.mktemp("modified")
     src = (ROOT / "torus_fmu/fmu/rolling_torus.py").read_text()
-    old = "ev = st.advance(t1, (self.tau_drive, self.tau_steer))"
-    assert old in src
+    old = "args = (self.tau_drive, self.tau_steer)\n        if args != st.solver.args"
+    assert src.count(old) == 1
     path = tmp / "rolling_torus.py"
-    path.write_text(src.replace(old, "ev = st.advance(t1, (2.0 * self.tau_drive, self.tau_steer))"))
+    path.write_text(src.replace(old, old.replace("(self.tau_drive", "(2.0 * self.tau_drive")))
     return build_fmu(FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", source=path),
                      tmp / "dist", cross_check=False)
 
@@ -87,7 +86,7 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
     assert modified_build.module != torus_build.module
 
     def alone(fmu):
-        inst = open_fmu(fmu)
+        inst = Slave(fmu)
         try:
             inst.initialize(phi_start=0.05)
             return _run(inst, 0, 40)
@@ -97,8 +96,8 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
     ref_a = alone(torus_build.fmu)
     ref_b = alone(modified_build.fmu)
     assert ref_a != ref_b
-    a = open_fmu(torus_build.fmu, instance_name="a")
-    b = open_fmu(modified_build.fmu, instance_name="b")
+    a = Slave(torus_build.fmu, "a")
+    b = Slave(modified_build.fmu, "b")
     try:
         a.initialize(phi_start=0.05)
         b.initialize(phi_start=0.05)
@@ -116,14 +115,14 @@ def test_two_builds_of_the_fmu_side_by_side_keep_their_own_code(torus_build, mod
 def test_beside_the_steering_controller_fmu(built_fmus, torus_build):
     if "SteeringController" not in built_fmus:
         pytest.skip("SteeringController is not registered/built yet")
-    inst = open_fmu(torus_build.fmu)
+    inst = Slave(torus_build.fmu)
     try:
         inst.initialize(phi_start=0.05)
         ref = _run(inst, 0, 40)
     finally:
         inst.close()
-    ctrl = open_fmu(built_fmus["SteeringController"].fmu, instance_name="controller")
-    torus = open_fmu(torus_build.fmu, instance_name="torus")
+    ctrl = Slave(built_fmus["SteeringController"].fmu, "controller")
+    torus = Slave(torus_build.fmu, "torus")
     try:
         ctrl.initialize()
         torus.initialize(phi_start=0.05)

@@ -29,8 +29,7 @@ from fmpy.validation import validate_fmu
 
 from torus_fmu import analysis, control, control_design, paper_wheel, steady
 from torus_fmu.control_law import packaged_schedule
-
-from .helpers import STATE_NAMES, open_fmu
+from torus_fmu.fmi_driver import STATE_NAMES, Slave
 
 DEG = math.pi / 180.0
 PHI18 = 18.0 * DEG
@@ -59,8 +58,8 @@ def closed_loop(torus_path, ctrl_path, y0, t_end, h, refs, closed=True, ctrl_sta
     """Run the coupled FMUs; returns arrays of t, the measurements, the controller's torque
     commands (``tau_steer``, ``tau_drive``) and the torques the torus received, read back
     from it (``applied_steer``, ``applied_drive``; zero when ``closed`` is False)."""
-    tor = open_fmu(torus_path, "torus")
-    ctl = open_fmu(ctrl_path, "controller")
+    tor = Slave(torus_path, "torus")
+    ctl = Slave(ctrl_path, "controller")
     try:
         tor.initialize(**{f"{n}_start": v for n, v in zip(STATE_NAMES, y0)})
         m = tor.get(*MEAS)
@@ -161,8 +160,7 @@ def test_runs_with_torus_fmu_unimportable_in_the_host(ctrl_fmu, tmp_path):
         f"r = fmpy.simulate_fmu({str(ctrl_fmu)!r}, stop_time=0.1, output_interval=0.01,\n"
         "    start_values={'phi': 0.02, 'speed': 2.9}, output=['tau_steer', 'tau_drive'])\n"
         "print(float(r['tau_steer'][-1]), float(r['tau_drive'][-1]))\n"
-        # end like torus_fmu.process (unimportable here): pythonfmu's destructor can abort
-        "import os; sys.stdout.flush(); os._exit(0)\n")
+        "sys.exit(0)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -270,8 +268,8 @@ def _ctrl_run(inst, k0, n, h=0.01):
 
 
 def test_state_get_set_and_serialize_continue_bit_for_bit(ctrl_fmu):
-    inst = open_fmu(ctrl_fmu)
-    fresh = open_fmu(ctrl_fmu, instance_name="fresh")
+    inst = Slave(ctrl_fmu)
+    fresh = Slave(ctrl_fmu, "fresh")
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         _ctrl_run(inst, 0, 45)
@@ -293,13 +291,13 @@ def test_state_get_set_and_serialize_continue_bit_for_bit(ctrl_fmu):
 
 @pytest.mark.parametrize("name", ["phi", "theta_dot", "speed", "phi_ref", "speed_ref"])
 def test_non_finite_input_is_refused_and_the_run_continues(ctrl_fmu, name):
-    ref_inst = open_fmu(ctrl_fmu)
+    ref_inst = Slave(ctrl_fmu)
     try:
         ref_inst.initialize(phi_ref=0.3, speed_ref=0.54)
         ref = _ctrl_run(ref_inst, 0, 30)
     finally:
         ref_inst.close()
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         rows = _ctrl_run(inst, 0, 15)
@@ -318,7 +316,7 @@ def test_non_finite_input_is_refused_and_the_run_continues(ctrl_fmu, name):
 
 @pytest.mark.parametrize("step", [0.0, -0.005, math.nan])
 def test_bad_step_is_refused_without_losing_state(ctrl_fmu, step):
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         _ctrl_run(inst, 0, 10)
@@ -340,7 +338,7 @@ def test_bad_step_is_refused_without_losing_state(ctrl_fmu, step):
     ({"roll_ref_omega": 0.0}, "must be > 0"),
 ])
 def test_invalid_parameters_are_refused_at_initialization(ctrl_fmu, values, word):
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(**values)
         errors = inst.texts(status=fmi2Error)
@@ -363,8 +361,8 @@ def test_another_wheel_is_redesigned_at_initialization_and_controlled(torus_path
     assert np.max(ev.real) > 0.5  # unstable open loop for this wheel too
     v = model.speed(PHI18, thd, psid)
     y0 = [PHI18 + 1.0 * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, thd, psid]
-    tor = open_fmu(torus_path, "torus")
-    ctl = open_fmu(ctrl_fmu, "controller")
+    tor = Slave(torus_path, "torus")
+    ctl = Slave(ctrl_fmu, "controller")
     try:
         tor.initialize(**{f"{n}_start": v for n, v in zip(STATE_NAMES, y0)}, **wheel)
         m = tor.get(*MEAS)
@@ -406,7 +404,7 @@ def test_constant_references_from_start_values_with_simulate_fmu(ctrl_fmu):
 def test_torques_are_computed_in_initialization_mode(ctrl_fmu):
     """Initial unknowns: a master exchanging values in initialization mode sees the torques
     the law gives for the start values, the same as right after initialization."""
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.set(phi_ref=0.3, speed_ref=0.54)
@@ -424,7 +422,7 @@ def test_torques_are_computed_in_initialization_mode(ctrl_fmu):
 def test_references_outside_the_schedule_are_clamped_with_a_warning(ctrl_fmu):
     from fmpy.fmi2 import fmi2Warning
 
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.0, speed_ref=0.54, theta_dot=-1.8, speed=0.54)
         for k in range(200):
@@ -443,7 +441,7 @@ def test_a_step_whose_torques_would_not_be_finite_is_discarded(ctrl_fmu):
     there (1e308 rad of roll and rad/s of yaw rate give inf - inf = NaN in the steer law)
     the step is discarded with the law's state kept; ordinary magnitudes step with fmi2OK
     and finite torques."""
-    inst = open_fmu(ctrl_fmu)
+    inst = Slave(ctrl_fmu)
     try:
         inst.initialize(phi_ref=0.3, speed_ref=0.54)
         _ctrl_run(inst, 0, 10)
