@@ -106,7 +106,7 @@ def test_version(tmp_path):
 
 @pytest.mark.parametrize("start, reason", [
     ("m=-1", "m: value -1.0 must be > 0"),
-    ("phi=1.5", "initial roll angle |phi| = 1.5 rad is at or beyond phi_max = 1.2 rad"),
+    ("phi=1.5", "initial roll angle |phi_start| = 1.5 rad is at or beyond phi_max = 1.2 rad"),
     ("tolerance=-1", "tolerance: value -1.0 must be in [1e-14, 1)"),
     ("r=-0.2", "r: value -0.2 must be >= 0"),
 ])
@@ -254,8 +254,8 @@ def test_scenario_options_reach_the_scenario(work):
     assert res.returncode == 0, res.stderr
     data, meta = read_result(work / "sc" / "free_rolling.csv")
     assert np.allclose(np.diff(data["time"]), 0.02) and data["time"][-1] == pytest.approx(1.0)
-    assert meta["start_values"]["torus"]["phi"] == pytest.approx(math.radians(10.0))
-    assert meta["start_values"]["torus"]["theta_dot"] == -8.0
+    assert meta["start_values"]["torus"]["phi_start"] == pytest.approx(math.radians(10.0))
+    assert meta["start_values"]["torus"]["theta_dot_start"] == -8.0
     assert meta["status"] == "completed" and meta["units"]["torus.phi"] == "rad"
 
 

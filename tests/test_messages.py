@@ -50,7 +50,7 @@ def torus_fmu_path(built_fmus):
 
 @pytest.mark.parametrize("start, reason", [
     ({"m": -14.7}, "m: value -14.7 must be > 0"),
-    ({"phi": 1.5}, "initial roll angle |phi| = 1.5 rad is at or beyond phi_max"),
+    ({"phi_start": 1.5}, "initial roll angle |phi_start| = 1.5 rad is at or beyond phi_max"),
     ({"tolerance": -1.0}, "tolerance: value -1.0 must be in [1e-14, 1)"),
     ({"r": -0.2}, "r: value -0.2 must be >= 0"),
 ])

@@ -37,7 +37,7 @@ def run(path, n_instances, steps, start, output):
 
 
 steps = int(sys.argv[3]) if len(sys.argv) > 3 else 20
-print(run(sys.argv[1], 3, steps, {"phi": 0.05}, "phi"))
+print(run(sys.argv[1], 3, steps, {"phi_start": 0.05}, "phi"))
 print(run(sys.argv[2], 2, steps, {"phi": 0.02}, "tau_steer"))
 print(solve_ivp(lambda t, y: -y, (0.0, 1.0), np.array([1.0])).y[0, -1])
 sys.exit(0)
