@@ -19,7 +19,11 @@ from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native
 
-FMU_CHECK = Path("/work/shared/tools/fmuCheck.linux64")
+#: the FMU Compliance Checker in ``shared/tools`` beside the repository (or a folder above it)
+FMU_CHECK = next((d / "shared" / "tools" / "fmuCheck.linux64"
+                  for d in Path(__file__).resolve().parents
+                  if (d / "shared" / "tools" / "fmuCheck.linux64").is_file()),
+                 Path("shared/tools/fmuCheck.linux64"))
 ANGLES = ("phi", "theta", "psi")
 
 
