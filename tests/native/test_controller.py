@@ -85,11 +85,18 @@ def test_bad_inputs_and_clamping(native_fmu):
     with Native(native_fmu("SteeringController", 2)) as f:
         assert f.set(tau_steer_max=0.0) == ERROR
         assert f.set(castor_angle=2.0) == ERROR
+        assert f.initialize(phi_ref=0.2) == ERROR  # refused values pending (pythonfmu's rule)
+        assert "tau_steer_max (its last value was refused)" in f.texts(ERROR)[-1]
+        assert f.call("reset")[0] == OK
         assert f.initialize(phi_ref=0.2) == OK
         assert f.set(phi=math.nan) == ERROR
         assert f.set(speed_ref=-math.inf) == ERROR
         assert f.set(tau_steer=1.0) == ERROR
         assert f.set(phi_ref=1.5) == OK
+        assert f.step_status(0.0, 0.01) == ERROR  # the measurement phi is still refused
+        assert "invalid input(s): phi (its last value was refused); speed_ref" in \
+            f.texts(ERROR)[-1]
+        assert f.set(phi=0.0, speed_ref=2.0) == OK
         assert f.step_status(0.0, 0.01) == WARNING  # clamped: said once
         assert f.step_status(0.01, 0.01) == OK
         assert any("clamped" in m for m in f.texts(WARNING))

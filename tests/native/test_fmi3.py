@@ -80,10 +80,13 @@ def test_terminal_event_early_return(native_fmu, early):
 def test_fmi3_statuses_and_state(native_fmu):
     with Native(native_fmu("RollingTorus", 3)) as f:
         assert f.set(rho=-1.0) == ERROR
+        assert f.set(rho=0.1) == OK  # corrected before initialization
         assert f.initialize(phi_start=0.1) == OK
         assert f.set(tau_steer=math.nan) == ERROR
         assert f.set(Ix=1.0) == ERROR
         assert _raw_step(f, 0.0, -1.0)[0] == ERROR
+        assert _raw_step(f, 0.0, 0.1)[0] == ERROR  # tau_steer pending
+        assert f.set(tau_steer=0.0) == OK
         assert _raw_step(f, 0.0, 0.1)[0] == OK
         s = f.f.getFMUState()
         blob = f.f.serializeFMUState(s)

@@ -1,7 +1,8 @@
 """The native FMUs have the pythonfmu FMUs' interface: generated from the same Var
-tables, so names, value references, causalities, variabilities, units and display units,
-start values, descriptions and min/max agree variable by variable; the native FMUs add
-only what Model Exchange needs (der(...) of the states, event-indicator locals)."""
+tables, so names, value references, types, causalities, variabilities, units and display
+units, start values, descriptions and min/max agree variable by variable; the native FMUs
+add only what Model Exchange needs (der(...) of the states, event-indicator locals), on
+value references the pythonfmu FMUs do not use."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from fmpy import read_model_description
 
 from torus_fmu.native.build import NATIVE_MODELS, VERSIONS, models
-from torus_fmu.native.generate import NOT_NATIVE, native_variables
+from torus_fmu.native.generate import native_variables
 
 FIELDS = ("valueReference", "causality", "variability", "initial", "unit", "displayUnit",
           "description", "min", "max")
@@ -25,11 +26,6 @@ def _vars(path):
 def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
     _, py = _vars(built_fmus[name].fmu)
     md, nat = _vars(native_fmu(name, version))
-    # the native interface is the pythonfmu one minus exactly NOT_NATIVE: nothing else drifts
-    skipped = NOT_NATIVE.get(name, ())
-    assert set(skipped) <= set(py), skipped
-    assert not set(skipped) & set(nat), skipped
-    py = {k: v for k, v in py.items() if k not in skipped}
     for vname, pv in py.items():
         assert vname in nat, f"{vname} missing in the native {name}"
         nv = nat[vname]
@@ -38,8 +34,9 @@ def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
             if f == "initial" and a is None:
                 continue  # pythonfmu leaves FMI's default implicit
             assert a == b or (f in ("min", "max") and float(a) == float(b)), (vname, f, a, b)
+        assert nv.type == pv.type or (pv.type, nv.type) == ("Real", "Float64"), vname
         if pv.start is not None and pv.causality != "output" or pv.initial == "exact":
-            assert float(pv.start) == float(nv.start), vname
+            assert pv.start == nv.start or float(pv.start) == float(nv.start), vname
     extra = [v for v in nat if v not in py and not (version == 3 and v == "time")]
     if version == 3:  # FMI 3.0's one independent variable
         assert nat["time"].causality == "independent" and nat["time"].unit == "s"
@@ -48,6 +45,10 @@ def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
     allowed |= {n for n, _, _ in model.internal_states}
     assert set(extra) <= allowed, extra
     assert all(nat[v].causality == "local" for v in extra)
+    # one value reference means one variable: the native-only ones are not pythonfmu's
+    py_vrs = {v.valueReference for v in py.values()}
+    assert not py_vrs & {nat[v].valueReference for v in extra}, extra
+    assert len({v.valueReference for v in nat.values()}) == len(nat)
 
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
@@ -57,14 +58,12 @@ def test_generated_table_follows_the_var_table(name):
     fails with the check it cannot translate)."""
     model = models()[name]
     nvars = native_variables(model)
-    skipped = NOT_NATIVE.get(name, ())
-    shared = model.cls.VARIABLES[:len(model.cls.VARIABLES) - len(skipped)]
-    assert [v.name for v in model.cls.VARIABLES[len(shared):]] == list(skipped)
-    assert not {nv.name for nv in nvars} & set(skipped)
+    shared = model.cls.VARIABLES
     for i, var in enumerate(shared):
         nv = nvars[i]
-        assert (nv.name, nv.vr, nv.causality, nv.unit) == (var.name, i, var.causality,
-                                                             var.unit)
+        assert (nv.name, nv.vr, nv.causality, nv.type) == (var.name, i, var.causality,
+                                                             var.type)
+        assert nv.unit == (var.unit if var.type == "Real" else "")
         if nv.start is not None:
             assert nv.start == var.start
         if var.check is not None:
@@ -77,9 +76,8 @@ def test_generated_table_follows_the_var_table(name):
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_c_model_implements_every_var(name):
-    """Every Var of the Python slave but exactly those :data:`NOT_NATIVE` declares is
-    used by the C model (``VR_<name>`` or the ``V(<name>)`` accessor appears in the
-    model's C sources): a Var added in Python without C support fails here by name
+    """Every Var of the Python slave is used by the C model (``VR_<name>`` or the
+    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python without C support fails here by name
     instead of becoming a silently ignored native variable."""
     import re
 
@@ -90,6 +88,4 @@ def test_c_model_implements_every_var(name):
     text = "".join(p.read_text() for p in (C_DIR / name).glob("*.c"))
     used = {a or b for a, b in re.findall(r"\bVR_(\w+)|\bV\((\w+)\)", text)}
     lacking = tuple(v.name for v in model.cls.VARIABLES if c_name(v.name) not in used)
-    assert lacking == NOT_NATIVE.get(name, ()), (
-        f"the native {name} lacks these Vars of the Python FMU: {lacking}; "
-        f"declared as not native: {NOT_NATIVE.get(name, ())}")
+    assert lacking == (), f"the native {name} lacks these Vars of the Python FMU: {lacking}"

@@ -16,6 +16,7 @@ from fmpy.validation import validate_fmu
 
 from torus_fmu.fmu.build import _rolling_torus_manoeuvre
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
+from torus_fmu.native.build import VERSIONS
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native
 
@@ -105,31 +106,91 @@ def test_model_exchange_agrees_with_co_simulation(native_fmu):
 
 # ------------------------------------------------------------------ statuses
 def test_bad_values_get_error_at_the_call(native_fmu):
+    """fmi2Error at the call that brings a bad value, nothing of the call set; as in the
+    pythonfmu FMU (torus_fmu.fmu.status), the refused value stays pending until a valid
+    one of the same variable is set: it blocks initialization or the next step."""
     with Native(native_fmu("RollingTorus", 2)) as f:
         assert f.set(r=-0.1) == ERROR
         assert "r = -0.10000000000000001 refused: must be >= 0" in f.texts(ERROR)[-1]
+        assert "initialization fails until a valid value is set" in f.texts(ERROR)[-1]
         assert f.set(phi_max=2.0) == ERROR
         assert f.set(tolerance=0.0) == ERROR
         assert f.set(m=math.nan) == ERROR
         assert f.set(z=1.0) == ERROR and "calculated output" in f.texts(ERROR)[-1]
         assert f.get("r", "phi_max", "m") == [0.2, 1.2, 14.7]  # values kept
-        # the initial state is the *_start parameters: a state output cannot be set
-        assert f.set(phi=0.3) == ERROR
-        assert "set phi_start instead" in f.texts(ERROR)[-1]
+        assert f.initialize() == ERROR
+        assert ("refused set call(s): r (its last value was refused); m (its last value was "
+                "refused); phi_max (its last value was refused); tolerance") in \
+            f.texts(ERROR)[-1]
+        assert f.call("reset")[0] == OK
+        assert f.set(r=-0.1) == ERROR and f.set(r=0.25) == OK  # corrected: not pending
         assert f.set(phi_start=1.6) == ERROR and "|phi_start| < pi/2" in f.texts(ERROR)[-1]
         assert f.set(phi_start=0.2, psi_dot_start=0.7) == OK
         assert f.get("phi", "psi_dot") == [0.2, 0.7]  # read as their start before a step
         assert f.initialize(phi_start=0.1) == OK
-        assert f.get("phi", "psi_dot") == [0.1, 0.7]
+        assert f.get("r", "phi", "psi_dot") == [0.25, 0.1, 0.7]
         assert f.set(tau_drive=math.inf) == ERROR
         assert f.set(tau_drive=1.0, tau_steer=math.nan) == ERROR
         assert f.get("tau_drive", "tau_steer") == [0.0, 0.0]  # all or nothing
         assert f.set(m=2.0) == ERROR and "fixed parameter" in f.texts(ERROR)[-1]
-        assert f.set(phi=0.3) == ERROR
+        assert f.set(phi=0.3) == ERROR  # after initialization: refused, not pending
         assert f.call("setReal", [9999], [1.0])[0] == ERROR
         assert f.call("getReal", [9999])[0] == ERROR
+        assert f.do_step(0.0, 0.01)[0] == ERROR
+        assert "invalid input(s): tau_drive (its last value was refused); tau_steer" in \
+            f.texts(ERROR)[-1]
         assert f.set(tau_drive=1.0) == OK
+        assert f.do_step(0.0, 0.01)[0] == ERROR  # tau_steer still pending
+        assert f.set(tau_steer=0.0) == OK
         assert f.do_step(0.0, 0.01)[0] == OK
+        assert f.get("phi")[0] != 0.1
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_setting_a_state_output_blocks_initialization(native_fmu, version):
+    """A state output set before initialization ends (the old way to give the initial
+    state) is refused with fmi2Error naming its start parameter, and initialization fails
+    (as in the pythonfmu FMU): the FMU never runs silently from another initial state."""
+    with Native(native_fmu("RollingTorus", version)) as f:
+        assert f.set(phi=0.3) == ERROR
+        assert "set phi_start instead" in f.texts(ERROR)[-1]
+        assert f.set(phi_start=0.3) == OK  # does not undo the refused set
+        assert f.initialize() == ERROR
+        assert ("phi (its initial value is the parameter phi_start: set phi_start instead)"
+                in f.texts(ERROR)[-1])
+        assert f.do_step(0.0, 0.01)[0] == ERROR
+        assert f.call("reset")[0] == OK
+        assert f.initialize(phi_start=0.3) == OK
+        assert f.get("phi") == [0.3]
+
+
+def test_state_output_start_values_through_fmpy(native_fmu, built_fmus):
+    """What a user sees who gives a state output a start value, in both FMUs: fmpy's
+    ``simulate_fmu`` refuses it itself (the outputs are calculated in both model
+    descriptions); a master that sets it anyway (torus_fmu.cosim.Master over fmpy) gets
+    the FMU's refusal naming ``phi_start`` and nothing is simulated -- the native FMU
+    fails the set call (fmi2Error: set-up fails), the pythonfmu FMU (whose set calls can
+    only return fmi2OK) does not initialize (every step Discard). The documented way
+    (``phi_start``) gives the same start in both."""
+    from torus_fmu.cosim import Master, Unit
+
+    fmus = {"native": native_fmu("RollingTorus", 2), "pythonfmu": built_fmus["RollingTorus"].fmu}
+    for fmu in fmus.values():
+        with pytest.raises(Exception, match="start values for the following variables could "
+                           "not be set: phi"):
+            fmpy.simulate_fmu(str(fmu), stop_time=0.1, start_values={"phi": 0.1})
+    inputs = {"torus.tau_drive": 0.0, "torus.tau_steer": 0.0}
+    with pytest.raises(RuntimeError, match=r"fmi2SetReal failed with status 3 .*phi is a "
+                       r"calculated output.*set phi_start instead.*initialization fails"):
+        with Master([Unit("torus", fmus["native"], {"phi": 0.1})], [], 0.01) as m:
+            m.simulate(0.1, inputs=inputs)
+    with Master([Unit("torus", fmus["pythonfmu"], {"phi": 0.1})], [], 0.01) as m:
+        res = m.simulate(0.1, inputs=inputs)
+    assert res.status == "discard" and res.steps == 0
+    assert "set phi_start = 0.1 instead" in res.message
+    for fmu in fmus.values():
+        res = fmpy.simulate_fmu(str(fmu), stop_time=0.1, start_values={"phi_start": 0.1})
+        assert res["phi"][0] == 0.1 and res["time"][-1] == pytest.approx(0.1)
 
 
 @pytest.mark.parametrize("start,text", [

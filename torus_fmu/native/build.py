@@ -56,6 +56,7 @@ class BenchTrivial:
 
 
 def _models() -> dict[str, gen.NativeModel]:
+    from ..fmu import rolling_torus as rt
     from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from ..fmu.steering_controller import SteeringController
 
@@ -66,9 +67,15 @@ def _models() -> dict[str, gen.NativeModel]:
             states=STATE_OUTPUTS,
             indicators=(("phi_margin", "rad", "Fall event indicator phi_max - |phi| (the run "
                          "ends when it reaches zero)"),
-                        ("F_normal", "N", "")),
+                        ("F_normal", "N", ""),
+                        ("slip_margin", "N", "Validity monitor event indicator: outside an "
+                         "episode min(mu_road F_normal - |F_tangential|, F_normal - "
+                         f"{rt.LOW_LOAD!r} m g), during one the margin to its end (an "
+                         "episode starts or ends where it reaches zero)")),
             sources=("model.c", "torus.c", "stepper.c"),
-            headers=("model.h", "torus.h", "stepper.h")),
+            headers=("model.h", "torus.h", "stepper.h"),
+            constants={"LOW_LOAD": rt.LOW_LOAD, "MONITOR_HYSTERESIS": rt.MONITOR_HYSTERESIS,
+                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP}),
         "SteeringController": gen.NativeModel(
             name="SteeringController", cls=SteeringController,
             description=SteeringController.DESCRIPTION + " (native C FMU, no Python needed)",

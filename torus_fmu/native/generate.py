@@ -28,9 +28,8 @@ from dataclasses import dataclass, field
 from ..fmu.base import LOG_CATEGORIES, Var
 from ..fmu.model_description import DISPLAY_UNITS, UNITS
 
-__all__ = ["CHECKS", "NOT_NATIVE", "NativeModel", "NVar", "config_h",
-           "model_description_fmi2", "model_description_fmi3", "native_variables",
-           "native_vars"]
+__all__ = ["CHECKS", "NativeModel", "NVar", "config_h",
+           "model_description_fmi2", "model_description_fmi3", "native_variables"]
 
 _HALF_PI = 0.5 * math.pi
 
@@ -44,16 +43,9 @@ CHECKS: dict[str, tuple[float | None, bool, float | None, bool]] = {
     "_tolerance": (1e-14, False, 1.0, True),
 }
 
-#: model name -> the pythonfmu variables the native model does not implement yet; they are
-#: left out of its native FMUs (and a test asserts that the native interface is the
-#: pythonfmu one minus exactly these). They must be the last Vars of their class, so every
-#: variable both FMUs have keeps the same value reference (its Var index).
-NOT_NATIVE: dict[str, tuple[str, ...]] = {
-    # the no-slip validity monitor is not ported to C yet
-    "RollingTorus": ("mu_road", "slip_ends_run", "no_slip"),
-}
-
 KINDS = ("KIND_PARAMETER", "KIND_INPUT", "KIND_STATE", "KIND_OUTPUT", "KIND_LOCAL")
+#: FMI types of the native FMUs (values live as doubles in the C table; a Boolean is 0/1)
+TYPES = {"Real": "T_REAL", "Boolean": "T_BOOLEAN"}
 
 
 @dataclass(frozen=True)
@@ -75,6 +67,9 @@ class NVar:
     check_message: str = ""
     derivative_of: str | None = None
     depends_on_inputs: bool = False
+    type: str = "Real"
+    #: the value the C table starts with (also for calculated variables)
+    c_start: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -95,6 +90,9 @@ class NativeModel:
     #: ME continuous states that are internal (not Vars): (name, unit, description)
     internal_states: Sequence[tuple[str, str, str]] = ()
     default_experiment: dict = field(default_factory=dict)
+    #: numbers the C model shares with the Python slave (``#define NAME value`` in
+    #: config.h), taken from the Python module so they cannot drift
+    constants: dict[str, float] = field(default_factory=dict)
 
 
 def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], str]:
@@ -128,31 +126,18 @@ def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], 
     return (lo, lo_open, hi, hi_open), message
 
 
-def native_vars(model: NativeModel) -> tuple[Var, ...]:
-    """The class's Vars the native model implements: all but :data:`NOT_NATIVE`, which
-    must be the trailing Vars (so the others keep their value references)."""
-    skipped = NOT_NATIVE.get(model.name, ())
-    cls_vars = model.cls.VARIABLES
-    unknown = set(skipped) - {v.name for v in cls_vars}
-    if unknown:
-        raise ValueError(f"NOT_NATIVE[{model.name!r}] names no Var: {sorted(unknown)}")
-    kept = cls_vars[:len(cls_vars) - len(skipped)]
-    if any(v.name in skipped for v in kept):
-        raise ValueError(f"NOT_NATIVE[{model.name!r}] must be the last Vars of "
-                         f"{model.cls.__name__} (value references would shift)")
-    return kept
-
-
 def native_variables(model: NativeModel) -> list[NVar]:
-    """The FMU's variables: the class's Vars (value references 0.. in their order, without
-    :data:`NOT_NATIVE`), then ``der(state)`` for each continuous state and the new
-    event-indicator locals."""
+    """The FMU's variables: every Var of the class (value reference = its index, as in the
+    pythonfmu FMU), then the native-only locals -- the internal states, ``der(state)`` of
+    each continuous state and the new event-indicator locals -- numbered after all of them,
+    so that one value reference means the same variable in both FMUs."""
     out: list[NVar] = []
     names = set()
     parameters = {v.name for v in model.cls.VARIABLES if v.causality == "parameter"}
-    for i, v in enumerate(native_vars(model)):
-        if v.type != "Real":
-            raise ValueError(f"{v.name}: only Real variables are supported natively")
+    for i, v in enumerate(model.cls.VARIABLES):
+        if v.type not in TYPES:
+            raise ValueError(f"{v.name}: {v.type} variables are not supported natively "
+                             f"(only {', '.join(TYPES)})")
         if v.causality == "parameter":
             kind = "KIND_PARAMETER"
         elif v.causality == "input":
@@ -169,11 +154,14 @@ def native_variables(model: NativeModel) -> list[NVar]:
             message = (f"its initial value is the parameter {v.name}_start: set "
                        f"{v.name}_start instead")
         calculated = kind in ("KIND_OUTPUT", "KIND_LOCAL")
-        out.append(NVar(v.name, i, v.causality, v.fmi_variability, kind, v.unit,
-                        v.description, None if calculated else float(v.start),
+        real = v.type == "Real"
+        out.append(NVar(v.name, i, v.causality, v.fmi_variability, kind,
+                        v.unit if real else "", v.description,
+                        None if calculated else float(v.start),
                         initial="exact" if kind == "KIND_STATE" else None,
                         min=v.min, max=v.max, interval=interval, check_message=message,
-                        depends_on_inputs=v.depends_on_inputs))
+                        depends_on_inputs=v.depends_on_inputs, type=v.type,
+                        c_start=float(v.start)))
         names.add(v.name)
     vr = len(out)
     by_name = {v.name: v for v in out}
@@ -219,13 +207,15 @@ def _body(model: NativeModel, nvars: list[NVar]) -> str:
              f"#define N_VARS {len(nvars)}",
              f"#define N_STATES {len(model.states)}",
              f"#define N_EVENT_INDICATORS {len(model.indicators)}", ""]
+    for name, value in model.constants.items():
+        lines.append(f"#define {name} {_c_float(value)}")
     for v in nvars:
         lines.append(f"#define VR_{c_name(v.name)} {v.vr}")
     lines += ["", "#define VAR_TABLE { \\"]
     for v in nvars:
         lo, lo_open, hi, hi_open = v.interval
         lines.append(
-            f"    {{{_c_string(v.name)}, {v.kind}, {_c_float(v.start)}, "
+            f"    {{{_c_string(v.name)}, {v.kind}, {TYPES[v.type]}, {_c_float(v.c_start)}, "
             f"{int(lo is not None)}, {int(lo_open)}, {int(hi is not None)}, {int(hi_open)}, "
             f"{_c_float(lo)}, {_c_float(hi)}, {_c_string(v.check_message)}}}, \\")
     lines.append("}")
@@ -254,9 +244,18 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def _fmt_start(v: NVar) -> str:
+    """A start value as the model description writes it (``true``/``false`` for Booleans)."""
+    if v.type == "Boolean":
+        return "true" if v.start else "false"
+    return _fmt(v.start)
+
+
 def _units(root: ET.Element, nvars: list[NVar], fmi3: bool) -> None:
     used: list[str] = ["s"] if fmi3 else []
     for v in nvars:
+        if v.type != "Real":
+            continue
         if v.unit not in UNITS:
             raise ValueError(f"{v.name}: unit {v.unit!r} is not in UNITS")
         if v.unit not in used:
@@ -363,6 +362,9 @@ def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
         if v.initial:
             attrs["initial"] = v.initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        if v.type != "Real":
+            ET.SubElement(sv, v.type, {} if v.start is None else {"start": _fmt_start(v)})
+            continue
         real = {"unit": v.unit}
         if v.unit in DISPLAY_UNITS:
             real["displayUnit"] = DISPLAY_UNITS[v.unit][0]
@@ -373,7 +375,7 @@ def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
         if v.derivative_of:
             real["derivative"] = str(index[v.derivative_of])
         if v.start is not None:
-            real["start"] = _fmt(v.start)
+            real["start"] = _fmt_start(v)
         ET.SubElement(sv, "Real", real)
     ms = ET.SubElement(root, "ModelStructure")
 
@@ -428,6 +430,11 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
                  "causality": v.causality, "variability": v.variability}
         if v.initial:
             attrs["initial"] = v.initial
+        if v.type != "Real":
+            if v.start is not None:
+                attrs["start"] = _fmt_start(v)
+            ET.SubElement(mv, v.type, attrs)
+            continue
         attrs["unit"] = v.unit
         if v.unit in DISPLAY_UNITS:
             attrs["displayUnit"] = DISPLAY_UNITS[v.unit][0]
@@ -438,7 +445,7 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
         if v.derivative_of:
             attrs["derivative"] = str(by_name[v.derivative_of].vr)
         if v.start is not None:
-            attrs["start"] = _fmt(v.start)
+            attrs["start"] = _fmt_start(v)
         ET.SubElement(mv, "Float64", attrs)
     ms = ET.SubElement(root, "ModelStructure")
 

@@ -122,12 +122,38 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    return ST(layer_get_real(IN, vr, nvr, value));
+    return ST(layer_get(IN, T_REAL, "fmi2GetReal", vr, nvr, value));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    return ST(layer_set_real(IN, vr, nvr, value));
+    return ST(layer_set(IN, T_REAL, "fmi2SetReal", vr, nvr, value));
+}
+
+/* Booleans pass through the layer as doubles (0.0 / 1.0), in chunks on the stack */
+#define CHUNK 64
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    double buf[CHUNK];
+    if (nvr == 0 || !vr || !value)
+        return ST(layer_get(IN, T_BOOLEAN, "fmi2GetBoolean", vr, nvr, nvr ? NULL : buf));
+    for (size_t k = 0; k < nvr; k += CHUNK) {
+        size_t m = nvr - k < CHUNK ? nvr - k : CHUNK;
+        if (layer_get(IN, T_BOOLEAN, "fmi2GetBoolean", vr + k, m, buf)) return fmi2Error;
+        for (size_t i = 0; i < m; i++) value[k + i] = buf[i] != 0.0 ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    double buf[CHUNK];
+    if (nvr > CHUNK) {
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi2SetBoolean: at most %d values per call", CHUNK);
+        return fmi2Error;
+    }
+    for (size_t i = 0; value && i < nvr; i++) buf[i] = value[i] ? 1.0 : 0.0;
+    return ST(layer_set(IN, T_BOOLEAN, "fmi2SetBoolean", vr, nvr, value ? buf : NULL));
 }
 
 static fmi2Status no_such(fmi2Component c, size_t nvr, const char *f) {
@@ -141,11 +167,6 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     (void)vr; (void)value;
     return no_such(c, nvr, "fmi2GetInteger");
 }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
-    (void)vr; (void)value;
-    return no_such(c, nvr, "fmi2GetBoolean");
-}
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
     (void)vr; (void)value;
@@ -155,11 +176,6 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
                           const fmi2Integer value[]) {
     (void)vr; (void)value;
     return no_such(c, nvr, "fmi2SetInteger");
-}
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
-    (void)vr; (void)value;
-    return no_such(c, nvr, "fmi2SetBoolean");
 }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
@@ -210,14 +226,14 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     if (layer_allowed(IN, F_NEW_DISCRETE, "fmi2NewDiscreteStates")) return fmi2Error;
     int terminate = 0;
-    layer_event_update(IN, &terminate);
+    Status st = layer_event_update(IN, &terminate);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = terminate ? fmi2True : fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = fmi2False;
     info->nextEventTimeDefined = fmi2False;
     info->nextEventTime = 0.0;
-    return fmi2OK;
+    return ST(st);
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {

@@ -1,6 +1,6 @@
 /* FMI 3.0 API (Model Exchange and Co-Simulation) over the shared layer (layer.h).
- * The models have Float64 variables only; the other types' functions refuse any value
- * reference. Co-Simulation without event mode; a terminal event returns early when the
+ * The models have Float64 and Boolean variables; the other types' functions refuse any
+ * value reference. Co-Simulation without event mode; a terminal event returns early when the
  * importer allows it (earlyReturnAllowed), else fmi3Discard, with lastSuccessfulTime the
  * event time either way. */
 #include <stdlib.h>
@@ -122,7 +122,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                   "%zu (the FMU has scalars only)", nValues, nValueReferences);
         return fmi3Error;
     }
-    return ST(layer_get_real(IN, valueReferences, nValueReferences, values));
+    return ST(layer_get(IN, T_REAL, "fmi3GetFloat64", valueReferences, nValueReferences,
+                        values));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -133,7 +134,40 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                   "%zu (the FMU has scalars only)", nValues, nValueReferences);
         return fmi3Error;
     }
-    return ST(layer_set_real(IN, valueReferences, nValueReferences, values));
+    return ST(layer_set(IN, T_REAL, "fmi3SetFloat64", valueReferences, nValueReferences,
+                        values));
+}
+
+/* Booleans pass through the layer as doubles (0.0 / 1.0), in chunks on the stack */
+#define CHUNK 64
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                          fmi3Boolean values[], size_t nValues) {
+    double buf[CHUNK];
+    if (nValues != n) {
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetBoolean: nValues %zu != nValueReferences "
+                  "%zu (the FMU has scalars only)", nValues, n);
+        return fmi3Error;
+    }
+    if (n == 0 || !vr || !values)
+        return ST(layer_get(IN, T_BOOLEAN, "fmi3GetBoolean", vr, n, n ? NULL : buf));
+    for (size_t k = 0; k < n; k += CHUNK) {
+        size_t m = n - k < CHUNK ? n - k : CHUNK;
+        if (layer_get(IN, T_BOOLEAN, "fmi3GetBoolean", vr + k, m, buf)) return fmi3Error;
+        for (size_t i = 0; i < m; i++) values[k + i] = buf[i] != 0.0;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                          const fmi3Boolean values[], size_t nValues) {
+    double buf[CHUNK];
+    if (nValues != n || n > CHUNK) {
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3SetBoolean: nValues %zu for %zu value references "
+                  "(scalars only, at most %d per call)", nValues, n, CHUNK);
+        return fmi3Error;
+    }
+    for (size_t i = 0; values && i < n; i++) buf[i] = values[i] ? 1.0 : 0.0;
+    return ST(layer_set(IN, T_BOOLEAN, "fmi3SetBoolean", vr, n, values ? buf : NULL));
 }
 
 static fmi3Status none(fmi3Instance instance, size_t n, const char *f) {
@@ -163,7 +197,6 @@ NO_GET(fmi3Int32, Int32)
 NO_GET(fmi3UInt32, UInt32)
 NO_GET(fmi3Int64, Int64)
 NO_GET(fmi3UInt64, UInt64)
-NO_GET(fmi3Boolean, Boolean)
 NO_GET(fmi3String, String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
@@ -318,14 +351,14 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
                                     fmi3Float64 *nextEventTime) {
     if (layer_allowed(IN, F_NEW_DISCRETE, "fmi3UpdateDiscreteStates")) return fmi3Error;
     int terminate = 0;
-    layer_event_update(IN, &terminate);
+    Status st = layer_event_update(IN, &terminate);
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = terminate ? fmi3True : fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
     *nextEventTimeDefined = fmi3False;
     *nextEventTime = 0.0;
-    return fmi3OK;
+    return ST(st);
 }
 
 /* ---------------------------------------------------------------- Model Exchange */

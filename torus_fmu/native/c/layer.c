@@ -65,6 +65,54 @@ static char *dup(const char *s) {
     return d;
 }
 
+const char *py_repr(double x, char buf[32]) {
+    if (isnan(x)) return strcpy(buf, "nan");
+    if (isinf(x)) return strcpy(buf, x > 0 ? "inf" : "-inf");
+    if (x == 0.0) return strcpy(buf, signbit(x) ? "-0.0" : "0.0");
+    /* the shortest round-trip digits, laid out as Python's repr (float_repr_style 'short') */
+    char e[40];
+    int p;
+    for (p = 1; p < 17; p++) {
+        snprintf(e, sizeof e, "%.*e", p - 1, x);
+        if (strtod(e, NULL) == x) break;
+    }
+    snprintf(e, sizeof e, "%.*e", p - 1, x);
+    char digits[20];
+    int nd = 0, neg = e[0] == '-';
+    const char *q = e + neg;
+    for (; *q && *q != 'e'; q++)
+        if (*q >= '0' && *q <= '9') digits[nd++] = *q;
+    digits[nd] = 0;
+    int exp10 = atoi(q + 1);
+    char *o = buf;
+    if (neg) *o++ = '-';
+    if (exp10 < -4 || exp10 >= 16) {
+        *o++ = digits[0];
+        if (nd > 1) {
+            *o++ = '.';
+            memcpy(o, digits + 1, (size_t)(nd - 1));
+            o += nd - 1;
+        }
+        sprintf(o, "e%c%02d", exp10 < 0 ? '-' : '+', exp10 < 0 ? -exp10 : exp10);
+    } else if (exp10 < 0) {
+        o += sprintf(o, "0.");
+        for (int i = 0; i < -exp10 - 1; i++) *o++ = '0';
+        memcpy(o, digits, (size_t)nd);
+        o[nd] = 0;
+    } else {
+        for (int i = 0; i <= exp10; i++) *o++ = i < nd ? digits[i] : '0';
+        *o++ = '.';
+        if (nd > exp10 + 1) {
+            memcpy(o, digits + exp10 + 1, (size_t)(nd - exp10 - 1));
+            o += nd - exp10 - 1;
+        } else {
+            *o++ = '0';
+        }
+        *o = 0;
+    }
+    return buf;
+}
+
 void layer_log(Instance *in, Status status, int category, const char *fmt, ...) {
     if (!in || !in->emit) return;
     int status_cat = status == S_WARNING ? LOG_WARNING : status == S_DISCARD ? LOG_DISCARD
@@ -155,19 +203,29 @@ void layer_free(Instance *in) {
     free(in);
 }
 
-Status layer_get_real(Instance *in, const unsigned vr[], size_t n, double value[]) {
-    if (layer_allowed(in, F_GET, "GetReal/GetFloat64")) return S_ERROR;
-    if (n > 0 && (!vr || !value)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "GetReal/GetFloat64: NULL array");
+static const char *TYPE_NAMES[] = {"Real", "Boolean"};
+
+/* S_OK when every vr[] is a variable of `type`; logs the first that is not */
+static Status check_vrs(Instance *in, int type, const char *function, const unsigned vr[],
+                        size_t n, const void *values) {
+    if (n > 0 && (!vr || !values)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: NULL array", function);
         return S_ERROR;
     }
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= N_VARS) {
-            layer_log(in, S_ERROR, LOG_ERROR, "GetReal/GetFloat64: unknown value reference %u",
-                      vr[i]);
+        if (vr[i] >= N_VARS || VARS[vr[i]].type != type) {
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: no %s variable with value reference %u",
+                      function, TYPE_NAMES[type], vr[i]);
             return S_ERROR;
         }
     }
+    return S_OK;
+}
+
+Status layer_get(Instance *in, int type, const char *function, const unsigned vr[], size_t n,
+                 double value[]) {
+    if (layer_allowed(in, F_GET, function)) return S_ERROR;
+    if (check_vrs(in, type, function, vr, n, value)) return S_ERROR;
     if (in->s.outputs_dirty) {
         model_outputs(in);
         in->s.outputs_dirty = 0;
@@ -176,11 +234,14 @@ Status layer_get_real(Instance *in, const unsigned vr[], size_t n, double value[
     return S_OK;
 }
 
-/* NULL when `x` may be given to variable `vr` now, else why not (written to buf) */
-static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_t len) {
+/* NULL when `x` may be given to variable `vr` now, else why not (written to buf); *pending:
+ * the refusal blocks initialization / the next step until a valid value is set */
+static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_t len,
+                           int *pending) {
     const VarInfo *v = &VARS[vr];
     unsigned p = in->s.phase;
     int before_init_end = (p & (P_INSTANTIATED | P_INIT)) != 0;
+    *pending = 0;
     switch (v->kind) {
     case KIND_PARAMETER:
         if (!before_init_end) {
@@ -200,11 +261,16 @@ static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_
     case KIND_INPUT:
         break;
     default:
+        /* a state output set before initialization ends is an old-style initial state: it
+         * must not run silently from another one (check_message names its parameter) */
+        *pending = before_init_end && *v->check_message;
         snprintf(buf, len, "%s is a calculated %s: it cannot be set%s%s%s", v->name,
                  v->kind == KIND_OUTPUT ? "output" : "variable", *v->check_message ? " (" : "",
                  v->check_message, *v->check_message ? ")" : "");
         return buf;
     }
+    if (v->type != T_REAL) return NULL;
+    *pending = 1;
     if (!isfinite(x)) {
         snprintf(buf, len, "%s = %g refused: the value must be finite", v->name, x);
         return buf;
@@ -215,33 +281,52 @@ static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_
         snprintf(buf, len, "%s = %.17g refused: %s", v->name, x, v->check_message);
         return buf;
     }
+    *pending = 0;
     return NULL;
 }
 
-Status layer_set_real(Instance *in, const unsigned vr[], size_t n, const double value[]) {
+Status layer_set(Instance *in, int type, const char *function, const unsigned vr[], size_t n,
+                 const double value[]) {
     char buf[512];
-    if (layer_allowed(in, F_SET, "SetReal/SetFloat64")) return S_ERROR;
-    if (n > 0 && (!vr || !value)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "SetReal/SetFloat64: NULL array");
-        return S_ERROR;
-    }
+    if (layer_allowed(in, F_SET, function)) return S_ERROR;
+    if (check_vrs(in, type, function, vr, n, value)) return S_ERROR;
     /* all or nothing: check every value first */
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= N_VARS) {
-            layer_log(in, S_ERROR, LOG_ERROR, "SetReal/SetFloat64: unknown value reference %u",
-                      vr[i]);
-            return S_ERROR;
-        }
-        const char *why = refusal(in, vr[i], value[i], buf, sizeof buf);
+        int pending;
+        const char *why = refusal(in, vr[i], value[i], buf, sizeof buf, &pending);
         if (why) {
-            layer_log(in, S_ERROR, LOG_ERROR, "SetReal/SetFloat64 at t = %.17g s: %s; no value "
-                      "of this call was set", in->s.time, why);
+            if (pending) in->s.refused[vr[i]] = 1;
+            layer_log(in, S_ERROR, LOG_ERROR, "%s at t = %.17g s: %s; no value of this call "
+                      "was set%s", function, in->s.time, why, pending ? (in->s.phase
+                      & (P_INSTANTIATED | P_INIT) ? "; initialization fails until a valid "
+                      "value is set (or fmi2Reset)" : "; the next step is refused until a "
+                      "valid value is set") : "");
             return S_ERROR;
         }
     }
-    for (size_t i = 0; i < n; i++) in->s.v[vr[i]] = value[i];
+    for (size_t i = 0; i < n; i++) {
+        in->s.v[vr[i]] = value[i];
+        in->s.refused[vr[i]] = 0;
+    }
     if (n) in->s.outputs_dirty = 1;
     return S_OK;
+}
+
+/* the variables whose refused value blocks going on ("a, b"), or NULL when none */
+static const char *pending_refusals(Instance *in, char *buf, size_t len) {
+    size_t k = 0;
+    buf[0] = 0;
+    for (int i = 0; i < N_VARS && k + 1 < len; i++) {
+        if (!in->s.refused[i]) continue;
+        const VarInfo *v = &VARS[i];
+        int w = snprintf(buf + k, len - k, "%s%s (%s)", k ? "; " : "", v->name,
+                         v->kind == KIND_OUTPUT || v->kind == KIND_LOCAL
+                         ? (*v->check_message ? v->check_message : "cannot be set")
+                         : "its last value was refused");
+        if (w < 0) break;
+        k += (size_t)w;
+    }
+    return k ? buf : NULL;
 }
 
 Status layer_enter_init(Instance *in, int tolerance_defined, double tolerance,
@@ -267,6 +352,14 @@ Status layer_enter_init(Instance *in, int tolerance_defined, double tolerance,
 }
 
 Status layer_exit_init(Instance *in) {
+    char buf[1024];
+    const char *pending = pending_refusals(in, buf, sizeof buf);
+    if (pending) {
+        layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: invalid configuration, the "
+                  "FMU will not step: refused set call(s): %s", pending);
+        in->s.phase = P_ERROR;
+        return S_ERROR;
+    }
     Status st = model_initialize(in);
     in->s.outputs_dirty = 1;
     if (st >= S_ERROR) {
@@ -293,6 +386,13 @@ Status layer_do_step(Instance *in, double t, double h, int *terminal) {
                                                           : 1.0))) {
         layer_log(in, S_ERROR, LOG_ERROR, "DoStep: current time %.17g s is not the last "
                   "communication point %.17g s; step refused, state kept", t, t_last);
+        return S_ERROR;
+    }
+    char buf[1024];
+    const char *pending = pending_refusals(in, buf, sizeof buf);
+    if (pending) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep at t = %.17g s: refused, invalid input(s): "
+                  "%s; state kept, set valid values to continue", t_last, pending);
         return S_ERROR;
     }
     double t_end = t + h;
@@ -469,8 +569,8 @@ Status layer_get_indicators(Instance *in, double z[], size_t n) {
 }
 
 Status layer_event_update(Instance *in, int *terminate) {
-    *terminate = model_event(in);
+    Status st = model_event(in, terminate);
     if (*terminate) in->s.terminated = 1;
     in->s.outputs_dirty = 1;
-    return S_OK;
+    return st;
 }

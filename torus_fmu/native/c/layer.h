@@ -17,10 +17,13 @@ typedef enum { S_OK = 0, S_WARNING = 1, S_DISCARD = 2, S_ERROR = 3, S_FATAL = 4,
 
 /* variable kinds (what may be set when) */
 enum { KIND_PARAMETER, KIND_INPUT, KIND_STATE, KIND_OUTPUT, KIND_LOCAL };
+/* FMI types: every value lives as a double in FmuState.v (a Boolean as 0.0 or 1.0) */
+enum { T_REAL, T_BOOLEAN };
 
 typedef struct {
     const char *name;
     int kind;
+    int type;
     double start;
     /* the values the FMU accepts (from the Var's check): lo < v (lo_open) or lo <= v, ... */
     int has_lo, lo_open, has_hi, hi_open;
@@ -66,6 +69,10 @@ typedef struct {
     double tolerance;
     double last_successful_time;
     int terminated;              /* a terminal event ended the simulation */
+    /* 1: the last value set for this variable was refused (or, before initialization
+     * ends, a state output was set); it blocks ExitInitializationMode / DoStep until a
+     * valid value of the same variable is set (FmuSlaveBase's rule) or the FMU is reset */
+    unsigned char refused[N_VARS];
     ModelData m;
 } FmuState;
 
@@ -97,12 +104,18 @@ void layer_log(Instance *in, Status status, int category, const char *fmt, ...)
     __attribute__((format(printf, 4, 5)))
 #endif
     ;
+/* x as Python's repr(float) writes it (messages identical to the pythonfmu FMU's) */
+const char *py_repr(double x, char buf[32]);
 /* check that `function` may be called now; logs and returns S_ERROR otherwise */
 Status layer_allowed(Instance *in, FmiFunction f, const char *function);
 Status layer_set_debug_logging(Instance *in, int on, size_t n, const char *const cats[]);
 void layer_reset(Instance *in);
-Status layer_get_real(Instance *in, const unsigned vr[], size_t n, double value[]);
-Status layer_set_real(Instance *in, const unsigned vr[], size_t n, const double value[]);
+/* Get/Set of the variables of one FMI type (T_REAL, T_BOOLEAN), values as doubles;
+ * `function` names the FMI call in messages */
+Status layer_get(Instance *in, int type, const char *function, const unsigned vr[], size_t n,
+                 double value[]);
+Status layer_set(Instance *in, int type, const char *function, const unsigned vr[], size_t n,
+                 const double value[]);
 Status layer_enter_init(Instance *in, int tolerance_defined, double tolerance,
                         double start_time);
 Status layer_exit_init(Instance *in);
@@ -144,7 +157,8 @@ void model_get_states(Instance *in, double x[]);
 void model_set_states(Instance *in, const double x[]);
 void model_derivatives(Instance *in, double dx[]);
 void model_indicators(Instance *in, double z[]);
-/* ME event: 1 when the simulation must terminate (a terminal event) */
-int model_event(Instance *in);
+/* ME event (NewDiscreteStates): *terminate = 1 when the simulation must terminate (a
+ * terminal event); returns the call's status (S_WARNING when a warning was logged) */
+Status model_event(Instance *in, int *terminate);
 
 #endif

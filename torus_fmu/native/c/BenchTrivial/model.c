@@ -22,4 +22,8 @@ void model_get_states(Instance *in, double x[]) { x[0] = in->s.v[VR_x]; }
 void model_set_states(Instance *in, const double x[]) { in->s.v[VR_x] = x[0]; }
 void model_derivatives(Instance *in, double dx[]) { dx[0] = in->s.v[VR_u] - in->s.v[VR_x]; }
 void model_indicators(Instance *in, double z[]) { (void)in; (void)z; }
-int model_event(Instance *in) { (void)in; return 0; }
+Status model_event(Instance *in, int *terminate) {
+    (void)in;
+    *terminate = 0;
+    return S_OK;
+}

@@ -4,17 +4,23 @@
  * integrator (stepper.c) are ports of the Python core; the variables (config.h) are
  * generated from RollingTorus.VARIABLES. Co-Simulation integrates with error control
  * and dense output; the fall (|phi| reaching phi_max) and the lift-off (F_normal reaching
- * zero) end the run with a Discard at the located event time. Model Exchange exposes
- * the 8 states (phi, theta, psi, x, y, phi_dot, theta_dot, psi_dot) and those two
- * events as event indicators. The initial state is the parameters <state>_start: the
- * state outputs are calculated and read as them until initialization ends. */
+ * zero) end the run with a Discard at the located event time. The validity monitor
+ * (RollingTorus._monitor) watches rolling without slipping: an episode starts where
+ * mu_required exceeds mu_road or F_normal falls below LOW_LOAD m g (located like the
+ * events), is warned once with the time (or, with slip_ends_run, ends the run like a fall)
+ * and ends 1 % inside the thresholds (MONITOR_HYSTERESIS); the output no_slip says whether
+ * the assumption holds at the current state. Model Exchange exposes the 8 states (phi,
+ * theta, psi, x, y, phi_dot, theta_dot, psi_dot) and the three events as event
+ * indicators. The initial state is the parameters <state>_start: the state outputs are
+ * calculated and read as them until initialization ends. LOW_LOAD, MONITOR_HYSTERESIS and
+ * MAX_STEPS_PER_DOSTEP come from the Python module (config.h). */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "layer.h"
 
-/* most internal integrator steps one DoStep may take */
-#define MAX_STEPS_PER_DOSTEP 1000000L
+#define MAX_STEPS ((long)MAX_STEPS_PER_DOSTEP)  /* most internal steps of one DoStep */
 #define SCREEN2 (1e6 * 1e6)
 
 static const unsigned STATE_VR[8] = {VR_phi, VR_theta, VR_psi, VR_x, VR_y,
@@ -67,6 +73,53 @@ void model_free(Instance *in) { (void)in; }
 void model_defaults(Instance *in) {
     in->s.m.ready = 0;
     in->s.m.check_all = 0;
+    in->s.m.slipping = 0;
+}
+
+/* ---------------------------------------------------------------- validity monitor */
+static Monitor monitor(Instance *in) {
+    Monitor mon = {V(mu_road), LOW_LOAD * V(m) * V(g), 1.0 - MONITOR_HYSTERESIS,
+                   in->s.m.slipping};
+    return mon;
+}
+
+/* RollingTorus._contact_summary: "mu_required = ..., mu_road = ..., F_normal = ... N" */
+static const char *contact_summary(Instance *in, const Torus *t, const double *y, char *buf,
+                                   size_t len) {
+    double out[TORUS_N_DERIVED];
+    char r[32];
+    torus_outputs(t, y, V(tau_drive), V(tau_steer), out);
+    double fn = out[6], mu = fn > 0.0 ? hypot(out[4], out[5]) / fn : INFINITY;
+    snprintf(buf, len, "mu_required = %.6g, mu_road = %s, F_normal = %.6g N", mu,
+             py_repr(V(mu_road), r), fn);
+    return buf;
+}
+
+/* RollingTorus._monitor_switch: an episode starts (warned) or ends (logged) at t */
+static void monitor_switch(Instance *in, const Torus *t, double time, const double *y) {
+    char sum[160], r1[32], r2[32];
+    int start = !in->s.m.slipping;
+    in->s.m.slipping = start;
+    contact_summary(in, t, y, sum, sizeof sum);
+    if (start)
+        layer_log(in, S_WARNING, LOG_WARNING, "t = %s s: the no-slip assumption does not hold "
+                  "(%s, threshold %s m g): the motion is not physical while this lasts (warned "
+                  "once per episode; slip_ends_run = true ends the run instead)",
+                  py_repr(time, r1), sum, py_repr(LOW_LOAD, r2));
+    else
+        layer_log(in, S_OK, LOG_EVENTS, "t = %s s: rolling without slipping holds again (%s)",
+                  py_repr(time, r1), sum);
+}
+
+/* RollingTorus._terminal for the monitor's event (slip_ends_run); status: the call's */
+static void monitor_terminal(Instance *in, Status status, const Torus *t, double time,
+                             const double *y) {
+    char sum[160], r1[32], r2[32], r3[32], r4[32];
+    contact_summary(in, t, y, sum, sizeof sum);
+    layer_log(in, status, LOG_EVENTS, "the no-slip assumption fails: mu_required reached "
+              "mu_road = %s or F_normal fell to %s m g at t = %s s (phi = %s rad; %s); the FMU "
+              "terminated: the outputs hold this last valid state", py_repr(V(mu_road), r1),
+              py_repr(LOW_LOAD, r2), py_repr(time, r3), py_repr(y[0], r4), sum);
 }
 
 static double rtol(Instance *in) {
@@ -97,6 +150,16 @@ Status model_initialize(Instance *in) {
                   fn);
         return S_ERROR;
     }
+    Monitor mon = monitor(in);
+    mon.slipping = 0;
+    int slipping = !(stepper_g_monitor(t, &mon, y, f) > 0.0);
+    if (slipping && V(slip_ends_run) != 0.0) {
+        char sum[160];
+        layer_log(in, S_ERROR, LOG_ERROR, "ExitInitializationMode: the no-slip assumption fails "
+                  "at the initial state (%s) and slip_ends_run is set",
+                  contact_summary(in, t, y, sum, sizeof sum));
+        return S_ERROR;
+    }
     double sizes[4] = {V(r) + V(rho), V(m), V(Ix), V(Iy)};
     int ordinary = V(g) <= 1e6 && fabs(V(k2)) <= 1e6 && fabs(V(k4)) <= 1e6;
     for (int i = 0; i < 4; i++) ordinary = ordinary && sizes[i] >= 1e-6 && sizes[i] <= 1e6;
@@ -105,12 +168,14 @@ Status model_initialize(Instance *in) {
     if (!in->model_exchange) {
         double args[2] = {V(tau_drive), V(tau_steer)};
         stepper_init(&in->s.m.st, t, in->s.time, y, args, rt, rt * 1e-2, V(max_step),
-                     V(phi_max), MAX_STEPS_PER_DOSTEP);
+                     V(phi_max), MAX_STEPS);
         in->s.m.ready = 1;
     }
+    in->s.m.slipping = 0;
+    if (slipping) monitor_switch(in, t, in->s.time, y);
     layer_log(in, S_OK, LOG_EVENTS, "initialized at t = %.17g s with rtol = %.17g, atol = "
               "%.17g, max_step = %.17g s", in->s.time, rt, rt * 1e-2, V(max_step));
-    return S_OK;
+    return slipping ? S_WARNING : S_OK;
 }
 
 void model_outputs(Instance *in) {
@@ -123,6 +188,12 @@ void model_outputs(Instance *in) {
     for (int i = 0; i < TORUS_N_DERIVED; i++) in->s.v[DERIVED_VR[i]] = out[i];
     torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
     for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = f[i];
+    /* RollingTorus.compute_outputs */
+    V(no_slip) = V(mu_required) <= V(mu_road) && V(F_normal) >= LOW_LOAD * V(m) * V(g);
+    /* the event indicators' locals (model_indicators) */
+    Monitor mon = monitor(in);
+    V(phi_margin) = V(phi_max) - fabs(y[0]);
+    V(slip_margin) = stepper_g_monitor(t, &mon, y, f);
 }
 
 static int outputs_finite(Instance *in, const Torus *t, const double *y) {
@@ -139,7 +210,7 @@ static int outputs_finite(Instance *in, const Torus *t, const double *y) {
 Status model_do_step(Instance *in, double t0, double t1) {
     const Torus *t = &in->cache.torus;
     Stepper *st = &in->s.m.st;
-    double span = t1 - t0, max_span = MAX_STEPS_PER_DOSTEP * V(max_step);
+    double span = t1 - t0, max_span = MAX_STEPS * V(max_step);
     if (!(span <= max_span)) {
         if (!isfinite(t1))
             layer_log(in, S_ERROR, LOG_ERROR, "DoStep from t = %.17g s: refused, the end time "
@@ -148,19 +219,46 @@ Status model_do_step(Instance *in, double t0, double t1) {
             layer_log(in, S_ERROR, LOG_ERROR, "DoStep from t = %.17g s with step size %.17g s: "
                       "refused, it needs more than %ld internal steps of at most max_step = "
                       "%.17g s (split it into shorter steps); state kept", t0, span,
-                      MAX_STEPS_PER_DOSTEP, V(max_step));
+                      MAX_STEPS, V(max_step));
         return S_REFUSED;
     }
     Stepper saved = *st;
     double args[2] = {V(tau_drive), V(tau_steer)};
-    int code = stepper_advance(st, t, t1, args);
+    int warned = in->s.m.slipping;
+    Monitor mon = monitor(in);
+    st->work = 0;
+    if (args[0] != st->sv.args[0] || args[1] != st->sv.args[1]) {
+        /* RollingTorus._monitor_jump: new inputs may start or end an episode at once */
+        double f[8];
+        torus_rhs(t, st->y_comm, args[0], args[1], f);
+        if (!(stepper_g_monitor(t, &mon, st->y_comm, f) > 0.0)) {
+            if (!mon.slipping && V(slip_ends_run) != 0.0) {
+                monitor_terminal(in, S_DISCARD, t, t0, st->y_comm);
+                return S_DISCARD;  /* at t0: the time and the outputs stay there */
+            }
+            monitor_switch(in, t, t0, st->y_comm);
+            mon.slipping = in->s.m.slipping;
+        }
+    }
+    int code = stepper_advance(st, t, t1, args, &mon);
+    while (code == ST_EVENT_MONITOR && (mon.slipping || V(slip_ends_run) == 0.0)) {
+        monitor_switch(in, t, st->t_comm, st->y_comm);  /* warn, then go on to t1 */
+        mon.slipping = in->s.m.slipping;
+        code = stepper_advance(st, t, t1, args, &mon);
+    }
+    warned = !warned && in->s.m.slipping;  /* an episode started in this step */
     if (code < 0) {
         *st = saved;
+        char why[128];
+        if (code == ST_FAIL_BUDGET)
+            snprintf(why, sizeof why, "more than %ld internal integration steps in one "
+                     "communication step", MAX_STEPS);
+        else
+            snprintf(why, sizeof why, "the step size underflowed (the motion is too violent to "
+                     "integrate)");
         layer_log(in, S_ERROR, LOG_ERROR, "DoStep from t = %.17g s to %.17g s failed: %s; "
                   "outputs kept at the last communication point (restore an FMU state or "
-                  "reset to continue)", t0, t1, code == ST_FAIL_BUDGET
-                  ? "more than 1000000 internal integration steps in one communication step"
-                  : "the step size underflowed (the motion is too violent to integrate)");
+                  "reset to continue)", t0, t1, why);
         return S_ERROR;
     }
     const double *y = st->y_comm;
@@ -188,9 +286,11 @@ Status model_do_step(Instance *in, double t0, double t1) {
         return S_ERROR;
     }
     for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = y[i];
-    if (code == ST_OK) return S_OK;
+    if (code == ST_OK) return warned ? S_WARNING : S_OK;
     in->s.time = st->t_comm;
-    if (code == ST_EVENT_FALL)
+    if (code == ST_EVENT_MONITOR)
+        monitor_terminal(in, S_DISCARD, t, st->t_comm, y);
+    else if (code == ST_EVENT_FALL)
         layer_log(in, S_DISCARD, LOG_EVENTS, "the wheel fell over: |phi| reached phi_max = "
                   "%.17g rad at t = %.17g s (phi = %.17g rad); the FMU terminated: the outputs "
                   "hold this last valid state", V(phi_max), st->t_comm, y[0]);
@@ -235,25 +335,40 @@ void model_indicators(Instance *in, double z[]) {
     state_vector(in, y);
     z[0] = V(phi_max) - fabs(y[0]);
     if (!t) {
-        z[1] = 1.0;
+        z[1] = z[2] = 1.0;
         return;
     }
     torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
     z[1] = stepper_g_contact(t, y, f);
+    Monitor mon = monitor(in);
+    z[2] = stepper_g_monitor(t, &mon, y, f);
 }
 
-int model_event(Instance *in) {
-    double z[2];
+Status model_event(Instance *in, int *terminate) {
+    double z[N_EVENT_INDICATORS], y[8];
+    *terminate = 0;
     model_indicators(in, z);
     if (z[0] <= 0.0) {
         layer_log(in, S_OK, LOG_EVENTS, "the wheel fell over: |phi| reached phi_max = %.17g rad "
                   "at t = %.17g s; terminating", V(phi_max), in->s.time);
-        return 1;
+        *terminate = 1;
+        return S_OK;
     }
     if (z[1] <= 0.0) {
         layer_log(in, S_OK, LOG_EVENTS, "the wheel leaves the road: F_normal reached zero at "
                   "t = %.17g s; terminating", in->s.time);
-        return 1;
+        *terminate = 1;
+        return S_OK;
     }
-    return 0;
+    if (!(z[2] <= 0.0)) return S_OK;
+    /* the monitor's indicator crossed zero (or new inputs made it jump there) */
+    const Torus *t = torus(in);
+    state_vector(in, y);
+    if (!in->s.m.slipping && V(slip_ends_run) != 0.0) {
+        monitor_terminal(in, S_OK, t, in->s.time, y);
+        *terminate = 1;
+        return S_OK;
+    }
+    monitor_switch(in, t, in->s.time, y);
+    return in->s.m.slipping ? S_WARNING : S_OK;
 }

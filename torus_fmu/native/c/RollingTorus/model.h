@@ -8,6 +8,7 @@ typedef struct {
     Stepper st;           /* CS integrator (plain data: part of the FMU state) */
     int ready;            /* the stepper holds an initialized state */
     int check_all;        /* wheel of unusual size: check the outputs of every step */
+    int slipping;         /* validity monitor: inside an episode (no-slip fails) */
 } ModelData;
 
 typedef struct {

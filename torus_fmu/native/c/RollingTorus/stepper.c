@@ -58,6 +58,7 @@ static const double P[7][4] = {
 typedef struct {
     const Torus *t;
     Stepper *st;
+    const Monitor *mon;
     jmp_buf jb;
 } Ctx;
 
@@ -73,6 +74,22 @@ double stepper_g_contact(const Torus *t, const double *y, const double *f) {
     return torus_normal_load(t, y[0], y[5], f[5]);
 }
 
+/* RollingTorus g_slip / g_slip_end (same expressions, same order of operations) */
+double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
+                         const double *f) {
+    double fc[3];
+    torus_contact_force_of(t, y, f, fc);
+    double tang = hypot(fc[0], fc[1]), fn = fc[2], a, b;
+    if (!mon->slipping) {
+        a = mon->mu_road * fn - tang;
+        b = fn - mon->low;
+        return b < a ? b : a;  /* Python's min(a, b) */
+    }
+    a = mon->keep * mon->mu_road * fn - tang;
+    b = mon->keep * fn - mon->low;
+    return -(b < a ? b : a);
+}
+
 /* event i at (y, f); the fall event counts the work of an advance (RollingTorus g_fall) */
 static double g_event(Ctx *c, int i, const double *y, const double *f) {
     if (i == 0) {
@@ -80,7 +97,8 @@ static double g_event(Ctx *c, int i, const double *y, const double *f) {
         if (++st->work > st->budget) longjmp(c->jb, ST_FAIL_BUDGET);
         return stepper_g_fall(st, y);
     }
-    return stepper_g_contact(c->t, y, f);
+    if (i == 1) return stepper_g_contact(c->t, y, f);
+    return stepper_g_monitor(c->t, c->mon, y, f);
 }
 
 static double rms_scaled(const double *a, const double *sc) {
@@ -274,7 +292,7 @@ static int ex_step(Ctx *c, Extrap *ex, double t, const double *y, const double *
             for (int q = 0; q < n - 1; q++) {
                 fun(c, z1, args, fz);
                 if (look && !flagged) {
-                    for (int e = 0; e < 2; e++) {
+                    for (int e = 0; e < NEV; e++) {
                         double v = g_event(c, e, z1, fz);
                         if ((v > 0.0) != signs[e] || v != v) { flagged = 1; break; }
                     }
@@ -359,7 +377,7 @@ static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_loo
         st->lookahead = allow_lookahead;
     }
     int have_g = 0;
-    double g_old[2];
+    double g_old[NEV];
     for (;;) {
         if (st->pend && st->pend_t <= t_end) {
             double pt = st->pend_t, py[SN];
@@ -368,15 +386,16 @@ static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_loo
             memcpy(st->y_comm, py, sizeof py);
             dp_restart(c, sv, pt, py, args, NULL);
             st->pend = 0;
-            return st->pend_i == 0 ? ST_EVENT_FALL : ST_EVENT_LIFT_OFF;
+            return st->pend_i == 0 ? ST_EVENT_FALL : st->pend_i == 1 ? ST_EVENT_LIFT_OFF
+                : ST_EVENT_MONITOR;
         }
         if (sv->t >= t_end || st->pend) break;
         if (!have_g) {
-            for (int e = 0; e < 2; e++) g_old[e] = g_event(c, e, sv->y, sv->f);
+            for (int e = 0; e < NEV; e++) g_old[e] = g_event(c, e, sv->y, sv->f);
             have_g = 1;
         }
         dp_step(c, sv, st->lookahead ? INFINITY : t_end - sv->t);
-        for (int e = 0; e < 2; e++) {
+        for (int e = 0; e < NEV; e++) {
             double g_new = g_event(c, e, sv->y, sv->f);
             if ((g_old[e] > 0.0) != (g_new > 0.0) || g_new != g_new) {
                 double te = locate(c, e, g_old[e], sv->t_old, sv->t);
@@ -399,19 +418,20 @@ static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_loo
 static int advance_long(Ctx *c, double t_end, const double *args) {
     Stepper *st = c->st;
     Dopri *sv = &st->sv;
-    double t = st->t_comm, y[SN], f[SN], yn[SN], fn[SN], tn, g_old[2], g_new[2];
+    double t = st->t_comm, y[SN], f[SN], yn[SN], fn[SN], tn, g_old[NEV], g_new[NEV];
     memcpy(y, st->y_comm, sizeof y);
     if (sv->t == t && args_equal(sv->args, args)) memcpy(f, sv->f, sizeof f);
     else fun(c, y, args, f);
-    for (int e = 0; e < 2; e++) g_old[e] = g_event(c, e, y, f);
+    for (int e = 0; e < NEV; e++) g_old[e] = g_event(c, e, y, f);
     while (t < t_end) {
         /* the signs of the event functions at the step start */
-        int signs[2] = {g_old[0] > 0.0, g_old[1] > 0.0};
+        int signs[NEV];
+        for (int e = 0; e < NEV; e++) signs[e] = g_old[e] > 0.0;
         int flagged = ex_step(c, &st->ex, t, y, f, args, t_end - t, 10.0 * sv->h, signs,
                               &tn, yn);
         fun(c, yn, args, fn);
         int change = flagged;
-        for (int e = 0; e < 2; e++) {
+        for (int e = 0; e < NEV; e++) {
             g_new[e] = g_event(c, e, yn, fn);
             if ((g_old[e] > 0.0) != (g_new[e] > 0.0) || g_new[e] != g_new[e]) change = 1;
         }
@@ -425,13 +445,12 @@ static int advance_long(Ctx *c, double t_end, const double *args) {
             tn = st->t_comm;
             memcpy(yn, st->y_comm, sizeof yn);
             memcpy(fn, sv->f, sizeof fn);
-            for (int e = 0; e < 2; e++) g_new[e] = g_event(c, e, yn, fn);
+            for (int e = 0; e < NEV; e++) g_new[e] = g_event(c, e, yn, fn);
         }
         t = tn;
         memcpy(y, yn, sizeof y);
         memcpy(f, fn, sizeof f);
-        g_old[0] = g_new[0];
-        g_old[1] = g_new[1];
+        memcpy(g_old, g_new, sizeof g_old);
     }
     dp_restart(c, sv, t_end, y, args, f);
     st->t_comm = t_end;
@@ -448,6 +467,7 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
     memset(st, 0, sizeof *st);
     c.t = t;
     c.st = st;
+    c.mon = NULL;
     st->phi_max = phi_max;
     st->budget = budget;
     st->sv.rtol = rtol; st->sv.atol = atol; st->sv.h_max = h_max;
@@ -463,6 +483,7 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
     Ctx c;
     c.t = t;
     c.st = st;
+    c.mon = NULL;
     st->sv.h = 0.0;
     dp_restart(&c, &st->sv, t0, y0, args, NULL);
     st->ex.h = 0.0;
@@ -472,11 +493,12 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
     st->pend = 0;
 }
 
-int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args) {
+int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
+                    const Monitor *mon) {
     Ctx c;
     c.t = t;
     c.st = st;
-    st->work = 0;
+    c.mon = mon;
     int code = setjmp(c.jb);
     if (code != 0) return code;
     double span = t_end - st->t_comm;

@@ -11,6 +11,16 @@
 
 #define SN TORUS_N
 #define EX_K 7   /* extrapolation rows: order 2k = 14 */
+#define NEV 3    /* events: fall, lift-off, validity monitor (RollingTorus._events) */
+
+/* the validity monitor (RollingTorus._monitor): its third event watches for the start of
+ * an episode (g_slip) or, while one lasts (slipping), for its end (g_slip_end) */
+typedef struct {
+    double mu_road;            /* the road's friction coefficient */
+    double low;                /* LOW_LOAD m g: the normal load "close to zero" */
+    double keep;               /* 1 - MONITOR_HYSTERESIS */
+    int slipping;              /* inside an episode */
+} Monitor;
 
 typedef struct {
     double t, y[SN], f[SN], h, t_old, y_old[SN], h_used;
@@ -41,6 +51,7 @@ typedef struct {
 #define ST_OK 0
 #define ST_EVENT_FALL 1
 #define ST_EVENT_LIFT_OFF 2
+#define ST_EVENT_MONITOR 3       /* the monitor's event (episode start or end) */
 #define ST_FAIL_UNDERFLOW (-1)
 #define ST_FAIL_BUDGET (-2)
 
@@ -50,11 +61,17 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
 void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
                    const double *args);
 /* integrate to t_end with the inputs args held; on an event t_comm/y_comm hold the
- * state at the event (the last time the event function still had its old sign) */
-int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args);
+ * state at the event (the last time the event function still had its old sign). The
+ * work budget counts from the last time st->work was set to zero (once per DoStep). */
+int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
+                    const Monitor *mon);
 
-/* the event functions g(y, f): fall (phi_max - |phi|) and lift-off (F_normal) */
+/* the event functions g(y, f): fall (phi_max - |phi|), lift-off (F_normal) and the
+ * monitor's (> 0 while rolling without slipping is plausible; during an episode > 0
+ * until it ends inside the thresholds) */
 double stepper_g_fall(const Stepper *st, const double *y);
 double stepper_g_contact(const Torus *t, const double *y, const double *f);
+double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
+                         const double *f);
 
 #endif

@@ -191,19 +191,36 @@ double torus_normal_load(const Torus *t, double phi, double phid, double phidd) 
     return normal_load(t, rho, c2, c3, phid, phidd);
 }
 
+/* the contact force f_h in the heading frame (F_long, F_lat, F_normal), dynamics.py
+ * _contact_force: f_h = m g e3 + m (Jcwh phi_ddot + Jtilde phidot) */
+static void contact_force(const Torus *t, double s, double rho, double c2, double c3,
+                          double c4, double phid, double thd, double psid, double phidd,
+                          double thdd, double psidd, double *fc) {
+    double f1 = (c4 * thdd - c2 * psidd) + psid * c3 * phid
+        + phid * (-rho * s * thd - (rho - c3) * psid);
+    double f2 = -c3 * phidd + psid * (c4 * thd - c2 * psid) - phid * c2 * phid;
+    fc[0] = t->m * f1;
+    fc[1] = t->m * f2;
+    fc[2] = normal_load(t, rho, c2, c3, phid, phidd);
+}
+
+void torus_contact_force_of(const Torus *t, const double *y, const double *f, double *fc) {
+    double phi = y[0], rho, c2, c3;
+    torus_geometry(t, phi, &rho, &c2, &c3);
+    double c4 = cos(phi) * c3 - sin(phi) * c2;
+    contact_force(t, sin(phi), rho, c2, c3, c4, y[5], y[6], y[7], f[5], f[6], f[7], fc);
+}
+
 void torus_outputs(const Torus *t, const double *y, double tau_dr, double tau_st,
                    double *out) {
     const double m = t->m, Ix = t->Ix, Iy = t->Iy;
     double phi = y[0], psi = y[2], x = y[3], yy = y[4], phid = y[5], thd = y[6], psid = y[7];
-    double rho, c2, c3, a[3];
+    double rho, c2, c3, a[3], fc[3];
     torus_geometry(t, phi, &rho, &c2, &c3);
     double s = sin(phi), c = cos(phi), c4 = c * c3 - s * c2;
     core(t, s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st, a);
-    double phidd = a[0], thdd = a[1], psidd = a[2];
-    double f1 = (c4 * thdd - c2 * psidd) + psid * c3 * phid
-        + phid * (-rho * s * thd - (rho - c3) * psid);
-    double f2 = -c3 * phidd + psid * (c4 * thd - c2 * psid) - phid * c2 * phid;
-    double fl = m * f1, ft = m * f2, fn = normal_load(t, rho, c2, c3, phid, phidd);
+    contact_force(t, s, rho, c2, c3, c4, phid, thd, psid, a[0], a[1], a[2], fc);
+    double fl = fc[0], ft = fc[1], fn = fc[2];
     double i11 = Ix + m * (c2 * c2 + c3 * c3), i22 = Iy + m * c4 * c4;
     double i23 = Iy * s - m * c2 * c4, i33 = Ix * c * c + Iy * s * s + m * c2 * c2;
     double kin = 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid

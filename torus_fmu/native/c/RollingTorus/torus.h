@@ -38,6 +38,10 @@ void torus_rhs(const Torus *t, const double *y, double tau_dr, double tau_st, do
 /* normal load F_normal from phi, phi_dot, phi_ddot (N) */
 double torus_normal_load(const Torus *t, double phi, double phid, double phidd);
 
+/* the contact force (F_long, F_lat, F_normal) at the state y whose derivative f is known
+ * (dynamics.py TorusModel.contact_force_of: no solve of (6)) */
+void torus_contact_force_of(const Torus *t, const double *y, const double *f, double *fc);
+
 /* derived outputs in the order of DERIVED_OUTPUTS: z, speed, x_contact, y_contact,
  * F_long, F_lat, F_normal, mu_required, energy, power */
 #define TORUS_N_DERIVED 10

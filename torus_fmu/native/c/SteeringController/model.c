@@ -486,7 +486,8 @@ void model_derivatives(Instance *in, double dx[]) {
 
 void model_indicators(Instance *in, double z[]) { (void)in; (void)z; }
 
-int model_event(Instance *in) {
+Status model_event(Instance *in, int *terminate) {
     (void)in;
-    return 0;
+    *terminate = 0;
+    return S_OK;
 }
