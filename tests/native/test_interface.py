@@ -77,8 +77,9 @@ def test_generated_table_follows_the_var_table(name):
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_c_model_implements_every_var(name):
     """Every Var of the Python slave is used by the C model (``VR_<name>`` or the
-    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python without C support fails here by name
-    instead of becoming a silently ignored native variable."""
+    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python
+    without C support fails here by name instead of becoming a silently ignored native
+    variable."""
     import re
 
     from torus_fmu.native.build import C_DIR
