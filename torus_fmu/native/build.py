@@ -331,7 +331,7 @@ def build_native(dest: str | Path = "dist", *, names: Sequence[str] | None = Non
         return []
     if log and mingw_compiler() is None:
         log("native FMUs: x86_64-w64-mingw32-gcc not found, no Windows binaries "
-            "(apt-get install gcc-mingw-w64-x86-64)")
+            "(apt-get install gcc-mingw-w64-x86-64-win32)")
     out = []
     for name in NATIVE_MODELS:
         if names is not None and name not in names:
