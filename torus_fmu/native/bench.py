@@ -26,9 +26,16 @@ __all__ = ["bench_native"]
 
 
 class _Loop:
-    """An initialized FMU2Slave; ``run`` does set inputs, doStep, get outputs per step."""
+    """An initialized FMU2Slave; ``run`` does set inputs, doStep, get outputs per step.
 
-    def __init__(self, path: Path, start: dict[str, float] | None = None) -> None:
+    By default it sets every input and reads every output, Reals with fmi2GetReal and
+    Booleans with fmi2GetBoolean, as a master does. ``like``: another loop whose call
+    pattern this one copies -- the same calls with the same numbers of values (its own
+    input and output repeated): the host side of both loops is then identical and the
+    difference is the FMU's own work."""
+
+    def __init__(self, path: Path, start: dict[str, float] | None = None,
+                 like: _Loop | None = None) -> None:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
@@ -44,17 +51,38 @@ class _Loop:
         if start:
             self.fmu.setReal([vr[k] for k in start], list(start.values()))
         self.fmu.exitInitializationMode()
-        self.in_vr = [v.valueReference for v in md.modelVariables if v.causality == "input"]
-        self.out_vr = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+        variables = md.modelVariables
+        self.in_vr = [v.valueReference for v in variables if v.causality == "input"]
+        self.out_vr = [v.valueReference for v in variables
+                       if v.causality == "output" and v.type == "Real"]
+        self.bool_vr = [v.valueReference for v in variables
+                        if v.causality == "output" and v.type == "Boolean"]
+        self.n_in = len(self.in_vr)
+        #: read the Boolean outputs (one fmi2GetBoolean a step)
+        self.get_bool = bool(self.bool_vr)
+        if like is not None:
+            self.in_vr = (self.in_vr * like.n_in)[:like.n_in]
+            self.out_vr = (self.out_vr * len(like.out_vr))[:len(like.out_vr)]
+            # the same call; without Boolean variables of its own it reads none
+            self.bool_vr = (self.bool_vr * len(like.bool_vr))[:len(like.bool_vr)]
+            self.get_bool = like.get_bool
         self.t = 0.0
 
-    def run(self, n: int, dt: float, inputs: Callable[[int], Sequence[float]]) -> None:
-        fmu, in_vr, out_vr, t = self.fmu, self.in_vr, self.out_vr, self.t
-        m = len(in_vr)
-        for k in range(n):
-            fmu.setReal(in_vr, inputs(k)[:m])
+    def inputs_for(self, n: int, inputs: Callable[[int], Sequence[float]]) -> list[list]:
+        """The input vectors of ``n`` steps (made before the timed loop, the same for both
+        loops of a comparison)."""
+        m, width = self.n_in, len(self.in_vr)
+        return [list((tuple(inputs(k)[:m]) * width)[:width]) for k in range(n)]
+
+    def run(self, us: list[list], dt: float) -> None:
+        fmu, in_vr, out_vr, bool_vr, t = self.fmu, self.in_vr, self.out_vr, self.bool_vr, self.t
+        get_bool = self.get_bool
+        for u in us:
+            fmu.setReal(in_vr, u)
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
             fmu.getReal(out_vr)
+            if get_bool:
+                fmu.getBoolean(bool_vr)
             t += dt
         self.t = t
 
@@ -70,9 +98,10 @@ def _per_step(loop: _Loop, n: int, inputs, repeats: int) -> float:
 
     times = []
     for _ in range(repeats):
+        us = loop.inputs_for(n, inputs)
         gc.collect()
         t0 = time.perf_counter()
-        loop.run(n, 1e-3, inputs)
+        loop.run(us, 1e-3)
         times.append((time.perf_counter() - t0) / n)
     return statistics.median(times)
 

@@ -88,7 +88,7 @@ static const char *contact_summary(Instance *in, const Torus *t, const double *y
                                    size_t len) {
     double out[TORUS_N_DERIVED];
     char r[32];
-    torus_outputs(t, y, V(tau_drive), V(tau_steer), out);
+    torus_outputs(t, y, V(tau_drive), V(tau_steer), NULL, out);
     double fn = out[6], mu = fn > 0.0 ? hypot(out[4], out[5]) / fn : INFINITY;
     snprintf(buf, len, "mu_required = %.6g, mu_road = %s, F_normal = %.6g N", mu,
              py_repr(V(mu_road), r), fn);
@@ -183,22 +183,31 @@ void model_outputs(Instance *in) {
     const Torus *t = torus(in);
     if (!t) return;  /* invalid parameters: the outputs keep their values */
     double y[8], out[TORUS_N_DERIVED], f[8];
+    const double *fk = NULL;
+    const Stepper *st = &in->s.m.st;
     state_vector(in, y);
-    torus_outputs(t, y, V(tau_drive), V(tau_steer), out);
+    if ((in->s.phase & P_STEP) && in->s.m.ready && st->sv.t == st->t_comm
+        && st->sv.args[0] == V(tau_drive) && st->sv.args[1] == V(tau_steer)
+        && memcmp(st->y_comm, st->sv.y, sizeof y) == 0 && memcmp(y, st->y_comm, sizeof y) == 0)
+        fk = st->sv.f;  /* the last step ended here with these inputs: its derivative is the
+                         * right-hand side (RollingTorus.compute_outputs does the same) */
+    torus_outputs(t, y, V(tau_drive), V(tau_steer), fk, out);
     for (int i = 0; i < TORUS_N_DERIVED; i++) in->s.v[DERIVED_VR[i]] = out[i];
-    torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
+    if (fk) memcpy(f, fk, sizeof f);
+    else torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
     for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = f[i];
     /* RollingTorus.compute_outputs */
     V(no_slip) = V(mu_required) <= V(mu_road) && V(F_normal) >= LOW_LOAD * V(m) * V(g);
-    /* the event indicators' locals (model_indicators) */
+    /* the event indicators' locals (model_indicators): the contact force is F_long, F_lat,
+     * F_normal */
     Monitor mon = monitor(in);
     V(phi_margin) = V(phi_max) - fabs(y[0]);
-    V(slip_margin) = stepper_g_monitor(t, &mon, y, f);
+    V(slip_margin) = stepper_monitor_margin(&mon, hypot(V(F_long), V(F_lat)), V(F_normal));
 }
 
 static int outputs_finite(Instance *in, const Torus *t, const double *y) {
     double out[TORUS_N_DERIVED];
-    torus_outputs(t, y, V(tau_drive), V(tau_steer), out);
+    torus_outputs(t, y, V(tau_drive), V(tau_steer), NULL, out);
     for (int i = 0; i < TORUS_N_DERIVED; i++) {
         /* mu_required is inf (not a failure) when the normal load is not positive */
         if (!isfinite(out[i]) && !(DERIVED_VR[i] == VR_mu_required && isinf(out[i])))
@@ -226,11 +235,13 @@ Status model_do_step(Instance *in, double t0, double t1) {
     double args[2] = {V(tau_drive), V(tau_steer)};
     int warned = in->s.m.slipping;
     Monitor mon = monitor(in);
+    double f[8];
+    const double *f_comm = NULL;
     st->work = 0;
     if (args[0] != st->sv.args[0] || args[1] != st->sv.args[1]) {
         /* RollingTorus._monitor_jump: new inputs may start or end an episode at once */
-        double f[8];
         torus_rhs(t, st->y_comm, args[0], args[1], f);
+        f_comm = f;  /* the stepper needs it too */
         if (!(stepper_g_monitor(t, &mon, st->y_comm, f) > 0.0)) {
             if (!mon.slipping && V(slip_ends_run) != 0.0) {
                 monitor_terminal(in, S_DISCARD, t, t0, st->y_comm);
@@ -240,11 +251,11 @@ Status model_do_step(Instance *in, double t0, double t1) {
             mon.slipping = in->s.m.slipping;
         }
     }
-    int code = stepper_advance(st, t, t1, args, &mon);
+    int code = stepper_advance(st, t, t1, args, &mon, f_comm);
     while (code == ST_EVENT_MONITOR && (mon.slipping || V(slip_ends_run) == 0.0)) {
         monitor_switch(in, t, st->t_comm, st->y_comm);  /* warn, then go on to t1 */
         mon.slipping = in->s.m.slipping;
-        code = stepper_advance(st, t, t1, args, &mon);
+        code = stepper_advance(st, t, t1, args, &mon, NULL);
     }
     warned = !warned && in->s.m.slipping;  /* an episode started in this step */
     if (code < 0) {

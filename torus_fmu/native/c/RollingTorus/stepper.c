@@ -59,6 +59,7 @@ typedef struct {
     const Torus *t;
     Stepper *st;
     const Monitor *mon;
+    const double *f_comm;   /* NULL or the right-hand side at (y_comm, new inputs) */
     jmp_buf jb;
 } Ctx;
 
@@ -74,12 +75,10 @@ double stepper_g_contact(const Torus *t, const double *y, const double *f) {
     return torus_normal_load(t, y[0], y[5], f[5]);
 }
 
-/* RollingTorus g_slip / g_slip_end (same expressions, same order of operations) */
-double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
-                         const double *f) {
-    double fc[3];
-    torus_contact_force_of(t, y, f, fc);
-    double tang = hypot(fc[0], fc[1]), fn = fc[2], a, b;
+/* RollingTorus g_slip / g_slip_end from |F_tangential| and F_normal (same expressions,
+ * same order of operations) */
+double stepper_monitor_margin(const Monitor *mon, double tang, double fn) {
+    double a, b;
     if (!mon->slipping) {
         a = mon->mu_road * fn - tang;
         b = fn - mon->low;
@@ -88,6 +87,13 @@ double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
     a = mon->keep * mon->mu_road * fn - tang;
     b = mon->keep * fn - mon->low;
     return -(b < a ? b : a);
+}
+
+double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
+                         const double *f) {
+    double fc[3];
+    torus_contact_force_of(t, y, f, fc);
+    return stepper_monitor_margin(mon, hypot(fc[0], fc[1]), fc[2]);
 }
 
 /* event i at (y, f); the fall event counts the work of an advance (RollingTorus g_fall) */
@@ -99,6 +105,16 @@ static double g_event(Ctx *c, int i, const double *y, const double *f) {
     }
     if (i == 1) return stepper_g_contact(c->t, y, f);
     return stepper_g_monitor(c->t, c->mon, y, f);
+}
+
+/* every event function at (y, f), as g_event gives them one by one (the contact force
+ * once: its normal component is the lift-off function) */
+static void g_all(Ctx *c, const double *y, const double *f, double *g) {
+    double fc[3];
+    g[0] = g_event(c, 0, y, f);
+    torus_contact_force_of(c->t, y, f, fc);
+    g[1] = fc[2];
+    g[2] = stepper_monitor_margin(c->mon, hypot(fc[0], fc[1]), fc[2]);
 }
 
 static double rms_scaled(const double *a, const double *sc) {
@@ -149,12 +165,13 @@ static void dp_restart(Ctx *c, Dopri *d, double t, const double *y, const double
 
 static int args_equal(const double *a, const double *b) { return a[0] == b[0] && a[1] == b[1]; }
 
-/* DormandPrince45.set_args */
-static void dp_set_args(Ctx *c, Dopri *d, const double *args) {
+/* DormandPrince45.set_args (f: the right-hand side at (y, args) when the caller has it) */
+static void dp_set_args(Ctx *c, Dopri *d, const double *args, const double *f) {
     if (!args_equal(args, d->args)) {
         d->args[0] = args[0]; d->args[1] = args[1];
         d->n_evals++;
-        fun(c, d->y, d->args, d->f);
+        if (f) memcpy(d->f, f, sizeof d->f);
+        else fun(c, d->y, d->args, d->f);
         d->has_K = d->has_Q = 0;
     }
 }
@@ -292,9 +309,10 @@ static int ex_step(Ctx *c, Extrap *ex, double t, const double *y, const double *
             for (int q = 0; q < n - 1; q++) {
                 fun(c, z1, args, fz);
                 if (look && !flagged) {
+                    double v[NEV];
+                    g_all(c, z1, fz, v);
                     for (int e = 0; e < NEV; e++) {
-                        double v = g_event(c, e, z1, fz);
-                        if ((v > 0.0) != signs[e] || v != v) { flagged = 1; break; }
+                        if ((v[e] > 0.0) != signs[e] || v[e] != v[e]) { flagged = 1; break; }
                     }
                 }
                 for (int i = 0; i < SN; i++) tmp[i] = z0[i] + h2 * fz[i];
@@ -369,8 +387,14 @@ static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_loo
     Stepper *st = c->st;
     Dopri *sv = &st->sv;
     if (!args_equal(args, sv->args)) {
-        if (sv->t != st->t_comm) dp_restart(c, sv, st->t_comm, st->y_comm, args, NULL);
-        else dp_set_args(c, sv, args);
+        /* (c->f_comm: the right-hand side at (y_comm, args), known to the caller; the
+         * Python code evaluates it again, to the same value) */
+        if (sv->t != st->t_comm) {
+            if (c->f_comm) sv->n_evals++;
+            dp_restart(c, sv, st->t_comm, st->y_comm, args, c->f_comm);
+        } else {
+            dp_set_args(c, sv, args, c->f_comm);
+        }
         st->pend = 0;
         st->lookahead = 0;
     } else {
@@ -391,12 +415,14 @@ static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_loo
         }
         if (sv->t >= t_end || st->pend) break;
         if (!have_g) {
-            for (int e = 0; e < NEV; e++) g_old[e] = g_event(c, e, sv->y, sv->f);
+            g_all(c, sv->y, sv->f, g_old);
             have_g = 1;
         }
         dp_step(c, sv, st->lookahead ? INFINITY : t_end - sv->t);
+        double g_all_new[NEV];
+        g_all(c, sv->y, sv->f, g_all_new);
         for (int e = 0; e < NEV; e++) {
-            double g_new = g_event(c, e, sv->y, sv->f);
+            double g_new = g_all_new[e];
             if ((g_old[e] > 0.0) != (g_new > 0.0) || g_new != g_new) {
                 double te = locate(c, e, g_old[e], sv->t_old, sv->t);
                 st->pend = 1;
@@ -421,8 +447,9 @@ static int advance_long(Ctx *c, double t_end, const double *args) {
     double t = st->t_comm, y[SN], f[SN], yn[SN], fn[SN], tn, g_old[NEV], g_new[NEV];
     memcpy(y, st->y_comm, sizeof y);
     if (sv->t == t && args_equal(sv->args, args)) memcpy(f, sv->f, sizeof f);
+    else if (c->f_comm) memcpy(f, c->f_comm, sizeof f);
     else fun(c, y, args, f);
-    for (int e = 0; e < NEV; e++) g_old[e] = g_event(c, e, y, f);
+    g_all(c, y, f, g_old);
     while (t < t_end) {
         /* the signs of the event functions at the step start */
         int signs[NEV];
@@ -431,8 +458,8 @@ static int advance_long(Ctx *c, double t_end, const double *args) {
                               &tn, yn);
         fun(c, yn, args, fn);
         int change = flagged;
+        g_all(c, yn, fn, g_new);
         for (int e = 0; e < NEV; e++) {
-            g_new[e] = g_event(c, e, yn, fn);
             if ((g_old[e] > 0.0) != (g_new[e] > 0.0) || g_new[e] != g_new[e]) change = 1;
         }
         if (change) {
@@ -445,7 +472,7 @@ static int advance_long(Ctx *c, double t_end, const double *args) {
             tn = st->t_comm;
             memcpy(yn, st->y_comm, sizeof yn);
             memcpy(fn, sv->f, sizeof fn);
-            for (int e = 0; e < NEV; e++) g_new[e] = g_event(c, e, yn, fn);
+            g_all(c, yn, fn, g_new);
         }
         t = tn;
         memcpy(y, yn, sizeof y);
@@ -468,6 +495,7 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
     c.t = t;
     c.st = st;
     c.mon = NULL;
+    c.f_comm = NULL;
     st->phi_max = phi_max;
     st->budget = budget;
     st->sv.rtol = rtol; st->sv.atol = atol; st->sv.h_max = h_max;
@@ -484,6 +512,7 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
     c.t = t;
     c.st = st;
     c.mon = NULL;
+    c.f_comm = NULL;
     st->sv.h = 0.0;
     dp_restart(&c, &st->sv, t0, y0, args, NULL);
     st->ex.h = 0.0;
@@ -494,11 +523,12 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
 }
 
 int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
-                    const Monitor *mon) {
+                    const Monitor *mon, const double *f_comm) {
     Ctx c;
     c.t = t;
     c.st = st;
     c.mon = mon;
+    c.f_comm = f_comm;
     int code = setjmp(c.jb);
     if (code != 0) return code;
     double span = t_end - st->t_comm;

@@ -62,9 +62,10 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
                    const double *args);
 /* integrate to t_end with the inputs args held; on an event t_comm/y_comm hold the
  * state at the event (the last time the event function still had its old sign). The
- * work budget counts from the last time st->work was set to zero (once per DoStep). */
+ * work budget counts from the last time st->work was set to zero (once per DoStep).
+ * f_comm: NULL, or the right-hand side at (y_comm, args) when the caller has it. */
 int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
-                    const Monitor *mon);
+                    const Monitor *mon, const double *f_comm);
 
 /* the event functions g(y, f): fall (phi_max - |phi|), lift-off (F_normal) and the
  * monitor's (> 0 while rolling without slipping is plausible; during an episode > 0
@@ -73,5 +74,7 @@ double stepper_g_fall(const Stepper *st, const double *y);
 double stepper_g_contact(const Torus *t, const double *y, const double *f);
 double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
                          const double *f);
+/* the monitor's function from |F_tangential| and F_normal (N) */
+double stepper_monitor_margin(const Monitor *mon, double tang, double fn);
 
 #endif

@@ -49,11 +49,14 @@ static void tabulate(Torus *t) {
     }
 }
 
-void torus_geometry(const Torus *t, double phi, double *rho, double *c2, double *c3) {
+/* torus_geometry with s = sin(phi), c = cos(phi) known (used by the standard torus only:
+ * every caller needs them anyway, so they are computed once) */
+static void geometry_sc(const Torus *t, double phi, double s, double c, double *rho,
+                        double *c2, double *c3) {
     if (!t->curvature) {
         *rho = t->rho;
-        *c2 = -t->r * sin(phi);
-        *c3 = t->rho + t->r * cos(phi);
+        *c2 = -t->r * s;
+        *c3 = t->rho + t->r * c;
         return;
     }
     double a = phi < 0.0 ? -phi : phi;
@@ -76,6 +79,11 @@ void torus_geometry(const Torus *t, double phi, double *rho, double *c2, double 
     *rho = rho_func(t, a);
     *c2 = v2;
     *c3 = v3;
+}
+
+void torus_geometry(const Torus *t, double phi, double *rho, double *c2, double *c3) {
+    if (t->curvature) geometry_sc(t, phi, 0.0, 0.0, rho, c2, c3);
+    else geometry_sc(t, phi, sin(phi), cos(phi), rho, c2, c3);
 }
 
 const char *torus_setup(Torus *t, double r, double rho, double m, double Ix, double Iy,
@@ -168,8 +176,8 @@ static void core(const Torus *t, double s, double c, double rho, double c2, doub
 
 void torus_rhs(const Torus *t, const double *y, double tau_dr, double tau_st, double *f) {
     double phi = y[0], psi = y[2], phid = y[5], thd = y[6], psid = y[7], rho, c2, c3, a[3];
-    torus_geometry(t, phi, &rho, &c2, &c3);
     double s = sin(phi), c = cos(phi);
+    geometry_sc(t, phi, s, c, &rho, &c2, &c3);
     double vx = psid * c2 - thd * (c * c3 - s * c2);
     double vy = c3 * phid;
     double sp = sin(psi), cp = cos(psi);
@@ -205,20 +213,25 @@ static void contact_force(const Torus *t, double s, double rho, double c2, doubl
 }
 
 void torus_contact_force_of(const Torus *t, const double *y, const double *f, double *fc) {
-    double phi = y[0], rho, c2, c3;
-    torus_geometry(t, phi, &rho, &c2, &c3);
-    double c4 = cos(phi) * c3 - sin(phi) * c2;
-    contact_force(t, sin(phi), rho, c2, c3, c4, y[5], y[6], y[7], f[5], f[6], f[7], fc);
+    double phi = y[0], rho, c2, c3, s = sin(phi), c = cos(phi);
+    geometry_sc(t, phi, s, c, &rho, &c2, &c3);
+    double c4 = c * c3 - s * c2;
+    contact_force(t, s, rho, c2, c3, c4, y[5], y[6], y[7], f[5], f[6], f[7], fc);
 }
 
 void torus_outputs(const Torus *t, const double *y, double tau_dr, double tau_st,
-                   double *out) {
+                   const double *f, double *out) {
     const double m = t->m, Ix = t->Ix, Iy = t->Iy;
     double phi = y[0], psi = y[2], x = y[3], yy = y[4], phid = y[5], thd = y[6], psid = y[7];
     double rho, c2, c3, a[3], fc[3];
-    torus_geometry(t, phi, &rho, &c2, &c3);
-    double s = sin(phi), c = cos(phi), c4 = c * c3 - s * c2;
-    core(t, s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st, a);
+    double s = sin(phi), c = cos(phi);
+    geometry_sc(t, phi, s, c, &rho, &c2, &c3);
+    double c4 = c * c3 - s * c2;
+    if (f) {  /* the right-hand side at (y, tau) is known: its accelerations are (6)'s */
+        a[0] = f[5]; a[1] = f[6]; a[2] = f[7];
+    } else {
+        core(t, s, c, rho, c2, c3, phid, thd, psid, tau_dr, tau_st, a);
+    }
     contact_force(t, s, rho, c2, c3, c4, phid, thd, psid, a[0], a[1], a[2], fc);
     double fl = fc[0], ft = fc[1], fn = fc[2];
     double i11 = Ix + m * (c2 * c2 + c3 * c3), i22 = Iy + m * c4 * c4;

@@ -43,9 +43,10 @@ double torus_normal_load(const Torus *t, double phi, double phid, double phidd);
 void torus_contact_force_of(const Torus *t, const double *y, const double *f, double *fc);
 
 /* derived outputs in the order of DERIVED_OUTPUTS: z, speed, x_contact, y_contact,
- * F_long, F_lat, F_normal, mu_required, energy, power */
+ * F_long, F_lat, F_normal, mu_required, energy, power; f: the right-hand side at
+ * (y, tau_dr, tau_st) when known (dynamics.py TorusModel.outputs(..., f)), else NULL */
 #define TORUS_N_DERIVED 10
 void torus_outputs(const Torus *t, const double *y, double tau_dr, double tau_st,
-                   double *out);
+                   const double *f, double *out);
 
 #endif
