@@ -62,7 +62,8 @@ def test_interface_tables_list_every_variable_with_its_unit(site, cls):
         rows[cells[0]] = cells
     assert list(rows) == [v.name for v in cls.VARIABLES]
     for v in cls.VARIABLES:
-        assert rows[v.name][1:3] == [v.causality, v.unit], rows[v.name]
+        unit = v.unit if v.type == "Real" else ""   # FMI 2.0: no unit on a Boolean
+        assert rows[v.name][1:3] == [v.causality, unit], rows[v.name]
         assert rows[v.name][4] == v.description
 
 

@@ -55,7 +55,7 @@ def torus_fmu_path(built_fmus):
     ({"r": -0.2}, "r: value -0.2 must be >= 0"),
 ])
 def test_plain_fmpy_script_sees_why_the_set_up_was_refused(torus_fmu_path, start, reason):
-    """The README's recipe: logging on plus a logger; the reason comes out."""
+    """The recipe of docs/behaviour.md: logging on plus a logger; the reason comes out."""
     log = MessageLog()
     res = simulate_fmu(torus_fmu_path, stop_time=1.0, output_interval=0.01,
                        start_values=start, debug_logging=True, logger=log.logger)

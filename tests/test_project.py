@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 from pathlib import Path
 
 from fmpy import read_model_description
@@ -10,10 +11,14 @@ from fmpy import read_model_description
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _sh_blocks(text: str) -> list[str]:
+    return re.findall(r"```sh\n(.+?)\n```", text)
+
+
 def _readme_commands() -> list[str]:
     text = (ROOT / "README.md").read_text()
     quick = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```sh\n(.+?)\n```", quick)
+    return _sh_blocks(quick)
 
 
 def test_quick_start_has_exactly_two_commands():
@@ -28,21 +33,69 @@ def test_ci_runs_the_readme_test_command_verbatim():
     assert _readme_commands()[1] in ci.splitlines()
 
 
-def test_readme_interface_table_lists_every_fmu_variable(built_fmus):
+def test_getting_started_gives_the_readme_commands():
+    """The site's first page starts with the same two commands as the README."""
+    page = (ROOT / "docs" / "getting-started.md").read_text()
+    assert _sh_blocks(page)[:2] == _readme_commands()
+
+
+def test_readme_stays_a_landing_page():
+    """Short (the long text lives on the site), and it points into every guide page."""
     text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 120
+    linked = set(re.findall(r"\]\((docs/[\w-]+\.md)\)", text))
+    pages = {f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")}
+    assert pages - linked == {"docs/api.md"}, pages - linked   # api: autodoc, site only
+    assert "torus-fmu docs" in text
+
+
+def _relative_links(markdown: str) -> list[str]:
+    """Targets of Markdown links and images and of HTML src/href that are not URLs."""
+    targets = re.findall(r"!?\[[^\]]*\]\(([^)\s]+)\)", markdown)
+    targets += re.findall(r'(?:src|href)="([^"]+)"', markdown)
+    return [t for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:|#", t)]
+
+
+def test_relative_links_of_the_readme_point_to_files():
+    """Every relative link and picture of the README resolves in the repository (as on
+    GitHub, relative to the README)."""
+    links = _relative_links((ROOT / "README.md").read_text())
+    assert len(links) >= 10, links
+    missing = [t for t in links if not (ROOT / t.split("#", 1)[0]).exists()]
+    assert not missing, missing
+
+
+def test_relative_link_check_sees_a_broken_link():
+    assert _relative_links("[a](docs/nope.md) ![b](x.png) [c](https://x.org) [d](#top) "
+                           '<img src="y.gif">') == ["docs/nope.md", "x.png", "y.gif"]
+
+
+def _cell_start(value: str | None) -> str:
+    return "" if value is None else value
+
+
+def test_docs_interface_tables_match_the_built_fmus(built_fmus):
+    """The site's interface tables (generated from the Var declarations by
+    docs/_ext/torus_docs.py) say what the built modelDescription.xml says, variable by
+    variable: causality, unit, start value and description."""
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    try:
+        from torus_docs import variable_rows
+    finally:
+        sys.path.remove(str(ROOT / "docs" / "_ext"))
     for name, result in built_fmus.items():
         md = read_model_description(str(result.fmu))
-        section = text.split(f"#### {name}", 1)[1].split("\n#### ", 1)[0]
+        rows = {row[0]: row for row in variable_rows(name)}
+        assert list(rows) == [v.name for v in md.modelVariables], name
         for v in md.modelVariables:
-            row = next((line for line in section.splitlines()
-                        if line.startswith(f"| `{v.name}` |")), None)
-            assert row is not None, f"{name}.{v.name} missing from the README table"
-            cells = [c.strip() for c in row.strip("|").split(" | ")]
-            unit = v.unit or (v.declaredType.unit if v.declaredType else "") or ""
-            assert cells[1] == v.causality and cells[2] == unit, row
-            start = "" if v.start is None else str(v.start)
-            assert cells[3] == start, (row, start)
-            assert cells[4] == (v.description or "").replace("|", "\\|"), row
+            _, causality, unit, start, description = rows[v.name]
+            expected_unit = v.unit or (v.declaredType.unit if v.declaredType else "") or ""
+            assert (causality, unit) == (v.causality, expected_unit), (name, rows[v.name])
+            if v.type == "Real" and v.start is not None and start:
+                assert float(start) == float(v.start), (name, rows[v.name], v.start)
+            else:
+                assert start == _cell_start(v.start), (name, rows[v.name], v.start)
+            assert description == (v.description or ""), (name, rows[v.name])
 
 
 def test_stability_picture_is_committed():

@@ -23,18 +23,23 @@ def _slave_class(model_name: str):
 
 
 def _start(v) -> str:  # noqa: ANN001 - a Var
+    """The start value as the model description spells it ("" for calculated outputs)."""
     if v.causality == "output" and v.initial != "exact":
         return ""
+    if isinstance(v.start, bool):
+        return "true" if v.start else "false"
     return f"{v.start:g}" if isinstance(v.start, float) else str(v.start)
 
 
 def variable_rows(model_name: str, causalities: list[str] | None = None) -> list[list[str]]:
-    """[name, causality, unit, start, description] for every variable of the FMU."""
+    """[name, causality, unit, start, description] for every variable of the FMU; the
+    unit is empty for Integer and Boolean variables, which FMI 2.0 gives none."""
     rows = []
     for v in _slave_class(model_name).VARIABLES:
         if causalities and v.causality not in causalities:
             continue
-        rows.append([v.name, v.causality, v.unit, _start(v), v.description])
+        unit = v.unit if v.type == "Real" else ""
+        rows.append([v.name, v.causality, unit, _start(v), v.description])
     return rows
 
 

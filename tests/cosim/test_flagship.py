@@ -4,7 +4,7 @@ The system the flagship scenario writes -- RollingTorus + SteeringController at 
 unstable turn of 18 deg and 135 deg/s with a 1 deg roll kick -- must hold the turn within
 0.2 deg after 5 s, without a fall, with nothing set by hand: in OSP libcosim's own SSP
 loader (libcosimpy ``CosimExecution.from_ssp_file``), in the project's master, in
-``fmpy.ssp.simulation.simulate_ssp`` called as the README shows, and in libcosim's C
+``fmpy.ssp.simulation.simulate_ssp`` called as docs/cosim.md shows, and in libcosim's C
 library driven from a C program (``ssp_host.c``, no Python in the process).
 
 Each test also reproduces what used to go wrong (initial conditions that SSP tools
@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import textwrap
 import zipfile
 from pathlib import Path
 
@@ -126,17 +127,20 @@ def test_master_holds_the_turn_and_agrees_with_libcosim(flagship):
     assert row0["torus.tau_steer"] == row0["controller.tau_steer"] != 0.0
 
 
-def _readme_block(marker: str) -> str:
-    text = (ROOT / "README.md").read_text()
-    m = re.search(rf"<!-- {marker} -->\s*```python\n(.*?)```", text, re.S)
-    assert m, f"README has no python block after <!-- {marker} -->"
-    return m.group(1)
+def _docs_block(marker: str) -> str:
+    """The python block after ``<!-- marker -->`` on the co-simulation page, as a user
+    copies it (dedented: it may sit in a list item). Exactly one such block."""
+    text = (ROOT / "docs" / "cosim.md").read_text()
+    blocks = re.findall(rf"<!-- {marker} -->\s*```python\n(.*?)\n[ \t]*```", text, re.S)
+    assert len(blocks) == 1, f"docs/cosim.md: {len(blocks)} python blocks after <!-- {marker} -->"
+    return textwrap.dedent(blocks[0])
 
 
-def test_fmpy_simulate_ssp_called_as_the_readme_shows(flagship, monkeypatch):
-    """The README's fmpy recipe, run verbatim on the flagship SSP: the experiment and the
-    system's parameter set come from the SSP. Called as a user first would (no
-    arguments), simulate_ssp runs 1 s at 10 ms with the FMUs' defaults: no turn at all."""
+def test_fmpy_simulate_ssp_called_as_the_docs_show(flagship, monkeypatch):
+    """The co-simulation page's fmpy recipe, run verbatim on the flagship SSP: the
+    experiment and the system's parameter set come from the SSP. Called as a user first
+    would (no arguments), simulate_ssp runs 1 s at 10 ms with the FMUs' defaults: no turn
+    at all."""
     import fmpy.ssp
 
     assert not hasattr(fmpy.ssp, "simulate_ssp")   # the function lives in .simulation
@@ -149,7 +153,7 @@ def test_fmpy_simulate_ssp_called_as_the_readme_shows(flagship, monkeypatch):
     (flagship.parent.parent / "results").mkdir(exist_ok=True)
     shutil.copy(flagship, flagship.parent.parent / "results" / "stabilized_turn.ssp")
     scope: dict = {}
-    exec(_readme_block("fmpy-ssp"), scope)
+    exec(_docs_block("fmpy-ssp"), scope)
     res = scope["res"]
     t = 0.005 * np.arange(1, len(res) + 1)   # simulate_ssp labels rows with the step start
     assert roll_error_after_5s_deg(t, res["torus.phi"]) < BAND_DEG
@@ -157,8 +161,8 @@ def test_fmpy_simulate_ssp_called_as_the_readme_shows(flagship, monkeypatch):
     assert abs(res["controller.tau_steer"][0]) > 10 * abs(res["controller.tau_steer"][-1])
 
 
-def test_readme_closed_loop_with_master(built_fmus, tmp_path, monkeypatch):
-    """The README's dozen-line closed loop, verbatim: both directions connected by name,
+def test_docs_closed_loop_with_master(built_fmus, tmp_path, monkeypatch):
+    """The co-simulation page's dozen-line closed loop, verbatim: both directions connected by name,
     strict (no input left unconnected), and it holds the turn."""
     if "SteeringController" not in built_fmus:
         pytest.skip("the SteeringController FMU is not built")
@@ -167,7 +171,7 @@ def test_readme_closed_loop_with_master(built_fmus, tmp_path, monkeypatch):
         shutil.copy(built_fmus[name].fmu, tmp_path / "dist" / f"{name}.fmu")
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
-    exec(_readme_block("master-closed-loop"), scope)
+    exec(_docs_block("master-closed-loop"), scope)
     res = scope["res"]
     assert res.ok
     assert {("torus.phi", "controller.phi"), ("controller.tau_steer", "torus.tau_steer"),
@@ -203,7 +207,7 @@ def libpython_preload() -> dict[str, str]:
 
 def test_c_program_drives_the_ssp_through_libcosim_c_library(flagship, built_fmus, tmp_path):
     """``ssp_host.c`` links libcosimc from the libcosimpy wheel; no Python in the process
-    except the interpreter the pythonfmu FMUs run in (preloaded, see README)."""
+    except the interpreter the pythonfmu FMUs run in (preloaded, see docs/cosim.md)."""
     import libcosimpy
     from fmpy import read_model_description
 

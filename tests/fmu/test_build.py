@@ -195,14 +195,14 @@ def test_build_all_skips_missing_slaves_and_refuses_unvendored_imports(tmp_path,
 
 def test_the_status_table_is_written_once(built_fmus):
     """torus_fmu.fmu.status.STATUS_TABLE is the one description of the FMI statuses: the
-    README and docs/behaviour.md carry it verbatim, every FMU's documentation has it, and
-    no slave describes statuses on its own."""
+    documentation site (docs/behaviour.md) carries it verbatim, once, every FMU's
+    documentation has it, and no slave describes statuses on its own."""
     from torus_fmu.fmu.status import STATUS_TABLE, markdown_table
 
-    for doc in (ROOT / "README.md", ROOT / "docs" / "behaviour.md"):
-        text = doc.read_text()
-        block = text.split("<!-- status-table -->\n", 1)[1].split("<!-- /status-table -->")[0]
-        assert block == markdown_table(), doc
+    text = (ROOT / "docs" / "behaviour.md").read_text()
+    assert text.count("<!-- status-table -->\n") == 1
+    block = text.split("<!-- status-table -->\n", 1)[1].split("<!-- /status-table -->")[0]
+    assert block == markdown_table()
     for result in built_fmus.values():
         with zipfile.ZipFile(result.fmu) as z:
             page = z.read("documentation/index.html").decode()

@@ -8,7 +8,7 @@ does everything FMI-specific that is not physics, from four smaller ones:
 * :mod:`torus_fmu.fmu.variables` -- the ``Var`` declaration and value checks;
 * :mod:`torus_fmu.fmu.lifecycle` -- the call-state table and its one check;
 * :mod:`torus_fmu.fmu.status` -- the status each failure gives, written once (the FMU
-  documentation and the README are made from or checked against it);
+  documentation and the documentation site are made from or checked against it);
 * :mod:`torus_fmu.fmu.pythonfmu_compat` -- every work-around for pythonfmu 0.7.0's C
   wrapper (the ``<0.8`` pin has that one file to revisit).
 

@@ -5,7 +5,7 @@ False; the FMU then reports terminated) or fmi2Fatal (an exception escaped, whic
 layer never allows). Within that, :data:`STATUS_TABLE` is the behaviour of every FMU of
 the project (:class:`torus_fmu.fmu.base.FmuSlaveBase` implements it). The build writes
 it into each FMU's ``documentation/index.html`` (:func:`html_table`) and a test checks
-that the README's "Status codes" section is :func:`markdown_table`.
+that the status table of docs/behaviour.md is :func:`markdown_table`.
 
 Standard library only: the build copies this module into each FMU.
 """
@@ -54,7 +54,7 @@ STATUS_TABLE: tuple[tuple[str, str], ...] = (
 
 
 def markdown_table() -> str:
-    """:data:`STATUS_TABLE` as a Markdown table (the README's "Status codes")."""
+    """:data:`STATUS_TABLE` as a Markdown table (the table of docs/behaviour.md)."""
     lines = ["| the host | the FMU |", "|---|---|"]
     lines += [f"| {case} | {outcome} |" for case, outcome in STATUS_TABLE]
     return "\n".join(lines) + "\n"

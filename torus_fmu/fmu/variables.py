@@ -6,7 +6,7 @@ A slave declares its interface once, as a tuple of :class:`Var` in its class att
 the build (:mod:`torus_fmu.fmu.model_description`) writes units, descriptions and the
 model structure from them, and the FMU documentation lists them. ``RollingTorus.VARIABLES``
 and ``SteeringController.VARIABLES`` are the readable tables other tools (the native
-models' generator, the README check) use.
+models' generator, the documentation site's interface tables) use.
 
 Standard library only: the build copies this module into each FMU.
 """
