@@ -45,7 +45,8 @@ def test_readme_stays_a_landing_page():
     assert len(text.splitlines()) <= 120
     linked = set(re.findall(r"\]\((docs/[\w-]+\.md)\)", text))
     pages = {f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")}
-    assert pages - linked == {"docs/api.md"}, pages - linked   # api: autodoc, site only
+    # not linked: the site's own front page and the API reference (autodoc: site only)
+    assert pages - linked == {"docs/index.md", "docs/api.md"}, pages - linked
     assert "torus-fmu docs" in text
 
 
@@ -68,6 +69,33 @@ def test_relative_links_of_the_readme_point_to_files():
 def test_relative_link_check_sees_a_broken_link():
     assert _relative_links("[a](docs/nope.md) ![b](x.png) [c](https://x.org) [d](#top) "
                            '<img src="y.gif">') == ["docs/nope.md", "x.png", "y.gif"]
+
+
+def _table_shape_errors(markdown: str) -> list[str]:
+    """Rows of Markdown tables (outside code fences) whose cell count differs from their
+    header's: an unescaped bar inside a cell, such as |phi|, splits it."""
+    errors, lines, fence = [], markdown.split("\n"), False
+    bars = re.compile(r"(?<!\\)\|")
+    for i, line in enumerate(lines):
+        if line.lstrip().startswith("```"):
+            fence = not fence
+        if fence or not line.startswith("|") or i + 1 >= len(lines):
+            continue
+        if not re.fullmatch(r"\|[-:| ]+\|", lines[i + 1]) or (i and lines[i - 1].startswith("|")):
+            continue
+        n, j = len(bars.findall(line)), i + 2
+        while j < len(lines) and lines[j].startswith("|"):
+            if len(bars.findall(lines[j])) != n:
+                errors.append(lines[j][:80])
+            j += 1
+    return errors
+
+
+def test_every_markdown_table_row_has_the_cells_of_its_header():
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        assert not _table_shape_errors(page.read_text()), page
+    assert _table_shape_errors("| a | b |\n|---|---|\n| \\|x\\| | y |\n| |x| | y |\n") == [
+        "| |x| | y |"]
 
 
 def _cell_start(value: str | None) -> str:

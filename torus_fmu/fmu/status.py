@@ -55,8 +55,11 @@ STATUS_TABLE: tuple[tuple[str, str], ...] = (
 
 def markdown_table() -> str:
     """:data:`STATUS_TABLE` as a Markdown table (the table of docs/behaviour.md)."""
+    def cell(text: str) -> str:   # a bar inside a cell (|phi|) would split it
+        return text.replace("|", "\\|")
+
     lines = ["| the host | the FMU |", "|---|---|"]
-    lines += [f"| {case} | {outcome} |" for case, outcome in STATUS_TABLE]
+    lines += [f"| {cell(case)} | {cell(outcome)} |" for case, outcome in STATUS_TABLE]
     return "\n".join(lines) + "\n"
 
 
