@@ -97,3 +97,20 @@ def test_api_reference_documents_the_physics_core(site):
     for name in ("TorusModel", "StandardTorus", "DormandPrince45", "steady_yaw_rates",
                  "stability_chart"):
         assert name in text, name
+
+
+def test_no_execute_builds_without_running_the_notebooks(monkeypatch, tmp_path):
+    """``torus-fmu docs --no-execute``: the same Sphinx build with myst-nb's execution off
+    (checked on the arguments, so that the suite still builds the site only once)."""
+    import sphinx.cmd.build
+
+    from torus_fmu.docsite import build_docs
+
+    calls: list[list[str]] = []
+    monkeypatch.setattr(sphinx.cmd.build, "build_main", lambda args: calls.append(args) or 0)
+    build_docs(tmp_path / "html", execute=False)
+    build_docs(tmp_path / "html")
+    quick, full = calls
+    assert "-W" in quick and "-W" in full
+    assert quick[quick.index("-D") + 1] == "nb_execution_mode=off"
+    assert "-D" not in full

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import shutil
 import sys
 from pathlib import Path
 
@@ -37,6 +38,21 @@ def test_getting_started_gives_the_readme_commands():
     """The site's first page starts with the same two commands as the README."""
     page = (ROOT / "docs" / "getting-started.md").read_text()
     assert _sh_blocks(page)[:2] == _readme_commands()
+
+
+def test_the_first_simulation_of_readme_and_getting_started_runs(built_fmus, tmp_path,
+                                                                 monkeypatch):
+    """The README's Python snippet (the same on the getting-started page), verbatim."""
+    blocks = re.findall(r"```python\n(.+?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) == 1
+    assert blocks[0] in (ROOT / "docs" / "getting-started.md").read_text()
+    (tmp_path / "dist").mkdir()
+    shutil.copy(built_fmus["RollingTorus"].fmu, tmp_path / "dist" / "RollingTorus.fmu")
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(blocks[0], scope)
+    res = scope["res"]
+    assert res["time"][-1] == 5.0 and 0.1 < abs(res["speed"][-1]) < 10.0
 
 
 def test_readme_stays_a_landing_page():

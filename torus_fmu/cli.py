@@ -575,8 +575,9 @@ def cmd_docs(args: argparse.Namespace) -> int:
     from .docsite import DocsUnavailable, build_docs
 
     try:
-        with _Stage(1, 1, "documentation site (Sphinx, notebooks executed)"):
-            index = build_docs(args.out)
+        what = "notebooks executed" if args.execute else "notebooks not executed"
+        with _Stage(1, 1, f"documentation site (Sphinx, {what})"):
+            index = build_docs(args.out, execute=args.execute)
     except DocsUnavailable as err:
         raise CLIError(str(err)) from None
     except RuntimeError as err:
@@ -663,6 +664,9 @@ def build_parser() -> argparse.ArgumentParser:
             "(warnings are errors; executes the example notebooks)")
     p.add_argument("--out", default=str(Path("docs") / "_build" / "html"),
                    help="output folder (docs/_build/html)")
+    p.add_argument("--no-execute", dest="execute", action="store_false",
+                   help="do not run the example notebooks (a quick preview: they render "
+                        "without outputs)")
 
     from .sweep.command import add_arguments as sweep_arguments
 

@@ -29,8 +29,11 @@ def missing_packages() -> list[str]:
 
 
 def build_docs(out_dir: str | Path = DEFAULT_OUT, *, warnings_as_errors: bool = True,
-               quiet: bool = True) -> Path:
+               quiet: bool = True, execute: bool = True) -> Path:
     """Build the HTML site into ``out_dir``; return the path of its ``index.html``.
+
+    ``execute=False`` renders the example notebooks as stored, without running them
+    (they are stored without outputs: no figures), a quick preview while writing pages.
 
     Raises :class:`DocsUnavailable` when the sources or the ``docs`` extra are missing and
     :class:`RuntimeError` when Sphinx reports an error (or, with ``warnings_as_errors``, a
@@ -49,6 +52,8 @@ def build_docs(out_dir: str | Path = DEFAULT_OUT, *, warnings_as_errors: bool = 
             "-d", str(out_dir.parent / "doctrees")]
     if warnings_as_errors:
         args.insert(0, "-W")
+    if not execute:
+        args[:0] = ["-D", "nb_execution_mode=off"]
     if quiet:
         args.insert(0, "-q")
     status = build_main(args)
