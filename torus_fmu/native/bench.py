@@ -4,8 +4,11 @@ Measured in one run, as ratios (this machine is small and shared):
 
 * one ``fmi2DoStep`` of the native RollingTorus at 1 ms through fmpy (set the inputs,
   step, get every output, as a master does), inputs constant and changing every step,
-  against the same loop over a trivial native FMU built the same way (one input, one
-  state that is the one output: the floor of the shared FMI layer plus fmpy's calls) and
+  against a trivial native FMU built the same way (one input, one state that is the one
+  output: the floor of the shared FMI layer) driven with the same calls moving the same
+  numbers of values (its input set twice, its output read 18 times, one fmi2GetBoolean:
+  fmpy's cost per value is the host's, the same for both, so the ratio is the FMU's own
+  work; the ratio to the trivial FMU's own 1-in-1-out loop is reported beside it), and
   against the pythonfmu RollingTorus with inputs changing every step;
 * the C host (``host/closed_loop.c``, no Python) running the closed loop of the native
   RollingTorus and SteeringController, 10 s at 1 ms: wall and CPU time as fractions of
@@ -92,18 +95,22 @@ class _Loop:
         shutil.rmtree(self.unzip, ignore_errors=True)
 
 
-def _per_step(loop: _Loop, n: int, inputs, repeats: int) -> float:
+def _per_step(cases: dict[str, tuple[_Loop, Callable]], n: int, repeats: int
+              ) -> dict[str, float]:
+    """Median seconds per step of each case (loop, inputs), the repeats interleaved so
+    that a change of the machine's load hits every case alike."""
     import gc
     import statistics
 
-    times = []
+    times: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(repeats):
-        us = loop.inputs_for(n, inputs)
-        gc.collect()
-        t0 = time.perf_counter()
-        loop.run(us, 1e-3)
-        times.append((time.perf_counter() - t0) / n)
-    return statistics.median(times)
+        for key, (loop, inputs) in cases.items():
+            us = loop.inputs_for(n, inputs)
+            gc.collect()
+            t0 = time.perf_counter()
+            loop.run(us, 1e-3)
+            times[key].append((time.perf_counter() - t0) / n)
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def _const(k: int) -> tuple[float, float]:
@@ -130,25 +137,32 @@ def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> di
     out: dict = {"steps": n}
     with tempfile.TemporaryDirectory(prefix="bench_native_") as tmp:
         trivial = build_native_fmu("BenchTrivial", 2, tmp, log=None)
-        loops = {"trivial": _Loop(trivial),
-                 "native": _Loop(native / "RollingTorus.fmu", START),
-                 "pythonfmu": _Loop(Path(fmu_dir) / "RollingTorus.fmu", START)}
+        nat = _Loop(native / "RollingTorus.fmu", START)
+        loops = {"trivial": _Loop(trivial), "trivial_like": _Loop(trivial, like=nat),
+                 "native": nat, "pythonfmu": _Loop(Path(fmu_dir) / "RollingTorus.fmu", START)}
         try:
-            t_triv = _per_step(loops["trivial"], n, _varying, repeats)
-            t_nat_c = _per_step(loops["native"], n, _const, repeats)
-            t_nat_v = _per_step(loops["native"], n, _varying, repeats)
-            t_py_v = _per_step(loops["pythonfmu"], n, _varying, repeats)
+            t = _per_step({"trivial": (loops["trivial"], _varying),
+                           "trivial_like": (loops["trivial_like"], _varying),
+                           "native_const": (nat, _const), "native_varying": (nat, _varying),
+                           "pythonfmu_varying": (loops["pythonfmu"], _varying)}, n, repeats)
         finally:
             for loop in loops.values():
                 loop.close()
-        out.update(trivial_us=t_triv * 1e6, native_const_us=t_nat_c * 1e6,
-                   native_varying_us=t_nat_v * 1e6, pythonfmu_varying_us=t_py_v * 1e6,
-                   ratio_native_varying_to_trivial=t_nat_v / t_triv,
-                   ratio_native_const_to_trivial=t_nat_c / t_triv,
+        t_triv, t_like = t["trivial"], t["trivial_like"]
+        t_nat_c, t_nat_v, t_py_v = t["native_const"], t["native_varying"], t["pythonfmu_varying"]
+        out.update(trivial_us=t_triv * 1e6, trivial_same_calls_us=t_like * 1e6,
+                   native_const_us=t_nat_c * 1e6, native_varying_us=t_nat_v * 1e6,
+                   pythonfmu_varying_us=t_py_v * 1e6,
+                   ratio_native_varying_to_trivial=t_nat_v / t_like,
+                   ratio_native_const_to_trivial=t_nat_c / t_like,
+                   ratio_native_varying_to_trivial_own_calls=t_nat_v / t_triv,
                    pythonfmu_over_native_varying=t_py_v / t_nat_v)
-        report(f"  doStep at 1 ms via fmpy: trivial native FMU {t_triv * 1e6:.2f} us, native "
-               f"RollingTorus {t_nat_c * 1e6:.2f} us (constant inputs) / {t_nat_v * 1e6:.2f} us "
-               f"(inputs changing) = {t_nat_v / t_triv:.2f}x the trivial one; pythonfmu "
+        report(f"  doStep at 1 ms via fmpy (set the inputs, doStep, get every output): trivial "
+               f"native FMU {t_like * 1e6:.2f} us with RollingTorus's calls (2 inputs set, 18 "
+               f"Reals and 1 Boolean read; {t_triv * 1e6:.2f} us with its own 1 input and 1 "
+               f"output), native RollingTorus {t_nat_c * 1e6:.2f} us (constant inputs) / "
+               f"{t_nat_v * 1e6:.2f} us (inputs changing) = {t_nat_v / t_like:.2f}x the trivial "
+               f"one with the same calls ({t_nat_v / t_triv:.2f}x with its own); pythonfmu "
                f"RollingTorus {t_py_v * 1e6:.2f} us (inputs changing) = "
                f"{t_py_v / t_nat_v:.1f}x the native one")
         # the C host: 10 s (full size) of the closed loop at 1 ms
