@@ -183,7 +183,7 @@ void model_outputs(Instance *in) {
     const Torus *t = torus(in);
     if (!t) return;  /* invalid parameters: the outputs keep their values */
     double y[8], out[TORUS_N_DERIVED], f[8];
-    const double *fk = NULL;
+    const double *fk = NULL;  /* the right-hand side at (y, inputs) when the stepper has it */
     const Stepper *st = &in->s.m.st;
     state_vector(in, y);
     if ((in->s.phase & P_STEP) && in->s.m.ready && st->sv.t == st->t_comm
@@ -191,10 +191,10 @@ void model_outputs(Instance *in) {
         && memcmp(st->y_comm, st->sv.y, sizeof y) == 0 && memcmp(y, st->y_comm, sizeof y) == 0)
         fk = st->sv.f;  /* the last step ended here with these inputs: its derivative is the
                          * right-hand side (RollingTorus.compute_outputs does the same) */
-    torus_outputs(t, y, V(tau_drive), V(tau_steer), fk, out);
-    for (int i = 0; i < TORUS_N_DERIVED; i++) in->s.v[DERIVED_VR[i]] = out[i];
     if (fk) memcpy(f, fk, sizeof f);
-    else torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
+    else torus_rhs(t, y, V(tau_drive), V(tau_steer), f);  /* (6) solved once for both */
+    torus_outputs(t, y, V(tau_drive), V(tau_steer), f, out);
+    for (int i = 0; i < TORUS_N_DERIVED; i++) in->s.v[DERIVED_VR[i]] = out[i];
     for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = f[i];
     /* RollingTorus.compute_outputs */
     V(no_slip) = V(mu_required) <= V(mu_road) && V(F_normal) >= LOW_LOAD * V(m) * V(g);
