@@ -35,25 +35,54 @@ def _kick_sweep(name: str, n: int, duration: float) -> Sweep:
                  functools.partial(turn_recovery, duration=duration))
 
 
-def test_cli_on_a_cluster_equals_serial_run(dask_cluster, fmu_dir, tmp_path):
-    out = tmp_path / "cluster"
+@pytest.fixture(scope="module")
+def serial_basin(fmu_dir, tmp_path_factory):
+    """The tiny basin sweep run serially in this process (pythonfmu FMUs)."""
+    run = run_sweep(make_sweep("basin", "tiny"), tmp_path_factory.mktemp("serial"),
+                    serial=True, fmu_dir=fmu_dir, progress=False, plot=False)
+    assert run.complete and run.n_failed == 0
+    return run.table
+
+
+def _cli_sweep(dask_cluster, fmu_dir, out, *extra):
     proc = subprocess.run(
         [sys.executable, "-m", "torus_fmu.cli", "sweep", "basin", "--size", "tiny",
          "--scheduler", dask_cluster["address"], "--out", str(out), "--dist", str(fmu_dir),
-         "--no-progress", "--csv"], capture_output=True, text=True, timeout=300)
+         "--no-progress", *extra], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "8 of 8 cases in the table" in proc.stderr
-    cluster = pd.read_parquet(out / "basin.parquet")
+    return pd.read_parquet(out / "basin.parquet")
+
+
+def test_cli_on_a_cluster_equals_serial_run(dask_cluster, fmu_dir, serial_basin, tmp_path):
+    out = tmp_path / "cluster"
+    cluster = _cli_sweep(dask_cluster, fmu_dir, out, "--csv")
     assert (out / "basin.png").is_file() and (out / "basin.csv").is_file()
-    serial = run_sweep(make_sweep("basin", "tiny"), tmp_path / "serial", serial=True,
-                       fmu_dir=fmu_dir, progress=False, plot=False)
-    assert serial.complete and serial.n_failed == 0
+    csv = pd.read_csv(out / "basin.csv")
+    assert list(csv.columns) == list(cluster.columns) and len(csv) == len(cluster)
+    assert list(csv["case_key"]) == list(cluster["case_key"])
     # the cases ran in the cluster's worker processes, not here
     pids = {int(w.rsplit(":", 1)[1]) for w in cluster["worker"]}
     assert pids <= set(dask_cluster["pids"]) and os.getpid() not in pids
-    assert list(cluster.columns) == list(serial.table.columns)
-    pd.testing.assert_frame_equal(_results(cluster), _results(serial.table))
+    assert list(cluster.columns) == list(serial_basin.columns)
+    pd.testing.assert_frame_equal(_results(cluster), _results(serial_basin))
     assert (cluster["status"] == "ok").all()
+
+
+def test_native_fmus_on_a_cluster_give_the_pythonfmu_metrics(dask_cluster, fmu_dir,
+                                                              serial_basin, tmp_path):
+    """``--native``: the C FMUs of ``torus-fmu build`` (DIST/native/fmi2) through the same
+    cluster give the pythonfmu FMUs' metrics: booleans and statuses equal, numbers to
+    1e-9 relative (the C core is the same algorithm; measured: bit-identical)."""
+    assert (fmu_dir / "native" / "fmi2" / "RollingTorus.fmu").is_file()
+    native = _results(_cli_sweep(dask_cluster, fmu_dir, tmp_path / "native", "--native"))
+    python = _results(serial_basin)
+    assert list(native.columns) == list(python.columns)
+    for col in native.columns:
+        if native[col].dtype.kind == "f":
+            pd.testing.assert_series_equal(native[col], python[col], rtol=1e-9, atol=1e-12)
+        else:
+            assert list(native[col]) == list(python[col]), col
 
 
 @pytest.mark.parametrize("how", ["interrupt", "kill"])

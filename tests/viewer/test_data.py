@@ -53,9 +53,10 @@ def test_missing_columns_are_a_clear_error(tmp_path, capsys):
 def test_several_wheels_need_unit(turn_csv, tmp_path):
     head, *rows = turn_csv.read_text().splitlines()
     names = head.split(",")
-    dup = [n.replace('"torus.', '"other.') for n in names[1:]]
-    text = "\n".join([",".join(names + dup)] + [r + "," + ",".join(r.split(",")[1:])
-                                                  for r in rows[:50]])
+    wheel = [i for i, n in enumerate(names) if n.startswith('"torus.')]
+    dup = [names[i].replace('"torus.', '"other.') for i in wheel]
+    text = "\n".join([",".join(names + dup)] + [
+        r + "," + ",".join(r.split(",")[i] for i in wheel) for r in rows[:50]])
     csv = tmp_path / "two.csv"
     csv.write_text(text + "\n")
     with pytest.raises(ResultError, match="holds 2 wheels .torus, other.: choose one"):

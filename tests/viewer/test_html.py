@@ -89,10 +89,10 @@ def test_viewer_in_headless_chromium(viewer_html, turn_csv):
         b = _scene_shot(driver)
         changed = np.any(np.abs(a - b) > 30, axis=2).mean()
         assert changed > 0.002, changed  # the wheel moved (and spun) on the screen
-        t_k = driver.execute_script("return D.t[arguments[0]]", k)
+        t_k = driver.execute_script("return D.pose.t[arguments[0]]", k)
         cursor = driver.execute_script(
-            "const g = document.getElementById('plot');"
-            "return [g.layout.shapes[0].x0, g.layout.shapes[1].x0, g.data[3].x[0]]")
+            "const g = document.getElementById('panels'), s = document.getElementById('view3d');"
+            "return [g.layout.shapes[0].x0, g.layout.shapes[1].x0, s.data[3].x[0]]")
         assert cursor[:2] == [t_k, t_k]
         # the page's R = Rz(psi) Rx(phi) Ry(theta) against the physics core's pose
         run = load_run(turn_csv)

@@ -1,9 +1,10 @@
 """The built-in sweeps: ``basin``, ``robustness``, ``fig3-by-simulation``.
 
 * ``basin`` -- the closed loop (RollingTorus + SteeringController, Gauss-Seidel, 5 ms)
-  at the flagship turn (green branch of (10), ``phi = 18 deg``, ``|theta_dot| = 135
-  deg/s``, unstable in open loop) started with a roll kick, a roll-rate kick and a speed
-  kick; a case *recovers* when it is inside ``18 +- 0.2 deg`` from 5 s on to the end.
+  at the flagship turn (:data:`torus_fmu.systems.FLAGSHIP_TURN`: green branch of (10),
+  ``phi = 18 deg``, ``|theta_dot| = 135 deg/s``, unstable in open loop) started with a
+  roll kick, a roll-rate kick and a speed kick; a case *recovers* when it is inside
+  ``18 +- 0.2 deg`` from 5 s on to the end.
 * ``robustness`` -- the same closed loop from a +1 deg roll kick with the plant's wheel
   (m, Ix, Iy, rho) scaled by 0.7 .. 1.3 (Latin hypercube) and the controller designed
   for the paper's wheel; a case *holds the turn* when it recovers and ends within 1 % of
@@ -34,14 +35,10 @@ __all__ = ["SIZES", "SWEEPS", "FlagshipTurn", "flagship_turn", "make_sweep", "st
 
 SIZES = ("tiny", "full")
 
-#: the flagship turn (the stabilized-turn scenario's): roll and pitch rate, green branch
-PHI_DEG, THETA_DOT_DEG_S = 18.0, -135.0
 #: the recovery band and the time by which a case must be inside it for good
 BAND_DEG, HOLD_FROM_S = 0.2, 5.0
 #: the wheel parameters the robustness sweep scales in the plant
 PLANT = ("m", "Ix", "Iy", "rho")
-
-TORUS, CONTROLLER = ("torus", "RollingTorus"), ("controller", "SteeringController")
 
 
 class FlagshipTurn(NamedTuple):
@@ -55,14 +52,21 @@ class FlagshipTurn(NamedTuple):
 
 @functools.cache
 def flagship_turn() -> FlagshipTurn:
-    """The green steady turn (10) of the paper's wheel at 18 deg, 135 deg/s."""
-    from .. import paper_wheel
-    from ..steady import steady_yaw_rates
+    """The flagship turn of :mod:`torus_fmu.systems` (``FLAGSHIP_TURN``, green branch of
+    (10)): the one the stabilized-turn scenario and the benchmark run."""
+    from .. import systems
 
-    model = paper_wheel()
-    phi, thd = math.radians(PHI_DEG), math.radians(THETA_DOT_DEG_S)
-    psid = steady_yaw_rates(model, phi, thd)[0]
-    return FlagshipTurn(phi, thd, psid, model.speed(phi, thd, psid))
+    phi, thd = systems.FLAGSHIP_TURN
+    op = systems.green_turn(phi, thd)
+    return FlagshipTurn(phi, thd, op["psi_dot"], op["speed"])
+
+
+def _units(*models: str) -> list[tuple[str, str]]:
+    """``(instance, model)`` pairs with the unit names of :mod:`torus_fmu.systems`."""
+    from .. import systems
+
+    name = {"RollingTorus": systems.TORUS, "SteeringController": systems.CONTROLLER}
+    return [(name[m], m) for m in models]
 
 
 def _check_inputs(case: Mapping[str, Any], allowed: set[str]) -> None:
@@ -99,7 +103,8 @@ def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
     for p in PLANT:
         if f"{p}_scale" in case:
             torus[p] = float(design[p]) * float(case[f"{p}_scale"])
-    master = env.master([TORUS, CONTROLLER], "by_name", step_size)
+    master = env.master(_units("RollingTorus", "SteeringController"), "by_name",
+                        step_size)
     res = master.simulate(duration, record=["torus.phi", "torus.speed",
                                             "controller.tau_steer", "controller.tau_drive"],
                           start_values={"torus": torus, "controller": {
@@ -170,7 +175,7 @@ def steady_turn(case: Mapping[str, Any], env: Any, duration: float = 4.0,
         raise ValueError(f"no {branch} steady turn at {phi_deg} deg, {speed_deg} deg/s")
     pred = analysis.signed_frequency(analysis.equilibrium_lambda_squared(model, phi, thd,
                                                                          psid))
-    master = env.master([TORUS], [], step_size)
+    master = env.master(_units("RollingTorus"), [], step_size)
     res = master.simulate(duration, record=["torus.phi", "torus.phi_dot"], start_values={
         "torus": {"phi_start": phi + delta_phi, "theta_dot_start": thd, "psi_dot_start": psid,
                   "tolerance": 1e-10, "max_step": 0.01, "tau_drive": 0.0, "tau_steer": 0.0}})

@@ -74,6 +74,9 @@ def open_viewer(driver: Any, path: str | Path, timeout: float = 120.0) -> float:
     t0 = time.perf_counter()
     driver.get(Path(path).resolve().as_uri())
     while not driver.execute_script("return !!(window.torusViewer && window.torusViewer.ready)"):
+        errors = driver.execute_script("return window.__errors")
+        if errors:
+            raise RuntimeError(f"the viewer {path} failed to open: {'; '.join(errors)}")
         if time.perf_counter() - t0 > timeout:
             raise TimeoutError(f"the viewer {path} was not ready after {timeout:g} s")
         time.sleep(0.02)

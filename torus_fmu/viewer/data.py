@@ -1,10 +1,10 @@
 """A result CSV as the viewer sees it: the wheel's parameters and its pose over time.
 
 The CSV is any the project writes (``torus-fmu simulate``, every scenario, a co-simulation
-run): a ``time`` column, then variable columns, bare (``phi``) or qualified by the unit in
-multi-FMU runs (``torus.phi``). The wheel's parameters come from the result sidecar
-``NAME.meta.json`` beside it (see :mod:`torus_fmu.results`), else from the physics core's
-defaults (the paper's wheel), and ``--param NAME=VALUE`` overrides either.
+run), read with :func:`torus_fmu.results.read_result`: a ``time`` column, then variable
+columns, bare (``phi``) or qualified by the unit in multi-FMU runs (``torus.phi``). The
+wheel's parameters come from the result sidecar ``NAME.meta.json`` beside it, else from
+the physics core's defaults (the paper's wheel), and ``--param NAME=VALUE`` overrides either.
 
 Everything drawn comes from the physics core: the profile (:mod:`torus_fmu.profiles`), the
 centre height ``z = -c3(phi)`` and the contact point ``x + Rz(psi) c_h(phi)``
@@ -14,7 +14,6 @@ centre height ``z = -c3(phi)`` and the contact point ``x + Rz(psi) c_h(phi)``
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ import numpy as np
 
 from ..dynamics import TorusModel, TorusParameters
 from ..profiles import profile_from_parameters
+from ..results import read_result
 
 __all__ = ["POSE", "ResultError", "Run", "load_run", "read_table", "wheel_units"]
 
@@ -39,37 +39,21 @@ class ResultError(ValueError):
 
 
 def read_table(csv: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any] | None]:
-    """The CSV's columns by name and its sidecar (``None`` when there is none)."""
+    """The CSV's columns by name and its sidecar (``None`` when there is none), read by
+    the project's one result reader, :func:`torus_fmu.results.read_result`."""
     csv = Path(csv)
     if not csv.exists():
         raise ResultError(f"{csv} does not exist")
     try:
-        with open(csv, encoding="utf-8") as f:
-            header = f.readline()
-    except (OSError, UnicodeDecodeError) as err:
+        data, meta = read_result(csv)
+    except UnicodeDecodeError as err:
         raise ResultError(f"{csv}: not a readable CSV text file ({err})") from None
-    names = [n.strip().strip('"').strip() for n in header.strip().split(",")]
-    if not names or names[0] != "time":
-        raise ResultError(f"{csv}: the first column must be 'time' (found {names[:1]})")
-    try:
-        table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as err:
-        raise ResultError(f"{csv}: cannot read the table: {err}") from None
-    if table.shape[0] < 1 or table.shape[1] != len(names):
-        raise ResultError(f"{csv}: no rows, or rows that do not match the header")
-    cols = {n: table[:, i] for i, n in enumerate(names)}
-    return cols, read_sidecar(csv)
-
-
-def read_sidecar(csv: Path) -> dict[str, Any] | None:
-    """``NAME.meta.json`` beside ``NAME.csv`` (the result contract), or ``None``."""
-    meta = csv.with_name(csv.stem + ".meta.json")
-    if not meta.exists():
-        return None
-    try:
-        return json.loads(meta.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ResultError(f"{meta}: not a readable result sidecar: {err}") from None
+    except (OSError, ValueError) as err:  # bad header, rows, or sidecar (JSON, format)
+        raise ResultError(f"{csv}: cannot read the result: {err}") from None
+    if len(data) < 1:
+        raise ResultError(f"{csv}: no rows")
+    cols = {n: np.asarray(data[n]) for n in data.dtype.names}
+    return cols, (meta if meta.get("format") is not None else None)
 
 
 def wheel_units(names: list[str] | tuple[str, ...]) -> list[str]:

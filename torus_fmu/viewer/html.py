@@ -29,6 +29,7 @@ __all__ = ["write_html"]
 _TEMPLATE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <title>__TITLE__</title>
+<script>window.torusTiming = {start: performance.now()};</script>
 <style>
 html, body { height: 100%; }
 body { font-family: sans-serif; margin: 0; background: #f4f6f8; color: #222;
@@ -37,7 +38,9 @@ body { font-family: sans-serif; margin: 0; background: #f4f6f8; color: #222;
        background: #fff; border-bottom: 1px solid #ccc; }
 #bar input[type=range] { flex: 1; min-width: 200px; }
 #clock { font-family: monospace; min-width: 23em; }
-#plot { flex: 1; min-height: 0; width: 100%; }
+#views { flex: 1; min-height: 0; display: flex; }
+#view3d { flex: 3; min-width: 0; }
+#panels { flex: 2; min-width: 0; }
 button { min-width: 5em; }
 </style></head><body>
 <div id="bar">
@@ -52,10 +55,12 @@ button { min-width: 5em; }
     type="checkbox"> follow</label>
   <span style="color:#666;font-size:85%">__SUBTITLE__</span>
 </div>
-<div id="plot"></div>
+<div id="views"><div id="view3d"></div><div id="panels"></div></div>
 <script>__PLOTLYJS__</script>
 <script>
-const FIG = __FIGURE__;
+window.torusTiming.plotly = performance.now();
+const SCENE = __SCENE__;
+const PANELS = __PANELS__;
 const D = __DATA__;
 __VIEWER_JS__
 </script>
@@ -65,14 +70,18 @@ __VIEWER_JS__
 _VIEWER_JS = r"""
 (function () {
   "use strict";
-  const gd = document.getElementById("plot");
+  const g3 = document.getElementById("view3d");
+  const g2 = document.getElementById("panels");
   const slider = document.getElementById("slider");
   const clock = document.getElementById("clock");
   const button = document.getElementById("play");
   const follow = document.getElementById("follow");
-  const n = D.t.length;
+  const timing = window.torusTiming;
+  const n = D.pose.t.length;
   slider.max = n - 1;
   follow.checked = D.follow;
+  const P = {};                           // pose samples (SI, NED), typed arrays
+  for (const name in D.pose) P[name] = Float64Array.from(D.pose[name]);
   const V = D.body;                       // body-fixed vertices (NED), flat x, y, z
   const nv = V.length / 3;
 
@@ -90,8 +99,8 @@ _VIEWER_JS = r"""
 
   // world mesh at sample k in display axes (east, north, up)
   function wheelAt(k) {
-    const R = rotation(D.phi[k], D.theta[k], D.psi[k]);
-    const cx = D.x[k], cy = D.y[k], cz = D.z[k];
+    const R = rotation(P.phi[k], P.theta[k], P.psi[k]);
+    const cx = P.x[k], cy = P.y[k], cz = P.z[k];
     const e = new Array(nv), nn = new Array(nv), u = new Array(nv);
     for (let i = 0; i < nv; i++) {
       const a = V[3 * i], b = V[3 * i + 1], c = V[3 * i + 2];
@@ -102,7 +111,17 @@ _VIEWER_JS = r"""
     return {x: e, y: nn, z: u};
   }
 
-  let current = 0, busy = false, pending = null, followed = true;
+  // follow: the view window moves only when the wheel leaves its middle (a new axis
+  // range redraws the axes, so it is not done at every pose)
+  let win = null;
+  function followRanges(k) {
+    const h = D.window, e = P.y[k], nn = P.x[k];
+    if (win && Math.abs(e - win[0]) < 0.35 * h && Math.abs(nn - win[1]) < 0.35 * h) return null;
+    win = [e, nn];
+    return {"scene.xaxis.range": [e - h, e + h], "scene.yaxis.range": [nn - h, nn + h]};
+  }
+
+  let current = 0, busy = false, pending = null, followed = false;
   function fmt(v, d) { return (v >= 0 ? " " : "") + v.toFixed(d); }
   function show(k) {
     k = Math.max(0, Math.min(n - 1, Math.round(k)));
@@ -110,24 +129,26 @@ _VIEWER_JS = r"""
     busy = true;
     current = k;
     const w = wheelAt(k);
-    const upd = {x: [w.x, [D.yc[k]], D.y.slice(0, k + 1)],
-                 y: [w.y, [D.xc[k]], D.x.slice(0, k + 1)],
-                 z: [w.z, [0], new Array(k + 1).fill(0)]};
-    const lay = {"shapes[0].x0": D.t[k], "shapes[0].x1": D.t[k],
-                 "shapes[1].x0": D.t[k], "shapes[1].x1": D.t[k]};
+    const upd = {x: [w.x, [P.yc[k]], P.y.subarray(0, k + 1)],
+                 y: [w.y, [P.xc[k]], P.x.subarray(0, k + 1)],
+                 z: [w.z, [0], new Float64Array(k + 1)]};
+    let lay = null;
     if (follow.checked) {
-      const h = D.window;
-      lay["scene.xaxis.range"] = [D.y[k] - h, D.y[k] + h];
-      lay["scene.yaxis.range"] = [D.x[k] - h, D.x[k] + h];
-    } else if (followed) {  // back to the whole track (only once: a new range redraws all)
-      lay["scene.xaxis.range"] = D.range.x;
-      lay["scene.yaxis.range"] = D.range.y;
+      lay = followRanges(k);
+    } else if (followed) {  // back to the whole track
+      lay = {"scene.xaxis.range": D.range.x, "scene.yaxis.range": D.range.y};
+      win = null;
     }
     followed = follow.checked;
     slider.value = k;
-    clock.textContent = "t =" + fmt(D.t[k], 2) + " s   roll =" +
-      fmt(D.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(D.speed[k], 3) + " m/s";
-    return Plotly.update(gd, upd, lay, D.traces).then(function () {
+    clock.textContent = "t =" + fmt(P.t[k], 2) + " s   roll =" +
+      fmt(P.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(P.speed[k], 3) + " m/s";
+    const t = P.t[k];
+    const drawn = [
+      lay ? Plotly.update(g3, upd, lay, D.traces) : Plotly.restyle(g3, upd, D.traces),
+      Plotly.relayout(g2, {"shapes[0].x0": t, "shapes[0].x1": t,
+                           "shapes[1].x0": t, "shapes[1].x1": t})];
+    return Promise.all(drawn).then(function () {
       busy = false;
       window.torusViewer.frames += 1;
       if (pending !== null) { const p = pending; pending = null; return show(p); }
@@ -140,9 +161,9 @@ _VIEWER_JS = r"""
     const rate = parseFloat(document.getElementById("speed").value);
     simTime += (now - lastWall) / 1000 * rate;
     lastWall = now;
-    if (simTime > D.t[n - 1]) { simTime = D.t[n - 1]; setPlaying(false); }
+    if (simTime > P.t[n - 1]) { simTime = P.t[n - 1]; setPlaying(false); }
     let k = current;
-    while (k < n - 1 && D.t[k + 1] <= simTime) k++;
+    while (k < n - 1 && P.t[k + 1] <= simTime) k++;
     const done = k !== current ? show(k) : Promise.resolve();
     done.then(function () { requestAnimationFrame(tick); });
   }
@@ -151,7 +172,7 @@ _VIEWER_JS = r"""
     button.innerHTML = on ? "&#10074;&#10074; pause" : "&#9654; play";
     if (on) {
       if (current >= n - 1) { current = 0; }
-      simTime = D.t[current];
+      simTime = P.t[current];
       lastWall = performance.now();
       requestAnimationFrame(tick);
     }
@@ -163,11 +184,16 @@ _VIEWER_JS = r"""
     if (ev.code === "Space") { ev.preventDefault(); setPlaying(!playing); }
   });
   window.torusViewer = {show: show, wheelAt: wheelAt, play: setPlaying, n: n, frames: 0,
-                        ready: false, get current() { return current; },
+                        pose: P, ready: false, timing: timing,
+                        get current() { return current; },
                         get playing() { return playing; }};
-  Plotly.newPlot(gd, FIG.data, FIG.layout, {responsive: true, displaylogo: false})
-    .then(function () { return show(0); })
-    .then(function () { window.torusViewer.ready = true; });
+  const config = {responsive: true, displaylogo: false};
+  if (D.follow) Object.assign(SCENE.layout, followRanges(0) || {});
+  Promise.all([Plotly.newPlot(g3, SCENE.data, SCENE.layout, config),
+               Plotly.newPlot(g2, PANELS.data, PANELS.layout, config)])
+    .then(function () { timing.plotted = performance.now(); followed = D.follow;
+                        return show(0); })
+    .then(function () { timing.ready = performance.now(); window.torusViewer.ready = true; });
 })();
 """
 
@@ -203,15 +229,17 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
                       n_inner=max(4, n_spin // 6))
     quads = mesh.quads
     tri = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-    face_rgb = np.concatenate([mesh.colors, mesh.colors])
-    facecolor = [f"rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})" for r, g, b in face_rgb]
+    # face colours as numbers on a discrete colour scale (no colour strings to parse at
+    # every redraw): index of the face's colour among the mesh's few colours
+    palette, index = np.unique(np.round(np.concatenate([mesh.colors, mesh.colors]), 4),
+                               axis=0, return_inverse=True)
+    index = index.ravel()
+    rgb = [f"rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})" for r, g, b in palette]
+    top_index = max(1, len(palette) - 1)
+    colorscale = [[i / top_index, c] for i, c in enumerate(rgb)] if len(rgb) > 1 else \
+        [[0.0, rgb[0]], [1.0, rgb[0]]]
 
-    # the figure: 3-D scene left, roll and speed right (cursor = shapes 0 and 1)
-    fig = make_subplots(rows=2, cols=2, column_widths=[0.6, 0.4],
-                        specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}],
-                               [None, {"type": "xy"}]],
-                        subplot_titles=("", "roll angle (deg)", "speed (m/s)"),
-                        horizontal_spacing=0.06, vertical_spacing=0.12)
+    # the 3-D scene (its own plot: a pose redraws only it)
     lo = np.array([run.x.min(), run.y.min()]) - 3.0 * h0
     hi = np.array([run.x.max(), run.y.max()]) + 3.0 * h0
     half = 0.5 * float(max(hi - lo))
@@ -222,71 +250,73 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
     follow = half > 2.5 * window
     g_lo = lo - (window if follow else 0.0)
     g_hi = hi + (window if follow else 0.0)
-    fig.add_trace(go.Mesh3d(x=[g_lo[1], g_hi[1], g_hi[1], g_lo[1]],
-                            y=[g_lo[0], g_lo[0], g_hi[0], g_hi[0]], z=[0, 0, 0, 0],
-                            i=[0, 0], j=[1, 2], k=[2, 3], color="rgb(214,220,208)",
-                            flatshading=True, hoverinfo="skip", name="ground",
-                            lighting=dict(ambient=1.0, diffuse=0.0, specular=0.0)),
-                  row=1, col=1)
+    scene = go.Figure()
+    scene.add_trace(go.Mesh3d(x=[g_lo[1], g_hi[1], g_hi[1], g_lo[1]],
+                              y=[g_lo[0], g_lo[0], g_hi[0], g_hi[0]], z=[0, 0, 0, 0],
+                              i=[0, 0], j=[1, 2], k=[2, 3], color="rgb(214,220,208)",
+                              flatshading=True, hoverinfo="skip", name="ground",
+                              lighting=dict(ambient=1.0, diffuse=0.0, specular=0.0)))
     every = max(1, len(run.t) // 4000)
     cont_all = np.array([run.contact(p, s, x, y) for p, s, x, y in
                          zip(run.phi[::every], run.psi[::every], run.x[::every],
                              run.y[::every])])
-    fig.add_trace(go.Scatter3d(x=_round(cont_all[:, 1]), y=_round(cont_all[:, 0]),
-                               z=[0.0] * len(cont_all), mode="lines",
-                               line=dict(color="#d62728", width=4), name="contact path",
-                               hoverinfo="skip"), row=1, col=1)
+    scene.add_trace(go.Scatter3d(x=_round(cont_all[:, 1]), y=_round(cont_all[:, 0]),
+                                 z=[0.0] * len(cont_all), mode="lines",
+                                 line=dict(color="#d62728", width=4), name="contact path",
+                                 hoverinfo="skip"))
     w0 = mesh.vertices
-    fig.add_trace(go.Mesh3d(x=w0[:, 1], y=w0[:, 0], z=-w0[:, 2], i=tri[:, 0], j=tri[:, 1],
-                            k=tri[:, 2], facecolor=facecolor, flatshading=True,
-                            name="wheel", hoverinfo="skip",
-                            lighting=dict(ambient=0.55, diffuse=0.8, specular=0.15,
-                                          roughness=0.6),
-                            lightposition=dict(x=-5e4, y=-5e4, z=1e5)), row=1, col=1)
-    fig.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="markers",
-                               marker=dict(color="#d62728", size=5,
-                                           line=dict(color="white", width=1)),
-                               name="contact point", hoverinfo="skip"), row=1, col=1)
-    fig.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="lines",
-                               line=dict(color="#1f77b4", width=3),
-                               name="centre of mass (ground track)", hoverinfo="skip"),
-                  row=1, col=1)
-    every = max(1, len(run.t) // 2000)
-    tt = run.t[::every]
-    fig.add_trace(go.Scatter(x=_round(tt, 4), y=_round(np.degrees(run.phi[::every]), 4),
-                             mode="lines", line=dict(color="#444"), name="roll",
-                             showlegend=False), row=1, col=2)
-    if speed_full is not None:
-        fig.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
-                                 mode="lines", line=dict(color="#444"), name="speed",
-                                 showlegend=False), row=2, col=2)
+    scene.add_trace(go.Mesh3d(x=_round(w0[:, 1]), y=_round(w0[:, 0]), z=_round(-w0[:, 2]),
+                              i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
+                              intensity=index.astype(float), intensitymode="cell",
+                              colorscale=colorscale, cmin=0.0, cmax=float(top_index),
+                              showscale=False, flatshading=True, name="wheel",
+                              hoverinfo="skip",
+                              lighting=dict(ambient=0.55, diffuse=0.8, specular=0.15,
+                                            roughness=0.6),
+                              lightposition=dict(x=-5e4, y=-5e4, z=1e5)))
+    scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="markers",
+                                 marker=dict(color="#d62728", size=5,
+                                             line=dict(color="white", width=1)),
+                                 name="contact point", hoverinfo="skip"))
+    scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="lines",
+                                 line=dict(color="#1f77b4", width=3),
+                                 name="centre of mass (ground track)", hoverinfo="skip"))
     top = 2.2 * h0
-    fig.update_layout(
+    scene.update_layout(
         scene=dict(xaxis=dict(title="east y (m)", range=rx),
                    yaxis=dict(title="north x (m)", range=ry),
                    zaxis=dict(title="up (m)", range=[0.0, top]),
                    aspectmode="manual",
                    aspectratio=dict(x=1, y=1, z=top / (2 * (window if follow else half))),
                    camera=dict(eye=dict(x=-0.95, y=-0.95, z=0.55))),
-        shapes=[dict(type="line", xref="x", yref="paper", x0=t0, x1=t0, y0=0, y1=1,
-                     line=dict(color="#d62728", width=2)),
-                dict(type="line", xref="x2", yref="paper", x0=t0, x1=t0, y0=0, y1=1,
-                     line=dict(color="#d62728", width=2))],
         legend=dict(x=0.0, y=1.0, bgcolor="rgba(255,255,255,0.7)"),
-        margin=dict(l=10, r=20, t=30, b=40), paper_bgcolor="#f4f6f8",
-        uirevision="keep")
-    # the cursor shapes span only their own panel
-    fig.layout.shapes[0].update(yref="y domain")
-    fig.layout.shapes[1].update(yref="y2 domain")
-    fig.update_xaxes(title_text="time (s)", row=2, col=2)
-    fig.update_xaxes(matches="x", row=2, col=2)
-    fig_json = fig.to_plotly_json()
+        margin=dict(l=0, r=0, t=10, b=10), paper_bgcolor="#f4f6f8", uirevision="keep")
+
+    # roll and speed over time, the cursor (shapes 0 and 1) at the slider's time
+    panels = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.12,
+                           subplot_titles=("roll angle (deg)", "speed (m/s)"))
+    every = max(1, len(run.t) // 2000)
+    tt = run.t[::every]
+    panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(np.degrees(run.phi[::every]), 4),
+                                mode="lines", line=dict(color="#444"), name="roll",
+                                showlegend=False), row=1, col=1)
+    if speed_full is not None:
+        panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
+                                    mode="lines", line=dict(color="#444"), name="speed",
+                                    showlegend=False), row=2, col=1)
+    panels.update_layout(
+        shapes=[dict(type="line", xref="x", yref="y domain", x0=t0, x1=t0, y0=0, y1=1,
+                     line=dict(color="#d62728", width=2)),
+                dict(type="line", xref="x2", yref="y2 domain", x0=t0, x1=t0, y0=0, y1=1,
+                     line=dict(color="#d62728", width=2))],
+        margin=dict(l=50, r=20, t=30, b=40), paper_bgcolor="#f4f6f8", uirevision="keep")
+    panels.update_xaxes(title_text="time (s)", row=2, col=1)
     data = {
-        "t": _round(times, 4), "x": _round(pose["x"]), "y": _round(pose["y"]),
-        "z": _round(centre_z), "phi": _round(pose["phi"], 6),
-        "theta": _round(pose["theta"], 6), "psi": _round(pose["psi"], 6),
-        "xc": _round(contact[:, 0]), "yc": _round(contact[:, 1]),
-        "speed": _round(np.nan_to_num(speed), 5),
+        "pose": {"t": _round(times, 4), "x": _round(pose["x"]), "y": _round(pose["y"]),
+                 "z": _round(centre_z), "phi": _round(pose["phi"], 6),
+                 "theta": _round(pose["theta"], 6), "psi": _round(pose["psi"], 6),
+                 "xc": _round(contact[:, 0]), "yc": _round(contact[:, 1]),
+                 "speed": _round(np.nan_to_num(speed), 5)},
         "body": _round(mesh.vertices.ravel(), 6),
         "traces": [2, 3, 4], "window": window, "follow": bool(follow),
         "range": {"x": rx, "y": ry},
@@ -294,10 +324,15 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
     subtitle = f"{run.label}; wheel from {run.param_source}; drag to orbit, scroll to zoom"
     if run.status and run.status != "completed":
         subtitle += f"; run {run.status.replace('_', ' ')}: {run.message}"
+
+    def as_json(x: object) -> str:
+        return json.dumps(x, cls=_Encoder, separators=(",", ":"))
+
     page = (_TEMPLATE.replace("__TITLE__", _html.escape(run.label))
             .replace("__SUBTITLE__", _html.escape(subtitle))
-            .replace("__FIGURE__", json.dumps(fig_json, cls=_Encoder, separators=(",", ":")))
-            .replace("__DATA__", json.dumps(data, separators=(",", ":")))
+            .replace("__SCENE__", as_json(scene.to_plotly_json()))
+            .replace("__PANELS__", as_json(panels.to_plotly_json()))
+            .replace("__DATA__", as_json(data))
             .replace("__VIEWER_JS__", _VIEWER_JS))
     # plotly.js last: its text must not be searched for the placeholders above
     js = plotly.offline.get_plotlyjs().replace("</script", "<\\/script")
