@@ -256,7 +256,7 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
                               i=[0, 0], j=[1, 2], k=[2, 3], color="rgb(214,220,208)",
                               flatshading=True, hoverinfo="skip", name="ground",
                               lighting=dict(ambient=1.0, diffuse=0.0, specular=0.0)))
-    every = max(1, len(run.t) // 4000)
+    every = max(1, len(run.t) // 1000)  # every redraw of the scene rebuilds this line
     cont_all = np.array([run.contact(p, s, x, y) for p, s, x, y in
                          zip(run.phi[::every], run.psi[::every], run.x[::every],
                              run.y[::every])])
