@@ -92,8 +92,15 @@ def test_viewer_in_headless_chromium(viewer_html, turn_csv):
         t_k = driver.execute_script("return D.pose.t[arguments[0]]", k)
         cursor = driver.execute_script(
             "const g = document.getElementById('panels'), s = document.getElementById('view3d');"
-            "return [g.layout.shapes[0].x0, g.layout.shapes[1].x0, s.data[3].x[0]]")
-        assert cursor[:2] == [t_k, t_k]
+            "const c = [...g.querySelectorAll('.cursor')], box = g.getBoundingClientRect();"
+            "const ax = g._fullLayout.xaxis;"  # plotly's own mapping of the time axis
+            "return [c.map(e => +e.dataset.t), s.data[3].x[0],"
+            " c.map(e => e.getBoundingClientRect().left + 1 - box.left),"
+            " ax._offset + ax.l2p(arguments[0]), c.map(e => e.offsetHeight)]", t_k)
+        assert cursor[0] == [t_k, t_k]
+        # drawn where plotly puts t_k on the panels' time axis (to a pixel), on both panels
+        assert all(abs(x - cursor[3]) <= 1.0 for x in cursor[2]), cursor
+        assert min(cursor[4]) > 50
         # the page's R = Rz(psi) Rx(phi) Ry(theta) against the physics core's pose
         run = load_run(turn_csv)
         p = run.at(np.array([t_k]))
@@ -103,7 +110,7 @@ def test_viewer_in_headless_chromium(viewer_html, turn_csv):
         want = pose_points(body, centre, p["phi"][0], p["theta"][0], p["psi"][0])
         got = np.column_stack([w["y"], w["x"], -np.array(w["z"])])  # (east, north, up)
         assert np.abs(got - want).max() < 1e-4
-        assert abs(cursor[2] - run.contact(p["phi"][0], p["psi"][0], p["x"][0],
+        assert abs(cursor[1] - run.contact(p["phi"][0], p["psi"][0], p["x"][0],
                                            p["y"][0])[1]) < 1e-4
         # stepping through poses: each one drawn
         assert play_frames(driver, 5) > 0

@@ -84,9 +84,10 @@ def plot_basin(table: Any, out_dir: Path, name: str) -> list[Path]:
         ax.set_title(f"speed kick {100 * lev:+.0f} %: recovers {int(rec.sum())} of "
                      f"{rec.size}, falls {int(fell.sum())}", fontsize=9)
         ax.set_xlabel("roll kick (deg)")
-        ax.set_ylabel("roll-rate kick (deg/s)")
+    axes[0][0].set_ylabel("roll-rate kick (deg/s)")
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes[0].tolist(), label="settling time into 18 +- 0.2 deg (s)")
+        fig.colorbar(mesh, ax=axes[0].tolist(),
+                     label=f"settling time into 18 +- 0.2 deg (s); {t_max:g} = not within the run")
     fig.suptitle("Basin of the stabilized turn (18 deg, 135 deg/s): white line = recovers "
                  "by 5 s, black = falls", fontsize=10)
     path = Path(out_dir) / f"{name}.png"

@@ -62,14 +62,13 @@ def bench_viewer(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -
             played = play_frames(driver, 30)
         finally:
             driver.quit()
-        # where the opening time goes (page clock, ms from the page's first script)
+        # where the opening time goes (page clock, from the page's first script on)
         parts = {"plotly_js_s": (marks["plotly"] - marks["start"]) / 1e3,
-                 "first_draw_s": (marks["plotted"] - marks["plotly"]) / 1e3,
-                 "first_pose_s": (marks["ready"] - marks["plotted"]) / 1e3}
+                 "first_draw_s": (marks["ready"] - marks["plotly"]) / 1e3}
         out["html"].update(open_s=opened, play_30_poses_s=played,
                            open_and_play_s=opened + played, **parts)
         report(f"  HTML viewer ({page['bytes'] / 1e6:.1f} MB) in headless chromium: opens in "
-               f"{opened:.2f} s (plotly.js loaded {parts['plotly_js_s']:.2f} s, both plots "
-               f"drawn {parts['first_draw_s']:.2f} s, first pose {parts['first_pose_s']:.2f} s),"
-               f" 30 poses in {played:.2f} s ({30 / played:.0f} poses/s)")
+               f"{opened:.2f} s (plotly.js loaded in {parts['plotly_js_s']:.2f} s, the plots "
+               f"with the first pose drawn in {parts['first_draw_s']:.2f} s), 30 poses in "
+               f"{played:.2f} s ({30 / played:.0f} poses/s)")
     return out

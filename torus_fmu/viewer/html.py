@@ -40,7 +40,9 @@ body { font-family: sans-serif; margin: 0; background: #f4f6f8; color: #222;
 #clock { font-family: monospace; min-width: 23em; }
 #views { flex: 1; min-height: 0; display: flex; }
 #view3d { flex: 3; min-width: 0; }
-#panels { flex: 2; min-width: 0; }
+#panels { flex: 2; min-width: 0; position: relative; }
+.cursor { position: absolute; width: 2px; margin-left: -1px; background: #d62728;
+          pointer-events: none; z-index: 10; }
 button { min-width: 5em; }
 </style></head><body>
 <div id="bar">
@@ -55,7 +57,8 @@ button { min-width: 5em; }
     type="checkbox"> follow</label>
   <span style="color:#666;font-size:85%">__SUBTITLE__</span>
 </div>
-<div id="views"><div id="view3d"></div><div id="panels"></div></div>
+<div id="views"><div id="view3d"></div><div id="panels"><div class="cursor"></div>
+<div class="cursor"></div></div></div>
 <script>__PLOTLYJS__</script>
 <script>
 window.torusTiming.plotly = performance.now();
@@ -123,15 +126,46 @@ _VIEWER_JS = r"""
 
   let current = 0, busy = false, pending = null, followed = false;
   function fmt(v, d) { return (v >= 0 ? " " : "") + v.toFixed(d); }
+  // the moving traces at sample k: wheel, contact point, centre-of-mass ground track
+  function traceData(k) {
+    const w = wheelAt(k);
+    return {x: [w.x, [P.yc[k]], P.y.subarray(0, k + 1)],
+            y: [w.y, [P.xc[k]], P.x.subarray(0, k + 1)],
+            z: [w.z, [0], new Float64Array(k + 1)]};
+  }
+  // the time cursor of the roll and speed panels: a line over each panel, placed from the
+  // panels' layout (margins, domains, the time axis's current range), so that moving it
+  // redraws nothing of the plots
+  const cursors = g2.querySelectorAll(".cursor");
+  function placeCursor(t) {
+    const L = g2.layout;
+    if (!L || !L.xaxis || !L.xaxis.range) return;   // not drawn yet
+    const m = L.margin, r = L.xaxis.range;
+    const w = g2.clientWidth - m.l - m.r, h = g2.clientHeight - m.t - m.b;
+    const dx = L.xaxis.domain || [0, 1];
+    const u = (t - r[0]) / (r[1] - r[0]);
+    const left = m.l + (dx[0] + u * (dx[1] - dx[0])) * w;
+    ["yaxis", "yaxis2"].forEach(function (name, i) {
+      const dy = (L[name] && L[name].domain) || [0, 1], c = cursors[i];
+      c.style.left = left + "px";
+      c.style.top = (m.t + (1 - dy[1]) * h) + "px";
+      c.style.height = ((dy[1] - dy[0]) * h) + "px";
+      c.style.display = u >= 0 && u <= 1 ? "block" : "none";
+      c.dataset.t = t;
+    });
+  }
+  function label(k) {
+    placeCursor(P.t[k]);
+    slider.value = k;
+    clock.textContent = "t =" + fmt(P.t[k], 2) + " s   roll =" +
+      fmt(P.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(P.speed[k], 3) + " m/s";
+  }
   function show(k) {
     k = Math.max(0, Math.min(n - 1, Math.round(k)));
     if (busy) { pending = k; return Promise.resolve(); }
     busy = true;
     current = k;
-    const w = wheelAt(k);
-    const upd = {x: [w.x, [P.yc[k]], P.y.subarray(0, k + 1)],
-                 y: [w.y, [P.xc[k]], P.x.subarray(0, k + 1)],
-                 z: [w.z, [0], new Float64Array(k + 1)]};
+    const upd = traceData(k);
     let lay = null;
     if (follow.checked) {
       lay = followRanges(k);
@@ -140,15 +174,9 @@ _VIEWER_JS = r"""
       win = null;
     }
     followed = follow.checked;
-    slider.value = k;
-    clock.textContent = "t =" + fmt(P.t[k], 2) + " s   roll =" +
-      fmt(P.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(P.speed[k], 3) + " m/s";
-    const t = P.t[k];
-    const drawn = [
-      lay ? Plotly.update(g3, upd, lay, D.traces) : Plotly.restyle(g3, upd, D.traces),
-      Plotly.relayout(g2, {"shapes[0].x0": t, "shapes[0].x1": t,
-                           "shapes[1].x0": t, "shapes[1].x1": t})];
-    return Promise.all(drawn).then(function () {
+    label(k);
+    const drawn = lay ? Plotly.update(g3, upd, lay, D.traces) : Plotly.restyle(g3, upd, D.traces);
+    return drawn.then(function () {
       busy = false;
       window.torusViewer.frames += 1;
       if (pending !== null) { const p = pending; pending = null; return show(p); }
@@ -187,13 +215,28 @@ _VIEWER_JS = r"""
                         pose: P, ready: false, timing: timing,
                         get current() { return current; },
                         get playing() { return playing; }};
+  // the first draw already shows the pose at t0 (no second redraw before it is ready)
   const config = {responsive: true, displaylogo: false};
-  if (D.follow) Object.assign(SCENE.layout, followRanges(0) || {});
+  const first = traceData(0);
+  D.traces.forEach(function (j, m) {
+    Object.assign(SCENE.data[j], {x: first.x[m], y: first.y[m], z: first.z[m]});
+  });
+  if (D.follow) {
+    const r = followRanges(0);
+    SCENE.layout.scene.xaxis.range = r["scene.xaxis.range"];
+    SCENE.layout.scene.yaxis.range = r["scene.yaxis.range"];
+  }
+  followed = D.follow;
+  label(0);
   Promise.all([Plotly.newPlot(g3, SCENE.data, SCENE.layout, config),
                Plotly.newPlot(g2, PANELS.data, PANELS.layout, config)])
-    .then(function () { timing.plotted = performance.now(); followed = D.follow;
-                        return show(0); })
-    .then(function () { timing.ready = performance.now(); window.torusViewer.ready = true; });
+    .then(function () {
+      placeCursor(P.t[current]);
+      g2.on("plotly_relayout", function () { placeCursor(P.t[current]); });
+      window.addEventListener("resize", function () { placeCursor(P.t[current]); });
+      timing.ready = performance.now();
+      window.torusViewer.ready = true;
+    });
 })();
 """
 
@@ -292,7 +335,7 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
         legend=dict(x=0.0, y=1.0, bgcolor="rgba(255,255,255,0.7)"),
         margin=dict(l=0, r=0, t=10, b=10), paper_bgcolor="#f4f6f8", uirevision="keep")
 
-    # roll and speed over time, the cursor (shapes 0 and 1) at the slider's time
+    # roll and speed over time (the page draws the cursor at the slider's time)
     panels = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.12,
                            subplot_titles=("roll angle (deg)", "speed (m/s)"))
     every = max(1, len(run.t) // 2000)
@@ -304,12 +347,9 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
         panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
                                     mode="lines", line=dict(color="#444"), name="speed",
                                     showlegend=False), row=2, col=1)
-    panels.update_layout(
-        shapes=[dict(type="line", xref="x", yref="y domain", x0=t0, x1=t0, y0=0, y1=1,
-                     line=dict(color="#d62728", width=2)),
-                dict(type="line", xref="x2", yref="y2 domain", x0=t0, x1=t0, y0=0, y1=1,
-                     line=dict(color="#d62728", width=2))],
-        margin=dict(l=50, r=20, t=30, b=40), paper_bgcolor="#f4f6f8", uirevision="keep")
+    panels.update_layout(margin=dict(l=50, r=20, t=30, b=40), paper_bgcolor="#f4f6f8",
+                         uirevision="keep")
+    panels.update_xaxes(range=[t0, t1] if t1 > t0 else None)
     panels.update_xaxes(title_text="time (s)", row=2, col=1)
     data = {
         "pose": {"t": _round(times, 4), "x": _round(pose["x"]), "y": _round(pose["y"]),
