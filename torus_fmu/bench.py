@@ -10,6 +10,8 @@ Sections (issue 6):
   outputs as RollingTorus, stepped through fmpy's FMU2Slave with the same
   set/get pattern, against RollingTorus at 1, 10 and 100 ms (inputs constant,
   and inputs changing every step as in a closed loop);
+* ``controller``: the SteeringController at 1 ms, every input changing, against its empty
+  twin with the same set/get pattern;
 * ``physics``: one right-hand-side call, one internal step, our stepper against
   scipy's ``solve_ivp`` (RK45, DOP853) on the same right-hand side and span;
 * ``accuracy``: error in phi after 5 s against a tight reference versus wall
@@ -195,6 +197,53 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
     return out
 
 
+CONTROLLER_INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
+CONTROLLER_OUTPUTS = ("tau_steer", "tau_drive", "phi_ref_filtered", "speed_ref_filtered")
+
+
+def bench_controller(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """Microseconds per doStep of the SteeringController at 1 ms against its empty twin
+    (:func:`build_empty_slave` ``like=``), both with the controller's set/get pattern in a
+    closed loop (the five measurements set, the four outputs read); interleaved rounds,
+    medians (as :func:`bench_floor`)."""
+    from . import systems as C
+
+    ctrl = fmu_dir / "SteeringController.fmu"
+    phi, theta_dot = C.FLAGSHIP_TURN
+    op = C.green_turn(phi, theta_dot)
+    start = {"phi_ref": phi, "speed_ref": op["speed"]}
+
+    def measured(k: int) -> tuple[float, ...]:
+        # the flagship turn with a small roll oscillation: every input changes every step
+        w = math.sin(2e-2 * k)
+        return (phi + 1e-2 * w, 0.1 * math.cos(2e-2 * k), theta_dot, op["psi_dot"],
+                op["speed"] * (1.0 + 1e-3 * w))
+
+    n = int(round(size["span_1ms"] / 1e-3))
+    with tempfile.TemporaryDirectory() as tmp:
+        twin_fmu = build_empty_slave(Path(tmp), like=ctrl)
+        slaves = [Slave(p, f"bench_ctrl{i}", logging=False) for i, p in
+                  enumerate((twin_fmu, ctrl))]
+        for x in slaves:
+            x.initialize(**start)
+        times: list[list[float]] = [[], []]
+        for _ in range(size["repeats"]):
+            for i, x in enumerate(slaves):
+                gc.collect()
+                t0 = time.perf_counter()
+                x.run(n, 1e-3, measured, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+                times[i].append((time.perf_counter() - t0) / n)
+        for x in slaves:
+            x.close()
+    t_empty, t_ctrl = (statistics.median(ts) for ts in times)
+    out = {"empty_twin_us_per_step": t_empty * 1e6, "us_per_step": t_ctrl * 1e6,
+           "ratio_to_empty_twin": t_ctrl / t_empty}
+    report(f"  empty twin of the SteeringController: {t_empty * 1e6:.1f} us/doStep; "
+           f"SteeringController at 1 ms (inputs changing every step): {t_ctrl * 1e6:.1f} "
+           f"us/doStep, {t_ctrl / t_empty:.2f}x its empty twin")
+    return out
+
+
 def bench_physics(size: dict, report: Callable[[str], None]) -> dict:
     """One RHS call, one internal step, our stepper vs scipy solve_ivp on the same RHS."""
     from scipy.integrate import solve_ivp
@@ -371,6 +420,8 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
         empty = build_empty_slave(Path(tmp))
         report("[floor] cost per doStep through fmpy")
         results["floor"] = bench_floor(torus, empty, size, report)
+    report("[controller] cost per doStep of the SteeringController through fmpy")
+    results["controller"] = bench_controller(fmu_dir, size, report)
     report("[physics] the right-hand side and stepper alone")
     results["physics"] = bench_physics(size, report)
     report("[accuracy] error in phi against cost")
@@ -401,6 +452,8 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
             floor["ratio_1ms_changing_to_empty"] <= 2.0,
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
+        "controller_doStep_1ms_at_most_1.5x_empty_twin":
+            results["controller"]["ratio_to_empty_twin"] <= 1.5,
         "coupled_at_least_20x_real_time": coupled["faster_than_real_time"] >= 20.0,
         "coupled_step_at_most_2.5x_empty_twins": coupled["ratio_to_empty_twins"] <= 2.5,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,

@@ -414,6 +414,7 @@ class Stepper:
         self.t_comm = solver.t
         self.y_comm = list(solver.y)
         self.lookahead = False
+        self._inputs_changed = False  # set_inputs() ran since the last advance()
         self.event_pending: tuple[int, float, list] | None = None
         # event function values at the solver's (y, f) after its last step, and that f
         self._g_end: list = []
@@ -427,6 +428,7 @@ class Stepper:
         self.t_comm = self.solver.t
         self.y_comm = list(self.solver.y)
         self.lookahead = False
+        self._inputs_changed = False
         self.event_pending = None
 
     def _g(self, ev: Event, y: list) -> float:
@@ -440,7 +442,14 @@ class Stepper:
             return self._advance_long(t_end, args)
         return self._advance_dopri(t_end, args, allow_lookahead=True)
 
-    def _advance_dopri(self, t_end: float, args: tuple, allow_lookahead: bool) -> Event | None:
+    def set_inputs(self, args: tuple) -> list:
+        """New inputs from the communication point on; returns the derivative there.
+
+        :meth:`advance` does this itself when its ``args`` differ; a caller that needs
+        the derivative at the new inputs first (to check them) calls it before, and the
+        solver's restart evaluates the right-hand side only once.
+        """
+        args = tuple(args)
         sv = self.solver
         if args != sv.args:
             if sv.t != self.t_comm:  # a look-ahead step ran past t_comm: cut it there
@@ -448,6 +457,15 @@ class Stepper:
             else:
                 sv.set_args(args)
             self.event_pending = None
+            self._inputs_changed = True
+        return sv.f
+
+    def _advance_dopri(self, t_end: float, args: tuple, allow_lookahead: bool) -> Event | None:
+        sv = self.solver
+        if args != sv.args:
+            self.set_inputs(args)
+        if self._inputs_changed:  # steps are cut at t_end until the inputs settle again
+            self._inputs_changed = False
             self.lookahead = False
         else:
             self.lookahead = allow_lookahead
@@ -523,6 +541,7 @@ class Stepper:
         sv.restart(t_end, y, args, f)
         self.t_comm, self.y_comm = t_end, list(y)
         self.lookahead = False
+        self._inputs_changed = False
         self.event_pending = None
         return None
 
@@ -561,6 +580,7 @@ class Stepper:
         self.t_comm = float(st["t_comm"])
         self.y_comm = [float(v) for v in st["y_comm"]]
         self.lookahead = bool(st["lookahead"])
+        self._inputs_changed = False
         pend = st["event_pending"]
         self.event_pending = None if pend is None else (
             int(pend[0]), float(pend[1]), [float(v) for v in pend[2]])

@@ -292,7 +292,6 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
             return [str(exc)]
         self.model = model
         phi_max = self.phi_max
-        normal_load = model.normal_load
         work = self._work = [0]
         budget = MAX_STEPS_PER_DOSTEP
 
@@ -305,11 +304,20 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
                                          "in one communication step")
             return phi_max - abs(y[0])
 
-        def g_contact(y, f):
-            # F_normal from the state and its derivative (phi_ddot = f[5])
-            return normal_load(y[0], y[5], f[5])
+        force_of = model.contact_force_of
+        last = [None, None, None]  # (y, f, contact force at them)
 
-        force = model.contact_force_of
+        def force(y, f):
+            # the lift-off event and the monitor look at the same point (y, f): one contact
+            # force for both (the solver never mutates its lists, so identity is equality)
+            if f is not last[1] or y is not last[0]:
+                last[0], last[1], last[2] = y, f, force_of(y, f)
+            return last[2]
+
+        def g_contact(y, f):
+            # F_normal from the state and its derivative (the accelerations f[5:8])
+            return force(y, f)[2]
+
         mu_road, low, keep = self.mu_road, LOW_LOAD * self.m * self.g, 1.0 - MONITOR_HYSTERESIS
 
         def g_slip(y, f):
@@ -464,7 +472,9 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
     def _monitor_jump(self, t: float, y: list, args: tuple) -> bool:
         """New inputs at ``t`` may start or end an episode at once (no crossing inside a
         step to locate): check there. True when the run must end (slip_ends_run)."""
-        f = self.stepper.solver.fun(y, *args)
+        # the solver restarts with the new inputs here, so their derivative is its first
+        # stage (one right-hand side per changed input instead of two)
+        f = self.stepper.set_inputs(args)
         watched = self._monitor[1 if self._slipping else 0]
         if watched.g(y, f) > 0.0:
             return False
