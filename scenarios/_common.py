@@ -6,6 +6,7 @@ SI units everywhere inside; degrees only on plot axes and in printed summaries.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -14,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import plotting, results
+from torus_fmu import plotting
 from torus_fmu.cli import finite as number
 from torus_fmu.cli import positive
 from torus_fmu.cosim import CoSimResult, FMUNotFoundError, Unit
-from torus_fmu.messages import EXIT_STATUS, MessageLog, run_end
+from torus_fmu.messages import EXIT_STATUS
 from torus_fmu.systems import (
     CONTROLLER,
     TORUS,
@@ -97,17 +98,13 @@ def out_path(out_dir: str | os.PathLike, name: str) -> Path:
 
 
 def describe_end(result: CoSimResult, stop_time: float, label: str = "") -> dict[str, Any]:
-    """How a co-simulation run ended, from its FMUs' messages: ``{"status": "completed" |
-    "ended_early" | "failed", "end_time": s, "message": the cause in words}``."""
-    t_last = float(result.time[-1]) if len(result.data) else 0.0
-    log = MessageLog().add_lines(result.log)
-    end = run_end(log, t_last, stop_time)
-    if end.status == "completed" and result.status != "ok":  # the master saw more than the log
-        end = type(end)(results.status_of(result.status), t_last, stop_time, result.message)
-    warnings = [str(m) for m in log.important() if m.status == 1]
+    """How a co-simulation run ended, from its FMUs' messages (:attr:`CoSimResult.end`):
+    ``{"status": "completed" | "ended_early" | "failed", "end_time": s, "message": the
+    cause in words, "warnings": the FMUs' warnings}``."""
+    end = dataclasses.replace(result, stop_time=float(stop_time)).end
     return {"label": label, "status": end.status, "end_time": end.end_time,
             "stop_time": float(stop_time), "message": end.cause, "sentence": end.sentence,
-            "warnings": warnings}
+            "warnings": result.warnings()}
 
 
 def say_end(name: str, what: str, end: Mapping[str, Any]) -> None:
@@ -129,21 +126,15 @@ def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str,
                  units: Sequence[Unit], stop_time: float, model: str,
                  inputs: Mapping[str, Any] | None = None) -> Path:
     """Write a run as ``out_dir/<name>.csv`` (fmpy's format) with its sidecar
-    ``<name>.meta.json`` (:mod:`torus_fmu.results`): units of every column, each unit's
-    parameters and start values, the inputs, how the run ended."""
-    unit_of: dict[str, str] = {}
-    params: dict[str, Any] = {}
-    for u in units:
-        md = model_description(u.fmu)
-        unit_of.update(results.fmu_units(md, prefix=u.name + "."))
-        params[u.name] = results.fmu_parameters(md, u.start_values)
-    end = describe_end(result, stop_time)
-    return results.write_result(
-        out_path(out_dir, name + ".csv"), result.data, model=model, units=unit_of,
-        parameters=params, start_values={u.name: dict(u.start_values) for u in units},
-        inputs={k: (v if isinstance(v, (int, float)) else "signal (see the scenario)")
-                for k, v in (inputs or {}).items()},
-        status=end["status"], message=end["message"], end_time=end["end_time"])
+    ``<name>.meta.json`` (:meth:`CoSimResult.write`)."""
+    from torus_fmu.cosim.master import run_metadata
+
+    run = dataclasses.replace(result, stop_time=float(stop_time),
+                              meta=result.meta or run_metadata(units))
+    described = None if inputs is None else {
+        k: (v if isinstance(v, (int, float)) else "signal (see the scenario)")
+        for k, v in inputs.items()}
+    return run.write(out_path(out_dir, name + ".csv"), model=model, inputs=described)
 
 
 def execute(parser: argparse.ArgumentParser, run_fn: Any, args: Any = None,

@@ -122,6 +122,40 @@ def test_torus_fall_ends_the_run_with_the_fmu_reason(built_fmus):
     assert abs(res["torus.phi"][-1]) < 1.2 < abs(res["torus.phi"][-1]) + 0.2
     # an invalid parameter: refused at initialization, quoted when the first step is refused
     assert bad.status == "discard" and bad.steps == 0 and "phi_max" in bad.message
+    # how the runs ended, in words, from the FMU's own messages (torus_fmu.messages)
+    t_fall = res.end.end_time
+    assert res.end.status == "ended_early" and res.end.exit_status == 3
+    assert "the wheel fell over" in res.end.cause and res.end.cause.startswith("torus")
+    assert res.time[-1] < t_fall < res.time[-1] + 0.01  # inside the step that was refused
+    assert f"ended early at t = {t_fall:.6g} s" in res.end.sentence
+    assert bad.end.status == "failed" and "phi_max" in bad.end.cause
+    assert bad.end.exit_status == 2
+
+
+def test_messages_are_captured_echoed_and_written_with_the_result(built_fmus, tmp_path):
+    """A MessageLog given to the master sees the FMU's warnings as they come (the validity
+    monitor here), the result keeps them, and write() puts how the run ended and each
+    unit's parameters into the sidecar that torus_fmu.results reads back."""
+    from torus_fmu.messages import MessageLog
+    from torus_fmu.results import read_result
+
+    seen: list[str] = []
+    torus = Unit("torus", built_fmus["RollingTorus"].fmu,
+                 {"phi_start": 0.1, "theta_dot_start": -10.0, "mu_road": 0.05})
+    with Master([torus], [], 0.01, messages=MessageLog(echo=seen.append)) as m:
+        res = m.simulate(0.5, inputs={"torus.tau_drive": -3.0, "torus.tau_steer": 0.0})
+        again = m.simulate(0.2, inputs={"torus.tau_drive": 0.0, "torus.tau_steer": 0.0},
+                           start_values={"torus": {"mu_road": 1.0}})
+    assert res.ok and res.end.status == "completed"
+    warned = [w for w in res.warnings() if "no-slip assumption does not hold" in w]
+    assert len(warned) == 1 and any("no-slip" in s for s in seen)
+    assert "no-slip" not in " ".join(again.warnings())  # each run starts with an empty log
+    data, meta = read_result(res.write(tmp_path / "run.csv", model="Torus"))
+    assert meta["status"] == "completed" and meta["end_time"] == pytest.approx(0.5)
+    assert meta["parameters"]["torus"]["mu_road"] == 0.05
+    assert meta["units"]["torus.phi"] == "rad" and meta["model"] == "Torus"
+    assert meta["inputs"] == {"torus.tau_drive": -3.0, "torus.tau_steer": 0.0}
+    np.testing.assert_array_equal(data["torus.phi"], res["torus.phi"])
 
 
 def test_connect_by_name_wires_both_directions(loop_fmus):

@@ -26,6 +26,7 @@ from .master import (
     Unit,
     connect_by_name,
     find_fmu,
+    run_metadata,
 )
 from .ssp import SSPContents, fmpy_arguments, read_ssp, validate_ssp, write_ssp
 
@@ -45,6 +46,7 @@ __all__ = [
     "read_ssp",
     "run_ssp_fmpy",
     "run_ssp_libcosim",
+    "run_metadata",
     "run_ssp_master",
     "validate_ssp",
     "write_ssp",

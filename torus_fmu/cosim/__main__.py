@@ -3,9 +3,15 @@
 Runs the SSP unchanged (its own experiment and parameter sets) in each engine of
 :data:`torus_fmu.cosim.engines.ENGINES` asked for (default: the master in Jacobi
 ordering, OSP libcosim, ``fmpy.ssp``), writes each engine's trajectory as
-``OUT/<ssp>_<engine>.csv`` and a comparison plot ``OUT/<ssp>_engines.png`` (OUT: the
-SSP's folder unless ``--out``), and prints, for every engine against the first, the
-largest difference, where and when it occurs, how it evolves, and why the engines differ.
+``OUT/<ssp>_<engine>.csv`` (with its sidecar ``.meta.json``: units, parameters, how the
+run ended) and a comparison plot ``OUT/<ssp>_engines.png`` (OUT: the SSP's folder unless
+``--out``), and prints how each engine's run ended (the FMUs' warnings, and the cause and
+time of an early end), then, for every engine against the first, the largest difference,
+where and when it occurs, how it evolves, and why the engines differ.
+
+Exit status (:data:`torus_fmu.messages.EXIT_STATUS`): 0 every engine reached the stop
+time, 2 a bad argument, an unreadable SSP or a failed run, 3 a run ended early by an event
+(the wheel fell over, ...).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..messages import EXIT_STATUS
 from .engines import ENGINES, _common_rows, compare_engines
 from .master import CoSimResult
 
@@ -138,7 +145,8 @@ def plot(out: dict[str, Any], path: Path, title: str) -> Path:
     for a in ax:
         a.set_xlabel("time (s)")
     ax[-1].grid(True)
-    ax[-1].legend(fontsize=7)
+    if ax[-1].get_legend_handles_labels()[0]:  # (one engine: nothing to compare)
+        ax[-1].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -160,14 +168,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--engines", default="master,libcosim,fmpy.ssp",
                    help=f"comma-separated, the first is the reference: {', '.join(ENGINES)}")
     p.add_argument("--out", default=None, help="output folder (default: the SSP's folder)")
+    p.add_argument("--log", action="store_true",
+                   help="also print every FMU message of the runs (the debug chatter)")
     a = p.parse_args(argv)
     ssp = Path(a.ssp)
     out_dir = Path(a.out) if a.out else ssp.parent
-    out = compare_engines(ssp, a.stop_time, a.step, engines=a.engines.split(","))
+    engines = [e.strip() for e in a.engines.split(",") if e.strip()]
+    unknown = [e for e in engines if e not in ENGINES]
+    if not ssp.is_file() or unknown or not engines:
+        why = (f"{ssp}: no such file" if not ssp.is_file() else
+               f"unknown engine(s) {', '.join(unknown) or '(none given)'}; choose from "
+               f"{', '.join(ENGINES)}")
+        print(f"{p.prog}: error: {why}", file=sys.stderr)
+        return EXIT_STATUS["failed"]
+    try:
+        out = compare_engines(ssp, a.stop_time, a.step, engines=engines)
+    except (ValueError, KeyError, OSError, RuntimeError) as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return EXIT_STATUS["failed"]
+    ends = {}
     for name, res in out["results"].items():
-        csv = res.write_csv(out_dir / f"{ssp.stem}_{_file_tag(name)}.csv")
-        print(f"{name}: {res.status}, {res.steps} steps in {res.wall_time:.2f} s -> {csv}"
-              + (f" ({res.message})" if res.message else ""))
+        csv = res.write(out_dir / f"{ssp.stem}_{_file_tag(name)}.csv", model=ssp.stem)
+        end = ends[name] = res.end
+        if a.log:
+            for line in res.log:
+                print(f"{name}: {line}")
+        for w in res.warnings():
+            print(f"{name}: {w}")
+        print(f"{name}: {end.sentence}; {res.steps} steps in {res.wall_time:.2f} s -> {csv}")
     ref = out["results"][out["reference"]]
     for name, d in out["diff"].items():
         m = out["max_diff"][name]
@@ -177,7 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     png = plot(out, out_dir / f"{ssp.stem}_engines.png",
                f"{ssp.name} in {', '.join(out['results'])}")
     print(f"plot: {png}")
-    return 0 if all(r.ok for r in out["results"].values()) else 1
+    return max(e.exit_status for e in ends.values())
 
 
 if __name__ == "__main__":

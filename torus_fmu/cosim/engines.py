@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .master import CoSimResult, Master, split_name
+from .master import CoSimResult, Master, run_metadata, split_name
 from .ssp import fmpy_arguments, read_ssp
 
 __all__ = ["ENGINES", "compare_engines", "compare_results", "run_ssp", "run_ssp_fmpy",
@@ -77,7 +77,14 @@ def run_ssp_fmpy(ssp_path: str | os.PathLike, stop_time: float | None = None,
     data = raw.copy()
     data["time"] = kw["start_time"] + h * np.arange(1, len(data) + 1)
     return CoSimResult(data=data, steps=len(data), step_size=h, ordering="jacobi",
-                       wall_time=wall, engine="fmpy.ssp")
+                       wall_time=wall, engine="fmpy.ssp", stop_time=float(stop),
+                       meta=_ssp_metadata(ssp_path))
+
+
+def _ssp_metadata(ssp_path: str | os.PathLike) -> dict[str, Any]:
+    """:func:`run_metadata` of an SSP's components with its parameter bindings."""
+    with tempfile.TemporaryDirectory(prefix="torus_ssp_") as tmp:
+        return run_metadata(read_ssp(ssp_path, tmp).units)
 
 
 def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None,
@@ -99,6 +106,7 @@ def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None
     log_output_level(CosimLogLevel[log_level.upper()])
     with tempfile.TemporaryDirectory(prefix="torus_ssp_") as tmp:
         c = read_ssp(ssp_path, tmp)
+        meta = run_metadata(c.units)
     h, stop = c.run_settings(step_size, stop_time)
     n_steps = int(round((stop - c.start_time) / h))
     h_ns = int(round(h * 1e9))
@@ -150,7 +158,8 @@ def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None
     for j, (n, _) in enumerate(dtype):
         data[n] = table[:done, j]
     return CoSimResult(data=data, status=status, message=message, steps=done, step_size=h,
-                       ordering="jacobi", wall_time=wall, engine="libcosim")
+                       ordering="jacobi", wall_time=wall, engine="libcosim",
+                       stop_time=float(stop), meta=meta)
 
 
 #: engine name -> runner(ssp, stop_time, step_size)

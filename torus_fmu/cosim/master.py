@@ -36,6 +36,14 @@ communication point, ``status`` is ``"discard"`` / ``"error"`` and ``message`` s
 unit, at what time, with the FMU's own log messages. Every instance is terminated and
 freed in all cases.
 
+**Messages.** The FMUs are instantiated with logging on and their messages go to a
+:class:`torus_fmu.messages.MessageLog` (``CoSimResult.messages``; pass
+``messages=MessageLog(echo=print)`` to see warnings and terminal events as they come).
+``CoSimResult.end`` says how the run ended in words (completed / ended early by an
+event, with its cause and time / failed), and :meth:`CoSimResult.write` writes the
+trajectory with its sidecar (:mod:`torus_fmu.results`: units, each unit's parameters and
+start values, how the run ended).
+
 **Hot path.** Value references and the source buffer of every connected input are
 resolved once per run; each unit costs one ``fmi2SetReal``, one ``fmi2DoStep`` and one
 ``fmi2GetReal`` per step on pre-allocated ctypes buffers, called on the shared library's
@@ -59,7 +67,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CoSimResult", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
+from .. import results
+from ..messages import MessageLog, RunEnd, run_end
+
+__all__ = ["CoSimResult", "FMUNotFoundError", "Master", "ORDERINGS", "Unit", "run_metadata",
            "UnconnectedInputWarning", "connect_by_name", "find_fmu", "split_name"]
 
 #: the supported step orderings of :class:`Master`
@@ -103,7 +114,10 @@ class CoSimResult:
     ``data`` is a numpy structured array in fmpy's layout: a ``time`` column, then one
     float column per recorded variable named ``"<unit>.<variable>"``. ``status`` is
     ``"ok"`` (reached the stop time), ``"discard"`` or ``"error"`` (stopped early; ``data``
-    holds the rows up to the last completed communication point).
+    holds the rows up to the last completed communication point). ``messages``: the
+    FMUs' log messages (:class:`~torus_fmu.messages.MessageLog`); ``stop_time`` and
+    ``meta`` (:func:`run_metadata`: column units, each unit's parameters and start values):
+    what was run, for :attr:`end` and :meth:`write`.
     """
 
     data: np.ndarray
@@ -114,7 +128,31 @@ class CoSimResult:
     ordering: str = ""
     wall_time: float = 0.0
     engine: str = "master"
-    log: list[str] = field(default_factory=list)
+    messages: MessageLog = field(default_factory=MessageLog)
+    stop_time: float | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def log(self) -> list[str]:
+        """The FMUs' messages as ``"<instance>: [STATUS] text"`` lines."""
+        return [str(m) for m in self.messages.messages]
+
+    @property
+    def end(self) -> RunEnd:
+        """How the run ended, in words (:func:`torus_fmu.messages.run_end`): from the FMUs'
+        messages, the last recorded time and the stop time (the last row's time when
+        unknown); a stop the master saw without a message counts too."""
+        t_last = float(self.time[-1]) if len(self.data) else 0.0
+        stop = t_last if self.stop_time is None else float(self.stop_time)
+        end = run_end(self.messages, t_last, stop)
+        if self.status != "ok" and not (self.messages.errors() or self.messages.events()):
+            # no FMU said why: the master's own account (which unit, which step, status)
+            end = RunEnd(results.status_of(self.status), t_last, stop, self.message)
+        return end
+
+    def warnings(self) -> list[str]:
+        """The FMUs' warnings (e.g. the validity monitor's), each text once."""
+        return [str(m) for m in self.messages.important() if m.status == _WARNING]
 
     @property
     def ok(self) -> bool:
@@ -135,13 +173,45 @@ class CoSimResult:
         return self.data[name]
 
     def write_csv(self, path: str | os.PathLike) -> Path:
-        """Write ``data`` with ``fmpy.util.write_csv`` (``fmpy.util.read_csv`` reads it)."""
-        from fmpy.util import write_csv
+        """Write ``data`` alone in fmpy's CSV layout (``fmpy.util.read_csv`` reads it);
+        :meth:`write` adds the sidecar."""
+        return results.write_csv(path, self.data)
 
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_csv(str(path), self.data)
-        return path
+    def write(self, path: str | os.PathLike, model: str = "",
+              inputs: Mapping[str, Any] | None = None) -> Path:
+        """Write ``data`` as ``path`` (a CSV in fmpy's layout) with its sidecar
+        ``NAME.meta.json`` (:func:`torus_fmu.results.write_result`): the unit of every
+        column, each unit's parameters, start values and inputs (:attr:`meta`; ``inputs``
+        given here describe them instead), and how the run ended (:attr:`end`)."""
+        meta, end = self.meta, self.end
+        return results.write_result(
+            path, self.data, model=model or "+".join(meta.get("parameters", {})) or "system",
+            units=meta.get("units"), parameters=meta.get("parameters"),
+            start_values=meta.get("start_values"),
+            inputs=meta.get("inputs") if inputs is None else inputs,
+            status=end.status, message=end.cause, end_time=end.end_time,
+            engine=self.engine)
+
+
+def run_metadata(units: Sequence[Unit], mds: Mapping[str, Any] | None = None,
+                 inputs: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """What a result's sidecar says about a system: ``{"units": column -> unit string,
+    "parameters": unit -> its parameters (start values applied), "start_values": unit ->
+    the start values given, "inputs": input -> constant, or a word for a signal}``; ``mds``
+    maps an FMU path to its model description (read from the file when absent)."""
+    from fmpy import read_model_description
+
+    unit_of: dict[str, str] = {}
+    params: dict[str, Any] = {}
+    for u in units:
+        md = (mds or {}).get(str(Path(u.fmu))) or read_model_description(str(u.fmu),
+                                                                            validate=False)
+        unit_of.update(results.fmu_units(md, prefix=u.name + "."))
+        params[u.name] = results.fmu_parameters(md, u.start_values)
+    return {"units": unit_of, "parameters": params,
+            "start_values": {u.name: dict(u.start_values) for u in units},
+            "inputs": {k: (v if isinstance(v, (int, float)) else "signal (a function of time)")
+                       for k, v in (inputs or {}).items()}}
 
 
 # ----------------------------------------------------------------------------- units
@@ -286,7 +356,7 @@ class _Instance:
         if self.n_out:
             self.get_real(self.c, self.out_vr, self.n_out, self.out_buf)
 
-    def free(self, log: list[str], keep: dict[str, Any] | None = None) -> None:
+    def free(self, log: MessageLog, keep: dict[str, Any] | None = None) -> None:
         """Terminate; then free the instance, or put it in ``keep`` for a later run."""
         if self.fmu is None:
             return
@@ -294,7 +364,7 @@ class _Instance:
             if self.initialized:
                 self.fmu.terminate()
         except Exception as err:  # terminate may fail after an error
-            log.append(f"{self.name}: terminate failed: {err}")
+            log.add(self.name, _OK, "master", f"terminate failed: {err}")
             self.initialized = False
         if keep is not None and self.initialized:  # never an instance that ended in Error
             keep[self.name] = self.fmu
@@ -303,7 +373,7 @@ class _Instance:
         try:
             self.fmu.freeInstance()
         except Exception as err:  # pragma: no cover
-            log.append(f"{self.name}: freeInstance failed: {err}")
+            log.add(self.name, _OK, "master", f"freeInstance failed: {err}")
         self.fmu = None
 
 
@@ -357,7 +427,11 @@ class Master:
         ``"gauss-seidel"`` or ``"jacobi"``.
     fmu_logging:
         instantiate with ``loggingOn``; the FMUs' log messages are collected in
-        ``CoSimResult.log`` (and quoted in the message of a Discard), not printed.
+        ``CoSimResult.messages`` (and quoted in the message of a Discard).
+    messages:
+        the :class:`~torus_fmu.messages.MessageLog` each run logs into (cleared at the
+        start of a run), e.g. ``MessageLog(echo=print)`` to print the FMUs' warnings,
+        errors and terminal events as they come; default: a silent one per run.
     strict:
         refuse (``ValueError``) to simulate with an input left unconnected, instead of
         warning.
@@ -376,7 +450,7 @@ class Master:
     def __init__(self, units: Sequence[Unit], connections: Iterable[tuple[str, str]] | str,
                  step_size: float, ordering: str = "gauss-seidel",
                  fmu_logging: bool = True, strict: bool = False,
-                 reuse_instances: bool = False) -> None:
+                 reuse_instances: bool = False, messages: MessageLog | None = None) -> None:
         from fmpy import extract, read_model_description
 
         if ordering not in ORDERINGS:
@@ -393,7 +467,8 @@ class Master:
         self.strict = bool(strict)
         self.reuse_instances = bool(reuse_instances)
         self._kept: dict[str, Any] = {}      # unit name -> instance terminated by a run
-        self._kept_log: list[str] = []       # the list the kept instances' logger fills
+        self._messages = messages            # the log every run fills (None: a new one)
+        self._kept_log: MessageLog | None = None  # the log the kept instances' logger fills
         self._kept_callbacks: Any = None
         self._extracted: dict[str, str] = {}
         self._md: dict[str, Any] = {}
@@ -514,8 +589,7 @@ class Master:
                         n_steps // record_interval + 1)
         for x in insts:
             x.allocate()
-        log: list[str] = self._kept_log if self.reuse_instances else []
-        log.clear()
+        log = self._run_log()
         status, message, steps = "ok", "", 0
         wall0 = _time.perf_counter()
         try:
@@ -524,7 +598,8 @@ class Master:
             rec.add(t0)
             steps = self._step(insts, t0, n_steps, rec, record_interval, progress, log)
         except FMICallException as err:  # a failing set-up call (not doStep)
-            errors = "; ".join(dict.fromkeys(m for m in log if "[ERROR]" in m or "[FATAL]" in m))
+            errors = "; ".join(dict.fromkeys(str(m) for m in log.messages
+                                             if m.status >= _ERROR))
             raise RuntimeError(f"co-simulation set-up failed: {err}"
                                + (f" -- {errors}" if errors else "")) from err
         except _StepFailed as err:
@@ -539,10 +614,28 @@ class Master:
         finally:
             for x in insts:
                 x.free(log, self._kept if self.reuse_instances else None)
+        log = MessageLog(messages=list(log.messages))  # the next run clears the run's log
         return CoSimResult(data=rec.data(), status=status, message=message, steps=steps,
                            step_size=h, ordering=self.ordering,
                            wall_time=_time.perf_counter() - wall0, engine="master",
-                           log=list(log))
+                           messages=log, stop_time=float(stop_time),
+                           meta=run_metadata(
+                               [Unit(u.name, u.fmu, {**u.start_values,
+                                                     **start_values.get(u.name, {})})
+                                for u in self.units], self._md, inputs))
+
+    def _run_log(self) -> MessageLog:
+        """The log of the next run, empty: the caller's, or the kept instances' (their
+        logger callbacks hold it), or a new one."""
+        if self.reuse_instances:
+            if self._kept_log is None:
+                self._kept_log = self._messages if self._messages is not None else MessageLog()
+            log = self._kept_log
+        else:
+            log = self._messages if self._messages is not None else MessageLog()
+        log.messages.clear()
+        log._echoed.clear()
+        return log
 
     def _check_unconnected(self, inputs: Mapping[str, Any],
                            start_values: Mapping[str, Mapping[str, Any]]) -> None:
@@ -575,13 +668,13 @@ class Master:
         return insts, index
 
     def _instantiate(self, insts: list[_Instance], t0: float, t1: float,
-                     start_values: Mapping[str, Mapping[str, Any]], log: list[str]) -> None:
+                     start_values: Mapping[str, Mapping[str, Any]], log: MessageLog) -> None:
         if self.reuse_instances:  # kept instances log through the callbacks they got
             if self._kept_callbacks is None:
-                self._kept_callbacks = _make_callbacks(log)
+                self._kept_callbacks = log.callbacks()
             callbacks = self._kept_callbacks
         else:
-            callbacks = _make_callbacks(log)
+            callbacks = log.callbacks()
         self._callbacks = callbacks  # alive as long as the instances
         for dst, pos, src, sp in self._pending:  # buffers exist now (allocate)
             dst.links.append((pos, src.out_buf, sp))
@@ -612,7 +705,8 @@ class Master:
             x.read()
 
     def _step(self, insts: list[_Instance], t0: float, n_steps: int, rec: _Recorder,
-              interval: int, progress: Callable[[float], None] | None, log: list[str]) -> int:
+              interval: int, progress: Callable[[float], None] | None,
+              log: MessageLog) -> int:
         """The step loop; returns the number of steps done (all, or raises _StepFailed)."""
         h = self.step_size
         gauss_seidel = self.ordering == "gauss-seidel"
@@ -620,7 +714,7 @@ class Master:
         try:
             for k in range(n_steps):
                 t = t0 + k * h
-                n_log = len(log)
+                n_log = len(log.messages)
                 if gauss_seidel:
                     for x in insts:
                         x.fill(t)
@@ -645,41 +739,11 @@ class Master:
         except _StepFailed as err:
             # the reason may have been logged earlier (an invalid configuration at
             # initialization): the unit's last two earlier errors, then this step's messages
-            mine = [m for m in log[:n_log] if m.startswith(err.unit + ": [ERROR]")][-2:]
-            mine += [m for m in log[n_log:] if m.startswith(err.unit + ":")]
+            msgs = log.messages
+            mine = [str(m) for m in msgs[:n_log]
+                    if m.instance == err.unit and m.status == _ERROR][-2:]
+            mine += [str(m) for m in msgs[n_log:] if m.instance == err.unit]
             err.args = ("; ".join(dict.fromkeys(mine)),)  # a message in two categories once
             err.steps = k
             raise
         return n_steps
-
-
-def _make_callbacks(log: list[str]) -> Any:
-    """fmpy callback structure whose logger appends ``"<instance>: [STATUS] message"``."""
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (
-        fmi2CallbackAllocateMemoryTYPE,
-        fmi2CallbackFreeMemoryTYPE,
-        fmi2CallbackFunctions,
-        fmi2CallbackLoggerTYPE,
-    )
-
-    labels = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-
-    def logger(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-        name = instance.decode("utf-8", "replace") if instance else "?"
-        label = labels[status] if 0 <= status < len(labels) else str(status)
-        text = message.decode("utf-8", "replace") if message else ""
-        log.append(f"{name}: [{label}] {text}")
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    try:
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(ctypes.byref(cb))
-    except Exception:  # pragma: no cover - the proxy only formats varargs
-        pass
-    cb._keep = logger  # keep the Python callable alive with the structure
-    return cb
