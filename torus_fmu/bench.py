@@ -31,6 +31,7 @@ import gc
 import json
 import math
 import resource
+import shutil
 import statistics
 import sys
 import tempfile
@@ -53,11 +54,15 @@ INPUTS = ("tau_drive", "tau_steer")
 #: rolling) is an equilibrium the integrator crosses in a few huge steps
 START = {"phi_start": 0.2, "theta_dot_start": -12.0, "psi_dot_start": 0.5}
 
+# The empty slaves derive from the project's CompatSlave (its pythonfmu_compat module is
+# copied into them): the floor pays pythonfmu's own doStep/set/get and nothing of ours, and
+# carries the exit-time fix, so a process that loaded one exits cleanly.
 _EMPTY_SLAVE = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
+from pythonfmu_compat import CompatSlave
 
 
-class {name}(Fmi2Slave):
+class {name}(CompatSlave):
     """Empty slave: the Real variables of {like}, a doStep that does nothing."""
 
     def __init__(self, **kwargs):
@@ -120,8 +125,12 @@ def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
     src = src_dir / f"{name}.py"
     src.write_text(_EMPTY_SLAVE.format(name=name, like=what, fields=fields,
                                        registrations=regs))
+    from .fmu import pythonfmu_compat
+
+    compat = src_dir / "pythonfmu_compat.py"  # beside the script: the builder imports it
+    shutil.copyfile(pythonfmu_compat.__file__, compat)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return Path(FmuBuilder.build_FMU(src, dest=out_dir))
+    return Path(FmuBuilder.build_FMU(src, dest=out_dir, project_files=[compat]))
 
 
 class _Slave(Slave):

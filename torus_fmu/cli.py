@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import re
 import sys
 import time
@@ -560,15 +559,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if not (Path(args.dist) / "RollingTorus.fmu").exists():
         raise CLIError(f"{args.dist}/RollingTorus.fmu missing: run 'torus-fmu build' first")
-    status = bench.main(["--size", args.size, "--dist", args.dist, "--out", args.out])
-    # The one os._exit left: the benchmark's floors are bare pythonfmu FMUs (the empty
-    # slave and empty twins, built without our FMU layer), whose binaries still carry
-    # pythonfmu 0.7's exit-time use after free (finalizePythonInterpreter after the static
-    # destructors, PythonFMU's PySlaveInstance.cpp) that our own FMUs work around; seen here
-    # as "corrupted double-linked list" after a finished run. Skip the C exit handlers.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(status)
+    return bench.main(["--size", args.size, "--dist", args.dist, "--out", args.out])
 
 
 def cmd_docs(args: argparse.Namespace) -> int:

@@ -155,12 +155,7 @@ def unzipped(fmus, tmp_path_factory):
     """(binary, resources URI, GUID, instances) per FMU, for the C host."""
     args = []
     for f, n in zip(fmus, (3, 2)):
-        d = tmp_path_factory.mktemp("unzipped")
-        with zipfile.ZipFile(f) as z:
-            z.extractall(d)
-            guid = re.search(r'guid="([^"]+)"', z.read("modelDescription.xml").decode())[1]
-        binary = next((d / "binaries" / "linux64").glob("*.so"))
-        args += [str(binary), (d / "resources").as_uri(), guid, str(n)]
+        args += _unzip(Path(f), tmp_path_factory.mktemp("unzipped"), n)
     return args
 
 
@@ -172,6 +167,27 @@ def test_the_fmus_in_a_c_host_exit_0_and_valgrind_finds_no_invalid_access(
     assert [r.returncode for r in results] == [0] * n, [r.stderr[-800:] for r in results]
     assert all("done, 0 failed calls" in r.stdout for r in results)
     code, out, err = _valgrind([str(c_host), "5", *unzipped], env=env)
+    assert "done, 0 failed calls" in out, err[-2000:]
+    assert invalid_accesses(err) == [], invalid_accesses(err)[:2]
+
+
+def _unzip(fmu: Path, dest: Path, instances: int) -> list[str]:
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(dest)
+        guid = re.search(r'guid="([^"]+)"', z.read("modelDescription.xml").decode())[1]
+    binary = next((dest / "binaries" / "linux64").glob("*.so"))
+    return [str(binary), (dest / "resources").as_uri(), guid, str(instances)]
+
+
+@pytest.mark.slow  # ~40 s under valgrind; the default run checks that the floor registers
+# the fix (tests/test_bench.py), the same code path the C-host test above checks
+def test_the_benchmark_floor_in_a_c_host_has_no_invalid_access(c_host, tmp_path):
+    """torus-fmu bench's empty slave is pythonfmu's binary too: built on CompatSlave, it
+    carries the exit-time fix (before: the invalid read in finalizePythonInterpreter)."""
+    from torus_fmu.bench import build_empty_slave
+
+    args = _unzip(build_empty_slave(tmp_path / "fmu"), tmp_path / "unzipped", 2)
+    code, out, err = _valgrind([str(c_host), "5", *args], env=_foreign_env())
     assert "done, 0 failed calls" in out, err[-2000:]
     assert invalid_accesses(err) == [], invalid_accesses(err)[:2]
 
