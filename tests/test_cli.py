@@ -217,13 +217,14 @@ def test_bench_smoke_tiny(work):
     assert res.returncode == 0, res.stdout + res.stderr
     assert "MISSED" not in res.stdout and "smoke run" in res.stdout
     out = json.loads((work / "bench" / "bench_tiny.json").read_text())
-    for section in ("floor", "physics", "accuracy", "coupled", "scaling", "stability_chart",
-                    "sweep"):
+    for section in ("floor", "controller", "physics", "accuracy", "coupled", "scaling",
+                    "stability_chart", "sweep"):
         assert section in out
     assert out["floor"]["empty_us_per_step"] > 0.0
     assert out["coupled"]["empty_twins_us_per_step"] > 0.0
     assert set(out["targets"]) == {
         "doStep_1ms_at_most_1.5x_empty", "doStep_1ms_changing_inputs_at_most_2x_empty",
+        "controller_doStep_1ms_at_most_1.5x_empty_twin",
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms", "coupled_at_least_20x_real_time",
         "coupled_step_at_most_2.5x_empty_twins", "stability_chart_under_5s",
         "sweep_2_workers_at_least_1.7x_1_worker", "sweep_overhead_per_case_under_5%",
