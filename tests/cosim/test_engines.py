@@ -58,5 +58,7 @@ def test_a_discard_stops_both_engines_at_the_same_step(loop_fmus, tmp_path):
     cosim = run_ssp_libcosim(ssp)
     # Jacobi: x = 0.2, 0.24, 0.28, 0.328 > 0.3 -> the 3rd step is discarded
     assert master.status == "discard" and master.steps == 2
-    assert cosim.status == "error" and cosim.steps == 2 and "plant" in cosim.message
+    # libcosim reports the FMU's Discard as "Step not complete": a discard too
+    assert cosim.status == "discard" and cosim.steps == 2 and "plant" in cosim.message
+    assert cosim.end.status == master.end.status == "ended_early"
     np.testing.assert_allclose(cosim["plant.x"], master["plant.x"][1:], rtol=1e-14)

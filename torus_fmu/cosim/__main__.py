@@ -205,7 +205,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     png = plot(out, out_dir / f"{ssp.stem}_engines.png",
                f"{ssp.name} in {', '.join(out['results'])}")
     print(f"plot: {png}")
-    return max(e.exit_status for e in ends.values())
+    statuses = {e.status for e in ends.values()}
+    # a failed run outweighs one that ended early, which outweighs completed ones
+    for status in ("failed", "ended_early"):
+        if status in statuses:
+            return EXIT_STATUS[status]
+    return EXIT_STATUS["completed"]
 
 
 if __name__ == "__main__":

@@ -143,9 +143,11 @@ def run_ssp_libcosim(ssp_path: str | os.PathLike, stop_time: float | None = None
         if not execution.step(1):
             from libcosimpy._internal import get_last_error_message
 
-            status = "error"
-            message = (f"libcosim step {k + 1} failed at t = {c.start_time + k * h:.6g} s: "
-                       f"{get_last_error_message().strip()}")
+            why = get_last_error_message().strip()
+            # libcosim says "Step not complete" when an FMU's doStep returned fmi2Discard
+            # (an event such as a fall); any other failure is an error
+            status = "discard" if "Step not complete" in why else "error"
+            message = f"libcosim step {k + 1} failed at t = {c.start_time + k * h:.6g} s: {why}"
             break
         done = k + 1
         table[k, 0] = c.start_time + done * h
