@@ -10,6 +10,8 @@ Sections (issue 6):
   outputs as RollingTorus, stepped through fmpy's FMU2Slave with the same
   set/get pattern, against RollingTorus at 1, 10 and 100 ms (inputs constant,
   and inputs changing every step as in a closed loop);
+* ``controller``: the SteeringController at 1 ms, every input changing, against its empty
+  twin with the same set/get pattern;
 * ``physics``: one right-hand-side call, one internal step, our stepper against
   scipy's ``solve_ivp`` (RK45, DOP853) on the same right-hand side and span;
 * ``accuracy``: error in phi after 5 s against a tight reference versus wall
@@ -29,6 +31,7 @@ import gc
 import json
 import math
 import resource
+import shutil
 import statistics
 import sys
 import tempfile
@@ -51,11 +54,15 @@ INPUTS = ("tau_drive", "tau_steer")
 #: rolling) is an equilibrium the integrator crosses in a few huge steps
 START = {"phi_start": 0.2, "theta_dot_start": -12.0, "psi_dot_start": 0.5}
 
+# The empty slaves derive from the project's CompatSlave (its pythonfmu_compat module is
+# copied into them): the floor pays pythonfmu's own doStep/set/get and nothing of ours, and
+# carries the exit-time fix, so a process that loaded one exits cleanly.
 _EMPTY_SLAVE = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
+from pythonfmu_compat import CompatSlave
 
 
-class {name}(Fmi2Slave):
+class {name}(CompatSlave):
     """Empty slave: the Real variables of {like}, a doStep that does nothing."""
 
     def __init__(self, **kwargs):
@@ -118,8 +125,12 @@ def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
     src = src_dir / f"{name}.py"
     src.write_text(_EMPTY_SLAVE.format(name=name, like=what, fields=fields,
                                        registrations=regs))
+    from .fmu import pythonfmu_compat
+
+    compat = src_dir / "pythonfmu_compat.py"  # beside the script: the builder imports it
+    shutil.copyfile(pythonfmu_compat.__file__, compat)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return Path(FmuBuilder.build_FMU(src, dest=out_dir))
+    return Path(FmuBuilder.build_FMU(src, dest=out_dir, project_files=[compat]))
 
 
 class _Slave(Slave):
@@ -192,6 +203,53 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
     out["ratio_1ms_to_empty"] = const[1e-3]["ratio_to_empty"]
     out["ratio_1ms_changing_to_empty"] = vary[1e-3]["ratio_to_empty"]
     out["cost_per_sim_s_100ms_over_1ms"] = const[1e-1]["ms_per_sim_s"] / const[1e-3]["ms_per_sim_s"]
+    return out
+
+
+CONTROLLER_INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
+CONTROLLER_OUTPUTS = ("tau_steer", "tau_drive", "phi_ref_filtered", "speed_ref_filtered")
+
+
+def bench_controller(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
+    """Microseconds per doStep of the SteeringController at 1 ms against its empty twin
+    (:func:`build_empty_slave` ``like=``), both with the controller's set/get pattern in a
+    closed loop (the five measurements set, the four outputs read); interleaved rounds,
+    medians (as :func:`bench_floor`)."""
+    from . import systems as C
+
+    ctrl = fmu_dir / "SteeringController.fmu"
+    phi, theta_dot = C.FLAGSHIP_TURN
+    op = C.green_turn(phi, theta_dot)
+    start = {"phi_ref": phi, "speed_ref": op["speed"]}
+
+    def measured(k: int) -> tuple[float, ...]:
+        # the flagship turn with a small roll oscillation: every input changes every step
+        w = math.sin(2e-2 * k)
+        return (phi + 1e-2 * w, 0.1 * math.cos(2e-2 * k), theta_dot, op["psi_dot"],
+                op["speed"] * (1.0 + 1e-3 * w))
+
+    n = int(round(size["span_1ms"] / 1e-3))
+    with tempfile.TemporaryDirectory() as tmp:
+        twin_fmu = build_empty_slave(Path(tmp), like=ctrl)
+        slaves = [Slave(p, f"bench_ctrl{i}", logging=False) for i, p in
+                  enumerate((twin_fmu, ctrl))]
+        for x in slaves:
+            x.initialize(**start)
+        times: list[list[float]] = [[], []]
+        for _ in range(size["repeats"]):
+            for i, x in enumerate(slaves):
+                gc.collect()
+                t0 = time.perf_counter()
+                x.run(n, 1e-3, measured, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+                times[i].append((time.perf_counter() - t0) / n)
+        for x in slaves:
+            x.close()
+    t_empty, t_ctrl = (statistics.median(ts) for ts in times)
+    out = {"empty_twin_us_per_step": t_empty * 1e6, "us_per_step": t_ctrl * 1e6,
+           "ratio_to_empty_twin": t_ctrl / t_empty}
+    report(f"  empty twin of the SteeringController: {t_empty * 1e6:.1f} us/doStep; "
+           f"SteeringController at 1 ms (inputs changing every step): {t_ctrl * 1e6:.1f} "
+           f"us/doStep, {t_ctrl / t_empty:.2f}x its empty twin")
     return out
 
 
@@ -371,6 +429,8 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
         empty = build_empty_slave(Path(tmp))
         report("[floor] cost per doStep through fmpy")
         results["floor"] = bench_floor(torus, empty, size, report)
+    report("[controller] cost per doStep of the SteeringController through fmpy")
+    results["controller"] = bench_controller(fmu_dir, size, report)
     report("[physics] the right-hand side and stepper alone")
     results["physics"] = bench_physics(size, report)
     report("[accuracy] error in phi against cost")
@@ -401,6 +461,8 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
             floor["ratio_1ms_changing_to_empty"] <= 2.0,
         "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
             results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
+        "controller_doStep_1ms_at_most_1.5x_empty_twin":
+            results["controller"]["ratio_to_empty_twin"] <= 1.5,
         "coupled_at_least_20x_real_time": coupled["faster_than_real_time"] >= 20.0,
         "coupled_step_at_most_2.5x_empty_twins": coupled["ratio_to_empty_twins"] <= 2.5,
         "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
