@@ -30,3 +30,17 @@ def test_the_empty_slave_is_a_floor_with_the_exit_time_fix(empty_fmu):
         assert (st.st_dev, st.st_ino) in compat._EXIT_FIXED
     finally:
         s.close()
+
+
+def test_one_section_runs_alone_and_judges_only_its_targets(built_fmus, tmp_path):
+    """`torus-fmu bench --only SECTION`: that section, and the targets it can judge."""
+    from torus_fmu import bench
+
+    dist = Path(built_fmus["RollingTorus"].fmu).parent
+    lines: list[str] = []
+    res = bench.run_benchmarks("tiny", dist, report=lines.append, only=["stability_chart"])
+    assert set(res) == {"size", "python", "stability_chart", "targets"}
+    assert set(res["targets"]) == {"stability_chart_under_5s"}
+    assert lines[0] == "[stability_chart] the stability chart of Fig. 3"
+    with pytest.raises(ValueError, match="unknown section"):
+        bench.run_benchmarks("tiny", dist, only=["warp"])

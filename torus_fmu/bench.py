@@ -416,66 +416,105 @@ def bench_chart(size: dict, report: Callable[[str], None]) -> dict:
     return {"roll_angles": n_phi, "speeds": n_speeds, "wall_s": wall}
 
 
+def _floor(ctx: dict) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        ctx["report"]("building the empty reference slave ...")
+        empty = build_empty_slave(Path(tmp))
+        return bench_floor(ctx["torus"], empty, ctx["size"], ctx["report"])
+
+
+def _native(ctx: dict) -> dict:
+    from .native.bench import bench_native
+
+    return bench_native(ctx["dist"], ctx["size"], ctx["report"])
+
+
+def _sweep(ctx: dict) -> dict:
+    from .sweep.bench import bench_sweep
+
+    out = bench_sweep(ctx["dist"], ctx["size_name"], ctx["report"])
+    cleanup_extracted()
+    return out
+
+
+def _viewer(ctx: dict) -> dict:
+    from .viewer.bench import bench_viewer
+
+    return bench_viewer(ctx["dist"], ctx["size_name"], ctx["report"])
+
+
+#: the sections in the order they run: name -> (title, runner(context) -> its results)
+SECTIONS: dict[str, tuple[str, Callable[[dict], dict]]] = {
+    "floor": ("cost per doStep through fmpy", _floor),
+    "controller": ("cost per doStep of the SteeringController through fmpy",
+                   lambda c: bench_controller(c["dist"], c["size"], c["report"])),
+    "physics": ("the right-hand side and stepper alone",
+                lambda c: bench_physics(c["size"], c["report"])),
+    "accuracy": ("error in phi against cost",
+                 lambda c: bench_accuracy(c["torus"], c["size"], c["report"])),
+    "coupled": ("closed-loop co-simulation",
+                lambda c: bench_coupled(c["dist"], c["size"], c["report"])),
+    "native": ("the C FMUs (dist/native)", _native),
+    "scaling": ("simulated time, instances, memory",
+                lambda c: bench_scaling(c["torus"], c["size"], c["report"])),
+    "stability_chart": ("the stability chart of Fig. 3",
+                        lambda c: bench_chart(c["size"], c["report"])),
+    "sweep": ("cases on dask workers", _sweep),
+    "viewer": ("the flagship as MP4 and as the HTML viewer", _viewer),
+}
+
+
+def targets(results: dict, size_name: str) -> dict[str, bool]:
+    """The targets judged from the sections that ran (name -> met)."""
+    r = results.get
+    checks: dict[str, tuple[str, Callable[[dict], bool]]] = {
+        "doStep_1ms_at_most_1.5x_empty": ("floor", lambda f: f["ratio_1ms_to_empty"] <= 1.5),
+        "doStep_1ms_changing_inputs_at_most_2x_empty":
+            ("floor", lambda f: f["ratio_1ms_changing_to_empty"] <= 2.0),
+        "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
+            ("floor", lambda f: f["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0),
+        "controller_doStep_1ms_at_most_1.5x_empty_twin":
+            ("controller", lambda c: c["ratio_to_empty_twin"] <= 1.5),
+        "coupled_at_least_20x_real_time":
+            ("coupled", lambda c: c["faster_than_real_time"] >= 20.0),
+        "coupled_step_at_most_2.5x_empty_twins":
+            ("coupled", lambda c: c["ratio_to_empty_twins"] <= 2.5),
+        "stability_chart_under_5s": ("stability_chart", lambda c: c["wall_s"] < 5.0),
+        "sweep_2_workers_at_least_1.7x_1_worker":
+            ("sweep", lambda w: w["speedup_2_over_1"] >= 1.7),
+        "sweep_overhead_per_case_under_5%": ("sweep", lambda w: w["overhead_fraction"] < 0.05),
+        "fig3_by_simulation_under_10_min": ("sweep", lambda w: w["fig3"]["wall_s"] < 600.0),
+    }
+    out = {name: fn(r(sec)) for name, (sec, fn) in checks.items() if r(sec) is not None}
+    out.update((r("native") or {}).get("targets", {}))
+    if size_name == "full" and r("viewer"):  # the 35 s flagship (tiny draws 1 s, no browser)
+        out["viewer_mp4_of_35s_under_60s"] = r("viewer")["mp4"]["wall_s"] < 60.0
+        out["viewer_html_opens_and_plays_under_5s"] = \
+            r("viewer")["html"].get("open_and_play_s", math.inf) < 5.0
+    return out
+
+
 def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
-                   report: Callable[[str], None] = print) -> dict:
-    """Run every section and return the results as a JSON-able dict."""
-    size = SIZES[size_name]
+                   report: Callable[[str], None] = print,
+                   only: Sequence[str] | None = None) -> dict:
+    """Run the sections (every one, or those in ``only``, in :data:`SECTIONS` order) and
+    return the results as a JSON-able dict with the targets they judge."""
+    unknown = sorted(set(only or ()) - set(SECTIONS))
+    if unknown:
+        raise ValueError(f"unknown section(s) {', '.join(unknown)}; the sections: "
+                         + ", ".join(SECTIONS))
     torus = fmu_dir / "RollingTorus.fmu"
     if not torus.exists():
         raise FileNotFoundError(f"{torus} missing: run 'torus-fmu build' first")
+    ctx = {"size": SIZES[size_name], "size_name": size_name, "dist": fmu_dir, "torus": torus,
+           "report": report}
     results: dict = {"size": size_name, "python": sys.version.split()[0]}
-    with tempfile.TemporaryDirectory() as tmp:
-        report("building the empty reference slave ...")
-        empty = build_empty_slave(Path(tmp))
-        report("[floor] cost per doStep through fmpy")
-        results["floor"] = bench_floor(torus, empty, size, report)
-    report("[controller] cost per doStep of the SteeringController through fmpy")
-    results["controller"] = bench_controller(fmu_dir, size, report)
-    report("[physics] the right-hand side and stepper alone")
-    results["physics"] = bench_physics(size, report)
-    report("[accuracy] error in phi against cost")
-    results["accuracy"] = bench_accuracy(torus, size, report)
-    report("[coupled] closed-loop co-simulation")
-    results["coupled"] = bench_coupled(fmu_dir, size, report)
-    report("[native] the C FMUs (dist/native)")
-    from .native.bench import bench_native
-
-    results["native"] = bench_native(fmu_dir, size, report)
-    report("[scaling] simulated time, instances, memory")
-    results["scaling"] = bench_scaling(torus, size, report)
-    report("[stability_chart]")
-    results["stability_chart"] = bench_chart(size, report)
-    report("[sweep] cases on dask workers")
-    from .sweep.bench import bench_sweep
-
-    results["sweep"] = bench_sweep(fmu_dir, size_name, report)
-    cleanup_extracted()
-    from .viewer.bench import bench_viewer
-
-    report("[viewer] the flagship as MP4 and as the HTML viewer")
-    results["viewer"] = bench_viewer(fmu_dir, size_name, report)
-    floor, coupled, sw = results["floor"], results["coupled"], results["sweep"]
-    results["targets"] = {
-        "doStep_1ms_at_most_1.5x_empty": floor["ratio_1ms_to_empty"] <= 1.5,
-        "doStep_1ms_changing_inputs_at_most_2x_empty":
-            floor["ratio_1ms_changing_to_empty"] <= 2.0,
-        "cost_per_sim_s_100ms_at_most_1/20_of_1ms":
-            results["floor"]["cost_per_sim_s_100ms_over_1ms"] <= 1.0 / 20.0,
-        "controller_doStep_1ms_at_most_1.5x_empty_twin":
-            results["controller"]["ratio_to_empty_twin"] <= 1.5,
-        "coupled_at_least_20x_real_time": coupled["faster_than_real_time"] >= 20.0,
-        "coupled_step_at_most_2.5x_empty_twins": coupled["ratio_to_empty_twins"] <= 2.5,
-        "stability_chart_under_5s": results["stability_chart"]["wall_s"] < 5.0,
-        "sweep_2_workers_at_least_1.7x_1_worker": sw["speedup_2_over_1"] >= 1.7,
-        "sweep_overhead_per_case_under_5%": sw["overhead_fraction"] < 0.05,
-        "fig3_by_simulation_under_10_min": sw["fig3"]["wall_s"] < 600.0,
-        **results["native"].get("targets", {}),
-    }
-    if size_name == "full":  # the 35 s flagship (tiny draws 1 s and opens no browser)
-        results["targets"]["viewer_mp4_of_35s_under_60s"] = \
-            results["viewer"]["mp4"]["wall_s"] < 60.0
-        results["targets"]["viewer_html_opens_and_plays_under_5s"] = \
-            results["viewer"]["html"].get("open_and_play_s", math.inf) < 5.0
+    for name, (title, run) in SECTIONS.items():
+        if only and name not in only:
+            continue
+        report(f"[{name}] {title}")
+        results[name] = run(ctx)
+    results["targets"] = targets(results, size_name)
     return results
 
 
@@ -484,11 +523,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--size", choices=sorted(SIZES), default="full")
     parser.add_argument("--dist", default="dist", help="folder of the built FMUs")
     parser.add_argument("--out", default="bench/results", help="folder for results.json")
+    parser.add_argument("--only", action="append", choices=list(SECTIONS), metavar="SECTION",
+                        help="run only this section (repeatable): " + ", ".join(SECTIONS))
     args = parser.parse_args(argv)
-    results = run_benchmarks(args.size, Path(args.dist))
+    results = run_benchmarks(args.size, Path(args.dist), only=args.only)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"bench_{args.size}.json"
+    path = out / (f"bench_{args.size}.json" if not args.only
+                  else f"bench_{args.size}_{'_'.join(args.only)}.json")
     path.write_text(json.dumps(results, indent=2))
     if args.size == "full":
         print(f"\ntargets (size {args.size}):")

@@ -559,7 +559,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if not (Path(args.dist) / "RollingTorus.fmu").exists():
         raise CLIError(f"{args.dist}/RollingTorus.fmu missing: run 'torus-fmu build' first")
-    return bench.main(["--size", args.size, "--dist", args.dist, "--out", args.out])
+    unknown = [x for x in args.only if x not in bench.SECTIONS]
+    if unknown:
+        raise CLIError(f"unknown bench section(s) {', '.join(unknown)}; the sections: "
+                       + ", ".join(bench.SECTIONS))
+    return bench.main(["--size", args.size, "--dist", args.dist, "--out", args.out,
+                       *[a for x in args.only for a in ("--only", x)]])
 
 
 def cmd_docs(args: argparse.Namespace) -> int:
@@ -650,6 +655,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("bench", cmd_bench, "run the benchmarks (table + JSON)")
     p.add_argument("--size", choices=["tiny", "full"], default="full", help="problem size")
     p.add_argument("--out", default="bench/results", help="output folder (bench/results)")
+    p.add_argument("--only", action="append", default=[], metavar="SECTION",
+                   help="run only this section (repeatable): floor, controller, physics, "
+                        "accuracy, coupled, native, scaling, stability_chart, sweep, viewer")
 
     p = add("docs", cmd_docs, "build the documentation site offline into docs/_build/html "
             "(warnings are errors; executes the example notebooks)")
