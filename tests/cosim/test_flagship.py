@@ -15,12 +15,10 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import shutil
 import subprocess
 import sys
 import sysconfig
-import textwrap
 import zipfile
 from pathlib import Path
 
@@ -36,6 +34,7 @@ from torus_fmu.cosim import (
     validate_ssp,
     write_ssp,
 )
+from torus_fmu.results import read_result
 
 pytest.importorskip("libcosimpy")
 
@@ -127,16 +126,7 @@ def test_master_holds_the_turn_and_agrees_with_libcosim(flagship):
     assert row0["torus.tau_steer"] == row0["controller.tau_steer"] != 0.0
 
 
-def _docs_block(marker: str) -> str:
-    """The python block after ``<!-- marker -->`` on the co-simulation page, as a user
-    copies it (dedented: it may sit in a list item). Exactly one such block."""
-    text = (ROOT / "docs" / "cosim.md").read_text()
-    blocks = re.findall(rf"<!-- {marker} -->\s*```python\n(.*?)\n[ \t]*```", text, re.S)
-    assert len(blocks) == 1, f"docs/cosim.md: {len(blocks)} python blocks after <!-- {marker} -->"
-    return textwrap.dedent(blocks[0])
-
-
-def test_fmpy_simulate_ssp_called_as_the_docs_show(flagship, monkeypatch):
+def test_fmpy_simulate_ssp_called_as_the_docs_show(flagship, monkeypatch, docs_block):
     """The co-simulation page's fmpy recipe, run verbatim on the flagship SSP: the
     experiment and the system's parameter set come from the SSP. Called as a user first
     would (no arguments), simulate_ssp runs 1 s at 10 ms with the FMUs' defaults: no turn
@@ -153,7 +143,7 @@ def test_fmpy_simulate_ssp_called_as_the_docs_show(flagship, monkeypatch):
     (flagship.parent.parent / "results").mkdir(exist_ok=True)
     shutil.copy(flagship, flagship.parent.parent / "results" / "stabilized_turn.ssp")
     scope: dict = {}
-    exec(_docs_block("fmpy-ssp"), scope)
+    exec(docs_block("cosim.md", "fmpy-ssp"), scope)
     res = scope["res"]
     t = 0.005 * np.arange(1, len(res) + 1)   # simulate_ssp labels rows with the step start
     assert roll_error_after_5s_deg(t, res["torus.phi"]) < BAND_DEG
@@ -161,7 +151,7 @@ def test_fmpy_simulate_ssp_called_as_the_docs_show(flagship, monkeypatch):
     assert abs(res["controller.tau_steer"][0]) > 10 * abs(res["controller.tau_steer"][-1])
 
 
-def test_docs_closed_loop_with_master(built_fmus, tmp_path, monkeypatch):
+def test_docs_closed_loop_with_master(built_fmus, tmp_path, monkeypatch, docs_block):
     """The co-simulation page's dozen-line closed loop, verbatim: both directions connected by name,
     strict (no input left unconnected), and it holds the turn."""
     if "SteeringController" not in built_fmus:
@@ -171,12 +161,20 @@ def test_docs_closed_loop_with_master(built_fmus, tmp_path, monkeypatch):
         shutil.copy(built_fmus[name].fmu, tmp_path / "dist" / f"{name}.fmu")
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
-    exec(_docs_block("master-closed-loop"), scope)
+    exec(docs_block("cosim.md", "master-closed-loop"), scope)
     res = scope["res"]
     assert res.ok
     assert {("torus.phi", "controller.phi"), ("controller.tau_steer", "torus.tau_steer"),
             ("controller.tau_drive", "torus.tau_drive")} <= set(scope["m"].connections)
     assert roll_error_after_5s_deg(res.time, res["torus.phi"]) < BAND_DEG
+    # the page goes on with the same units: messages printed as they come, the end in
+    # words, the result written with its sidecar
+    exec(docs_block("cosim.md", "master-messages"), scope)
+    res = scope["res"]
+    assert res.end.status == "completed" and res.end.sentence.startswith("completed")
+    data, meta = read_result(tmp_path / "results" / "my_loop.csv")
+    assert meta["status"] == "completed" and meta["units"]["torus.phi"] == "rad"
+    assert data["time"][-1] == pytest.approx(6.0)
 
 
 def test_ssp_tools_set_only_parameters_and_inputs(built_fmus, tmp_path):
