@@ -235,13 +235,11 @@ Status model_do_step(Instance *in, double t0, double t1) {
     double args[2] = {V(tau_drive), V(tau_steer)};
     int warned = in->s.m.slipping;
     Monitor mon = monitor(in);
-    double f[8];
-    const double *f_comm = NULL;
     st->work = 0;
     if (args[0] != st->sv.args[0] || args[1] != st->sv.args[1]) {
-        /* RollingTorus._monitor_jump: new inputs may start or end an episode at once */
-        torus_rhs(t, st->y_comm, args[0], args[1], f);
-        f_comm = f;  /* the stepper needs it too */
+        /* RollingTorus._monitor_jump: new inputs may start or end an episode at once (the
+         * solver restarts with them here; its first derivative is the one to check) */
+        const double *f = stepper_set_inputs(st, t, args);
         if (!(stepper_g_monitor(t, &mon, st->y_comm, f) > 0.0)) {
             if (!mon.slipping && V(slip_ends_run) != 0.0) {
                 monitor_terminal(in, S_DISCARD, t, t0, st->y_comm);
@@ -251,11 +249,11 @@ Status model_do_step(Instance *in, double t0, double t1) {
             mon.slipping = in->s.m.slipping;
         }
     }
-    int code = stepper_advance(st, t, t1, args, &mon, f_comm);
+    int code = stepper_advance(st, t, t1, args, &mon);
     while (code == ST_EVENT_MONITOR && (mon.slipping || V(slip_ends_run) == 0.0)) {
         monitor_switch(in, t, st->t_comm, st->y_comm);  /* warn, then go on to t1 */
         mon.slipping = in->s.m.slipping;
-        code = stepper_advance(st, t, t1, args, &mon, NULL);
+        code = stepper_advance(st, t, t1, args, &mon);
     }
     warned = !warned && in->s.m.slipping;  /* an episode started in this step */
     if (code < 0) {

@@ -59,7 +59,6 @@ typedef struct {
     const Torus *t;
     Stepper *st;
     const Monitor *mon;
-    const double *f_comm;   /* NULL or the right-hand side at (y_comm, new inputs) */
     jmp_buf jb;
 } Ctx;
 
@@ -165,13 +164,12 @@ static void dp_restart(Ctx *c, Dopri *d, double t, const double *y, const double
 
 static int args_equal(const double *a, const double *b) { return a[0] == b[0] && a[1] == b[1]; }
 
-/* DormandPrince45.set_args (f: the right-hand side at (y, args) when the caller has it) */
-static void dp_set_args(Ctx *c, Dopri *d, const double *args, const double *f) {
+/* DormandPrince45.set_args */
+static void dp_set_args(Ctx *c, Dopri *d, const double *args) {
     if (!args_equal(args, d->args)) {
         d->args[0] = args[0]; d->args[1] = args[1];
         d->n_evals++;
-        if (f) memcpy(d->f, f, sizeof d->f);
-        else fun(c, d->y, d->args, d->f);
+        fun(c, d->y, d->args, d->f);
         d->has_K = d->has_Q = 0;
     }
 }
@@ -383,19 +381,24 @@ static double locate(Ctx *c, int ev, double g_a, double ta, double tb) {
 }
 
 /* Stepper._advance_dopri */
-static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_lookahead) {
+/* Stepper.set_inputs: new inputs from the communication point on */
+static void set_inputs(Ctx *c, const double *args) {
     Stepper *st = c->st;
     Dopri *sv = &st->sv;
     if (!args_equal(args, sv->args)) {
-        /* (c->f_comm: the right-hand side at (y_comm, args), known to the caller; the
-         * Python code evaluates it again, to the same value) */
-        if (sv->t != st->t_comm) {
-            if (c->f_comm) sv->n_evals++;
-            dp_restart(c, sv, st->t_comm, st->y_comm, args, c->f_comm);
-        } else {
-            dp_set_args(c, sv, args, c->f_comm);
-        }
+        if (sv->t != st->t_comm) dp_restart(c, sv, st->t_comm, st->y_comm, args, NULL);
+        else dp_set_args(c, sv, args);
         st->pend = 0;
+        st->inputs_changed = 1;
+    }
+}
+
+static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_lookahead) {
+    Stepper *st = c->st;
+    Dopri *sv = &st->sv;
+    set_inputs(c, args);
+    if (st->inputs_changed) {  /* steps are cut at t_end until the inputs settle again */
+        st->inputs_changed = 0;
         st->lookahead = 0;
     } else {
         st->lookahead = allow_lookahead;
@@ -447,7 +450,6 @@ static int advance_long(Ctx *c, double t_end, const double *args) {
     double t = st->t_comm, y[SN], f[SN], yn[SN], fn[SN], tn, g_old[NEV], g_new[NEV];
     memcpy(y, st->y_comm, sizeof y);
     if (sv->t == t && args_equal(sv->args, args)) memcpy(f, sv->f, sizeof f);
-    else if (c->f_comm) memcpy(f, c->f_comm, sizeof f);
     else fun(c, y, args, f);
     g_all(c, y, f, g_old);
     while (t < t_end) {
@@ -483,6 +485,7 @@ static int advance_long(Ctx *c, double t_end, const double *args) {
     st->t_comm = t_end;
     memcpy(st->y_comm, y, sizeof y);
     st->lookahead = 0;
+    st->inputs_changed = 0;
     st->pend = 0;
     return ST_OK;
 }
@@ -495,7 +498,6 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
     c.t = t;
     c.st = st;
     c.mon = NULL;
-    c.f_comm = NULL;
     st->phi_max = phi_max;
     st->budget = budget;
     st->sv.rtol = rtol; st->sv.atol = atol; st->sv.h_max = h_max;
@@ -512,23 +514,31 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
     c.t = t;
     c.st = st;
     c.mon = NULL;
-    c.f_comm = NULL;
     st->sv.h = 0.0;
     dp_restart(&c, &st->sv, t0, y0, args, NULL);
     st->ex.h = 0.0;
     st->t_comm = st->sv.t;
     memcpy(st->y_comm, st->sv.y, sizeof st->y_comm);
     st->lookahead = 0;
+    st->inputs_changed = 0;
     st->pend = 0;
 }
 
+const double *stepper_set_inputs(Stepper *st, const Torus *t, const double *args) {
+    Ctx c;
+    c.t = t;
+    c.st = st;
+    c.mon = NULL;
+    set_inputs(&c, args);  /* (evaluates only the right-hand side: no longjmp) */
+    return st->sv.f;
+}
+
 int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
-                    const Monitor *mon, const double *f_comm) {
+                    const Monitor *mon) {
     Ctx c;
     c.t = t;
     c.st = st;
     c.mon = mon;
-    c.f_comm = f_comm;
     int code = setjmp(c.jb);
     if (code != 0) return code;
     double span = t_end - st->t_comm;

@@ -41,6 +41,7 @@ typedef struct {
     Extrap ex;
     double t_comm, y_comm[SN];
     int lookahead;
+    int inputs_changed;        /* set_inputs ran since the last advance */
     int pend, pend_i;          /* an event located beyond the last communication point */
     double pend_t, pend_y[SN];
     double phi_max;            /* fall event: |phi| reaching it */
@@ -62,10 +63,13 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
                    const double *args);
 /* integrate to t_end with the inputs args held; on an event t_comm/y_comm hold the
  * state at the event (the last time the event function still had its old sign). The
- * work budget counts from the last time st->work was set to zero (once per DoStep).
- * f_comm: NULL, or the right-hand side at (y_comm, args) when the caller has it. */
+ * work budget counts from the last time st->work was set to zero (once per DoStep). */
 int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
-                    const Monitor *mon, const double *f_comm);
+                    const Monitor *mon);
+/* Stepper.set_inputs: new inputs from the communication point on (the solver restarts
+ * there); returns the derivative at (y_comm, args). stepper_advance does it itself when
+ * its args differ; a caller that checks the new inputs first calls it before. */
+const double *stepper_set_inputs(Stepper *st, const Torus *t, const double *args);
 
 /* the event functions g(y, f): fall (phi_max - |phi|), lift-off (F_normal) and the
  * monitor's (> 0 while rolling without slipping is plausible; during an episode > 0
