@@ -295,7 +295,10 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
         int pending;
         const char *why = refusal(in, vr[i], value[i], buf, sizeof buf, &pending);
         if (why) {
-            if (pending) in->s.refused[vr[i]] = 1;
+            if (pending && !in->s.refused[vr[i]]) {
+                in->s.refused[vr[i]] = 1;
+                in->s.n_refused++;
+            }
             layer_log(in, S_ERROR, LOG_ERROR, "%s at t = %.17g s: %s; no value of this call "
                       "was set%s", function, in->s.time, why, pending ? (in->s.phase
                       & (P_INSTANTIATED | P_INIT) ? "; initialization fails until a valid "
@@ -306,7 +309,10 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
     }
     for (size_t i = 0; i < n; i++) {
         in->s.v[vr[i]] = value[i];
-        in->s.refused[vr[i]] = 0;
+        if (in->s.refused[vr[i]]) {
+            in->s.refused[vr[i]] = 0;
+            in->s.n_refused--;
+        }
     }
     if (n) in->s.outputs_dirty = 1;
     return S_OK;
@@ -316,6 +322,7 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
 static const char *pending_refusals(Instance *in, char *buf, size_t len) {
     size_t k = 0;
     buf[0] = 0;
+    if (in->s.n_refused == 0) return NULL;
     for (int i = 0; i < N_VARS && k + 1 < len; i++) {
         if (!in->s.refused[i]) continue;
         const VarInfo *v = &VARS[i];

@@ -73,6 +73,7 @@ typedef struct {
      * ends, a state output was set); it blocks ExitInitializationMode / DoStep until a
      * valid value of the same variable is set (FmuSlaveBase's rule) or the FMU is reset */
     unsigned char refused[N_VARS];
+    int n_refused;               /* how many of refused[] are set */
     ModelData m;
 } FmuState;
 
