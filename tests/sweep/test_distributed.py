@@ -88,7 +88,9 @@ def test_native_fmus_on_a_cluster_give_the_pythonfmu_metrics(dask_cluster, fmu_d
 @pytest.mark.parametrize("how", ["interrupt", "kill"])
 def test_interrupted_sweep_resumes(dask_cluster, fmu_dir, tmp_path, how):
     """Ctrl-C (SIGINT) or SIGKILL of the client in mid-sweep; --resume completes it."""
-    n = 16
+    # enough cases that the signal lands mid-sweep on a fast machine too (with 16, a quiet
+    # CI run once finished the last 12 between the 4th recorded row and the signal)
+    n = 40
     script = tmp_path / "run.py"
     script.write_text(
         "import sys\n"
