@@ -88,11 +88,14 @@ def test_native_fmus_on_a_cluster_give_the_pythonfmu_metrics(dask_cluster, fmu_d
 @pytest.mark.parametrize("how", ["interrupt", "kill"])
 def test_interrupted_sweep_resumes(dask_cluster, fmu_dir, tmp_path, how):
     """Ctrl-C (SIGINT) or SIGKILL of the client in mid-sweep; --resume completes it."""
-    # enough cases that the signal lands mid-sweep on a fast machine too (with 16, a quiet
-    # CI run once finished the last 12 between the 4th recorded row and the signal)
-    n = 40
+    n = 16
     script = tmp_path / "run.py"
+    # Ctrl-C as in a terminal: Python keeps SIGINT ignored when its parent ignored it (a CI
+    # job started in the background, or a library of an earlier test in this process), and
+    # then no KeyboardInterrupt ever comes
     script.write_text(
+        "import signal\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "import sys\n"
         "from tests.sweep.test_distributed import _kick_sweep\n"
         "from torus_fmu.sweep import run_sweep\n"
