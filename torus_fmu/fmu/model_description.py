@@ -69,8 +69,42 @@ _ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
           "ModelStructure")
 
 
-def _fmt(value: float) -> str:
+def fmt(value: float) -> str:
+    """A float as the model descriptions write it (Python's repr: round-trips exactly)."""
     return repr(float(value))
+
+
+def real_attributes(name: str, unit: str, min: float | None = None,
+                    max: float | None = None) -> dict[str, str]:
+    """``unit``, ``displayUnit`` (when :data:`DISPLAY_UNITS` has one), ``min``, ``max`` of a
+    Real variable, in this order (the pythonfmu and the native model descriptions share it);
+    raises ``ValueError`` for a unit not in :data:`UNITS`."""
+    if unit not in UNITS:
+        raise ValueError(f"{name}: unit {unit!r} is not in UNITS")
+    out = {"unit": unit}
+    if unit in DISPLAY_UNITS:
+        out["displayUnit"] = DISPLAY_UNITS[unit][0]
+    if min is not None:
+        out["min"] = fmt(min)
+    if max is not None:
+        out["max"] = fmt(max)
+    return out
+
+
+def unit_definitions(units: Sequence[str], always_base: bool = False) -> ET.Element:
+    """The ``UnitDefinitions`` element of ``units`` (in that order): each unit's SI base
+    exponents (omitted for a dimensionless unit unless ``always_base``, as FMI 3 wants
+    them) and its display unit."""
+    ud = ET.Element("UnitDefinitions")
+    for unit in units:
+        u = ET.SubElement(ud, "Unit", name=unit)
+        base = UNITS[unit]
+        if base or always_base:
+            ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
+        if unit in DISPLAY_UNITS:
+            dname, factor = DISPLAY_UNITS[unit]
+            ET.SubElement(u, "DisplayUnit", name=dname, factor=fmt(factor))
+    return ud
 
 
 def complete_model_description(xml: bytes | str, variables: Sequence[Var], *,
@@ -109,42 +143,26 @@ def complete_model_description(xml: bytes | str, variables: Sequence[Var], *,
         child = sv[0]
         if child.tag != "Real":
             continue
-        if spec.unit not in UNITS:
-            raise ValueError(f"{name}: unit {spec.unit!r} is not in UNITS")
-        if spec.unit not in used_units:
-            used_units.append(spec.unit)
         attrs = dict(child.attrib)
         child.attrib.clear()
-        child.set("unit", spec.unit)
-        if spec.unit in DISPLAY_UNITS:
-            child.set("displayUnit", DISPLAY_UNITS[spec.unit][0])
-        if spec.min is not None:
-            child.set("min", _fmt(spec.min))
-        if spec.max is not None:
-            child.set("max", _fmt(spec.max))
+        for key, value in real_attributes(name, spec.unit, spec.min, spec.max).items():
+            child.set(key, value)
+        if spec.unit not in used_units:
+            used_units.append(spec.unit)
         for key, value in attrs.items():
             child.set(key, value)
 
     # UnitDefinitions
     for old in root.findall("UnitDefinitions"):
         root.remove(old)
-    ud = ET.Element("UnitDefinitions")
-    for unit in used_units:
-        u = ET.SubElement(ud, "Unit", name=unit)
-        base = UNITS[unit]
-        if base:
-            ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
-        if unit in DISPLAY_UNITS:
-            dname, factor = DISPLAY_UNITS[unit]
-            ET.SubElement(u, "DisplayUnit", name=dname, factor=_fmt(factor))
-    root.append(ud)
+    root.append(unit_definitions(used_units))
 
     # DefaultExperiment
     if default_experiment:
         for old in root.findall("DefaultExperiment"):
             root.remove(old)
         ET.SubElement(root, "DefaultExperiment",
-                      {k: _fmt(v) for k, v in default_experiment.items() if v is not None})
+                      {k: fmt(v) for k, v in default_experiment.items() if v is not None})
 
     # ModelStructure
     for old in root.findall("ModelStructure"):

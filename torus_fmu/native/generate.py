@@ -26,7 +26,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from ..fmu.base import LOG_CATEGORIES, Var
-from ..fmu.model_description import DISPLAY_UNITS, UNITS
+from ..fmu.model_description import fmt as _fmt
+from ..fmu.model_description import real_attributes, unit_definitions
 
 __all__ = ["CHECKS", "NativeModel", "NVar", "config_h",
            "model_description_fmi2", "model_description_fmi3", "native_variables"]
@@ -240,10 +241,6 @@ def config_h(model: NativeModel, nvars: list[NVar], token: str) -> str:
 
 
 # ------------------------------------------------------------------ model descriptions
-def _fmt(x: float) -> str:
-    return repr(float(x))
-
-
 def _fmt_start(v: NVar) -> str:
     """A start value as the model description writes it (``true``/``false`` for Booleans)."""
     if v.type == "Boolean":
@@ -254,21 +251,11 @@ def _fmt_start(v: NVar) -> str:
 def _units(root: ET.Element, nvars: list[NVar], fmi3: bool) -> None:
     used: list[str] = ["s"] if fmi3 else []
     for v in nvars:
-        if v.type != "Real":
-            continue
-        if v.unit not in UNITS:
-            raise ValueError(f"{v.name}: unit {v.unit!r} is not in UNITS")
-        if v.unit not in used:
-            used.append(v.unit)
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for unit in used:
-        u = ET.SubElement(ud, "Unit", name=unit)
-        base = UNITS[unit]
-        if base or fmi3:
-            ET.SubElement(u, "BaseUnit", {k: str(val) for k, val in base.items()})
-        if unit in DISPLAY_UNITS:
-            dname, factor = DISPLAY_UNITS[unit]
-            ET.SubElement(u, "DisplayUnit", name=dname, factor=_fmt(factor))
+        if v.type == "Real":
+            real_attributes(v.name, v.unit)  # (checks the unit)
+            if v.unit not in used:
+                used.append(v.unit)
+    root.append(unit_definitions(used, always_base=fmi3))
 
 
 def _header(model: NativeModel, fmi3: bool, token: str) -> ET.Element:
@@ -365,13 +352,7 @@ def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
         if v.type != "Real":
             ET.SubElement(sv, v.type, {} if v.start is None else {"start": _fmt_start(v)})
             continue
-        real = {"unit": v.unit}
-        if v.unit in DISPLAY_UNITS:
-            real["displayUnit"] = DISPLAY_UNITS[v.unit][0]
-        if v.min is not None:
-            real["min"] = _fmt(v.min)
-        if v.max is not None:
-            real["max"] = _fmt(v.max)
+        real = real_attributes(v.name, v.unit, v.min, v.max)
         if v.derivative_of:
             real["derivative"] = str(index[v.derivative_of])
         if v.start is not None:
@@ -435,13 +416,7 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
                 attrs["start"] = _fmt_start(v)
             ET.SubElement(mv, v.type, attrs)
             continue
-        attrs["unit"] = v.unit
-        if v.unit in DISPLAY_UNITS:
-            attrs["displayUnit"] = DISPLAY_UNITS[v.unit][0]
-        if v.min is not None:
-            attrs["min"] = _fmt(v.min)
-        if v.max is not None:
-            attrs["max"] = _fmt(v.max)
+        attrs.update(real_attributes(v.name, v.unit, v.min, v.max))
         if v.derivative_of:
             attrs["derivative"] = str(by_name[v.derivative_of].vr)
         if v.start is not None:
