@@ -130,30 +130,14 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return ST(layer_set(IN, T_REAL, "fmi2SetReal", vr, nvr, value));
 }
 
-/* Booleans pass through the layer as doubles (0.0 / 1.0), in chunks on the stack */
-#define CHUNK 64
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-    double buf[CHUNK];
-    if (nvr == 0 || !vr || !value)
-        return ST(layer_get(IN, T_BOOLEAN, "fmi2GetBoolean", vr, nvr, nvr ? NULL : buf));
-    for (size_t k = 0; k < nvr; k += CHUNK) {
-        size_t m = nvr - k < CHUNK ? nvr - k : CHUNK;
-        if (layer_get(IN, T_BOOLEAN, "fmi2GetBoolean", vr + k, m, buf)) return fmi2Error;
-        for (size_t i = 0; i < m; i++) value[k + i] = buf[i] != 0.0 ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    return ST(layer_get_booleans(IN, "fmi2GetBoolean", vr, nvr, value, sizeof *value));
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    double buf[CHUNK];
-    if (nvr > CHUNK) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi2SetBoolean: at most %d values per call", CHUNK);
-        return fmi2Error;
-    }
-    for (size_t i = 0; value && i < nvr; i++) buf[i] = value[i] ? 1.0 : 0.0;
-    return ST(layer_set(IN, T_BOOLEAN, "fmi2SetBoolean", vr, nvr, value ? buf : NULL));
+    return ST(layer_set_booleans(IN, "fmi2SetBoolean", vr, nvr, value, sizeof *value));
 }
 
 static fmi2Status no_such(fmi2Component c, size_t nvr, const char *f) {

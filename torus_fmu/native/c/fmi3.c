@@ -115,13 +115,17 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     return fmi3OK;
 }
 
+/* the FMU has scalar variables only: one value per value reference */
+static int not_scalars(fmi3Instance instance, const char *f, size_t nValues, size_t n) {
+    if (nValues == n) return 0;
+    layer_log(IN, S_ERROR, LOG_ERROR, "%s: nValues %zu != nValueReferences %zu (the FMU has "
+              "scalars only)", f, nValues, n);
+    return 1;
+}
+
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    if (nValues != nValueReferences) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetFloat64: nValues %zu != nValueReferences "
-                  "%zu (the FMU has scalars only)", nValues, nValueReferences);
-        return fmi3Error;
-    }
+    if (not_scalars(instance, "fmi3GetFloat64", nValues, nValueReferences)) return fmi3Error;
     return ST(layer_get(IN, T_REAL, "fmi3GetFloat64", valueReferences, nValueReferences,
                         values));
 }
@@ -129,45 +133,21 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[],
                           size_t nValues) {
-    if (nValues != nValueReferences) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3SetFloat64: nValues %zu != nValueReferences "
-                  "%zu (the FMU has scalars only)", nValues, nValueReferences);
-        return fmi3Error;
-    }
+    if (not_scalars(instance, "fmi3SetFloat64", nValues, nValueReferences)) return fmi3Error;
     return ST(layer_set(IN, T_REAL, "fmi3SetFloat64", valueReferences, nValueReferences,
                         values));
 }
 
-/* Booleans pass through the layer as doubles (0.0 / 1.0), in chunks on the stack */
-#define CHUNK 64
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
                           fmi3Boolean values[], size_t nValues) {
-    double buf[CHUNK];
-    if (nValues != n) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetBoolean: nValues %zu != nValueReferences "
-                  "%zu (the FMU has scalars only)", nValues, n);
-        return fmi3Error;
-    }
-    if (n == 0 || !vr || !values)
-        return ST(layer_get(IN, T_BOOLEAN, "fmi3GetBoolean", vr, n, n ? NULL : buf));
-    for (size_t k = 0; k < n; k += CHUNK) {
-        size_t m = n - k < CHUNK ? n - k : CHUNK;
-        if (layer_get(IN, T_BOOLEAN, "fmi3GetBoolean", vr + k, m, buf)) return fmi3Error;
-        for (size_t i = 0; i < m; i++) values[k + i] = buf[i] != 0.0;
-    }
-    return fmi3OK;
+    if (not_scalars(instance, "fmi3GetBoolean", nValues, n)) return fmi3Error;
+    return ST(layer_get_booleans(IN, "fmi3GetBoolean", vr, n, values, sizeof *values));
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
                           const fmi3Boolean values[], size_t nValues) {
-    double buf[CHUNK];
-    if (nValues != n || n > CHUNK) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3SetBoolean: nValues %zu for %zu value references "
-                  "(scalars only, at most %d per call)", nValues, n, CHUNK);
-        return fmi3Error;
-    }
-    for (size_t i = 0; values && i < n; i++) buf[i] = values[i] ? 1.0 : 0.0;
-    return ST(layer_set(IN, T_BOOLEAN, "fmi3SetBoolean", vr, n, values ? buf : NULL));
+    if (not_scalars(instance, "fmi3SetBoolean", nValues, n)) return fmi3Error;
+    return ST(layer_set_booleans(IN, "fmi3SetBoolean", vr, n, values, sizeof *values));
 }
 
 static fmi3Status none(fmi3Instance instance, size_t n, const char *f) {

@@ -1,6 +1,7 @@
 /* The shared FMI layer: see layer.h. */
 #include <math.h>
 #include <stdarg.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -316,6 +317,41 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
     }
     if (n) in->s.outputs_dirty = 1;
     return S_OK;
+}
+
+/* Booleans pass through the variables' doubles (0.0 / 1.0), in chunks on the stack */
+static int flag_at(const void *values, size_t i, size_t width) {
+    return width == sizeof(int) ? ((const int *)values)[i] != 0 : ((const bool *)values)[i];
+}
+
+static void put_flag(void *values, size_t i, size_t width, int flag) {
+    if (width == sizeof(int)) ((int *)values)[i] = flag;
+    else ((bool *)values)[i] = flag;
+}
+
+Status layer_get_booleans(Instance *in, const char *function, const unsigned vr[], size_t n,
+                          void *values, size_t width) {
+    double buf[LAYER_BOOLEAN_CHUNK];
+    if (n == 0 || !vr || !values)  /* the layer's checks and messages */
+        return layer_get(in, T_BOOLEAN, function, vr, n, n ? NULL : buf);
+    for (size_t k = 0; k < n; k += LAYER_BOOLEAN_CHUNK) {
+        size_t m = n - k < LAYER_BOOLEAN_CHUNK ? n - k : LAYER_BOOLEAN_CHUNK;
+        if (layer_get(in, T_BOOLEAN, function, vr + k, m, buf)) return S_ERROR;
+        for (size_t i = 0; i < m; i++) put_flag(values, k + i, width, buf[i] != 0.0);
+    }
+    return S_OK;
+}
+
+Status layer_set_booleans(Instance *in, const char *function, const unsigned vr[], size_t n,
+                          const void *values, size_t width) {
+    double buf[LAYER_BOOLEAN_CHUNK];
+    if (n > LAYER_BOOLEAN_CHUNK) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: at most %d values per call", function,
+                  LAYER_BOOLEAN_CHUNK);
+        return S_ERROR;
+    }
+    for (size_t i = 0; values && i < n; i++) buf[i] = flag_at(values, i, width) ? 1.0 : 0.0;
+    return layer_set(in, T_BOOLEAN, function, vr, n, values ? buf : NULL);
 }
 
 /* the variables whose refused value blocks going on ("a, b"), or NULL when none */

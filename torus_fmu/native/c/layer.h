@@ -117,6 +117,14 @@ Status layer_get(Instance *in, int type, const char *function, const unsigned vr
                  double value[]);
 Status layer_set(Instance *in, int type, const char *function, const unsigned vr[], size_t n,
                  const double value[]);
+/* Get/Set of Boolean variables in the FMI version's own Boolean type, `width` bytes each
+ * (sizeof(fmi2Boolean) = sizeof(int), or sizeof(fmi3Boolean) = sizeof(bool)); a Set is all
+ * or nothing, so it takes at most LAYER_BOOLEAN_CHUNK values per call */
+#define LAYER_BOOLEAN_CHUNK 64
+Status layer_get_booleans(Instance *in, const char *function, const unsigned vr[], size_t n,
+                          void *values, size_t width);
+Status layer_set_booleans(Instance *in, const char *function, const unsigned vr[], size_t n,
+                          const void *values, size_t width);
 Status layer_enter_init(Instance *in, int tolerance_defined, double tolerance,
                         double start_time);
 Status layer_exit_init(Instance *in);
