@@ -12,8 +12,6 @@ import pytest
 
 from torus_fmu.native.build import compiler
 
-from .helpers import cleanup
-
 
 @pytest.fixture(scope="session")
 def native_fmu(built_fmus):
@@ -26,5 +24,4 @@ def native_fmu(built_fmus):
         assert path.exists(), f"the build did not write {path}"
         return path
 
-    yield get
-    cleanup()
+    return get  # (tests/conftest.py removes the extracted FMUs at the end)

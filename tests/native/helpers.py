@@ -8,12 +8,10 @@ the FMI status instead of raising, so tests can assert on it.
 from __future__ import annotations
 
 import itertools
-import shutil
-import tempfile
 from ctypes import byref
 from pathlib import Path
 
-from fmpy import calloc, free, read_model_description
+from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
@@ -26,11 +24,12 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 from fmpy.logging import addLoggerProxy
 
+from torus_fmu.fmi_driver import extracted  # once per process, removed at the end
+
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
 _ROUTES: dict[str, list] = {}
 _COUNTER = itertools.count()
-_EXTRACTED: dict[str, tuple[str, object]] = {}
 
 
 def _route2(env, name, status, category, message):
@@ -49,22 +48,6 @@ def _route3(env, status, category, message):
 _LOGGER2 = fmi2CallbackLoggerTYPE(_route2)
 _LOGGER3 = fmi3LogMessageCallback(_route3)
 _CURRENT = [""]
-
-
-def extracted(fmu: str | Path) -> tuple[str, object]:
-    """(unzip directory, model description), extracted once per process."""
-    key = str(Path(fmu).resolve())
-    if key not in _EXTRACTED:
-        d = tempfile.mkdtemp(prefix="native_fmu_")
-        shutil.unpack_archive(key, d, "zip")
-        _EXTRACTED[key] = (d, read_model_description(key))
-    return _EXTRACTED[key]
-
-
-def cleanup() -> None:
-    for d, _ in _EXTRACTED.values():
-        shutil.rmtree(d, ignore_errors=True)
-    _EXTRACTED.clear()
 
 
 class Native:
