@@ -85,14 +85,16 @@ SIZES = {
 }
 
 
+def _timed(fn: Callable[[], object]) -> float:
+    """Wall time of one call of ``fn`` (s), after a garbage collection."""
+    gc.collect()
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def _median_time(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        gc.collect()
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return statistics.median(_timed(fn) for _ in range(repeats))
 
 
 def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
@@ -175,16 +177,10 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
     slaves = [_Slave(torus, START, instance=f"bench{i}") for i in range(len(cases))]
     times: list[list[float]] = [[] for _ in range(len(cases) + 1)]
 
-    def timed(fn: Callable[[], object]) -> float:
-        gc.collect()
-        t0 = time.perf_counter()
-        fn()
-        return time.perf_counter() - t0
-
     for _ in range(repeats):
-        times[0].append(timed(lambda: empty_slave.run(n_empty, 1e-3, _const_inputs)) / n_empty)
+        times[0].append(_timed(lambda: empty_slave.run(n_empty, 1e-3, _const_inputs)) / n_empty)
         for i, (_, inputs, dt, nsteps) in enumerate(cases):
-            times[i + 1].append(timed(lambda s=slaves[i], n_=nsteps, d=dt, f=inputs:
+            times[i + 1].append(_timed(lambda s=slaves[i], n_=nsteps, d=dt, f=inputs:
                                       s.run(n_, d, f)) / nsteps)
     for x in [empty_slave] + slaves:
         x.close()
@@ -238,10 +234,8 @@ def bench_controller(fmu_dir: Path, size: dict, report: Callable[[str], None]) -
         times: list[list[float]] = [[], []]
         for _ in range(size["repeats"]):
             for i, x in enumerate(slaves):
-                gc.collect()
-                t0 = time.perf_counter()
-                x.run(n, 1e-3, measured, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
-                times[i].append((time.perf_counter() - t0) / n)
+                times[i].append(_timed(lambda x=x: x.run(
+                    n, 1e-3, measured, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)) / n)
         for x in slaves:
             x.close()
     t_empty, t_ctrl = (statistics.median(ts) for ts in times)
@@ -379,15 +373,15 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
         twins = [Unit(u.name, build_empty_slave(Path(tmp) / u.name, like=Path(u.fmu)),
                       dict(u.start_values)) for u in (torus, ctrl)]
         walls: dict[str, list[float]] = {"closed loop": [], "empty twins": []}
-        status = None
+        last = {}  # the last result of each, for the closed loop's status
+
+        def run(key: str, units: list) -> None:
+            last[key] = C.run(units, connections, span, 1e-3)
+
         for _ in range(size["coupled_repeats"]):
             for key, units in (("closed loop", [torus, ctrl]), ("empty twins", twins)):
-                gc.collect()
-                t0 = time.perf_counter()
-                res = C.run(units, connections, span, 1e-3)
-                walls[key].append(time.perf_counter() - t0)
-                if key == "closed loop":
-                    status = res.status
+                walls[key].append(_timed(lambda k=key, u=units: run(k, u)))
+        status = last["closed loop"].status
     wall = statistics.median(walls["closed loop"])
     floor = statistics.median(walls["empty twins"])
     steps = int(round(span / 1e-3))
