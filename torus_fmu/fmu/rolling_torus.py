@@ -269,6 +269,7 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         self._max_span = MAX_STEPS_PER_DOSTEP * MAX_STEP  # longest step check_step accepts
         self._check_all = False  # wheel parameters of unusual size: check every step
         self._slipping = False  # validity monitor: inside an episode (no-slip fails)
+        self._low_load = 0.0  # the monitor's "normal load close to zero" (N), set by _build
         self._monitor: tuple[Event, Event] | None = None  # (episode start, episode end)
 
     # ------------------------------------------------------------------ set-up
@@ -319,6 +320,7 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
             return force(y, f)[2]
 
         mu_road, low, keep = self.mu_road, LOW_LOAD * self.m * self.g, 1.0 - MONITOR_HYSTERESIS
+        self._low_load = low  # (the no_slip output's threshold too)
 
         def g_slip(y, f):
             # > 0 while rolling without slipping is plausible: an episode starts at zero
@@ -532,7 +534,7 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
                 [self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
                  self.psi_dot], *u))
         self.no_slip = (self.mu_required <= self.mu_road
-                        and self.F_normal >= LOW_LOAD * self.m * self.g)
+                        and self.F_normal >= self._low_load)
 
     # ------------------------------------------------------------------ state
     def get_model_state(self) -> dict:
