@@ -127,13 +127,11 @@ def write_result(result: CoSimResult, out_dir: str | os.PathLike, name: str,
                  inputs: Mapping[str, Any] | None = None) -> Path:
     """Write a run as ``out_dir/<name>.csv`` (fmpy's format) with its sidecar
     ``<name>.meta.json`` (:meth:`CoSimResult.write`)."""
-    from torus_fmu.cosim.master import run_metadata
+    from torus_fmu.cosim.master import describe_inputs, run_metadata
 
     run = dataclasses.replace(result, stop_time=float(stop_time),
                               meta=result.meta or run_metadata(units))
-    described = None if inputs is None else {
-        k: (v if isinstance(v, (int, float)) else "signal (see the scenario)")
-        for k, v in inputs.items()}
+    described = None if inputs is None else describe_inputs(inputs, "signal (see the scenario)")
     return run.write(out_path(out_dir, name + ".csv"), model=model, inputs=described)
 
 

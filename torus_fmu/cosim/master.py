@@ -70,8 +70,9 @@ import numpy as np
 from .. import results
 from ..messages import MessageLog, RunEnd, run_end
 
-__all__ = ["CoSimResult", "FMUNotFoundError", "Master", "ORDERINGS", "Unit", "run_metadata",
-           "UnconnectedInputWarning", "connect_by_name", "find_fmu", "split_name"]
+__all__ = ["CoSimResult", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
+           "UnconnectedInputWarning", "connect_by_name", "describe_inputs", "find_fmu",
+           "run_metadata", "split_name"]
 
 #: the supported step orderings of :class:`Master`
 ORDERINGS = ("gauss-seidel", "jacobi")
@@ -210,8 +211,13 @@ def run_metadata(units: Sequence[Unit], mds: Mapping[str, Any] | None = None,
         params[u.name] = results.fmu_parameters(md, u.start_values)
     return {"units": unit_of, "parameters": params,
             "start_values": {u.name: dict(u.start_values) for u in units},
-            "inputs": {k: (v if isinstance(v, (int, float)) else "signal (a function of time)")
-                       for k, v in (inputs or {}).items()}}
+            "inputs": describe_inputs(inputs or {})}
+
+
+def describe_inputs(inputs: Mapping[str, Any], signal: str = "signal (a function of time)"
+                    ) -> dict[str, Any]:
+    """Inputs as a sidecar records them: a constant as it is, a signal as the word ``signal``."""
+    return {k: (v if isinstance(v, (int, float)) else signal) for k, v in inputs.items()}
 
 
 # ----------------------------------------------------------------------------- units
