@@ -45,9 +45,8 @@ def profile_curve(profile: Profile, n_tread: int = 24, n_inner: int = 12
     w, d = [], []
     for z in zetas:
         _, c2, c3 = profile.geometry(float(z))
-        s, c = math.sin(z), math.cos(z)
-        w.append(c * c2 + s * c3)
-        d.append(c * c3 - s * c2)  # c4
+        w.append(math.cos(z) * c2 + math.sin(z) * c3)
+        d.append(profile.c4(float(z)))
     wb, db = w[-1], d[-1]
     depth = min(abs(wb), 0.8 * db)
     for u in np.linspace(0.0, math.pi, n_inner + 1)[1:-1]:
