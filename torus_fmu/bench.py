@@ -97,6 +97,17 @@ def _median_time(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(_timed(fn) for _ in range(repeats))
 
 
+def interleaved_medians(cases: Sequence[Callable[[], object]], repeats: int) -> list[float]:
+    """Median wall time (s) of each case, timed in ``repeats`` interleaved rounds (every
+    case once per round), so that a change of the machine's speed during the run shifts
+    all of them alike and their ratios hold."""
+    times: list[list[float]] = [[] for _ in cases]
+    for _ in range(repeats):
+        for ts, fn in zip(times, cases):
+            ts.append(_timed(fn))
+    return [statistics.median(ts) for ts in times]
+
+
 def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
     """Build an empty reference slave (pythonfmu, a doStep that does nothing).
 
@@ -175,20 +186,17 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
              for dt in (1e-3, 1e-2, 1e-1)]
     empty_slave = _Slave(empty)
     slaves = [_Slave(torus, START, instance=f"bench{i}") for i in range(len(cases))]
-    times: list[list[float]] = [[] for _ in range(len(cases) + 1)]
-
-    for _ in range(repeats):
-        times[0].append(_timed(lambda: empty_slave.run(n_empty, 1e-3, _const_inputs)) / n_empty)
-        for i, (_, inputs, dt, nsteps) in enumerate(cases):
-            times[i + 1].append(_timed(lambda s=slaves[i], n_=nsteps, d=dt, f=inputs:
-                                      s.run(n_, d, f)) / nsteps)
+    walls = interleaved_medians(
+        [lambda: empty_slave.run(n_empty, 1e-3, _const_inputs)]
+        + [lambda s=s, n_=nsteps, d=dt, f=inputs: s.run(n_, d, f)
+           for s, (_, inputs, dt, nsteps) in zip(slaves, cases)], repeats)
     for x in [empty_slave] + slaves:
         x.close()
-    t_empty = statistics.median(times[0])
+    t_empty = walls[0] / n_empty
     out: dict = {"rows": [], "empty_us_per_step": t_empty * 1e6}
     report(f"  empty slave: {t_empty * 1e6:.1f} us/doStep")
-    for (label, _, dt, _), ts in zip(cases, times[1:]):
-        per = statistics.median(ts)
+    for (label, _, dt, nsteps), wall in zip(cases, walls[1:]):
+        per = wall / nsteps
         row = {"inputs": label, "step_s": dt, "us_per_step": per * 1e6,
                "ms_per_sim_s": per / dt * 1e3, "ratio_to_empty": per / t_empty}
         out["rows"].append(row)
@@ -231,14 +239,12 @@ def bench_controller(fmu_dir: Path, size: dict, report: Callable[[str], None]) -
                   enumerate((twin_fmu, ctrl))]
         for x in slaves:
             x.initialize(**start)
-        times: list[list[float]] = [[], []]
-        for _ in range(size["repeats"]):
-            for i, x in enumerate(slaves):
-                times[i].append(_timed(lambda x=x: x.run(
-                    n, 1e-3, measured, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)) / n)
+        walls = interleaved_medians(
+            [lambda x=x: x.run(n, 1e-3, measured, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+             for x in slaves], size["repeats"])
         for x in slaves:
             x.close()
-    t_empty, t_ctrl = (statistics.median(ts) for ts in times)
+    t_empty, t_ctrl = (w / n for w in walls)
     out = {"empty_twin_us_per_step": t_empty * 1e6, "us_per_step": t_ctrl * 1e6,
            "ratio_to_empty_twin": t_ctrl / t_empty}
     report(f"  empty twin of the SteeringController: {t_empty * 1e6:.1f} us/doStep; "
@@ -372,18 +378,12 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
     with tempfile.TemporaryDirectory() as tmp:
         twins = [Unit(u.name, build_empty_slave(Path(tmp) / u.name, like=Path(u.fmu)),
                       dict(u.start_values)) for u in (torus, ctrl)]
-        walls: dict[str, list[float]] = {"closed loop": [], "empty twins": []}
-        last = {}  # the last result of each, for the closed loop's status
+        last = []  # the closed loop's results, for its status
 
-        def run(key: str, units: list) -> None:
-            last[key] = C.run(units, connections, span, 1e-3)
-
-        for _ in range(size["coupled_repeats"]):
-            for key, units in (("closed loop", [torus, ctrl]), ("empty twins", twins)):
-                walls[key].append(_timed(lambda k=key, u=units: run(k, u)))
-        status = last["closed loop"].status
-    wall = statistics.median(walls["closed loop"])
-    floor = statistics.median(walls["empty twins"])
+        wall, floor = interleaved_medians(
+            [lambda: last.append(C.run([torus, ctrl], connections, span, 1e-3)),
+             lambda: C.run(twins, connections, span, 1e-3)], size["coupled_repeats"])
+        status = last[-1].status
     steps = int(round(span / 1e-3))
     rtf = span / wall
     out = {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf, "status": status,

@@ -21,7 +21,6 @@ import math
 import shutil
 import subprocess
 import tempfile
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -99,18 +98,11 @@ def _per_step(cases: dict[str, tuple[_Loop, Callable]], n: int, repeats: int
               ) -> dict[str, float]:
     """Median seconds per step of each case (loop, inputs), the repeats interleaved so
     that a change of the machine's load hits every case alike."""
-    import gc
-    import statistics
+    from ..bench import interleaved_medians
 
-    times: dict[str, list[float]] = {k: [] for k in cases}
-    for _ in range(repeats):
-        for key, (loop, inputs) in cases.items():
-            us = loop.inputs_for(n, inputs)
-            gc.collect()
-            t0 = time.perf_counter()
-            loop.run(us, 1e-3)
-            times[key].append((time.perf_counter() - t0) / n)
-    return {k: statistics.median(v) for k, v in times.items()}
+    inputs = [(loop, loop.inputs_for(n, fn)) for loop, fn in cases.values()]  # (untimed)
+    runs = [lambda loop=loop, us=us: loop.run(us, 1e-3) for loop, us in inputs]
+    return {k: w / n for k, w in zip(cases, interleaved_medians(runs, repeats))}
 
 
 def _const(k: int) -> tuple[float, float]:
