@@ -361,29 +361,39 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
     Against the floor of the master: the same master, connections and start values with
     both FMUs replaced by empty twins (:func:`build_empty_slave` ``like=``), timed in
     interleaved rounds; the ratio of the medians is the closed loop's cost per step over
-    the master's and the FMI bridge's own.
+    the master's and the FMI bridge's own. Where the build made the native FMUs, the same
+    closed loop with them (same master) is timed in the same rounds.
     """
     import math as _math
 
     from . import systems as C
     from .cosim import Unit
+    from .native.build import native_dir
 
     span = size["coupled"]
     phi, theta_dot = C.FLAGSHIP_TURN
     op = C.green_turn(phi, theta_dot)
-    torus = C.torus_unit(fmu_dir, phi_start=phi + _math.radians(1.0),
-                         theta_dot_start=theta_dot, psi_dot_start=op["psi_dot"])
-    ctrl = C.controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
+    start = dict(phi_start=phi + _math.radians(1.0), theta_dot_start=theta_dot,
+                 psi_dot_start=op["psi_dot"])
+    refs = dict(phi_ref=phi, speed_ref=op["speed"])
+    torus = C.torus_unit(fmu_dir, **start)
+    ctrl = C.controller_unit(fmu_dir, **refs)
     connections = C.closed_loop(torus, ctrl)
+    native = native_dir(fmu_dir)
+    has_native = all((native / f"{n}.fmu").is_file()
+                     for n in ("RollingTorus", "SteeringController"))
     with tempfile.TemporaryDirectory() as tmp:
         twins = [Unit(u.name, build_empty_slave(Path(tmp) / u.name, like=Path(u.fmu)),
                       dict(u.start_values)) for u in (torus, ctrl)]
-        last = []  # the closed loop's results, for its status
-
-        wall, floor = interleaved_medians(
-            [lambda: last.append(C.run([torus, ctrl], connections, span, 1e-3)),
-             lambda: C.run(twins, connections, span, 1e-3)], size["coupled_repeats"])
-        status = last[-1].status
+        last: dict[str, list] = {"python": [], "native": []}  # results, for their status
+        cases = [lambda: last["python"].append(C.run([torus, ctrl], connections, span, 1e-3)),
+                 lambda: C.run(twins, connections, span, 1e-3)]
+        if has_native:
+            units = [C.torus_unit(native, **start), C.controller_unit(native, **refs)]
+            cases.append(lambda: last["native"].append(C.run(units, connections, span, 1e-3)))
+        walls = interleaved_medians(cases, size["coupled_repeats"])
+    wall, floor = walls[:2]
+    status = last["python"][-1].status
     steps = int(round(span / 1e-3))
     rtf = span / wall
     out = {"sim_s": span, "wall_s": wall, "faster_than_real_time": rtf, "status": status,
@@ -394,6 +404,16 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
     report(f"  same master, two empty twins: {floor:.2f} s wall, "
            f"{out['empty_twins_us_per_step']:.1f} us per step; closed loop "
            f"{wall / floor:.2f}x that")
+    if has_native:
+        nat = walls[2]
+        out["native"] = {"wall_s": nat, "faster_than_real_time": span / nat,
+                         "us_per_step": nat / steps * 1e6, "ratio_to_empty_twins": nat / floor,
+                         "status": last["native"][-1].status}
+        report(f"  same master, the native FMUs ({out['native']['status']}): {nat:.2f} s wall, "
+               f"{span / nat:.1f}x faster than real time, {nat / steps * 1e6:.1f} us per step, "
+               f"{nat / floor:.2f}x the empty twins")
+    else:
+        report("  same master, the native FMUs: not built (no C compiler at 'torus-fmu build')")
     return out
 
 

@@ -11,6 +11,6 @@ tests/native/; the interface is generated from the slaves' ``VARIABLES``
 
 from __future__ import annotations
 
-from .build import build_native, build_native_fmu, compiler
+from .build import build_native, build_native_fmu, compiler, native_dir
 
-__all__ = ["build_native", "build_native_fmu", "compiler"]
+__all__ = ["build_native", "build_native_fmu", "compiler", "native_dir"]

@@ -116,9 +116,9 @@ def _varying(k: int) -> tuple[float, float]:
 
 def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
     """The native rows; ``fmu_dir``: the build's dist (pythonfmu FMUs, native/ below)."""
-    from .build import build_host, build_native_fmu, compiler
+    from .build import build_host, build_native_fmu, compiler, native_dir
 
-    native = Path(fmu_dir) / "native" / "fmi2"
+    native = native_dir(fmu_dir)
     if compiler() is None or not (native / "RollingTorus.fmu").exists():
         report("  native FMUs not built (no C compiler when 'torus-fmu build' ran): skipped")
         return {"skipped": "no native FMUs"}

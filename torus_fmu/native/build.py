@@ -31,7 +31,7 @@ from ..fmu.base import Var
 from . import generate as gen
 
 __all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler", "fmi_headers",
-           "mingw_compiler"]
+           "mingw_compiler", "native_dir"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -250,6 +250,12 @@ def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
         raise RuntimeError(f"linking {out.name} failed:\n{' '.join(link)}\n{res.stderr}")
 
 
+def native_dir(dist: str | os.PathLike = "dist", version: int = 2) -> Path:
+    """``<dist>/native/fmi<version>``: where the build writes the native FMUs of an FMI
+    version (the one definition of that folder, for the sweeps and the benchmarks)."""
+    return Path(dist) / "native" / f"fmi{version}"
+
+
 def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
                      cc: str | None = None, windows: bool | None = None,
                      wheel: Mapping[str, float] | None = None,
@@ -274,7 +280,7 @@ def build_native_fmu(name: str, version: int, dest: str | Path = "dist", *,
     else:
         xml = gen.model_description_fmi3(model, nvars, token)
     headers = fmi_headers(version)
-    out_dir = Path(dest) / "native" / f"fmi{version}"
+    out_dir = native_dir(dest, version)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{name}.fmu"
     linux, win = PLATFORMS[version]

@@ -40,8 +40,6 @@ from .store import ResultStore
 
 __all__ = ["Sweep", "SweepRun", "native_fmu_dir", "run_sweep"]
 
-#: where the `native` build puts the native (C) FMI 2.0 FMUs, relative to the dist folder
-NATIVE_SUBDIR = Path("native") / "fmi2"
 
 
 @dataclass
@@ -89,8 +87,10 @@ class SweepRun:
 
 
 def native_fmu_dir(fmu_dir: str | os.PathLike = "dist") -> Path:
-    """``<fmu_dir>/native/fmi2``: the folder of the native FMUs."""
-    return Path(fmu_dir) / NATIVE_SUBDIR
+    """``<fmu_dir>/native/fmi2``: the folder of the native FMI 2.0 FMUs."""
+    from ..native.build import native_dir  # not at import: workers need no FMU build layer
+
+    return native_dir(fmu_dir, 2)
 
 
 def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool) -> FMUSet:
