@@ -43,7 +43,7 @@ body { font-family: sans-serif; margin: 0; background: #f4f6f8; color: #222;
 #panels { flex: 2; min-width: 0; position: relative; }
 .cursor { position: absolute; width: 2px; margin-left: -1px; background: #d62728;
           pointer-events: none; z-index: 10; }
-button { min-width: 5em; }
+#bar button { min-width: 5em; }  /* ours only: plotly's mode bar buttons are buttons too */
 </style></head><body>
 <div id="bar">
   <button id="play" title="play / pause (space)">&#9654; play</button>
@@ -347,7 +347,7 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
         panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
                                     mode="lines", line=dict(color="#444"), name="speed",
                                     showlegend=False), row=2, col=1)
-    panels.update_layout(margin=dict(l=50, r=20, t=30, b=40), paper_bgcolor="#f4f6f8",
+    panels.update_layout(margin=dict(l=50, r=20, t=50, b=40), paper_bgcolor="#f4f6f8",
                          uirevision="keep")
     panels.update_xaxes(range=[t0, t1] if t1 > t0 else None)
     panels.update_xaxes(title_text="time (s)", row=2, col=1)
