@@ -51,6 +51,7 @@ def _cli_sweep(dask_cluster, fmu_dir, out, *extra):
          "--no-progress", *extra], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "8 of 8 cases in the table" in proc.stderr
+    assert "size tiny is a smoke run" in proc.stdout  # its findings are not the study's
     return pd.read_parquet(out / "basin.parquet")
 
 

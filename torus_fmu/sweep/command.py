@@ -79,6 +79,9 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
         return 130
     if sweep.summary is not None and len(run.table):
         print(f"[{sweep.name}] {sweep.summary(run.table)}")
+        if args.size == "tiny":
+            print(f"[{sweep.name}] size tiny is a smoke run (a handful of short cases): its "
+                  "findings say that the sweep works, not what the study finds (--size full)")
     for p in [run.path, run.csv, *run.pictures]:
         if p is not None:
             print(p)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import sys
+import textwrap
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -362,13 +363,19 @@ class Renderer:
         d.multiline_text((x0, y0), text, font=self.font, fill=(20, 20, 20), spacing=int(4 * s))
         if end and run.status and run.status != "completed":
             note = f"run ended at t = {run.t[-1]:.2f} s: " + (run.message or run.status)
-            note = note[:80]
-            bx = d.textbbox((0, 0), note, font=self.font_small)
-            wdt = bx[2] - bx[0]
-            xn, yn = 0.5 * (o.width - wdt), 0.80 * h
-            d.rectangle([xn - pad, yn - pad, xn + wdt + pad, yn + (bx[3] - bx[1]) + pad],
+            # the whole message, wrapped to the frame (at most 4 lines)
+            per_char = max(1.0, d.textlength("m" * 20, font=self.font_small) / 20)
+            lines = textwrap.wrap(note, width=max(20, int(0.9 * o.width / per_char)))
+            if len(lines) > 4:
+                lines = lines[:3] + [lines[3][:-1] + "…"]
+            note = "\n".join(lines)
+            bx = d.multiline_textbbox((0, 0), note, font=self.font_small, spacing=int(3 * s))
+            wdt, hgt = bx[2] - bx[0], bx[3] - bx[1]
+            xn, yn = 0.5 * (o.width - wdt), min(0.80 * h, o.height - hgt - 3 * pad)
+            d.rectangle([xn - pad, yn - pad, xn + wdt + pad, yn + hgt + pad],
                         fill=(255, 255, 255), outline=(160, 16, 16))
-            d.text((xn, yn - bx[1]), note, font=self.font_small, fill=(160, 16, 16))
+            d.multiline_text((xn - bx[0], yn - bx[1]), note, font=self.font_small,
+                             fill=(160, 16, 16), spacing=int(3 * s))
         return np.asarray(im)
 
     def _draw_ground(self, cam: Camera, centre: np.ndarray) -> None:
