@@ -103,6 +103,11 @@ class MessageLog:
     _echoed: set = field(default_factory=set, repr=False)
 
     # ------------------------------------------------------------------ capture
+    def clear(self) -> None:
+        """Forget every message (and which were echoed): a new run starts here."""
+        self.messages.clear()
+        self._echoed.clear()
+
     def add(self, instance: str, status: int, category: str, text: str) -> None:
         """Record one message (and echo it when it is important or ``verbose``)."""
         msg = Message(instance, int(status), category, text)

@@ -639,8 +639,7 @@ class Master:
             log = self._kept_log
         else:
             log = self._messages if self._messages is not None else MessageLog()
-        log.messages.clear()
-        log._echoed.clear()
+        log.clear()
         return log
 
     def _check_unconnected(self, inputs: Mapping[str, Any],

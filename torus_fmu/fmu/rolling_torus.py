@@ -55,7 +55,7 @@ from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
 from torus_fmu.profiles import profile_from_parameters
 
 __all__ = ["RollingTorus", "DERIVED_OUTPUTS", "LOW_LOAD", "MONITOR_HYSTERESIS",
-           "PARAMETER_NAMES", "START_PARAMETERS", "STATE_OUTPUTS"]
+           "PARAMETER_NAMES", "START_PARAMETERS", "STATE_OUTPUTS", "slip_margin"]
 
 _HALF_PI = 0.5 * math.pi
 _WHEEL = PAPER_WHEEL  # names as the parameters
@@ -75,6 +75,17 @@ LOW_LOAD = 0.01
 MONITOR_HYSTERESIS = 0.01
 _MONITOR_EVENTS = ("slip", "slip_end")
 # (no classes besides the slave here: see the pythonfmu notes in torus_fmu.fmu.base)
+
+
+def slip_margin(tangential: float, normal: float, mu_road: float, low: float,
+                scale: float = 1.0) -> float:
+    """The validity monitor's criterion, in one place: ``min(scale mu_road F_normal -
+    |F_tangential|, scale F_normal - low)``: at ``scale = 1`` it is >= 0 where rolling
+    without slipping holds (``mu_required <= mu_road`` and ``F_normal >= low``) and an
+    episode starts where it stops being > 0; an episode ends where it is > 0 again at
+    ``scale = 1 - MONITOR_HYSTERESIS``. The event functions, the
+    ``no_slip`` output (and the native C model, ``stepper_slip_margin``) use it."""
+    return min(scale * mu_road * normal - tangential, scale * normal - low)
 
 
 def _castor(value: float) -> str | None:
@@ -325,12 +336,12 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         def g_slip(y, f):
             # > 0 while rolling without slipping is plausible: an episode starts at zero
             fl, ft, fn = force(y, f)
-            return min(mu_road * fn - math.hypot(fl, ft), fn - low)
+            return slip_margin(math.hypot(fl, ft), fn, mu_road, low)
 
         def g_slip_end(y, f):
             # > 0 during an episode; it ends inside the thresholds by the hysteresis
             fl, ft, fn = force(y, f)
-            return -min(keep * mu_road * fn - math.hypot(fl, ft), keep * fn - low)
+            return -slip_margin(math.hypot(fl, ft), fn, mu_road, low, keep)
 
         self._monitor = (
             Event("slip", g_slip, f"the no-slip assumption fails: mu_required reached "
@@ -486,10 +497,9 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         return False
 
     def _contact_summary(self, y: list) -> str:
-        fl, ft, fn = self.model.contact_force(y[0], y[5], y[6], y[7], self.tau_drive,
-                                              self.tau_steer)
-        mu = math.hypot(fl, ft) / fn if fn > 0.0 else math.inf
-        return f"mu_required = {mu:.6g}, mu_road = {self.mu_road!r}, F_normal = {fn:.6g} N"
+        out = self.model.outputs(y, self.tau_drive, self.tau_steer)
+        return (f"mu_required = {out['mu_required']:.6g}, mu_road = {self.mu_road!r}, "
+                f"F_normal = {out['F_normal']:.6g} N")
 
     def _monitor_switch(self, ev: Event, t: float, y: list) -> None:
         """An episode of the validity monitor starts or ends at ``t``: say so, and watch
@@ -533,8 +543,8 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
             self.__dict__.update(self.model.outputs(
                 [self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
                  self.psi_dot], *u))
-        self.no_slip = (self.mu_required <= self.mu_road
-                        and self.F_normal >= self._low_load)
+        self.no_slip = slip_margin(math.hypot(self.F_long, self.F_lat), self.F_normal,
+                                   self.mu_road, self._low_load) >= 0.0
 
     # ------------------------------------------------------------------ state
     def get_model_state(self) -> dict:

@@ -89,9 +89,8 @@ static const char *contact_summary(Instance *in, const Torus *t, const double *y
     double out[TORUS_N_DERIVED];
     char r[32];
     torus_outputs(t, y, V(tau_drive), V(tau_steer), NULL, out);
-    double fn = out[6], mu = fn > 0.0 ? hypot(out[4], out[5]) / fn : INFINITY;
-    snprintf(buf, len, "mu_required = %.6g, mu_road = %s, F_normal = %.6g N", mu,
-             py_repr(V(mu_road), r), fn);
+    snprintf(buf, len, "mu_required = %.6g, mu_road = %s, F_normal = %.6g N", out[7],
+             py_repr(V(mu_road), r), out[6]);
     return buf;
 }
 
@@ -196,13 +195,13 @@ void model_outputs(Instance *in) {
     torus_outputs(t, y, V(tau_drive), V(tau_steer), f, out);
     for (int i = 0; i < TORUS_N_DERIVED; i++) in->s.v[DERIVED_VR[i]] = out[i];
     for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = f[i];
-    /* RollingTorus.compute_outputs */
-    V(no_slip) = V(mu_required) <= V(mu_road) && V(F_normal) >= LOW_LOAD * V(m) * V(g);
-    /* the event indicators' locals (model_indicators): the contact force is F_long, F_lat,
-     * F_normal */
+    /* RollingTorus.compute_outputs; the event indicators' locals (model_indicators): the
+     * contact force is F_long, F_lat, F_normal */
     Monitor mon = monitor(in);
+    double tang = hypot(V(F_long), V(F_lat));
+    V(no_slip) = stepper_slip_margin(&mon, 1.0, tang, V(F_normal)) >= 0.0;
     V(phi_margin) = V(phi_max) - fabs(y[0]);
-    V(slip_margin) = stepper_monitor_margin(&mon, hypot(V(F_long), V(F_lat)), V(F_normal));
+    V(slip_margin) = stepper_monitor_margin(&mon, tang, V(F_normal));
 }
 
 static int outputs_finite(Instance *in, const Torus *t, const double *y) {

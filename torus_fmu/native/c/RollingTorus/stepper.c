@@ -74,18 +74,17 @@ double stepper_g_contact(const Torus *t, const double *y, const double *f) {
     return torus_normal_load(t, y[0], y[5], f[5]);
 }
 
-/* RollingTorus g_slip / g_slip_end from |F_tangential| and F_normal (same expressions,
- * same order of operations) */
+/* rolling_torus.slip_margin: the monitor's criterion (same expressions, same order of
+ * operations) */
+double stepper_slip_margin(const Monitor *mon, double scale, double tang, double fn) {
+    double a = scale * mon->mu_road * fn - tang, b = scale * fn - mon->low;
+    return b < a ? b : a;  /* Python's min(a, b) */
+}
+
+/* RollingTorus g_slip / g_slip_end from |F_tangential| and F_normal */
 double stepper_monitor_margin(const Monitor *mon, double tang, double fn) {
-    double a, b;
-    if (!mon->slipping) {
-        a = mon->mu_road * fn - tang;
-        b = fn - mon->low;
-        return b < a ? b : a;  /* Python's min(a, b) */
-    }
-    a = mon->keep * mon->mu_road * fn - tang;
-    b = mon->keep * fn - mon->low;
-    return -(b < a ? b : a);
+    return mon->slipping ? -stepper_slip_margin(mon, mon->keep, tang, fn)
+                         : stepper_slip_margin(mon, 1.0, tang, fn);
 }
 
 double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,

@@ -79,6 +79,7 @@ double stepper_g_contact(const Torus *t, const double *y, const double *f);
 double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
                          const double *f);
 /* the monitor's function from |F_tangential| and F_normal (N) */
+double stepper_slip_margin(const Monitor *mon, double scale, double tang, double fn);
 double stepper_monitor_margin(const Monitor *mon, double tang, double fn);
 
 #endif
