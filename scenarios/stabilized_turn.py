@@ -31,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from torus_fmu import systems
 from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, write_ssp
-from torus_fmu.systems import FLAGSHIP_TURN, green_turn
+from torus_fmu.systems import FLAGSHIP_KICK_DEG, FLAGSHIP_TURN, green_turn
 
 from . import _common as C
 
@@ -46,22 +47,12 @@ def operating_point() -> dict[str, float]:
     return green_turn(PHI, THETA_DOT)
 
 
-def flagship_units(fmu_dir: str | os.PathLike, disturbance_deg: float = 1.0
-                   ) -> tuple[Any, Any]:
-    """The torus at the turn with the roll kick (initial state as ``*_start`` parameters)
-    and the controller with the turn as its constant references."""
-    op = operating_point()
-    torus = C.torus_unit(fmu_dir, phi_start=PHI + math.radians(disturbance_deg),
-                         theta_dot_start=THETA_DOT, psi_dot_start=op["psi_dot"])
-    return torus, C.controller_unit(fmu_dir, phi_ref=PHI, speed_ref=op["speed"])
-
-
 def write_flagship_ssp(path: str | os.PathLike, fmu_dir: str | os.PathLike,
                        stop_time: float = 35.0, step_size: float = 0.005,
-                       disturbance_deg: float = 1.0) -> Any:
+                       disturbance_deg: float = FLAGSHIP_KICK_DEG) -> Any:
     """The closed loop as a self-contained SSP 1.0 file: both FMUs, connections by name,
     the parameter sets (the initial state and the references), the experiment."""
-    torus, ctrl = flagship_units(fmu_dir, disturbance_deg)
+    torus, ctrl = systems.flagship_units(fmu_dir, disturbance_deg)
     return write_ssp(path, [torus, ctrl], C.closed_loop(torus, ctrl), step_size,
                      stop_time=stop_time, system_name="StabilizedTurn",
                      description="RollingTorus + SteeringController: the unstable turn at "
@@ -97,7 +88,8 @@ def closed_loop_metrics(res: Any, speed_ref: float, t_hold: float = 5.0) -> dict
 
 
 def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "dist",
-        duration: float = 35.0, step_size: float = 0.005, disturbance_deg: float = 1.0,
+        duration: float = 35.0, step_size: float = 0.005,
+        disturbance_deg: float = FLAGSHIP_KICK_DEG,
         engines: bool = True, engine_duration: float | None = None,
         quiet: bool = False) -> dict[str, Any]:
     """Run open and closed loop for +- the disturbance; write ``stabilized_turn.csv``
@@ -109,7 +101,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     units: dict[str, list] = {}
     for sign in (+1.0, -1.0):
         key = "plus" if sign > 0 else "minus"
-        torus, ctrl = flagship_units(fmu_dir, sign * disturbance_deg)
+        torus, ctrl = systems.flagship_units(fmu_dir, sign * disturbance_deg)
         runs[f"open_{key}"] = C.run([torus], [], duration, step_size, inputs=C.NO_TORQUE)
         units[f"open_{key}"] = [torus]
         runs[f"closed_{key}"] = C.run([torus, ctrl], C.closed_loop(torus, ctrl), duration,

@@ -364,20 +364,12 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
     the master's and the FMI bridge's own. Where the build made the native FMUs, the same
     closed loop with them (same master) is timed in the same rounds.
     """
-    import math as _math
-
     from . import systems as C
     from .cosim import Unit
     from .native.build import native_dir
 
     span = size["coupled"]
-    phi, theta_dot = C.FLAGSHIP_TURN
-    op = C.green_turn(phi, theta_dot)
-    start = dict(phi_start=phi + _math.radians(1.0), theta_dot_start=theta_dot,
-                 psi_dot_start=op["psi_dot"])
-    refs = dict(phi_ref=phi, speed_ref=op["speed"])
-    torus = C.torus_unit(fmu_dir, **start)
-    ctrl = C.controller_unit(fmu_dir, **refs)
+    torus, ctrl = C.flagship_units(fmu_dir)
     connections = C.closed_loop(torus, ctrl)
     native = native_dir(fmu_dir)
     has_native = all((native / f"{n}.fmu").is_file()
@@ -389,7 +381,7 @@ def bench_coupled(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> d
         cases = [lambda: last["python"].append(C.run([torus, ctrl], connections, span, 1e-3)),
                  lambda: C.run(twins, connections, span, 1e-3)]
         if has_native:
-            units = [C.torus_unit(native, **start), C.controller_unit(native, **refs)]
+            units = list(C.flagship_units(native))
             cases.append(lambda: last["native"].append(C.run(units, connections, span, 1e-3)))
         walls = interleaved_medians(cases, size["coupled_repeats"])
     wall, floor = walls[:2]

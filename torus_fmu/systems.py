@@ -17,8 +17,10 @@ __all__ = [
     "CONTROLLER",
     "FLAGSHIP_TURN",
     "TORUS",
+    "FLAGSHIP_KICK_DEG",
     "closed_loop",
     "controller_unit",
+    "flagship_units",
     "green_turn",
     "run",
     "torus_unit",
@@ -30,6 +32,8 @@ CONTROLLER = "controller"
 
 #: (phi, theta_dot) of the flagship's unstable steady turn: 18 deg, 135 deg/s forward
 FLAGSHIP_TURN = (math.radians(18.0), -math.radians(135.0))
+#: the flagship's roll disturbance (deg): the wheel starts this far from the turn's roll
+FLAGSHIP_KICK_DEG = 1.0
 
 
 def torus_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
@@ -40,6 +44,19 @@ def torus_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
 def controller_unit(fmu_dir: str | os.PathLike, **start: float) -> Unit:
     """The SteeringController instance ``controller`` with start values (e.g. references)."""
     return Unit(CONTROLLER, find_fmu(fmu_dir, "SteeringController"), dict(start))
+
+
+def flagship_units(fmu_dir: str | os.PathLike, kick_deg: float = FLAGSHIP_KICK_DEG
+                   ) -> tuple[Unit, Unit]:
+    """The flagship system's units: the torus in the turn of :data:`FLAGSHIP_TURN` with
+    the roll kicked by ``kick_deg`` (initial state as ``*_start`` parameters), and the
+    controller with the turn as its constant references (the scenario, the SSP file and
+    the benchmarks run this one system)."""
+    phi, theta_dot = FLAGSHIP_TURN
+    op = green_turn(phi, theta_dot)
+    torus = torus_unit(fmu_dir, phi_start=phi + math.radians(kick_deg),
+                       theta_dot_start=theta_dot, psi_dot_start=op["psi_dot"])
+    return torus, controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
 
 
 def closed_loop(torus: Unit, controller: Unit) -> list[tuple[str, str]]:

@@ -165,13 +165,13 @@ def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> di
             d = Path(tmp) / name
             shutil.unpack_archive(str(native / f"{name}.fmu"), d, "zip")
             dirs.append(str(d))
-        from ..systems import FLAGSHIP_TURN, green_turn
+        from ..systems import flagship_units
 
-        PHI, THETA_DOT = FLAGSHIP_TURN  # noqa: N806 - the paper's symbols
-        op = green_turn(PHI, THETA_DOT)
-        args = [str(exe), *dirs, repr(PHI + math.radians(1.0)), repr(THETA_DOT),
-                repr(op["psi_dot"]), repr(PHI), repr(op["speed"]), repr(host_span), "0.001",
-                repr(min(5.0, host_span))]
+        torus, ctrl = flagship_units(native)  # the host takes their start values
+        ts, cs = torus.start_values, ctrl.start_values
+        args = [str(exe), *dirs, repr(ts["phi_start"]), repr(ts["theta_dot_start"]),
+                repr(ts["psi_dot_start"]), repr(cs["phi_ref"]), repr(cs["speed_ref"]),
+                repr(host_span), "0.001", repr(min(5.0, host_span))]
         runs = []
         for _ in range(repeats):
             res = subprocess.run(["env", "-i", *args], capture_output=True, text=True,

@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import math
 import tempfile
 import time
 from collections.abc import Callable
@@ -28,11 +27,7 @@ def bench_viewer(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -
     from .video import Options, render_video
 
     span = SPANS[size_name]
-    phi, theta_dot = C.FLAGSHIP_TURN
-    op = C.green_turn(phi, theta_dot)
-    torus = C.torus_unit(fmu_dir, phi_start=phi + math.radians(1.0), theta_dot_start=theta_dot,
-                         psi_dot_start=op["psi_dot"])
-    ctrl = C.controller_unit(fmu_dir, phi_ref=phi, speed_ref=op["speed"])
+    torus, ctrl = C.flagship_units(fmu_dir)
     res = C.run([torus, ctrl], C.closed_loop(torus, ctrl), span, 0.005)
     out: dict = {"sim_s": span}
     with tempfile.TemporaryDirectory() as tmp:
