@@ -656,8 +656,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", choices=["tiny", "full"], default="full", help="problem size")
     p.add_argument("--out", default="bench/results", help="output folder (bench/results)")
     p.add_argument("--only", action="append", default=[], metavar="SECTION",
-                   help="run only this section (repeatable): floor, controller, physics, "
-                        "accuracy, coupled, native, scaling, stability_chart, sweep, viewer")
+                   help="run only this section (repeatable; an unknown name lists the "
+                        "sections)")
 
     p = add("docs", cmd_docs, "build the documentation site offline into docs/_build/html "
             "(warnings are errors; executes the example notebooks)")
