@@ -123,17 +123,46 @@ static int not_scalars(fmi3Instance instance, const char *f, size_t nValues, siz
     return 1;
 }
 
+/* The independent variable `time` (value reference N_VARS, after the model's variables;
+ * modelDescription.xml declares it): its value is the instance's current time wherever
+ * getting is allowed; it cannot be set (fmi3SetTime in Model Exchange). */
+#define VR_TIME ((fmi3ValueReference)N_VARS)
+
+static int asks_time(const fmi3ValueReference vr[], size_t n) {
+    if (!vr) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] == VR_TIME) return 1;
+    return 0;
+}
+
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
     if (not_scalars(instance, "fmi3GetFloat64", nValues, nValueReferences)) return fmi3Error;
-    return ST(layer_get(IN, T_REAL, "fmi3GetFloat64", valueReferences, nValueReferences,
-                        values));
+    if (!asks_time(valueReferences, nValueReferences) || !values)
+        return ST(layer_get(IN, T_REAL, "fmi3GetFloat64", valueReferences, nValueReferences,
+                            values));
+    /* the model's variables one by one through the layer, `time` from the instance */
+    if (layer_allowed(IN, F_GET, "fmi3GetFloat64")) return fmi3Error;
+    for (size_t i = 0; i < nValueReferences; i++) {
+        if (valueReferences[i] == VR_TIME) values[i] = IN->s.time;
+        else if (layer_get(IN, T_REAL, "fmi3GetFloat64", &valueReferences[i], 1, &values[i]))
+            return fmi3Error;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[],
                           size_t nValues) {
     if (not_scalars(instance, "fmi3SetFloat64", nValues, nValueReferences)) return fmi3Error;
+    if (asks_time(valueReferences, nValueReferences)) {
+        if (layer_allowed(IN, F_SET, "fmi3SetFloat64")) return fmi3Error;
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3SetFloat64: time (value reference %u) is the "
+                  "independent variable: it cannot be set (Model Exchange: fmi3SetTime; "
+                  "Co-Simulation: fmi3DoStep advances it); no value of this call was set",
+                  (unsigned)VR_TIME);
+        return fmi3Error;
+    }
     return ST(layer_set(IN, T_REAL, "fmi3SetFloat64", valueReferences, nValueReferences,
                         values));
 }
