@@ -17,8 +17,6 @@ import math
 import os
 import shutil
 import subprocess
-import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -193,25 +191,20 @@ def _c_compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 
 
-def libpython_preload() -> dict[str, str]:
-    """The environment a non-Python host needs for pythonfmu FMUs: libpython preloaded
-    (the FMU binary does not link it) and PYTHONHOME of that interpreter."""
-    lib = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    if not lib.is_file():
-        pytest.skip(f"this Python has no shared libpython ({lib}): a C host cannot load "
-                    "pythonfmu FMUs")
-    return {"LD_PRELOAD": str(lib), "PYTHONHOME": sys.base_prefix}
-
-
 def test_c_program_drives_the_ssp_through_libcosim_c_library(flagship, built_fmus, tmp_path):
-    """``ssp_host.c`` links libcosimc from the libcosimpy wheel; no Python in the process
-    except the interpreter the pythonfmu FMUs run in (preloaded, see docs/cosim.md)."""
+    """``ssp_host.c`` links libcosimc from the libcosimpy wheel and runs under ``env -i``:
+    no Python in the process except the interpreter the pythonfmu FMUs' loader starts
+    (torus_fmu.fmu.loader; no LD_PRELOAD, no PYTHONHOME)."""
     import libcosimpy
     from fmpy import read_model_description
+
+    from torus_fmu.fmu.loader import python_install
 
     cc = _c_compiler()
     if cc is None:
         pytest.skip("no C compiler (cc/gcc) on this machine")
+    if python_install() is None:
+        pytest.skip("this Python has no shared libpython: a C host cannot load pythonfmu FMUs")
     libdir = Path(libcosimpy.__file__).parent / "libcosimc"
     exe = tmp_path / "ssp_host"
     subprocess.run([cc, "-O1", "-Wall", "-Werror", "-o", str(exe),
@@ -220,11 +213,7 @@ def test_c_program_drives_the_ssp_through_libcosim_c_library(flagship, built_fmu
     vr = {v.name: v.valueReference for v in read_model_description(
         str(built_fmus["RollingTorus"].fmu)).modelVariables}
     args = [str(exe), str(flagship), str(int(round(STOP / 0.005))), "torus", str(vr["phi"])]
-    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME")}
-    bare = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
-    assert bare.returncode == 2 and "undefined symbol" in bare.stdout + bare.stderr
-    out = subprocess.run(args, env={**env, **libpython_preload()}, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run(["env", "-i", *args], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     rows = np.array([[float(x) for x in ln.split(",")]
                      for ln in out.stdout.splitlines()[1:]])

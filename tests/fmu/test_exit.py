@@ -126,11 +126,14 @@ def test_the_exit_handler_is_registered_once_per_loaded_binary(fmus):
             module = (d / "resources" / "slavemodule.txt").read_text().split()[0]
             package = sys.modules[module].FmuSlaveBase.__module__.split(".")[0]
             compat = sys.modules[f"{package}.fmu.pythonfmu_compat"]
-            binary = next((d / "binaries" / "linux64").glob("*.so"))
+            # pythonfmu's binary, behind our loader (torus_fmu.fmu.loader)
+            binary = d / "binaries" / "linux64" / compat.PYTHONFMU_BINARY
             st = binary.stat()
             assert (st.st_dev, st.st_ino) in compat._EXIT_FIXED
+            model = next(s for s in slaves if s.slave.unzipDirectory == str(d)).md \
+                .coSimulation.modelIdentifier
             assert compat.install_exit_fix(str(d / "resources"),
-                                           binary.stem) is True  # again: a no-op
+                                           model) is True  # again: a no-op
             mine = [k for k in compat._EXIT_FIXED if k == (st.st_dev, st.st_ino)]
             assert len(mine) == 1
     finally:

@@ -336,7 +336,7 @@ def build_fmu(spec: FmuSpec, dest: str | Path = "dist", *, cross_check: bool = T
                                   "tolerance": de.get("tolerance")}
             _rewrite_zip(Path(built), fmu_path, lambda xml: complete_model_description(
                 xml, cls.VARIABLES, default_experiment=default_experiment,
-                description=getattr(cls, "DESCRIPTION", None)))
+                description=getattr(cls, "DESCRIPTION", None)), spec.model_name, say)
     finally:
         sys.path[:] = before_path
         for name in set(sys.modules) - before_modules:
@@ -350,14 +350,24 @@ def build_fmu(spec: FmuSpec, dest: str | Path = "dist", *, cross_check: bool = T
     return BuildResult(spec, fmu_path, package, module, cc_dir)
 
 
-def _rewrite_zip(src: Path, dst: Path, fix_xml: Callable[[bytes], bytes]) -> None:
+def _rewrite_zip(src: Path, dst: Path, fix_xml: Callable[[bytes], bytes],
+                 model_identifier: str, say: Callable[[str], None]) -> None:
+    """Copy pythonfmu's archive with the completed modelDescription.xml and our loader in
+    front of its Linux binary (:mod:`torus_fmu.fmu.loader`: C hosts load the FMU)."""
+    from ..native.build import compiler
+    from .loader import install_loader
+
+    with zipfile.ZipFile(src) as zin:
+        infos = zin.infolist()
+        entries = {i.filename: zin.read(i.filename) for i in infos}
+    entries["modelDescription.xml"] = fix_xml(entries["modelDescription.xml"])
+    why = install_loader(entries, model_identifier, compiler())
+    if why:
+        say(f"{dst.name}: pythonfmu's binary kept, C hosts need libpython preloaded ({why})")
     tmp = dst.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = fix_xml(data)
-            zout.writestr(item.filename, data)
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name, data in entries.items():
+            zout.writestr(name, data)
     tmp.replace(dst)
 
 

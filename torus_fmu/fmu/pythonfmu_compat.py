@@ -70,7 +70,7 @@ from typing import Any, ClassVar
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["CompatSlave", "install_exit_fix"]
+__all__ = ["PYTHONFMU_BINARY", "CompatSlave", "install_exit_fix"]
 
 #: (id of the defining module namespace, qualname) -> slave class (see _SlaveMeta)
 _DEFINED: dict[tuple[int, str], type] = {}
@@ -115,21 +115,27 @@ class _SlaveMeta(type(Fmi2Slave)):
         return cls
 
 
+#: pythonfmu's binary in our FMUs, beside the loader that is binaries/linux64/<model>.so
+#: (torus_fmu.fmu.loader); an FMU without the loader has it as <model>.so
+PYTHONFMU_BINARY = "libpythonfmu-export.so"
+
+
 def _binary_of(resources: str, model: str) -> str | None:
-    """Path of the FMU binary that loaded this slave: ``<unzipdir>/binaries/linux64/
-    <model>.so`` beside the resources folder, else a mapped file of that name."""
+    """Path of pythonfmu's binary that loaded this slave: ``<unzipdir>/binaries/linux64/
+    libpythonfmu-export.so`` (or ``<model>.so``) beside the resources folder, else a
+    mapped file of that name."""
     if not sys.platform.startswith("linux"):
         return None  # the use after free is in the Linux destructor (see the module doc)
-    name = f"{model}.so"
+    names = (PYTHONFMU_BINARY, f"{model}.so")
     candidates = []
     if isinstance(resources, str) and resources:
-        candidates.append(os.path.join(os.path.dirname(os.path.abspath(resources)),
-                                       "binaries", "linux64", name))
+        candidates += [os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries",
+                                    "linux64", name) for name in names]
     try:
         with open("/proc/self/maps") as maps:
             for line in maps:
                 path = line.rstrip("\n").split(None, 5)[-1]
-                if path.endswith("/" + name) and path not in candidates:
+                if any(path.endswith("/" + n) for n in names) and path not in candidates:
                     candidates.append(path)
     except OSError:
         pass
