@@ -76,6 +76,29 @@ def test_the_flagship_ssp_is_standard_and_self_contained(flagship):
     assert not {"phi", "theta_dot", "psi_dot"} & set(torus)
 
 
+def test_one_scenario_one_parameter_set_name(flagship):
+    """Every .ssv of the scenario's SSP is a ParameterSet named after the scenario, so an
+    engine that applies component sets by one name per run (and ignores system-level
+    bindings, the OSP convention) applies all of them when given that name: the component
+    sets alone hold the run (the master reading the SSP that way holds the turn, step for
+    step as with every binding). Under another name (the old per-component ones) nothing
+    applies and the wheel, at the defaults, never reaches the turn."""
+    from torus_fmu.cosim.ssp import parameter_set_names
+
+    assert set(parameter_set_names(flagship).values()) == {"StabilizedTurn"}
+    assert len(parameter_set_names(flagship)) == 3
+    full = run_ssp_master(flagship, record=["torus.phi"])
+    named = run_ssp_master(flagship, record=["torus.phi"], parameter_set="StabilizedTurn")
+    assert named.ok and roll_error_after_5s_deg(named.time, named["torus.phi"]) < BAND_DEG
+    np.testing.assert_array_equal(named["torus.phi"], full["torus.phi"])
+    from torus_fmu.cosim.master import UnconnectedInputWarning
+
+    with pytest.warns(UnconnectedInputWarning, match="controller.phi_ref"):
+        other = run_ssp_master(flagship, stop_time=0.5, record=["torus.phi"],
+                               parameter_set="torus")
+    assert abs(other["torus.phi"][0]) < 1e-12
+
+
 def test_libcosim_own_loader_holds_the_turn(flagship, capfd):
     """libcosimpy's ``from_ssp_file`` with nothing but the path: the step from the SSP's
     algorithm annotation, the parameter sets applied by libcosim itself. It used to warn

@@ -47,10 +47,13 @@ __all__ = ["ENGINES", "compare_engines", "compare_results", "run_ssp", "run_ssp_
 
 def run_ssp_master(ssp_path: str | os.PathLike, stop_time: float | None = None,
                    step_size: float | None = None, ordering: str = "jacobi",
-                   record: Sequence[str] | None = None) -> CoSimResult:
-    """Run an SSP with :class:`Master` (its components, connections, parameter sets, step)."""
+                   record: Sequence[str] | None = None,
+                   parameter_set: str | None = None) -> CoSimResult:
+    """Run an SSP with :class:`Master` (its components, connections, parameter sets, step);
+    with ``parameter_set``, only the component sets of that name (the OSP convention, see
+    :func:`~torus_fmu.cosim.ssp.read_ssp`)."""
     with tempfile.TemporaryDirectory(prefix="torus_ssp_") as tmp:
-        c = read_ssp(ssp_path, tmp)
+        c = read_ssp(ssp_path, tmp, parameter_set)
         h, stop = c.run_settings(step_size, stop_time)
         with Master(c.units, c.connections, h, ordering=ordering) as m:
             res = m.simulate(stop, start_time=c.start_time, record=record)

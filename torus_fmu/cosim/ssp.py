@@ -16,6 +16,16 @@
   ``parameter_set``). Both are written from the same values; :func:`read_ssp` refuses an
   archive where they disagree.
 
+One scenario, one parameter-set name: every ``.ssv`` is a ``ParameterSet`` named after
+the system (the scenario, e.g. ``StabilizedTurn``). SSP engines of the OSP convention
+apply component bindings only through one parameter-set name chosen per run and ignore
+system-level bindings; with one name for all of them, choosing the scenario's name
+applies every component's set, and the component sets alone hold everything the run
+needs (``read_ssp(..., parameter_set=name)`` reads an archive that way). The system-level
+set is kept for fmpy.ssp, which applies no binding of the archive itself and takes one
+hierarchical ``parameter_set``: it is the one file such a user reads
+(:func:`fmpy_arguments`); it repeats the component sets and is checked against them.
+
 Connectors are listed only for connected variables: ``fmpy.ssp`` sets every input
 connector from its connections each step (starting at 0), so an input given a constant
 value by a parameter set must not be a connector. Every file validates against the SSP
@@ -36,7 +46,8 @@ from typing import Any
 
 from .master import Unit, split_name
 
-__all__ = ["NS", "SSPContents", "fmpy_arguments", "read_ssp", "validate_ssp", "write_ssp"]
+__all__ = ["NS", "SSPContents", "fmpy_arguments", "parameter_set_names", "read_ssp",
+           "validate_ssp", "write_ssp"]
 
 #: XML namespaces of SSP 1.0 and of the OSP annotation
 NS = {
@@ -172,8 +183,8 @@ def write_ssp(path: str | os.PathLike, units: Sequence[Unit],
         for fmu_path, base in sources.items():
             z.write(fmu_path, "resources/" + base)
         for u in units:
-            if typed[u.name]:
-                z.writestr(f"resources/{u.name}.ssv", _ssv(u.name, typed[u.name]))
+            if typed[u.name]:   # named after the scenario (see the module doc)
+                z.writestr(f"resources/{u.name}.ssv", _ssv(system_name, typed[u.name]))
         if any(typed.values()):
             z.writestr(f"resources/{system_name}.ssv", _ssv(
                 system_name, [(f"{u}.{n}", k, v) for u, vals in typed.items()
@@ -240,27 +251,41 @@ def _read_ssv(data: bytes) -> dict[str, Any]:
     return out
 
 
-def _bindings(element: ET.Element, z: zipfile.ZipFile) -> tuple[dict[str, Any], str | None]:
+def _bindings(element: ET.Element, z: zipfile.ZipFile, name: str | None = None
+              ) -> tuple[dict[str, Any], str | None]:
+    """The values bound to ``element`` and the archive name of its last ``.ssv``; with
+    ``name``, only the parameter sets of that name."""
     values: dict[str, Any] = {}
     source = None
     for b in element.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         prefix = b.get("prefix", "")
         if b.get("source") is not None:
-            source = b.get("source")
-            data = _read_ssv(z.read(source))
+            ps = ET.fromstring(z.read(b.get("source")))
         else:
             ps = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
-            data = _read_ssv(ET.tostring(ps)) if ps is not None else {}
-        values.update({prefix + k: v for k, v in data.items()})
+        if ps is None or (name is not None and ps.get("name") != name):
+            continue
+        source = b.get("source", source)
+        values.update({prefix + k: v for k, v in _read_ssv(ET.tostring(ps)).items()})
     return values, source
 
 
-def read_ssp(ssp_path: str | os.PathLike, extract_to: str | os.PathLike) -> SSPContents:
+def parameter_set_names(ssp_path: str | os.PathLike) -> dict[str, str]:
+    """Archive name -> ``ParameterSet`` name of every ``.ssv`` of the archive."""
+    with zipfile.ZipFile(ssp_path) as z:
+        return {n: ET.fromstring(z.read(n)).get("name") for n in z.namelist()
+                if n.endswith(".ssv")}
+
+
+def read_ssp(ssp_path: str | os.PathLike, extract_to: str | os.PathLike,
+             parameter_set: str | None = None) -> SSPContents:
     """Unpack an SSP into ``extract_to`` and read it (validated against the SSP 1.0 schemas).
 
     The start values of a component are its own bindings; the system's bindings
     (hierarchical names ``<unit>.<name>``) add to them, and a value given differently in
-    both is an error.
+    both is an error. With ``parameter_set``, read it as an SSP engine of the OSP
+    convention does: only the component bindings of parameter sets of that name, no
+    system-level binding.
     """
     problems = validate_ssp(ssp_path)
     if problems:
@@ -270,10 +295,10 @@ def read_ssp(ssp_path: str | os.PathLike, extract_to: str | os.PathLike) -> SSPC
         z.extractall(root_dir)
         root = ET.fromstring(z.read(_SSD))
         system = root.find("ssd:System", NS)
-        sys_values, sys_source = _bindings(system, z)
+        sys_values, sys_source = _bindings(system, z) if parameter_set is None else ({}, None)
         units = []
         for comp in system.iterfind("ssd:Elements/ssd:Component", NS):
-            values, _ = _bindings(comp, z)
+            values, _ = _bindings(comp, z, parameter_set)
             name = comp.get("name")
             for q, v in sys_values.items():
                 un, vn = split_name(q)
