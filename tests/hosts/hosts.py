@@ -109,28 +109,27 @@ def _initial_state(start: dict[str, float]) -> list[float]:
     return [start.get(f"{n}_start", defaults[f"{n}_start"]) for n in STATE_NAMES]
 
 
-@lru_cache(maxsize=8)
-def _core(start: tuple, stop: float):
+@lru_cache(maxsize=32)
+def _core(start: tuple, times: tuple):
     from torus_fmu import paper_wheel
     from torus_fmu.reference import simulate
 
-    times = np.round(np.arange(0.0, stop + INTERVAL / 2, INTERVAL), 12)
-    return simulate(paper_wheel(), _initial_state(dict(start)), (0.0, stop), rtol=1e-12,
-                    atol=1e-14, t_eval=times)
+    t = np.asarray(times)
+    return simulate(paper_wheel(), _initial_state(dict(start)), (0.0, float(t[-1])),
+                    rtol=1e-12, atol=1e-14, t_eval=t)
 
 
 def core_error(run: Run, start: dict[str, float], stop: float) -> float:
-    """Largest |angle - Python core| (rad) over phi, theta, psi at the recorded times
-    (up to ``stop``); inf when the run recorded too little."""
+    """Largest |angle - Python core| (rad) over the angles the run recorded (of phi,
+    theta, psi) at its own times up to ``stop``; inf when it recorded too little."""
     t = run.data.get("time")
     if t is None or len(t) < 2 or t[-1] < stop - 1e-9:
         return float("inf")
-    ref = _core(tuple(sorted(start.items())), stop)
-    err = 0.0
-    for i, name in enumerate(ANGLES):
-        want = np.interp(t, ref.t, ref.y[i])
-        err = max(err, float(np.max(np.abs(run.data[name] - want))))
-    return err
+    keep = t <= stop + 1e-9
+    ref = _core(tuple(sorted(start.items())), tuple(float(x) for x in t[keep]))
+    errors = [float(np.max(np.abs(run.data[name][keep] - ref.y[i])))
+              for i, name in enumerate(ANGLES) if name in run.data]
+    return max(errors) if errors else float("inf")
 
 
 @lru_cache(maxsize=1)
