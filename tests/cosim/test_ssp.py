@@ -73,3 +73,17 @@ def test_ssp_validation_and_disagreeing_parameter_sets_are_reported(loop_fmus, t
             out.writestr(n, data)
     problems = validate_ssp(broken)
     assert problems and problems[0].startswith("resources/ctrl.ssv:")
+
+
+def test_ssp_unconnected_outputs_are_connectors_that_fmpy_ssp_records(loop_fmus, tmp_path):
+    """``outputs=`` lists outputs nothing is connected to as connectors: fmpy.ssp records
+    connectors only, so a unit alone is recorded; anything but an output is refused."""
+    from torus_fmu.cosim import run_ssp_fmpy
+
+    units, _ = loop(loop_fmus, x0=0.7)
+    ssp = write_ssp(tmp_path / "alone.ssp", units[:1], [], H, stop_time=0.1,
+                    outputs=["plant.x"])
+    res = run_ssp_fmpy(ssp)
+    assert "plant.x" in res.names and res["plant.x"][0] != 0.0
+    with pytest.raises(ValueError, match="plant.u is not an output of plant"):
+        write_ssp(tmp_path / "bad.ssp", units[:1], [], H, stop_time=0.1, outputs=["plant.u"])

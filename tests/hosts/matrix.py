@@ -85,8 +85,8 @@ class Context:
             return write_ssp(self.work / f"single_{kind}.ssp",
                              [Unit("torus", self.fmus(kind), {**H.TURN, "tau_drive": 0.0,
                                                                "tau_steer": 0.0})], [],
-                             H.INTERVAL,
-                             stop_time=H.TURN_STOP, system_name="Turn")
+                             H.INTERVAL, stop_time=H.TURN_STOP, system_name="Turn",
+                             outputs=[f"torus.{a}" for a in H.ANGLES])
         return self.once(f"ssp_{kind}", make)
 
     def ssp_host(self) -> Path | None:
@@ -141,8 +141,6 @@ class Context:
 FMI3_NOT_IN_CHECKER = "the Compliance Checker covers FMI 1.0/2.0 only"
 NOT_LIBCOSIM = "libcosim (libcosimpy 0.0.6) loads FMI 1.0/2.0 Co-Simulation only"
 CS_ENGINE = "a Co-Simulation engine (the row is Model Exchange)"
-NOT_FMPY_SSP = ("fmpy.ssp records connectors only (a wheel alone has none); "
-                "see the SSP row")
 
 
 def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
@@ -175,7 +173,7 @@ def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
         if iface == "me":
             cell.figure += " (its explicit Euler, h = 1 ms)"
         return cell
-    if iface == "me" and col != "fmpy.ssp":
+    if iface == "me":
         return na(CS_ENGINE) if col != "C host under wine" else na(
             "the test host drives Co-Simulation")
     if kind == "fmi3" and col in ("libcosim C library", "libcosimpy"):
@@ -191,8 +189,13 @@ def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
 
         res = run_ssp_libcosim(ctx.single_ssp(kind), record=[f"torus.{a}" for a in H.ANGLES])
         return error_cell(_result(res), 1e-6, what="turn (SSP of the wheel)")
+    if kind == "fmi3" and col == "fmpy.ssp":
+        return na("fmpy.ssp instantiates FMI 1.0/2.0 only")
     if col == "fmpy.ssp":
-        return na(NOT_FMPY_SSP if iface == "cs" else CS_ENGINE)
+        from torus_fmu.cosim import run_ssp_fmpy
+
+        res = run_ssp_fmpy(ctx.single_ssp(kind))
+        return error_cell(_result(res), 1e-6, what="turn (SSP of the wheel)")
     if col == "project master":
         if kind == "fmi3":
             return na("the master runs FMI 2.0")

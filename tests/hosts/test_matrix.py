@@ -22,7 +22,6 @@ NOT_APPLICABLE = {
                                        "libcosimpy", "fmpy.ssp", "project master")} | {
     ("flagship SSP", c) for c in ("fmpy", "fmusim", "FMU Compliance Checker",
                                   "C host under wine")} | {
-    (r, "fmpy.ssp") for r in ("pythonfmu FMI 2.0 CS", "native FMI 2.0 CS")} | {
     ("pythonfmu FMI 2.0 CS", "C host under wine")}
 
 

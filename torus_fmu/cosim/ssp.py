@@ -107,8 +107,12 @@ def _ssv(name: str, values: Iterable[tuple[str, str, Any]]) -> bytes:
 def write_ssp(path: str | os.PathLike, units: Sequence[Unit],
               connections: Iterable[tuple[str, str]], step_size: float,
               stop_time: float | None = None, start_time: float = 0.0,
-              system_name: str = "TorusSystem", description: str = "") -> Path:
-    """Write the coupled system as an SSP 1.0 archive (see the module doc); its path."""
+              system_name: str = "TorusSystem", description: str = "",
+              outputs: Iterable[str] = ()) -> Path:
+    """Write the coupled system as an SSP 1.0 archive (see the module doc); its path.
+
+    ``outputs`` (``"<unit>.<variable>"``) are listed as output connectors though nothing
+    is connected to them: what engines that record connectors (fmpy.ssp) then record."""
     from fmpy import read_model_description
 
     path = Path(path)
@@ -121,6 +125,11 @@ def write_ssp(path: str | os.PathLike, units: Sequence[Unit],
         (su, sv), (du, dv) = split_name(src), split_name(dst)
         used[su][sv] = "output"
         used[du][dv] = "input"
+    for q in outputs:
+        un, vn = split_name(q)
+        if vn not in variables[un] or variables[un][vn].causality != "output":
+            raise ValueError(f"{q} is not an output of {un}")
+        used[un].setdefault(vn, "output")
     typed: dict[str, list[tuple[str, str, Any]]] = {}
     for u in units:
         typed[u.name] = []
