@@ -16,10 +16,11 @@ from typing import Any
 import numpy as np
 
 from torus_fmu import plotting
-from torus_fmu.cli import finite as number
-from torus_fmu.cli import positive
+from torus_fmu.arguments import ArgumentParser, CLIError, positive
+from torus_fmu.arguments import finite as number
 from torus_fmu.cosim import CoSimResult, FMUNotFoundError, Unit
 from torus_fmu.messages import EXIT_STATUS
+from torus_fmu.scenario_registry import written_paths
 from torus_fmu.systems import (
     CONTROLLER,
     TORUS,
@@ -28,7 +29,7 @@ from torus_fmu.systems import (
     run,
     torus_unit,
 )
-from torus_fmu.viewer.command import add_view_options, views_for
+from torus_fmu.viewer.command import add_view_options, require_views, views_for
 
 __all__ = [
     "CONTROLLER",
@@ -70,7 +71,7 @@ def arg_parser(doc: str | None, duration: float, step: float,
                prog: str | None = None) -> argparse.ArgumentParser:
     """The command line every scenario shares: ``--out``, ``--dist``, ``--duration``,
     ``--step`` (each scenario adds its own options: every argument of its ``run``)."""
-    p = argparse.ArgumentParser(prog=prog,
+    p = ArgumentParser(prog=prog,
                                 description=(doc or "").splitlines()[0] if doc else None,
                                 epilog="Exit status: 0 done, 2 bad arguments or FMUs not "
                                        "built, 3 a run the scenario needs ended early.")
@@ -144,12 +145,17 @@ def execute(parser: argparse.ArgumentParser, run_fn: Any, args: Any = None,
     import sys
 
     try:
+        if args is not None:  # before the run: a missing extra is said at once
+            require_views(video=args.animate, html=args.html)
         summary = run_fn(**kwargs)
-    except (FMUNotFoundError, ValueError) as err:
+    except (FMUNotFoundError, ValueError, CLIError) as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
+    for path in written_paths(summary):  # what the run wrote, one path a line
+        print(path)
     if args is not None:
-        views(args, summary)  # --animate / --html
+        for path in views(args, summary):  # --animate / --html
+            print(path)
     return EXIT_STATUS.get(summary.get("status", "completed"), 0)
 
 

@@ -68,18 +68,42 @@ def test_build_writes_both_fmus_and_validate_finds_no_problems(work):
     # the failure cases of the "failures speak" requirement: one line, exit status 2
     (("simulate", "--start", "speed=5"), "speed is a calculated output"),
     (("simulate", "--start", "m=5deg"), "m is in kg, so 'deg' does not apply"),
-    (("simulate", "--start", "phi=5deg/s"), "phi is in rad, so 'deg/s' does not apply"),
+    (("simulate", "--start", "phi_start=5deg/s"),
+     "phi_start is in rad, so 'deg/s' does not apply"),
     (("simulate", "--input", "tau_drive=1deg"), "tau_drive is in N.m"),
     (("simulate", "--output", "foo"), "--output foo: no such variable"),
     (("stability", "--n-speeds", "0"), "must be at least 2"),
     (("stability", "--n-speeds", "-3"), "must be at least 2"),
+    # what a newcomer tripped on (issue 26): old-style state names are refused as fmpy
+    # refuses them, with the parameter to use; a name given twice; a Real given a Boolean
+    (("simulate", "--start", "phi=0.1"),
+     "--start phi: phi is a calculated output; its initial value is the parameter "
+     "phi_start: write --start phi_start=0.1"),
+    (("simulate", "--start", "theta_dot=-12"), "write --start theta_dot_start=-12"),
+    (("simulate", "--start", "phi=0.1", "--start", "phi_start=0.2"), "write --start phi_start"),
+    (("simulate", "--start", "phi_start=0.1", "--start", "phi_start=0.2"),
+     "--start phi_start is given twice ('phi_start=0.1' and 'phi_start=0.2')"),
+    (("simulate", "--start", "=1"), "--start '=1' has no name before '='"),
+    (("simulate", "--start", "phi_start=true"), "phi_start is a Real: give a number"),
+    (("simulate", "--start", "slip_ends_run=maybe"),
+     "slip_ends_run is a Boolean: give true or false"),
+    (("simulate", "--input", "tau_drive=true"), "tau_drive is a Real"),
+    # argparse's own errors: one line, not the usage block
+    (("simulate", "--stop-time", "-1"), "argument --stop-time: -1 must be a positive number"),
+    (("simulate", "--step", "0"), "argument --step: 0 must be a positive number"),
+    (("simulate", "--start", "phi_start", "0.1"),
+     "argument --start: 'phi_start' is not NAME=VALUE: write it as one word, "
+     "--start phi_start=VALUE"),
+    (("scenario", "lean_manoeuvre", "--bogus", "1"), "unrecognized arguments: --bogus 1"),
+    (("sweep", "nosuch"), "argument NAME: invalid choice: 'nosuch'"),
+    (("animate", "x.csv", "--param", "r", "0.3"), "write it as one word, --param r=VALUE"),
 ])
 def test_bad_arguments_give_a_clear_error(work, args, message):
     res = cli(*args, cwd=work)
     assert res.returncode == 2
     assert message in res.stderr
     assert "Traceback" not in res.stderr
-    assert len(res.stderr.strip().splitlines()) <= 3  # usage + one line at most
+    assert len(res.stderr.strip().splitlines()) == 1  # one line, no usage block
 
 
 def test_validate_refuses_a_file_that_is_not_an_fmu(work):
@@ -106,7 +130,7 @@ def test_version(tmp_path):
 
 @pytest.mark.parametrize("start, reason", [
     ("m=-1", "m: value -1.0 must be > 0"),
-    ("phi=1.5", "initial roll angle |phi_start| = 1.5 rad is at or beyond phi_max = 1.2 rad"),
+    ("phi_start=1.5", "initial roll angle |phi_start| = 1.5 rad is at or beyond phi_max = 1.2 rad"),
     ("tolerance=-1", "tolerance: value -1.0 must be in [1e-14, 1)"),
     ("r=-0.2", "r: value -0.2 must be >= 0"),
 ])
@@ -123,8 +147,8 @@ def test_invalid_set_up_is_said_and_exits_2(work, start, reason):
 def test_a_fall_is_said_with_cause_and_time_and_exits_3(work):
     from torus_fmu.results import read_result
 
-    res = cli("simulate", "--start", "theta_dot=-1", "--start", "phi=0.05", "--stop-time", "3",
-              "--out", "fall", cwd=work)
+    res = cli("simulate", "--start", "theta_dot_start=-1", "--start", "phi_start=0.05",
+              "--stop-time", "3", "--out", "fall", cwd=work)
     assert res.returncode == 3, res.stderr
     last = res.stderr.strip().splitlines()[-1]
     assert "ended early at t = 0.979437 s (stop time 3 s)" in last
@@ -140,7 +164,7 @@ def test_a_fall_is_said_with_cause_and_time_and_exits_3(work):
 
 
 def test_deg_per_s_converts_on_an_angular_rate(work):
-    res = cli("simulate", "--start", "theta_dot=-600deg/s", "--stop-time", "0.1",
+    res = cli("simulate", "--start", "theta_dot_start=-600deg/s", "--stop-time", "0.1",
               "--out", "degs", cwd=work)
     assert res.returncode == 0, res.stderr
     data = np.genfromtxt(work / "degs" / "RollingTorus_simulate.csv", delimiter=",",
@@ -266,3 +290,34 @@ def test_a_scenario_run_that_falls_is_said_and_exits_3(work):
     assert res.returncode == 3, res.stderr
     assert "[free_rolling] the run ended early at t = " in res.stdout
     assert "the wheel fell over" in res.stdout
+
+
+def test_a_boolean_parameter_takes_true_and_false(work):
+    """The FMU's own advice (`slip_ends_run = true ends the run instead`) works as written:
+    with it, a start that slips is refused instead of warned about."""
+    args = ("simulate", "--stop-time", "1", "--start", "mu_road=0.05",
+            "--start", "phi_start=0.3")
+    warned = cli(*args, "--start", "slip_ends_run=false", "--out", "slip0", cwd=work)
+    assert warned.returncode == 0, warned.stderr
+    assert "slip_ends_run = true ends the run instead" in warned.stderr
+    ended = cli(*args, "--start", "slip_ends_run=true", "--out", "slip1", cwd=work)
+    assert ended.returncode == 2, ended.stderr
+    assert ended.stderr.strip().splitlines()[-1].endswith("and slip_ends_run is set")
+
+
+def test_a_first_step_that_fails_is_not_called_an_invalid_set_up(work):
+    res = cli("simulate", "--stop-time", "1", "--input", "tau_drive=1e30", "--out", "huge",
+              cwd=work)
+    assert res.returncode == 2, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("torus-fmu simulate: error: the first step failed (from t = 0 to "
+                           "0.01 s), nothing was recorded: fmi2DoStep")
+    assert "invalid set-up" not in res.stderr
+
+
+def test_simulate_help_examples_speed_the_wheel_up(tmp_path):
+    """The help's example drive torque is the sign that accelerates forward rolling."""
+    res = cli("simulate", "--help", cwd=tmp_path)
+    assert "tau_drive=-0.5" in res.stdout and "tau_drive=0.5" not in res.stdout
+    res = cli("bench", "--help", cwd=tmp_path)
+    assert "full (the default)" in " ".join(res.stdout.split())

@@ -27,18 +27,17 @@ Sections (issue 6):
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import math
 import resource
 import shutil
-import statistics
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .benchkit import START, interleaved_medians, median_time
 from .fmi_driver import Slave, cleanup_extracted
 
 __all__ = ["main", "run_benchmarks"]
@@ -48,11 +47,6 @@ ROLLING_TORUS_OUTPUTS = (
     "x_contact", "y_contact", "F_long", "F_lat", "F_normal", "mu_required", "energy", "power",
 )
 INPUTS = ("tau_drive", "tau_steer")
-
-#: a representative motion: leaned, rolling and turning, oscillating in roll (undriven it
-#: is periodic, see analysis.period_by_events); the default start (straight upright
-#: rolling) is an equilibrium the integrator crosses in a few huge steps
-START = {"phi_start": 0.2, "theta_dot_start": -12.0, "psi_dot_start": 0.5}
 
 # The empty slaves derive from the project's CompatSlave (its pythonfmu_compat module is
 # copied into them): the floor pays pythonfmu's own doStep/set/get and nothing of ours, and
@@ -83,29 +77,6 @@ SIZES = {
                  spans=(1.0, 10.0, 100.0), instances=(1, 4, 16), coupled=10.0,
                  coupled_repeats=3, chart=(21, 400), acc_span=5.0),
 }
-
-
-def _timed(fn: Callable[[], object]) -> float:
-    """Wall time of one call of ``fn`` (s), after a garbage collection."""
-    gc.collect()
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
-def _median_time(fn: Callable[[], object], repeats: int) -> float:
-    return statistics.median(_timed(fn) for _ in range(repeats))
-
-
-def interleaved_medians(cases: Sequence[Callable[[], object]], repeats: int) -> list[float]:
-    """Median wall time (s) of each case, timed in ``repeats`` interleaved rounds (every
-    case once per round), so that a change of the machine's speed during the run shifts
-    all of them alike and their ratios hold."""
-    times: list[list[float]] = [[] for _ in cases]
-    for _ in range(repeats):
-        for ts, fn in zip(times, cases):
-            ts.append(_timed(fn))
-    return [statistics.median(ts) for ts in times]
 
 
 def build_empty_slave(out_dir: Path, like: Path | None = None) -> Path:
@@ -264,14 +235,14 @@ def bench_physics(size: dict, report: Callable[[str], None]) -> dict:
     rhs = model.make_rhs()
     y0 = [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, -12.0, 0.5]
     n = 20000 if size is SIZES["full"] else 200
-    t_rhs = _median_time(lambda: [rhs(y0, 0.0, 0.0) for _ in range(n)], size["repeats"]) / n
+    t_rhs = median_time(lambda: [rhs(y0, 0.0, 0.0) for _ in range(n)], size["repeats"]) / n
     solver = DormandPrince45(rhs, 0.0, y0, rtol=1e-8, atol=1e-10, args=(0.0, 0.0))
 
     def steps() -> None:
         for _ in range(n // 10):
             solver.step()
 
-    t_step = _median_time(steps, size["repeats"]) / (n // 10)
+    t_step = median_time(steps, size["repeats"]) / (n // 10)
     span = size["acc_span"]
     out = {"rhs_us": t_rhs * 1e6, "internal_step_us": t_step * 1e6, "span_s": span}
 
@@ -279,12 +250,12 @@ def bench_physics(size: dict, report: Callable[[str], None]) -> dict:
         st = Stepper(DormandPrince45(rhs, 0.0, y0, rtol=1e-8, atol=1e-10, args=(0.0, 0.0)))
         st.advance(span, (0.0, 0.0))
 
-    out["stepper_ms"] = _median_time(ours, size["repeats"]) * 1e3
+    out["stepper_ms"] = median_time(ours, size["repeats"]) * 1e3
     for method in ("RK45", "DOP853"):
         def scipy_run(method=method) -> None:
             solve_ivp(lambda t, y: rhs(y, 0.0, 0.0), (0.0, span), y0, method=method,
                       rtol=1e-8, atol=1e-10)
-        out[f"solve_ivp_{method}_ms"] = _median_time(scipy_run, size["repeats"]) * 1e3
+        out[f"solve_ivp_{method}_ms"] = median_time(scipy_run, size["repeats"]) * 1e3
     report(f"  one RHS call: {t_rhs * 1e6:.2f} us; one internal DOPRI5 step: "
            f"{t_step * 1e6:.1f} us")
     report(f"  {span:g} s span at rtol 1e-8: ours {out['stepper_ms']:.1f} ms, solve_ivp RK45 "
@@ -468,6 +439,10 @@ SECTIONS: dict[str, tuple[str, Callable[[dict], dict]]] = {
     "sweep": ("cases on dask workers", _sweep),
     "viewer": ("the flagship as MP4 and as the HTML viewer", _viewer),
 }
+
+
+#: the sections that need an optional extra of the project (the rest need none)
+EXTRA_OF = {"sweep": "sweep", "viewer": "viewer"}
 
 
 def targets(results: dict, size_name: str) -> dict[str, bool]:

@@ -8,25 +8,36 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .arguments import (
+    EXTRAS,
+    ArgumentParser,
+    CLIError,
+    assignment,
+    assignments,
+    count,
+    finite,
+    install_line,
+    missing_modules,
+    positive,
+    progress,
+    require_extra,
+    value_for,
+)
+
 if TYPE_CHECKING:  # numpy is imported where it is used (fast --help)
     import numpy
 
-__all__ = ["finite", "main", "positive"]
-
-
-class CLIError(Exception):
-    """A user error: printed without a traceback, exit status 2."""
+__all__ = ["CLIError", "finite", "main", "positive"]
 
 
 def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+    progress(msg)
 
 
 class _Stage:
@@ -46,99 +57,11 @@ class _Stage:
 
 
 # --------------------------------------------------------------------- helpers
-#: a number, optionally followed by a unit (``5``, ``-1e-3``, ``5deg``, ``-600 deg/s``)
-_VALUE = re.compile(r"^([-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|nan))\s*(.*)$",
-                    re.IGNORECASE)
-
-
-def _parse_assignments(items: Sequence[str] | None,
-                       what: str) -> dict[str, tuple[float, str, str]]:
-    """Parse ``NAME=VALUE[UNIT]`` pairs: name -> (number, unit text, the item as given).
-
-    The unit (``deg``, ``deg/s``, or the variable's own unit) is converted by
-    :func:`_to_si` against the variable's unit in the FMU's model description.
-    """
-    out: dict[str, tuple[float, str, str]] = {}
-    for item in items or ():
-        if "=" not in item:
-            raise CLIError(f"{what} '{item}' is not of the form NAME=VALUE")
-        name, _, text = item.partition("=")
-        name, text = name.strip(), text.strip()
-        m = _VALUE.match(text)
-        if not name or not m:
-            raise CLIError(f"{what} '{item}': '{text}' is not a number")
-        value = float(m.group(1))
-        if not math.isfinite(value):
-            raise CLIError(f"{what} '{item}': the value must be finite")
-        out[name] = (value, m.group(2).strip(), item)
-    return out
-
-
-def _to_si(what: str, item: str, value: float, unit_text: str, var: object,
-           md: object) -> float:
-    """``value`` given in ``unit_text`` as a value in the variable's unit.
-
-    Accepted: no unit, the variable's own unit, or one of its unit's display units in the
-    model description (``deg`` on ``rad``, ``deg/s`` on ``rad/s``), converted by the
-    display unit's factor and offset (display = factor * value + offset).
-    """
-    if not unit_text:
-        return value
-    unit = getattr(var, "unit", None) or ""
-    if unit_text == unit:
-        return value
-    displays = []
-    for u in getattr(md, "unitDefinitions", None) or ():
-        if u.name == unit:
-            displays = list(u.displayUnits)
-    for d in displays:
-        if d.name == unit_text:
-            return (value - (d.offset or 0.0)) / d.factor
-    accepted = " or ".join(f"'{x}'" for x in [unit] + [d.name for d in displays] if x)
-    raise CLIError(f"{what} '{item}': {var.name} is in {unit or 'no unit'}, so "
-                   f"'{unit_text}' does not apply"
-                   + (f" (give a plain number, or {accepted})" if accepted else
-                      " (give a plain number)"))
-
-
 def _fmu_path(fmu_dir: Path, name: str) -> Path:
     path = fmu_dir / f"{name}.fmu"
     if not path.exists():
         raise CLIError(f"{path} does not exist: run 'torus-fmu build' (or 'python build_fmu.py')")
     return path
-
-
-def positive(text: str) -> float:
-    """An argparse type: a finite number > 0 (also used by the scenarios' parsers)."""
-    value = finite(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
-    return value
-
-
-def finite(text: str) -> float:
-    """An argparse type: a finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number")
-    return value
-
-
-def _count(minimum: int) -> Callable[[str], int]:
-    """An argparse type: a whole number >= ``minimum``."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{text} must be at least {minimum}")
-        return value
-
-    return parse
 
 
 def _version() -> str:
@@ -250,24 +173,29 @@ def _initial_state(variables: dict) -> dict[str, str]:
 
 
 def _start_values(args: argparse.Namespace, md: object, variables: dict,
-                  fmu: Path) -> dict[str, float]:
-    """``--start`` as SI values, by the name to set (``--start phi=...`` sets ``phi_start``
-    when the initial state is a parameter); refused: unknown names, inputs, calculated
-    outputs."""
+                  fmu: Path) -> dict[str, float | int | bool]:
+    """``--start`` by the variable to set, in its type (SI for Reals, ``true``/``false``
+    for Booleans); refused, as fmpy refuses them: unknown names, inputs, calculated outputs
+    -- among them the old-style state names (``phi`` for ``phi_start``), answered with the
+    parameter to use -- and a name given twice."""
     states = _initial_state(variables)
-    start: dict[str, float] = {}
-    for name, (value, unit, item) in _parse_assignments(args.start, "--start").items():
+    start: dict[str, float | int | bool] = {}
+    for name, a in assignments(args.start, "--start").items():
         var = variables.get(name)
         if var is None:
             raise CLIError(f"--start {name}: no such variable in {fmu.name}")
         if var.causality == "input":
             raise CLIError(f"--start {name}: {name} is an input; use --input")
-        target = states.get(name, name)
-        if var.causality != "parameter" and name not in states:
+        if var.causality != "parameter" and states.get(name) != name:
+            if name in states:  # an output whose initial value is a parameter
+                raise CLIError(f"--start {name}: {name} is a calculated output; its initial "
+                               f"value is the parameter {states[name]}: write --start "
+                               f"{states[name]}={a.text} (the old-style name is refused, "
+                               "as fmpy refuses it)")
             raise CLIError(f"--start {name}: {name} is a calculated {var.causality} of "
                            f"{md.modelName}, it has no start value (settable: parameters and "
-                           f"the initial state {', '.join(states)})")
-        start[target] = _to_si("--start", item, value, unit, var, md)
+                           f"the initial state {', '.join(states.values())})")
+        start[name] = value_for("--start", a, var, md)
     return start
 
 
@@ -278,10 +206,10 @@ def _input_signal(args: argparse.Namespace, md: object, variables: dict, fmu: Pa
 
     inputs = {n for n, v in variables.items() if v.causality == "input"}
     const: dict[str, float] = {}
-    for name, (value, unit, item) in _parse_assignments(args.input, "--input").items():
+    for name, a in assignments(args.input, "--input").items():
         if name not in inputs:
             raise CLIError(f"--input {name}: not an input of {fmu.name} (inputs: {sorted(inputs)})")
-        const[name] = _to_si("--input", item, value, unit, variables[name], md)
+        const[name] = float(value_for("--input", a, variables[name], md))
     signal = None
     if args.input_csv:
         signal = _read_input_table(Path(args.input_csv), inputs)
@@ -363,6 +291,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     end = run_end(log, t_last, args.stop_time)
     wall = time.perf_counter() - t0
     if end.status == "failed" and end.end_time <= 0.0:
+        if "fmi2DoStep" in end.cause and "invalid configuration" not in end.cause:
+            # the set-up was accepted; its first step failed (a huge torque, ...)
+            raise CLIError(f"the first step failed (from t = 0 to {args.step:g} s), nothing "
+                           f"was recorded: {end.cause}")
         raise CLIError(f"invalid set-up, nothing was simulated: {end.cause}")
     # an importer that stops at a Discard records the last state again, labelled with the
     # step's start: give that row the event's time (results.end_row_at)
@@ -385,6 +317,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def _fmt_value(name: str, value: object, variables: dict) -> str:
     """``phi = 5 deg`` (angles in degrees), ``theta_dot = -12 rad/s``, ``tau: table x``."""
+    if isinstance(value, bool):
+        return f"{name} = {str(value).lower()}"
+    if isinstance(value, int):
+        return f"{name} = {value}"
     if not isinstance(value, float):
         return f"{name}: {value}"
     unit = getattr(variables.get(name), "unit", "") or ""
@@ -506,16 +442,6 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return scenario.main(argv, prog=f"torus-fmu scenario {args.name}")
 
 
-def _print_summary(summary: object) -> None:
-    """The files a scenario wrote (its measured summary it prints itself)."""
-    if isinstance(summary, dict):
-        for key in ("csv", "png", "ssp"):
-            value = summary.get(key)
-            for path in value if isinstance(value, (list, tuple)) else [value]:
-                if path:
-                    print(path)
-
-
 def cmd_stability(args: argparse.Namespace) -> int:
     from . import analysis, paper_wheel
 
@@ -547,7 +473,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         summary = flagship.run(out_dir=str(out), fmu_dir=str(dist))
     with _Stage(4, 4, "stability chart (paper Fig. 3)"):
         chart = analysis.write_stability_chart(paper_wheel(), out)
-    _print_summary(summary)
+    for path in scenario_registry.written_paths(summary):
+        print(path)
     for p in chart:
         print(p)
     print(f"results in {out}/")
@@ -557,6 +484,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
+    needs = {name: extra for name, extra in bench.EXTRA_OF.items()
+             if (not args.only or name in args.only) and missing_modules(EXTRAS[extra])}
+    if needs:
+        extras = sorted(set(needs.values()))
+        raise CLIError(f"the bench section(s) {', '.join(needs)} need the "
+                       f"{' and '.join(extras)} extra(s): {install_line(','.join(extras))} "
+                       "(or run the other sections with --only SECTION)")
     if not (Path(args.dist) / "RollingTorus.fmu").exists():
         raise CLIError(f"{args.dist}/RollingTorus.fmu missing: run 'torus-fmu build' first")
     unknown = [x for x in args.only if x not in bench.SECTIONS]
@@ -568,8 +502,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_docs(args: argparse.Namespace) -> int:
-    from .docsite import DocsUnavailable, build_docs
+    from .docsite import REQUIRED, DocsUnavailable, build_docs
 
+    require_extra("docs", "the documentation build", REQUIRED)  # before the stage line
     try:
         what = "notebooks executed" if args.execute else "notebooks not executed"
         with _Stage(1, 1, f"documentation site (Sphinx, {what})"):
@@ -591,7 +526,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="torus-fmu",
         description="The driven rolling torus (Hauser & Saccon 2007) as FMI 2.0 CS FMUs.",
         epilog="Exit status: 0 done; 1 validation found problems; 2 bad arguments or an "
@@ -621,10 +556,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=positive, default=0.01,
                    help="communication step in s (0.01)")
     p.add_argument("--start", action="append", metavar="NAME=VALUE",
-                   help="start value or parameter, e.g. phi_start=5deg or theta_dot_start=-12 "
-                   "(repeatable)")
+                   type=assignment("--start"),
+                   help="parameter or start value, e.g. phi_start=5deg, theta_dot_start=-12, "
+                   "slip_ends_run=true (repeatable; the initial state is phi_start ... "
+                   "psi_dot_start)")
     p.add_argument("--input", action="append", metavar="NAME=VALUE",
-                   help="constant input, e.g. tau_drive=0.5 (repeatable)")
+                   type=assignment("--input"),
+                   help="constant input, e.g. tau_drive=-0.5 (forward rolling has theta_dot "
+                   "< 0, so a negative drive torque speeds it up; repeatable)")
     p.add_argument("--input-csv", metavar="FILE",
                    help="tabulated inputs: CSV with a 'time' column, then input columns")
     p.add_argument("--output", action="append", metavar="NAME",
@@ -644,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("stability", cmd_stability,
             "compute the stability chart of the paper's Fig. 3 (CSV and PNG)")
     p.add_argument("--out", default="results", help="output folder (results)")
-    p.add_argument("--n-speeds", type=_count(2), default=400,
+    p.add_argument("--n-speeds", type=count(2), default=400,
                    help="speeds per roll angle, at least 2 (400)")
 
     p = add("demo", cmd_demo,
@@ -653,7 +592,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", help="output folder (results)")
 
     p = add("bench", cmd_bench, "run the benchmarks (table + JSON)")
-    p.add_argument("--size", choices=["tiny", "full"], default="full", help="problem size")
+    p.add_argument("--size", choices=["tiny", "full"], default="full",
+                   help="full (the default): the measured run that judges the targets; tiny: "
+                        "a smoke run of every section, judging none")
     p.add_argument("--out", default="bench/results", help="output folder (bench/results)")
     p.add_argument("--only", action="append", default=[], metavar="SECTION",
                    help="run only this section (repeatable; an unknown name lists the "

@@ -11,12 +11,14 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+from .arguments import EXTRAS, install_line
+
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 DEFAULT_OUT = DOCS / "_build" / "html"
 
 #: the packages of the ``docs`` extra that the build needs, by import name
-REQUIRED = ("sphinx", "myst_nb", "furo", "ipykernel")
+REQUIRED = EXTRAS["docs"]
 
 
 class DocsUnavailable(RuntimeError):
@@ -44,7 +46,8 @@ def build_docs(out_dir: str | Path = DEFAULT_OUT, *, warnings_as_errors: bool = 
                               f"repository (the docs sources are not installed)")
     missing = missing_packages()
     if missing:
-        raise DocsUnavailable(f"missing {', '.join(missing)}: pip install -e '.[docs]'")
+        raise DocsUnavailable(f"the documentation build needs {', '.join(missing)} (the "
+                              f"'docs' extra): {install_line('docs')}")
     from sphinx.cmd.build import build_main
 
     out_dir = Path(out_dir)

@@ -24,7 +24,8 @@ from importlib.metadata import entry_points
 from types import ModuleType
 from typing import Any
 
-__all__ = ["GROUP", "Scenario", "UnknownScenario", "flagship", "get", "register", "registered"]
+__all__ = ["GROUP", "Scenario", "UnknownScenario", "flagship", "get", "register", "registered",
+           "written_paths"]
 
 #: the entry-point group scenario packages register under
 GROUP = "torus_fmu.scenarios"
@@ -108,3 +109,15 @@ def flagship() -> Scenario:
         if sc.flagship:
             return sc
     raise UnknownScenario("no flagship scenario is registered")
+
+
+def written_paths(summary: Any) -> list[str]:
+    """The files a scenario's summary says it wrote (its ``csv``, ``png`` and ``ssp``
+    entries, each a path or a list of paths), in that order."""
+    out: list[str] = []
+    if isinstance(summary, dict):
+        for key in ("csv", "png", "ssp"):
+            value = summary.get(key)
+            out += [str(p) for p in (value if isinstance(value, (list, tuple)) else [value])
+                    if p]
+    return out

@@ -1,15 +1,23 @@
-"""Sphinx directives that generate documentation from the project's own declarations.
+"""Documentation generated from the project's own declarations.
 
-``.. fmu-variables:: RollingTorus`` renders the interface table of an FMU from the
-``VARIABLES`` tuple of its slave class (the same ``Var`` declarations the build writes
-into ``modelDescription.xml``), so the documented interface cannot drift from the FMU.
-Optional ``:causality: input,output`` keeps only those causalities.
+The interface tables of the FMUs in ``docs/interfaces.md`` are Markdown tables made from
+the ``VARIABLES`` tuple of each slave class (the same ``Var`` declarations the build writes
+into ``modelDescription.xml``), written into the page between the comments
+``<!-- fmu-variables MODEL -->`` and ``<!-- end fmu-variables -->``, so that the page
+reads the same on GitHub and in the site; ``python docs/_ext/torus_docs.py`` rewrites them
+and ``tests/test_docs_tables.py`` fails when they differ from the declarations.
+
+The Sphinx directive ``.. fmu-variables:: RollingTorus`` (optional ``:causality:
+input,output``) renders the same rows as docutils nodes, for a page that needs none on
+GitHub.
 """
 
 from __future__ import annotations
 
 import importlib
 import re
+import sys
+from pathlib import Path
 
 from docutils import nodes
 from docutils.parsers.rst import Directive, directives
@@ -83,6 +91,42 @@ class FmuVariables(Directive):
         return [table]
 
 
+HEADER = ["variable", "causality", "unit", "start", "meaning"]
+#: the generated block of a page: ``<!-- fmu-variables MODEL -->`` ... ``<!-- end ... -->``
+BLOCK = re.compile(r"(<!-- fmu-variables (\w+) -->\n)(.*?)(<!-- end fmu-variables -->)", re.S)
+INTERFACES = Path(__file__).resolve().parent.parent / "interfaces.md"
+
+
+def _cell(text: str) -> str:
+    """Table-cell text: bars escaped, backslashes and emphasis marks kept literal."""
+    return text.replace("\\", "\\\\").replace("|", "\\|").replace("*", "\\*")
+
+
+def markdown_table(model_name: str) -> str:
+    """The interface table of an FMU as a Markdown (GitHub and MyST) table."""
+    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    for name, *rest in variable_rows(model_name):
+        cells = [f"`{name}`"] + [f"`{c}`" if i in (1, 2) and c else _cell(c)
+                                 for i, c in enumerate(rest)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def with_tables(text: str) -> str:
+    """``text`` with every generated block replaced by the current table of its model."""
+    return BLOCK.sub(lambda m: m.group(1) + markdown_table(m.group(2)) + m.group(4), text)
+
+
+def main() -> int:
+    """Rewrite the tables of ``docs/interfaces.md``; print whether it changed."""
+    old = INTERFACES.read_text(encoding="utf-8")
+    new = with_tables(old)
+    if new != old:
+        INTERFACES.write_text(new, encoding="utf-8")
+    print(f"{INTERFACES}: {'tables rewritten' if new != old else 'tables up to date'}")
+    return 0
+
+
 #: a bar in a docstring's plain text (|theta_dot| as an absolute value), not yet escaped
 _PLAIN_BAR = re.compile(r"(?<!\\)\|")
 
@@ -105,3 +149,8 @@ def setup(app):  # noqa: ANN001, ANN201 - Sphinx's signature
     app.add_directive("fmu-variables", FmuVariables)
     app.connect("autodoc-process-docstring", escape_absolute_values)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository's package
+    sys.exit(main())

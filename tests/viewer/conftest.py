@@ -25,8 +25,8 @@ def straight_csv(fmu_dir, tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("straight")
     status = cli.main(["simulate", "--fmu", str(fmu_dir / "RollingTorus.fmu"), "--stop-time",
-                       "2", "--step", "0.01", "--start", "theta_dot=-10", "--start",
-                       "phi=2deg", "--start", "psi=30deg", "--out", str(out)])
+                       "2", "--step", "0.01", "--start", "theta_dot_start=-10", "--start",
+                       "phi_start=2deg", "--start", "psi_start=30deg", "--out", str(out)])
     assert status == 0
     return out / "RollingTorus_simulate.csv"
 

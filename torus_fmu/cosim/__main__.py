@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..messages import EXIT_STATUS
-from .engines import ENGINES, _common_rows, compare_engines
+from .engines import ENGINES, common_rows, compare_engines
 from .master import CoSimResult
 
 #: why two engines differ, by engine (against the Jacobi master or libcosim)
@@ -52,7 +52,7 @@ _CAUSES = {
 
 
 def _diff_series(ref: CoSimResult, res: CoSimResult, col: str) -> tuple[np.ndarray, np.ndarray]:
-    ia, ib = _common_rows(ref.time, res.time, None)
+    ia, ib = common_rows(ref.time, res.time, None)
     return ref.time[ia], np.abs(ref[col][ia] - res[col][ib])
 
 
@@ -137,7 +137,7 @@ def plot(out: dict[str, Any], path: Path, title: str) -> Path:
         common = [c for c in worst if c in res.names]
         if not common:
             continue
-        ia, ib = _common_rows(ref.time, res.time, None)
+        ia, ib = common_rows(ref.time, res.time, None)
         d = np.max([np.abs(ref[c][ia] - res[c][ib]) for c in common], axis=0)
         ax[-1].semilogy(ref.time[ia], np.maximum(d, 1e-17),
                         label=f"{name} vs {out['reference']}")

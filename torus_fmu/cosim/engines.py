@@ -191,13 +191,13 @@ def compare_results(a: CoSimResult, b: CoSimResult, names: Sequence[str] | None 
     common = [n for n in a.names if n != "time" and n in b.names]
     if names is not None:
         common = [n for n in names if n in common]
-    ia, ib = _common_rows(a.time, b.time, t_from)
+    ia, ib = common_rows(a.time, b.time, t_from)
     out = {n: float(np.max(np.abs(a[n][ia] - b[n][ib]))) for n in common}
     out["_rows"] = float(len(ia))
     return out
 
 
-def _common_rows(ta: np.ndarray, tb: np.ndarray, t_from: float | None
+def common_rows(ta: np.ndarray, tb: np.ndarray, t_from: float | None
                  ) -> tuple[list[int], list[int]]:
     ia, ib = [], []
     j = 0

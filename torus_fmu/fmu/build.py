@@ -346,7 +346,8 @@ def build_fmu(spec: FmuSpec, dest: str | Path = "dist", *, cross_check: bool = T
     cc_dir = None
     if cross_check and spec.cross_check is not None:
         cc_dir = write_cross_check(fmu_path, spec.cross_check, dest / spec.model_name)
-        say(f"cross-check files in {cc_dir}")
+        say(f"FMI cross-check set (a reference run: inputs, options, result; see "
+            f"docs/cli.md) in {cc_dir}")
     return BuildResult(spec, fmu_path, package, module, cc_dir)
 
 

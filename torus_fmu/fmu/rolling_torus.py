@@ -193,8 +193,8 @@ class RollingTorus(FmuSlaveBase):
         _derived("F_long", "N", "Longitudinal force of the tire on the road (heading frame)",
                  True),
         _derived("F_lat", "N", "Lateral force of the tire on the road (heading frame)", True),
-        _derived("F_normal", "N", "Normal force of the road on the tire, > 0 while in contact",
-                 True),
+        _derived("F_normal", "N", "Normal (down) force of the tire on the road, > 0 while in "
+                 "contact (the road pushes the tire up as hard)", True),
         _derived("mu_required", "1", "Friction coefficient the no-slip assumption needs, "
                  "|tangential| / normal force", True),
         _derived("energy", "J", "Total mechanical energy (kinetic + potential, zero at ground)"),

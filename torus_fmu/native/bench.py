@@ -24,6 +24,8 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ..benchkit import START, interleaved_medians
+
 __all__ = ["bench_native"]
 
 
@@ -98,8 +100,6 @@ def _per_step(cases: dict[str, tuple[_Loop, Callable]], n: int, repeats: int
               ) -> dict[str, float]:
     """Median seconds per step of each case (loop, inputs), the repeats interleaved so
     that a change of the machine's load hits every case alike."""
-    from ..bench import interleaved_medians
-
     inputs = [(loop, loop.inputs_for(n, fn)) for loop, fn in cases.values()]  # (untimed)
     runs = [lambda loop=loop, us=us: loop.run(us, 1e-3) for loop, us in inputs]
     return {k: w / n for k, w in zip(cases, interleaved_medians(runs, repeats))}
@@ -122,8 +122,6 @@ def bench_native(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> di
     if compiler() is None or not (native / "RollingTorus.fmu").exists():
         report("  native FMUs not built (no C compiler when 'torus-fmu build' ran): skipped")
         return {"skipped": "no native FMUs"}
-    from ..bench import START
-
     repeats, span = size["repeats"], size["span_1ms"]
     n = int(round(span / 1e-3))
     out: dict = {"steps": n}

@@ -42,6 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
     """Run the sweep ``args`` describe; user errors are raised as ``error``."""
+    from ..arguments import install_line
     from ..cosim import FMUNotFoundError
     from .runner import run_sweep
     from .studies import SWEEPS, make_sweep
@@ -56,7 +57,8 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
         [] if args.no_progress else ["tqdm"])
     missing = [m for m in need if importlib.util.find_spec(m) is None]
     if missing:
-        raise error(f"sweeps need {', '.join(missing)}: pip install 'torus-fmu[sweep]'")
+        raise error(f"sweeps need {', '.join(missing)} (the 'sweep' extra): "
+                    f"{install_line('sweep')}")
     if args.workers is not None and args.workers < 1:
         raise error("--workers must be >= 1")
     sweep = make_sweep(args.name, args.size)

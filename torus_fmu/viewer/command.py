@@ -6,12 +6,21 @@ Kept free of heavy imports: ``torus-fmu --help`` imports this module.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-__all__ = ["add_animate", "add_view_options", "cmd_animate", "views_for"]
+from ..arguments import (
+    CLIError,
+    assignment,
+    assignments,
+    number_with_unit,
+    positive,
+    progress,
+    require_extra,
+)
+
+__all__ = ["add_animate", "add_view_options", "cmd_animate", "require_views", "views_for"]
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -22,16 +31,6 @@ def _size(text: str) -> tuple[int, int]:
     if w < 64 or h < 64 or w % 2 or h % 2:
         raise argparse.ArgumentTypeError(f"{text}: width and height must be even and >= 64")
     return w, h
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not value > 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number")
-    return value
 
 
 def add_animate(add: Callable[..., argparse.ArgumentParser]) -> argparse.ArgumentParser:
@@ -47,9 +46,10 @@ def add_animate(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argumen
                    help="write a self-contained interactive HTML viewer instead of a video")
     p.add_argument("--unit", help="which wheel in a multi-FMU CSV (the prefix of torus.phi)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   type=assignment("--param"),
                    help="wheel parameter overriding the sidecar's, e.g. r=0.25 (repeatable)")
-    p.add_argument("--fps", type=_positive, help="frames per second (MP4 30, GIF 15)")
-    p.add_argument("--speed", type=_positive, default=1.0,
+    p.add_argument("--fps", type=positive, help="frames per second (MP4 30, GIF 15)")
+    p.add_argument("--speed", type=positive, default=1.0,
                    help="simulated seconds per second of video (1 = real time)")
     p.add_argument("--size", type=_size, help="WIDTHxHEIGHT in pixels (MP4 960x540, GIF 480x270)")
     p.add_argument("--camera", choices=("follow", "fixed"), default="follow",
@@ -57,7 +57,7 @@ def add_animate(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argumen
     p.add_argument("--azimuth", type=float, default=225.0,
                    help="compass direction from the wheel to the camera, deg (225: south-west)")
     p.add_argument("--elevation", type=float, default=25.0, help="camera elevation, deg (25)")
-    p.add_argument("--distance", type=_positive, help="camera distance in m (9 crown radii)")
+    p.add_argument("--distance", type=positive, help="camera distance in m (9 crown radii)")
     p.add_argument("--forces", action="store_true",
                    help="draw the road's force on the tire (normal and friction)")
     p.add_argument("--start", type=float, help="first simulated time to draw (s)")
@@ -76,15 +76,30 @@ def add_view_options(parser: argparse.ArgumentParser) -> None:
                         help="also write an interactive HTML viewer beside each CSV")
 
 
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+_log = progress
+
+
+def require_views(video: bool, html: bool, gif: bool = False) -> None:
+    """Raise :class:`~torus_fmu.arguments.CLIError` (one line naming the ``viewer`` extra)
+    when the MP4/GIF (``imageio_ffmpeg``) or the HTML viewer (``plotly``) cannot be
+    written here; called before any work is done."""
+    if video:
+        require_extra("viewer", "the GIF" if gif else "the MP4", ["imageio_ffmpeg"])
+    if html:
+        require_extra("viewer", "the HTML viewer", ["plotly"])
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
-    from ..cli import CLIError, _parse_assignments
     from .data import ResultError, load_run
 
-    params = _parse_assignments(args.param, "--param")
+    require_views(video=not args.html, html=args.html, gif=args.gif)
+    params = {}
+    for name, a in assignments(args.param, "--param").items():
+        value, unit = number_with_unit("--param", a)
+        if unit:
+            raise CLIError(f"--param '{a.item}': give the wheel parameter as a plain number "
+                           "in SI units (m, kg, kg m^2, rad)")
+        params[name] = value
     try:
         run = load_run(args.csv, unit=args.unit, params=params)
         path = render(run, args, out=args.out)
@@ -107,7 +122,7 @@ def render(run, args: argparse.Namespace, out: str | None = None) -> Path:
         info = write_html(run, path)
         _log(f"wrote {path} ({info['bytes'] / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")
         return path
-    from .video import Options, render_video
+    from .video import Options, frame_count, render_video
 
     gif = bool(getattr(args, "gif", False))
     size = getattr(args, "size", None) or ((480, 270) if gif else (960, 540))
@@ -120,8 +135,8 @@ def render(run, args: argparse.Namespace, out: str | None = None) -> Path:
                    forces=getattr(args, "forces", False), t_start=getattr(args, "start", None),
                    t_end=getattr(args, "end", None), hold=getattr(args, "hold", 0.0), gif=gif)
     path = Path(out) if out else csv.with_name(stem + (".gif" if gif else ".mp4"))
-    n = int((run.t[-1] - run.t[0]) * opts.fps / opts.speed) + 1
-    _log(f"rendering {run.label}: about {n} frames at {opts.fps:g} frames/s, "
+    n = frame_count(run, opts)
+    _log(f"rendering {run.label}: {n} frames at {opts.fps:g} frames/s, "
          f"{opts.width}x{opts.height}, {opts.speed:g}x real time (wheel from "
          f"{run.param_source}) ...")
     info = render_video(run, path, opts, progress=_log, workers=getattr(args, "workers", None))

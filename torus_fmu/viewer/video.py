@@ -26,7 +26,7 @@ import numpy as np
 from .data import ResultError, Run, frame_times
 from .mesh import WheelMesh, pose_points, wheel_mesh
 
-__all__ = ["Camera", "Options", "Renderer", "render_video"]
+__all__ = ["Camera", "Options", "Renderer", "frame_count", "render_video"]
 
 UP = np.array([0.0, 0.0, -1.0])
 SKY = (0.93, 0.95, 0.98)
@@ -457,6 +457,8 @@ class Renderer:
 
 
 def _writer(path: Path, opts: Options):
+    """ffmpeg (imageio-ffmpeg) encoding the frames; it says only errors (at its default
+    level it prints the GIF palette filter's notes on every run)."""
     import imageio_ffmpeg
 
     size = (opts.width, opts.height)
@@ -465,12 +467,13 @@ def _writer(path: Path, opts: Options):
                  "[b][p]paletteuse=dither=bayer:bayer_scale=4:diff_mode=rectangle")
         gen = imageio_ffmpeg.write_frames(str(path), size, fps=opts.fps, codec="gif",
                                           pix_fmt_out="pal8", quality=None,
-                                          macro_block_size=1,
+                                          macro_block_size=1, ffmpeg_log_level="error",
                                           output_params=["-filter_complex", graph,
                                                          "-loop", "0"])
     else:
         gen = imageio_ffmpeg.write_frames(str(path), size, fps=opts.fps, codec="libx264",
                                           quality=None, macro_block_size=2,
+                                          ffmpeg_log_level="error",
                                           output_params=["-preset", "veryfast", "-crf", "24",
                                                          "-movflags", "+faststart"])
     gen.send(None)
@@ -484,6 +487,23 @@ _WORKER: dict = {}
 def _worker_draw(job: tuple[float, dict, bool]) -> bytes:
     t, pose, end = job
     return np.ascontiguousarray(_WORKER["renderer"].draw(t, pose, end)).tobytes()
+
+
+def _frame_plan(run: Run, opts: Options) -> tuple[np.ndarray, int]:
+    """The simulated times of the drawn frames (``--start`` .. ``--end`` of the run) and
+    the number of held copies of the last one (``--hold``)."""
+    t0 = run.t[0] if opts.t_start is None else max(run.t[0], opts.t_start)
+    t1 = run.t[-1] if opts.t_end is None else min(run.t[-1], opts.t_end)
+    if t1 < t0:
+        raise ResultError(f"nothing to draw between t = {t0:g} s and {t1:g} s")
+    return frame_times(t0, t1, opts.fps, opts.speed), int(round(opts.hold * opts.fps))
+
+
+def frame_count(run: Run, opts: Options) -> int:
+    """How many frames :func:`render_video` writes for ``run`` with ``opts`` (its
+    ``"frames"``)."""
+    times, n_hold = _frame_plan(run, opts)
+    return len(times) + n_hold
 
 
 def render_video(run: Run, out: str | Path, opts: Options | None = None,
@@ -505,15 +525,10 @@ def render_video(run: Run, out: str | Path, opts: Options | None = None,
         raise ResultError("the video's width and height must be even and at least 64")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    t0 = run.t[0] if opts.t_start is None else max(run.t[0], opts.t_start)
-    t1 = run.t[-1] if opts.t_end is None else min(run.t[-1], opts.t_end)
-    if t1 < t0:
-        raise ResultError(f"nothing to draw between t = {t0:g} s and {t1:g} s")
-    times = frame_times(t0, t1, opts.fps, opts.speed)
+    times, n_hold = _frame_plan(run, opts)
     poses = run.at(times)
     jobs = [(float(t), {k: float(v[i]) for k, v in poses.items()}, i == len(times) - 1)
             for i, t in enumerate(times)]
-    n_hold = int(round(opts.hold * opts.fps))
     n_total = len(jobs) + n_hold
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
