@@ -69,5 +69,12 @@ def _copy_examples(app) -> None:  # noqa: ANN001 - Sphinx's signature
         shutil.copy2(nb, dst / nb.name)
 
 
+def _notebook_links(app, docname, source) -> None:  # noqa: ANN001 - Sphinx's signature
+    """A page links a notebook as ``../examples/NAME.ipynb`` (the file GitHub shows); in the
+    site that is the copy ``examples/NAME.ipynb``, a page of its own."""
+    source[0] = source[0].replace("](../examples/", "](examples/")
+
+
 def setup(app):  # noqa: ANN001, ANN201 - Sphinx's signature
     app.connect("builder-inited", _copy_examples)
+    app.connect("source-read", _notebook_links)

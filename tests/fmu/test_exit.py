@@ -23,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from external_tools import FMU_CHECK_MISSING, fmu_check
 
 from torus_fmu.fmi_driver import Slave
 
@@ -40,12 +41,8 @@ def _libpython() -> Path | None:
 
 
 def _checker() -> Path | None:
-    """The FMU Compliance Checker in ``../shared/tools`` of the repository (or above)."""
-    for d in (ROOT, *ROOT.parents):
-        p = d / "shared" / "tools" / "fmuCheck.linux64"
-        if p.is_file():
-            return p
-    return None
+    """The FMU Compliance Checker (``$TORUS_FMUCHECK`` or ``../shared/tools``)."""
+    return fmu_check()
 
 
 def _foreign_env() -> dict[str, str]:
@@ -88,7 +85,7 @@ def invalid_accesses(log: str) -> list[str]:
 def _valgrind(cmd: list[str], env=None, timeout=600) -> tuple[int, str, str]:
     vg = shutil.which("valgrind")
     if vg is None:
-        pytest.skip("valgrind is not installed (.ci/run installs it)")
+        pytest.skip("valgrind is not installed: sudo apt-get install valgrind (.ci/run does)")
     out = subprocess.run([vg, "--undef-value-errors=no", "--error-exitcode=99", *cmd],
                          capture_output=True, text=True, env=env, timeout=timeout,
                          check=False)
@@ -143,7 +140,7 @@ def test_the_exit_handler_is_registered_once_per_loaded_binary(fmus):
 def c_host(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        pytest.skip("no C compiler (.ci/run installs gcc)")
+        pytest.skip("no C compiler: sudo apt-get install gcc libc6-dev (.ci/run does)")
     exe = tmp_path_factory.mktemp("host") / "exit_host"
     subprocess.run([cc, "-O1", "-o", str(exe), str(HOST_C), "-ldl"], check=True,
                    capture_output=True)
@@ -196,7 +193,7 @@ def test_the_benchmark_floor_in_a_c_host_has_no_invalid_access(c_host, tmp_path)
 def test_the_fmus_in_the_compliance_checker_exit_0(fmus, model, tmp_path, request):
     checker = _checker()
     if checker is None:
-        pytest.skip("the FMU Compliance Checker is not in ../shared/tools")
+        pytest.skip(FMU_CHECK_MISSING)
     env = _foreign_env()
     fmu = fmus[MODELS.index(model)]
     n = _repeats(request, 3, 20)

@@ -11,6 +11,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from external_tools import FMU_CHECK_MISSING, fmu_check
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
@@ -20,11 +21,8 @@ from torus_fmu.native.build import VERSIONS
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native
 
-#: the FMU Compliance Checker in ``shared/tools`` beside the repository (or a folder above it)
-FMU_CHECK = next((d / "shared" / "tools" / "fmuCheck.linux64"
-                  for d in Path(__file__).resolve().parents
-                  if (d / "shared" / "tools" / "fmuCheck.linux64").is_file()),
-                 Path("shared/tools/fmuCheck.linux64"))
+#: the FMU Compliance Checker ($TORUS_FMUCHECK, or shared/tools beside the repository)
+FMU_CHECK = fmu_check() or Path("fmuCheck.linux64 (not found)")
 ANGLES = ("phi", "theta", "psi")
 
 
@@ -326,8 +324,7 @@ def test_fmpy_validate(native_fmu):
     assert validate_fmu(str(native_fmu("RollingTorus", 2))) == []
 
 
-@pytest.mark.skipif(not FMU_CHECK.exists(), reason=f"{FMU_CHECK} (FMU Compliance Checker) "
-                    "not on this machine")
+@pytest.mark.skipif(not FMU_CHECK.exists(), reason=FMU_CHECK_MISSING)
 @pytest.mark.parametrize("name", ["RollingTorus", "SteeringController"])
 @pytest.mark.parametrize("kind", ["cs", "me"])
 def test_compliance_checker_without_preload(native_fmu, tmp_path, name, kind):

@@ -7,12 +7,14 @@ browser download is blocked); selenium drives the system's ``chromium`` with Deb
 
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["BrowserUnavailable", "missing", "open_browser", "open_viewer"]
+__all__ = ["BrowserUnavailable", "chromedriver", "chromium", "missing", "open_browser",
+           "open_viewer"]
 
 #: collects uncaught errors and rejected promises from the page's first script on
 ERROR_HOOK = (
@@ -26,16 +28,36 @@ class BrowserUnavailable(RuntimeError):
     """No headless browser here (the reason says what is missing)."""
 
 
+def _tool(env: str, *names: str) -> str | None:
+    """The program ``$env`` names (when set), else the first of ``names`` on PATH."""
+    if os.environ.get(env):
+        return os.environ[env] if Path(os.environ[env]).is_file() else None
+    return next((p for p in map(shutil.which, names) if p), None)
+
+
+def chromium() -> str | None:
+    """The chromium binary: ``$TORUS_CHROMIUM``, else ``chromium`` on PATH."""
+    return _tool("TORUS_CHROMIUM", "chromium", "chromium-browser")
+
+
+def chromedriver() -> str | None:
+    """Its driver: ``$TORUS_CHROMEDRIVER``, else ``chromedriver`` on PATH."""
+    return _tool("TORUS_CHROMEDRIVER", "chromedriver")
+
+
 def missing() -> str | None:
-    """What is missing for a headless browser, or ``None`` when it is all there."""
+    """What is missing for a headless browser and how to get it, or ``None`` when it is
+    all there."""
     try:
         import selenium  # noqa: F401
     except ImportError:
-        return "the selenium package (the test extra)"
-    if not (shutil.which("chromium") or shutil.which("chromium-browser")):
-        return "Debian's chromium"
-    if not shutil.which("chromedriver"):
-        return "Debian's chromium-driver (chromedriver)"
+        return "the selenium package (the test extra: pip install -e '.[test]')"
+    if not chromium():
+        return ("Debian's chromium (sudo apt-get install chromium, or set TORUS_CHROMIUM to "
+                "a chromium binary)")
+    if not chromedriver():
+        return ("Debian's chromium-driver (sudo apt-get install chromium-driver, or set "
+                "TORUS_CHROMEDRIVER to a chromedriver matching the chromium)")
     return None
 
 
@@ -51,14 +73,14 @@ def open_browser(width: int = 1280, height: int = 720) -> Any:
     from selenium.webdriver.chrome.service import Service
 
     opts = webdriver.ChromeOptions()
-    opts.binary_location = shutil.which("chromium") or shutil.which("chromium-browser")
+    opts.binary_location = chromium()
     for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
                 "--enable-unsafe-swiftshader", f"--window-size={width},{height}",
                 "--hide-scrollbars"):
         opts.add_argument(arg)
     for attempt in range(3):  # chromedriver's session start can time out on a busy machine
         try:
-            driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")),
+            driver = webdriver.Chrome(service=Service(chromedriver()),
                                       options=opts)
             break
         except Exception:  # noqa: BLE001 - selenium's WebDriverException and OS errors
