@@ -31,7 +31,8 @@ DESCRIPTIONS = {
     "lean_manoeuvre": "closed-loop roll-reference steps 0 -> 15 -> -15 -> 0 deg "
                       "(or a slalom) with the ground track",
     "acceleration": "closed-loop speed ramp through the unstable window 118-152 deg/s "
-                    "at 18 deg roll; the same drive without steering falls",
+                    "at 18 deg roll; the same drive without steering leaves the turn "
+                    "(its roll swings to about -60 deg)",
 }
 NAMES = tuple(DESCRIPTIONS)
 

@@ -108,17 +108,26 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     csv = C.write_result(res, out_dir, NAME, [torus, ctrl], duration, model="LeanManoeuvre",
                          inputs={"controller.phi_ref": f"{pattern} (see the scenario)"})
     fig, ax = C.figure(2, 2, figsize=(12, 8))
-    ax[0, 0].plot(t, C.deg(res["controller.phi_ref"]), "k--", lw=0.9, label="phi_ref")
-    ax[0, 0].plot(t, C.deg(phi), lw=2.0, label="phi")
-    if "controller.phi_ref_filtered" in res.names:  # on top: phi follows it closely
-        ax[0, 0].plot(t, C.deg(res["controller.phi_ref_filtered"]), ":", color="tab:red",
-                      lw=1.3, label="phi_ref after the controller's reference filter")
+    asked = C.deg(res["controller.phi_ref"])
+    filtered = (C.deg(res["controller.phi_ref_filtered"])
+                if "controller.phi_ref_filtered" in res.names else None)
+    clamped = filtered is not None and np.max(np.abs(asked)) > np.max(np.abs(filtered)) + 0.5
+    ax[0, 0].plot(t, asked, "k--", lw=0.9,
+                  label="phi_ref as given (the controller clamps it to its scheduled region)"
+                  if clamped else "phi_ref")
+    ax[0, 0].plot(t, C.deg(phi), lw=3.0, alpha=0.45, label="phi")
+    if filtered is not None:  # on top of phi, which follows it closely
+        ax[0, 0].plot(t, filtered, ":", color="tab:red", lw=1.6, zorder=3,
+                      label="phi_ref after the controller's clamp and reference filter"
+                      if clamped else "phi_ref after the controller's reference filter")
     ax[0, 0].set_ylabel("roll (deg)")
     ax[0, 0].legend(fontsize=7)
     if steps:
-        ax[0, 0].set_title("settling (2 %), overshoot: " + "; ".join(
+        import textwrap
+
+        ax[0, 0].set_title(textwrap.fill("settling (2 %), overshoot: " + "; ".join(
             f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f} deg: {_settle(s)}, "
-            f"{s['overshoot_pct']:.1f} %" for s in steps), fontsize=8)
+            f"{s['overshoot_pct']:.1f} %" for s in steps), 100), fontsize=8)
     if not steps and "max_roll_error_vs_filtered_ref_deg" in summary:
         ax[0, 0].set_title(f"|phi - filtered reference| <= "
                            f"{summary['max_roll_error_vs_filtered_ref_deg']:.3f} deg; the lag "

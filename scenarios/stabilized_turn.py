@@ -160,20 +160,35 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                       label=f"tau_steer, {lab}")
         ax[1, 0].plot(cl.time, cl["controller.tau_drive"], ":", color=colors[key],
                       label=f"tau_drive, {lab}")
-    ax[0, 0].axhspan(18.0 - 0.2, 18.0 + 0.2, color="green", alpha=0.2, label="18 +- 0.2 deg")
+    t_shown = min(duration, 10.0)  # the roll and torque panels: the first 10 s
     ax[0, 0].set_ylabel("roll phi (deg)")
-    ax[0, 0].set_xlim(0.0, min(duration, 10.0))
-    ax[0, 0].set_title("roll: open loop diverges, closed loop holds the unstable turn",
-                       fontsize=9)
+    ax[0, 0].set_xlim(0.0, t_shown)
+    ax[0, 0].set_title(f"roll, first {t_shown:g} s: open loop diverges, closed loop holds "
+                       "the unstable turn", fontsize=9)
+    # the 18 +- 0.2 deg band is a hair on the open loop's scale: a zoom on the closed loop
+    zoom = ax[0, 0].inset_axes([0.36, 0.36, 0.6, 0.3])
+    zoom.axhspan(18.0 - 0.2, 18.0 + 0.2, color="green", alpha=0.25)
+    for key in ("plus", "minus"):
+        cl = runs[f"closed_{key}"]
+        zoom.plot(cl.time, C.deg(cl["torus.phi"]), color=colors[key], lw=1.0)
+    zoom.set_xlim(0.0, t_shown)
+    zoom.set_ylim(16.8, 19.2)
+    zoom.set_title("closed loop, zoomed: green = 18 +- 0.2 deg", fontsize=7, pad=2)
+    zoom.tick_params(labelsize=6)
+    zoom.grid(True, lw=0.4)
     ax[0, 1].axhline(0.2, color="green", lw=0.8, label="0.2 deg")
     ax[0, 1].set_ylabel("|phi - 18 deg| (deg)")
-    ax[0, 1].set_title("closed-loop roll error", fontsize=9)
+    ax[0, 1].set_title(f"closed-loop roll error over the whole run ({duration:g} s)",
+                       fontsize=9)
     ax[1, 0].set_ylabel("torque (N m)")
-    ax[1, 0].set_xlim(0.0, min(duration, 5.0))
+    ax[1, 0].set_xlim(0.0, t_shown)
+    ax[1, 0].set_title(f"controller torques, first {t_shown:g} s", fontsize=9)
     for a in (ax[0, 0], ax[0, 1], ax[1, 0]):
         a.set_xlabel("time (s)")
         a.grid(True)
-        a.legend(fontsize=7)
+    ax[0, 0].legend(fontsize=7, loc="lower right", ncol=2)
+    ax[0, 1].legend(fontsize=7)
+    ax[1, 0].legend(fontsize=7)
     C.ground_track(ax[1, 1], runs["closed_plus"], "closed loop")
     ol = runs["open_plus"]
     ax[1, 1].plot(ol["torus.y"], ol["torus.x"], lw=0.7, color="gray", label="open loop (+)")
@@ -194,6 +209,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         t_eng = min(duration, engine_duration if engine_duration is not None else duration)
         ssp = write_flagship_ssp(C.out_path(out_dir, NAME + ".ssp"), fmu_dir, t_eng,
                                  step_size, disturbance_deg)
+        summary["ssp"] = str(ssp)
         jac = run_ssp_master(ssp, ordering="jacobi")
         lco = run_ssp_libcosim(ssp)
         names = ["torus.phi", "torus.phi_dot", "torus.theta_dot", "torus.psi_dot",
@@ -216,16 +232,17 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         ax[0].set_xlim(0.0, min(t_eng, 3.0))
         ax[0].set_ylabel("roll phi (deg)")
         n_common = min(len(jac.data) - 1, len(lco.data))
-        ax[1].semilogy(lco.time[:n_common],
-                       C.deg(np.abs(lco["torus.phi"][:n_common] - jac["torus.phi"][1:n_common + 1]))
-                       + 1e-18, label="|libcosim - master (Jacobi)|")
-        ax[1].set_ylabel("roll difference (deg)")
+        ax[1].semilogy(lco.time[:n_common], np.maximum(
+            C.deg(np.abs(lco["torus.phi"][:n_common] - jac["torus.phi"][1:n_common + 1])),
+            1e-18), label="|libcosim - master (Jacobi)|")
+        ax[1].set_ylabel("|roll difference| (deg)\n(equal values drawn at 1e-18)")
         for a in ax:
             a.set_xlabel("time (s)")
             a.grid(True)
             a.legend(fontsize=8)
-        fig.suptitle(f"The same SSP in two engines ({step_size * 1e3:g} ms, Jacobi)",
-                     fontsize=10)
+        fig.suptitle(f"The same SSP in OSP libcosim and the project's master (Jacobi), "
+                     f"{step_size * 1e3:g} ms steps; the master's Gauss-Seidel run for "
+                     "comparison", fontsize=10)
         pngs.append(str(C.save_figure(fig, out_dir, NAME + "_engines")))
 
     summary["csv"] = csvs

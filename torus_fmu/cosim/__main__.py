@@ -4,7 +4,7 @@ Runs the SSP unchanged (its own experiment and parameter sets) in each engine of
 :data:`torus_fmu.cosim.engines.ENGINES` asked for (default: the master in Jacobi
 ordering, OSP libcosim, ``fmpy.ssp``), writes each engine's trajectory as
 ``OUT/<ssp>_<engine>.csv`` (with its sidecar ``.meta.json``: units, parameters, how the
-run ended) and a comparison plot ``OUT/<ssp>_engines.png`` (OUT: the SSP's folder unless
+run ended) and a comparison plot ``OUT/<ssp>_engines_compared.png`` (OUT: the SSP's folder unless
 ``--out``), and prints how each engine's run ended (the FMUs' warnings, and the cause and
 time of an early end), then, for every engine against the first, the largest difference,
 where and when it occurs, how it evolves, and why the engines differ.
@@ -127,7 +127,9 @@ def plot(out: dict[str, Any], path: Path, title: str) -> Path:
         for j, (name, res) in enumerate(out["results"].items()):
             if col in res.names:
                 ax[i].plot(res.time, res[col], styles[j % 4], label=name)
-        ax[i].set_ylabel(col, fontsize=8)
+        unit = ((ref.meta or {}).get("units") or {}).get(col, "")
+        ax[i].set_ylabel(f"{col} ({unit.replace('.', ' ')})" if unit and unit != "1" else col,
+                         fontsize=8)
         ax[i].set_xlim(float(ref.time[0]), min(t_end, float(ref.time[0]) + 3.0))
         ax[i].legend(fontsize=7)
         ax[i].grid(True)
@@ -141,7 +143,8 @@ def plot(out: dict[str, Any], path: Path, title: str) -> Path:
         d = np.max([np.abs(ref[c][ia] - res[c][ib]) for c in common], axis=0)
         ax[-1].semilogy(ref.time[ia], np.maximum(d, 1e-17),
                         label=f"{name} vs {out['reference']}")
-    ax[-1].set_ylabel("largest |difference|\n(floor 1e-17)", fontsize=8)
+    ax[-1].set_ylabel("largest |difference| of the\nsignals above, in their units\n"
+                      "(equal values drawn at 1e-17)", fontsize=8)
     for a in ax:
         a.set_xlabel("time (s)")
     ax[-1].grid(True)
@@ -202,7 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{name} vs {out['reference']}: max |diff| "
               + (f"{m:.3e}" if math.isfinite(m) else "n/a") + ". "
               + explain(out["reference"], ref, name, out["results"][name], d))
-    png = plot(out, out_dir / f"{ssp.stem}_engines.png",
+    # (not <ssp>_engines.png: the stabilized_turn scenario writes its own figure there)
+    png = plot(out, out_dir / f"{ssp.stem}_engines_compared.png",
                f"{ssp.name} in {', '.join(out['results'])}")
     print(f"plot: {png}")
     statuses = {e.status for e in ends.values()}

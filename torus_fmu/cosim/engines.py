@@ -41,8 +41,8 @@ import numpy as np
 from .master import CoSimResult, Master, run_metadata, split_name
 from .ssp import fmpy_arguments, read_ssp
 
-__all__ = ["ENGINES", "compare_engines", "compare_results", "run_ssp", "run_ssp_fmpy",
-           "run_ssp_libcosim", "run_ssp_master"]
+__all__ = ["ENGINES", "common_rows", "compare_engines", "compare_results", "run_ssp",
+           "run_ssp_fmpy", "run_ssp_libcosim", "run_ssp_master"]
 
 
 def run_ssp_master(ssp_path: str | os.PathLike, stop_time: float | None = None,
@@ -198,7 +198,8 @@ def compare_results(a: CoSimResult, b: CoSimResult, names: Sequence[str] | None 
 
 
 def common_rows(ta: np.ndarray, tb: np.ndarray, t_from: float | None
-                 ) -> tuple[list[int], list[int]]:
+                ) -> tuple[list[int], list[int]]:
+    """Row indices of the time points two results share (within 1 ns), from ``t_from``."""
     ia, ib = [], []
     j = 0
     for i, t in enumerate(ta):

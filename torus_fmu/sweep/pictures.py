@@ -2,7 +2,7 @@
 
 * ``basin.png`` -- one panel per speed kick: roll kick (x) against roll-rate kick (y),
   coloured by the settling time into 18 +- 0.2 deg; black: the wheel fell; the white
-  line encloses the kicks the controller recovers from by 5 s.
+  line encloses the kicks the controller recovers from by 5 s (by the end of a shorter run).
 * ``robustness.png`` -- the plant's wheel scale factors, pairwise: green dots hold the
   turn, orange crosses stay upright but miss it (roll or speed), red crosses fall.
 * ``fig3-by-simulation.png`` -- left: the linearized Fig. 3 chart (lines) with the
@@ -18,6 +18,8 @@ from typing import Any
 
 __all__ = ["plot_basin", "plot_fig3", "plot_robustness", "summary_basin", "summary_fig3",
            "summary_robustness"]
+
+from .studies import HOLD_FROM_S
 
 #: cases closer than this (deg/s) to a stability boundary are "near" it in fig3's summary
 NEAR_BOUNDARY_DEG_S = 10.0
@@ -88,8 +90,9 @@ def plot_basin(table: Any, out_dir: Path, name: str) -> list[Path]:
     if mesh is not None:
         fig.colorbar(mesh, ax=axes[0].tolist(),
                      label=f"settling time into 18 +- 0.2 deg (s); {t_max:g} = not within the run")
-    fig.suptitle("Basin of the stabilized turn (18 deg, 135 deg/s): white line = recovers "
-                 "by 5 s, black = falls", fontsize=10)
+    by = min(HOLD_FROM_S, t_max)  # a run shorter than 5 s (size tiny): by its end
+    fig.suptitle(f"Basin of the stabilized turn (18 deg, 135 deg/s), runs of {t_max:g} s: "
+                 f"white line = recovers by {by:g} s, black = falls", fontsize=10)
     path = Path(out_dir) / f"{name}.png"
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -103,9 +106,12 @@ def summary_basin(table: Any) -> str:
         d = ok[ok["speed_kick_rel"] == lev]
         rec = d[d["recovered"].astype(bool)]
         only_roll = rec[rec["roll_rate_kick_deg_s"] == 0.0]
-        span = (f", roll kicks {only_roll['roll_kick_deg'].min():+g}..."
-                f"{only_roll['roll_kick_deg'].max():+g} deg without a rate kick"
-                if len(only_roll) else "")
+        lo, hi = (only_roll["roll_kick_deg"].min(), only_roll["roll_kick_deg"].max())
+        tried = sorted(d[d["roll_rate_kick_deg_s"] == 0.0]["roll_kick_deg"].unique())
+        of = f" (of {', '.join(f'{x:+g}' for x in tried)} deg)" if len(tried) <= 4 else ""
+        span = ("" if not len(only_roll) else
+                f", without a rate kick only the roll kick {lo:+g} deg{of}" if lo == hi else
+                f", without a rate kick the roll kicks {lo:+g}...{hi:+g} deg{of}")
         parts.append(f"speed kick {100 * lev:+.0f} %: {len(rec)} of {len(d)} recover, "
                      f"{int(d['fell'].astype(bool).sum())} fall{span}")
     return "; ".join(parts) + _failed_note(table)

@@ -213,9 +213,10 @@ def _basin(size: str) -> Sweep:
                      roll_rate_kick_deg_s=[-80.0 + 10.0 * i for i in range(17)],
                      roll_kick_deg=[-16.0 + 2.0 * i for i in range(17)])
         scen = turn_recovery
+    by = "the end of the 1 s run" if size == "tiny" else "5 s on"
     return Sweep("basin", cases, scen, plot=plot_basin, summary=summary_basin,
                  description="closed loop at the flagship turn: roll, roll-rate and speed "
-                             "kicks; recovered = inside 18 +- 0.2 deg from 5 s on")
+                             f"kicks; recovered = inside 18 +- 0.2 deg from {by}")
 
 
 def _robustness(size: str) -> Sweep:
