@@ -282,6 +282,9 @@ def test_scenario_options_reach_the_scenario(work):
     assert meta["start_values"]["torus"]["phi_start"] == pytest.approx(math.radians(10.0))
     assert meta["start_values"]["torus"]["theta_dot_start"] == -8.0
     assert meta["status"] == "completed" and meta["units"]["torus.phi"] == "rad"
+    # the scenario says what it wrote, one path a line
+    assert str(Path("sc") / "free_rolling.csv") in res.stdout.splitlines()
+    assert str(Path("sc") / "free_rolling.png") in res.stdout.splitlines()
 
 
 def test_a_scenario_run_that_falls_is_said_and_exits_3(work):

@@ -390,6 +390,14 @@ def _plot_result(result: numpy.ndarray, png: Path, title: str, variables: dict) 
     flat = [ax for row in axes for ax in row]
     t = result["time"]
     for ax, (name, vs, unit, scale) in zip(flat, panels):
+        if all(getattr(variables.get(n), "type", "") == "Boolean" for n in vs):
+            for n in vs:  # a Boolean: false/true steps, not a number near 1
+                ax.step(t, result[n].astype(float), where="post", label=n)
+            ax.set_ylim(-0.15, 1.15)
+            ax.set_yticks([0.0, 1.0], ["false", "true"])
+            ax.set_title(name)
+            ax.set_xlabel("time (s)")
+            continue
         for n in vs:
             causality = getattr(variables.get(n), "causality", "")
             ax.plot(t, result[n] * scale,

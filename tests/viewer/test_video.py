@@ -115,3 +115,25 @@ def test_parallel_drawing_gives_the_same_frames(turn_csv, tmp_path, workers):
     fa, fb = _decode(a["path"])[1], _decode(b["path"])[1]
     assert len(fa) == len(fb) == 30
     assert max(np.abs(x.astype(int) - y.astype(int)).mean() for x, y in zip(fa, fb)) < 0.5
+
+
+def test_frames_announced_are_the_frames_written_and_ffmpeg_is_quiet(turn_csv, tmp_path,
+                                                                      capfd):
+    """``--end`` and ``--hold`` are in the announced count (it said 526 for 46 before), and
+    ffmpeg's own notes (the GIF palette filter's) do not reach the terminal (fd level)."""
+    import re
+    import shutil
+
+    import imageio.v3 as iio
+
+    csv = tmp_path / "turn.csv"
+    shutil.copy(turn_csv, csv)
+    assert cli.main(["animate", str(csv), "--gif", "--end", "1", "--hold", "0.4",
+                     "--fps", "10", "--size", "160x90", "--camera", "fixed"]) == 0
+    err = capfd.readouterr().err
+    announced = int(re.search(r"rendering .*?: (\d+) frames at", err).group(1))
+    wrote = int(re.search(r"wrote .*?: (\d+) frames", err).group(1))
+    frames = iio.imread(tmp_path / "turn.gif", index=None)
+    assert announced == wrote == frames.shape[0] == 11 + 4
+    ours = ("rendering ", "  frame ", "wrote ")
+    assert [ln for ln in err.splitlines() if not ln.startswith(ours)] == [], err

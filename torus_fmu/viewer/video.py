@@ -243,8 +243,10 @@ class Renderer:
         cx, cy = 0.5 * (run.x.max() + run.x.min()), 0.5 * (run.y.max() + run.y.min())
         mx.set_xlim(cy - 0.6 * span, cy + 0.6 * span)
         mx.set_ylim(cx - 0.6 * span, cx + 0.6 * span)
+        # right-aligned on the map: at 480x270 the title is wider than the map, and centred
+        # it ran off the picture's right edge
         mx.set_title(f"track, N up ({_nice_step(span) * 2:g} m grid)",
-                     fontsize=max(6.0, 7 * s), pad=2)
+                     fontsize=max(6.0, 7 * s), pad=2, loc="right")
         step = _nice_step(span) * 2
         for v in np.arange(math.floor((cy - span) / step), math.ceil((cy + span) / step) + 1):
             mx.axvline(v * step, color="0.9", lw=0.6, zorder=0)
