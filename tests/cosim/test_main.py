@@ -20,7 +20,9 @@ def test_command_line_writes_each_engine_and_explains_the_differences(loop_fmus,
     for engine in ("master", "libcosim", "fmpy_ssp"):
         csv = tmp_path / "out" / f"loop_{engine}.csv"
         assert len(read_csv(csv)) >= 20, engine
-    assert (tmp_path / "out" / "loop_engines.png").stat().st_size > 10_000
+    # not loop_engines.png: the stabilized_turn scenario writes its own figure by that name
+    assert (tmp_path / "out" / "loop_engines_compared.png").stat().st_size > 10_000
+    assert not (tmp_path / "out" / "loop_engines.png").exists()
     lines = {ln.split(" vs ")[0]: ln for ln in out.splitlines() if " vs master:" in ln}
     # libcosim: the same algorithm, so round-off, and the reason is given
     assert "agree to round-off" in lines["libcosim"] and "integer nanoseconds" in lines["libcosim"]
