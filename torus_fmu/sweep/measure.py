@@ -21,6 +21,9 @@ import math
 
 import numpy as np
 
+#: the recovery band and the time by which a case must be inside it for good
+BAND_DEG, HOLD_FROM_S = 0.2, 5.0
+
 __all__ = ["signed_frequency_from_samples"]
 
 

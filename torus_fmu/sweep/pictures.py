@@ -19,7 +19,7 @@ from typing import Any
 __all__ = ["plot_basin", "plot_fig3", "plot_robustness", "summary_basin", "summary_fig3",
            "summary_robustness"]
 
-from .studies import HOLD_FROM_S
+from .measure import HOLD_FROM_S
 
 #: cases closer than this (deg/s) to a stability boundary are "near" it in fig3's summary
 NEAR_BOUNDARY_DEG_S = 10.0

@@ -35,8 +35,8 @@ __all__ = ["SIZES", "SWEEPS", "FlagshipTurn", "flagship_turn", "make_sweep", "st
 
 SIZES = ("tiny", "full")
 
-#: the recovery band and the time by which a case must be inside it for good
-BAND_DEG, HOLD_FROM_S = 0.2, 5.0
+from .measure import BAND_DEG, HOLD_FROM_S  # noqa: E402 - the recovery criterion
+
 #: the wheel parameters the robustness sweep scales in the plant
 PLANT = ("m", "Ix", "Iy", "rho")
 
