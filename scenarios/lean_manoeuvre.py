@@ -62,6 +62,33 @@ def _settle(step: dict[str, Any], prefix: str = "") -> str:
     return f"{prefix}{t:.3f} s" if math.isfinite(t) else "not within the run"
 
 
+def _tracked_levels(res: Any, levels: list[tuple[float, float]], duration: float
+                    ) -> list[tuple[float, float]]:
+    """The step levels the controller tracks: each asked level, or where the controller
+    clamped it into its scheduled region (the value its filtered reference settles at
+    before the next step; the controller warns when it clamps)."""
+    if "controller.phi_ref_filtered" not in res.names:
+        return levels
+    t, filt = res.time, res["controller.phi_ref_filtered"]
+    out = []
+    for i, (ts, lv) in enumerate(levels):
+        t_next = levels[i + 1][0] if i + 1 < len(levels) else duration
+        k = int(np.searchsorted(t, t_next - 1e-9)) - 1
+        held = float(filt[k]) if k >= 0 else lv
+        # clamped: the filtered reference settled short of the level, towards zero
+        clamped = abs(held) < abs(lv) - 1e-3 and abs(held - lv) > 1e-3
+        out.append((ts, held if clamped else lv))
+    return out
+
+
+def _step_words(s: dict[str, Any]) -> str:
+    """``+0->+30 deg (+80 asked, clamped)`` or ``+0->+15 deg``."""
+    text = f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f} deg"
+    if abs(s.get("asked_to_deg", s["to_deg"]) - s["to_deg"]) > 0.05:
+        text += f" ({s['asked_to_deg']:+.0f} asked, clamped)"
+    return text
+
+
 def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "dist",
         duration: float = 16.0, step_size: float = 0.005, speed: float = 1.5,
         pattern: str = "steps", amplitude: float = 15.0 * DEG, period: float = 4.0,
@@ -84,11 +111,13 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         "peak_tau_drive_Nm": float(np.abs(res["controller.tau_drive"]).max())}
     steps = []
     if pattern == "steps":
-        for (_, a), (tb, b) in zip(levels[:-1], levels[1:]):
+        tracked = _tracked_levels(res, levels, duration)
+        for (_, a), (tb, b), (_, asked) in zip(tracked[:-1], tracked[1:], levels[1:]):
             nxt = [ts for ts, _ in levels if ts > tb]
             t_end = min(nxt[0] if nxt else duration, duration)
             met = control.step_metrics(t, phi, tb, t_end, a, b, 0.02 * abs(b - a))
             steps.append({"from_deg": math.degrees(a), "to_deg": math.degrees(b), "at_s": tb,
+                          "asked_to_deg": math.degrees(asked),
                           "settling_time_2pct_s": met["settling_time"],
                           "overshoot_pct": 100.0 * met["overshoot"],
                           "final_error_deg": math.degrees(met["final_error"])})
@@ -126,8 +155,8 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         import textwrap
 
         ax[0, 0].set_title(textwrap.fill("settling (2 %), overshoot: " + "; ".join(
-            f"{s['from_deg']:+.0f}->{s['to_deg']:+.0f} deg: {_settle(s)}, "
-            f"{s['overshoot_pct']:.1f} %" for s in steps), 100), fontsize=8)
+            f"{_step_words(s)}: {_settle(s)}, {s['overshoot_pct']:.1f} %" for s in steps),
+            100), fontsize=8)
     if not steps and "max_roll_error_vs_filtered_ref_deg" in summary:
         ax[0, 0].set_title(f"|phi - filtered reference| <= "
                            f"{summary['max_roll_error_vs_filtered_ref_deg']:.3f} deg; the lag "
@@ -147,7 +176,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
     summary["png"] = [str(png)]
     if not quiet:
         if steps:
-            body = "; ".join(f"{s['from_deg']:+.0f} -> {s['to_deg']:+.0f} deg settles (2 %) "
+            body = "; ".join(f"{_step_words(s)} settles (2 %) "
                              f"{_settle(s, 'in ')}, overshoot {s['overshoot_pct']:.2f} %"
                              for s in steps)
         else:

@@ -157,6 +157,18 @@ def test_lean_manoeuvre_steps(fmu_dir, tmp_path):
     assert s["max_speed_error_rel"] < 0.01
 
 
+def test_lean_manoeuvre_beyond_the_schedule_is_judged_against_the_clamped_steps(fmu_dir,
+                                                                               tmp_path):
+    """--amplitude 80: the controller clamps the reference to its scheduled region (30 deg);
+    the steps are measured against what it tracks, and say what was asked."""
+    s = scenarios.SCENARIOS["lean_manoeuvre"](out_dir=tmp_path, fmu_dir=fmu_dir, duration=6.0,
+                                              amplitude=math.radians(80.0), quiet=True)
+    (st,) = s["steps"]
+    assert st["asked_to_deg"] == pytest.approx(80.0)
+    assert st["to_deg"] == pytest.approx(30.0, abs=0.01)
+    assert math.isfinite(st["settling_time_2pct_s"]) and st["settling_time_2pct_s"] < 2.0
+
+
 def test_lean_manoeuvre_slalom(fmu_dir, tmp_path):
     s = scenarios.SCENARIOS["lean_manoeuvre"](out_dir=tmp_path, fmu_dir=fmu_dir, duration=4.0,
                                               pattern="slalom", period=2.0, quiet=True)

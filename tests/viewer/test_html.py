@@ -21,8 +21,9 @@ def _browser_or_skip():
     why = missing()
     if why:
         if os.environ.get("CI") == "true":
-            pytest.fail(f"{why} must be present in CI (.ci/run installs chromium)")
-        pytest.skip(f"no headless browser: {why} is not installed")
+            pytest.fail(f"in CI a headless browser must be there (.ci/run installs chromium): "
+                        f"{why}")
+        pytest.skip(f"no headless browser: {why}")
     return open_browser()
 
 

@@ -51,13 +51,15 @@ def missing() -> str | None:
     try:
         import selenium  # noqa: F401
     except ImportError:
-        return "the selenium package (the test extra: pip install -e '.[test]')"
+        return ("the selenium package is not installed (the test extra: "
+                "pip install -e '.[test]')")
     if not chromium():
-        return ("Debian's chromium (sudo apt-get install chromium, or set TORUS_CHROMIUM to "
-                "a chromium binary)")
+        return ("Debian's chromium is not installed (sudo apt-get install chromium "
+                "chromium-driver, or set TORUS_CHROMIUM to a chromium binary)")
     if not chromedriver():
-        return ("Debian's chromium-driver (sudo apt-get install chromium-driver, or set "
-                "TORUS_CHROMEDRIVER to a chromedriver matching the chromium)")
+        return ("Debian's chromium-driver is not installed (sudo apt-get install "
+                "chromium-driver, or set TORUS_CHROMEDRIVER to a chromedriver matching the "
+                "chromium)")
     return None
 
 
@@ -68,7 +70,7 @@ def open_browser(width: int = 1280, height: int = 720) -> Any:
     """
     why = missing()
     if why:
-        raise BrowserUnavailable(f"no headless browser: {why} is not installed")
+        raise BrowserUnavailable(f"no headless browser: {why}")
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
