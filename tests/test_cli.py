@@ -322,5 +322,6 @@ def test_simulate_help_examples_speed_the_wheel_up(tmp_path):
     """The help's example drive torque is the sign that accelerates forward rolling."""
     res = cli("simulate", "--help", cwd=tmp_path)
     assert "tau_drive=-0.5" in res.stdout and "tau_drive=0.5" not in res.stdout
-    res = cli("bench", "--help", cwd=tmp_path)
-    assert "full (the default)" in " ".join(res.stdout.split())
+    for name in ("bench", "sweep"):  # --size says which is the default
+        res = cli(name, "--help", cwd=tmp_path)
+        assert "full (the default)" in " ".join(res.stdout.split()), name

@@ -26,7 +26,6 @@ Sections (issue 6):
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import resource
@@ -37,6 +36,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .arguments import ArgumentParser
 from .benchkit import START, interleaved_medians, median_time
 from .fmi_driver import Slave, cleanup_extracted
 
@@ -540,7 +540,7 @@ def run_benchmarks(size_name: str = "full", fmu_dir: Path = Path("dist"),
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="torus-fmu bench", description=__doc__.split("\n")[0])
+    parser = ArgumentParser(prog="torus-fmu bench", description=__doc__.split("\n")[0])
     parser.add_argument("--size", choices=sorted(SIZES), default="full")
     parser.add_argument("--dist", default="dist", help="folder of the built FMUs")
     parser.add_argument("--out", default="bench/results", help="folder for results.json")

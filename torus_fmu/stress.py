@@ -29,7 +29,6 @@ RollingTorus.fmu and SteeringController.fmu.
 
 from __future__ import annotations
 
-import argparse
 import gc
 import math
 import os
@@ -38,6 +37,7 @@ import time
 import tracemalloc
 from pathlib import Path
 
+from .arguments import ArgumentParser
 from .fmi_driver import DISCARD, FATAL, OK, Slave, cleanup_extracted
 
 PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -255,7 +255,7 @@ def lifecycles(fmus: dict[str, Path], cycles: int, use_tracemalloc: bool = True)
 
 # ---------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=1_000_000)
     p.add_argument("--cycles", type=int, default=200)
     p.add_argument("--fmu-dir", help="folder with the built FMUs (default: build now)")

@@ -22,7 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"the sweep: {', '.join(SWEEPS)}")
     p.add_argument("--list", action="store_true", help="list the built-in sweeps")
     p.add_argument("--size", choices=SIZES, default="full",
-                   help="tiny: a handful of short cases (smoke test); full: the study")
+                   help="full (the default): the study; tiny: a handful of short cases "
+                        "(a smoke test)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="an existing dask scheduler, e.g. tcp://HOST:8786 (default: "
                         "$DASK_SCHEDULER_ADDRESS, else an embedded LocalCluster)")
