@@ -26,8 +26,9 @@ DESCRIPTIONS = {
     "free_rolling": "undriven wheel released leaned: periodic roll, wavy track, energy flat",
     "steady_turns": "the paper's Fig. 3 turns at 18 deg (112, 135, 200 deg/s): "
                     "stable, diverging, stable, against the linearization",
-    "stabilized_turn": "flagship: the unstable 18 deg / 135 deg/s turn, open loop falls, "
-                       "the SteeringController holds it (and the same system as SSP)",
+    "stabilized_turn": "flagship: the unstable 18 deg / 135 deg/s turn after a +-1 deg roll "
+                       "kick: open loop swings away (+) or falls (-), the SteeringController "
+                       "holds it (and the same system as SSP)",
     "lean_manoeuvre": "closed-loop roll-reference steps 0 -> 15 -> -15 -> 0 deg "
                       "(or a slalom) with the ground track",
     "acceleration": "closed-loop speed ramp through the unstable window 118-152 deg/s "
