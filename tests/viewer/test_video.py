@@ -137,3 +137,17 @@ def test_frames_announced_are_the_frames_written_and_ffmpeg_is_quiet(turn_csv, t
     assert announced == wrote == frames.shape[0] == 11 + 4
     ours = ("rendering ", "  frame ", "wrote ")
     assert [ln for ln in err.splitlines() if not ln.startswith(ours)] == [], err
+
+
+def test_param_overrides_the_wheel_and_refuses_a_unit(straight_csv, tmp_path, capsys):
+    """``--param r=0.25`` reaches the drawn wheel (it passed the parsed tuples on before);
+    a unit on it is refused in one line."""
+    from torus_fmu.viewer.data import load_run
+
+    out = tmp_path / "p.gif"
+    assert cli.main(["animate", str(straight_csv), "--gif", "--end", "0.2", "--size",
+                     "160x90", "--param", "r=0.25", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
+    assert load_run(straight_csv, params={"r": 0.25}).params["r"] == 0.25
+    assert cli.main(["animate", str(straight_csv), "--param", "r=0.25m"]) == 2
+    assert "give the wheel parameter as a plain number" in capsys.readouterr().err
