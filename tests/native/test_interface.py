@@ -76,17 +76,25 @@ def test_generated_table_follows_the_var_table(name):
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_c_model_implements_every_var(name):
-    """Every Var of the Python slave is used by the C model (``VR_<name>`` or the
-    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python
-    without C support fails here by name instead of becoming a silently ignored native
-    variable."""
+    """Every Var of the Python slave is used by the C model (``VR_<name>``, the
+    ``V(<name>)`` accessor or a generated list's ``<PREFIX><name>`` index, e.g.
+    ``out[OUT_energy]``, appears in the model's C sources, or a generated value-reference
+    list holding it does, e.g. ``START_VRS``): a Var added in Python without C support
+    fails here by name instead of becoming a silently ignored native variable."""
     import re
 
     from torus_fmu.native.build import C_DIR
-    from torus_fmu.native.generate import c_name
+    from torus_fmu.native.generate import c_name, native_variables, tables
 
     model = models()[name]
     text = "".join(p.read_text() for p in (C_DIR / name).glob("*.c"))
     used = {a or b for a, b in re.findall(r"\bVR_(\w+)|\bV\((\w+)\)", text)}
+    for table in tables(model, native_variables(model)):
+        for n in table.names:
+            if re.search(rf"\b{table.prefix}{c_name(n)}\b", text):
+                used.add(c_name(n))
+        for macro, template in table.arrays.items():
+            if re.search(rf"\b{macro}\b", text):
+                used.update(c_name(template.format(n)) for n in table.names)
     lacking = tuple(v.name for v in model.cls.VARIABLES if c_name(v.name) not in used)
     assert lacking == (), f"the native {name} lacks these Vars of the Python FMU: {lacking}"
