@@ -3,19 +3,73 @@
 ``built_fmus`` builds every registered FMU whose slave module exists (see
 :data:`torus_fmu.fmu.build.REGISTRY`) into a session temp dir, with the
 cross-check sets; it maps model name -> :class:`torus_fmu.fmu.build.BuildResult`.
+
+Randomness is reproducible: a random test takes the ``seed`` (an int) or ``rng`` (a numpy
+``Generator`` of that seed) fixture. The seed is a stable hash of the test's id (the same
+in every process and on every machine, unlike ``hash(str)``), or the value of the
+environment variable ``TORUS_FMU_TEST_SEED`` when set; it is printed, and a failing
+test's report says it with the command that reruns that case. Hypothesis tests run
+derandomized (the ``torus_fmu`` profile below): the same examples every run.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 import textwrap
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from torus_fmu.fmu.build import build_all
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
+#: environment variable overriding every random test's seed
+SEED_ENV = "TORUS_FMU_TEST_SEED"
+
+# the same examples in every run (a failure can be rerun); database=None: no state kept
+settings.register_profile("torus_fmu", derandomize=True, database=None, print_blob=True)
+settings.load_profile("torus_fmu")
+
+
+def stable_seed(text: str) -> int:
+    """A 32-bit seed from ``text`` that is the same in every process (sha256, not
+    ``hash``, which PYTHONHASHSEED changes per process)."""
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little")
+
+
+@pytest.fixture
+def seed(request) -> int:
+    """The seed of this test: ``$TORUS_FMU_TEST_SEED`` or a stable hash of the test's id
+    (printed; a failure's report repeats it)."""
+    env = os.environ.get(SEED_ENV)
+    value = int(env) if env not in (None, "") else stable_seed(request.node.nodeid)
+    request.node.user_properties.append(("seed", value))
+    print(f"random seed {value} ({SEED_ENV}={value} reruns it)")
+    return value
+
+
+@pytest.fixture
+def rng(seed):
+    """A numpy Generator seeded with :func:`seed`."""
+    import numpy as np
+
+    return np.random.default_rng(seed)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed random test's report names its seed and how to rerun exactly that case."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed:
+        seeds = [v for k, v in item.user_properties if k == "seed"]
+        if seeds:
+            report.sections.append(
+                ("random seed", f"seed {seeds[0]} -- rerun this case with "
+                 f"{SEED_ENV}={seeds[0]} python -m pytest '{item.nodeid}'"))
 
 
 @pytest.fixture(scope="session")

@@ -198,12 +198,11 @@ def test_stdlib_design_equals_the_scipy_design(change):
     GainSchedule(got)  # usable by the run-time law
 
 
-def test_stdlib_riccati_solver_against_scipy():
+def test_stdlib_riccati_solver_against_scipy(rng):
     import scipy.linalg
 
     from torus_fmu.control_design import care
 
-    rng = np.random.default_rng(5)
     for n, m in ((2, 1), (4, 2), (6, 2)):
         A = rng.normal(size=(n, n)) + 0.5 * np.eye(n)  # unstable
         B = rng.normal(size=(n, m))

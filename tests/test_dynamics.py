@@ -60,9 +60,8 @@ def _random_states(rng, n):
 
 # ------------------------------------------------------------------ matrix form
 @pytest.mark.parametrize("name", list(MODELS))
-def test_fast_rhs_equals_matrix_form(name):
+def test_fast_rhs_equals_matrix_form(name, rng):
     """Closed-form solve of (6) vs the paper's matrices with a dense solve."""
-    rng = np.random.default_rng(7)
     model = MODELS[name](castor_angle=0.35)
     for phi, phid, thd, psid, tdr, tst in _random_states(rng, 300):
         fast = np.array(model.accelerations(phi, phid, thd, psid, tdr, tst))
@@ -90,10 +89,9 @@ def test_energy_conserved_undriven(name):
 
 
 @pytest.mark.parametrize("name", list(MODELS))
-def test_energy_rate_equals_power(name):
+def test_energy_rate_equals_power(name, rng):
     """dE/dt along the right-hand side = phidot^T Bbar u, at random states (4th-order
     central difference of E along the flow)."""
-    rng = np.random.default_rng(3)
     model = MODELS[name](castor_angle=0.2)
     h = 1e-4
     for phi, phid, thd, psid, tdr, tst in _random_states(rng, 100):

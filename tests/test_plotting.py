@@ -20,10 +20,10 @@ def test_no_offset_notation_on_a_slowly_varying_quantity(tmp_path):
     assert plotting.save(fig, tmp_path / "a.png").stat().st_size > 1000
 
 
-def test_round_off_on_a_constant_is_not_magnified(tmp_path):
+def test_round_off_on_a_constant_is_not_magnified(tmp_path, rng):
     fig, ax = plotting.figure()
     t = np.linspace(0.0, 1.0, 50)
-    y = 104.94246 + 1e-12 * np.random.default_rng(1).standard_normal(50)
+    y = 104.94246 + 1e-12 * rng.standard_normal(50)
     ax.plot(t, y)
     assert plotting.flat_band(ax, y)
     lo, hi = ax.get_ylim()

@@ -64,7 +64,7 @@ def test_standard_torus_closed_form():
         assert prof.c4(float(phi)) == pytest.approx(0.2 + 0.1 * math.cos(phi), abs=1e-15)
 
 
-def test_constant_rho_profiles_reproduce_the_standard_torus():
+def test_constant_rho_profiles_reproduce_the_standard_torus(rng):
     std = StandardTorus(0.2, 0.1)
     poly = PolynomialProfile(0.2, 0.1)
     tab = TabulatedProfile([0.0, 0.7, 1.5], [0.1, 0.1, 0.1], h0=0.3)
@@ -73,7 +73,6 @@ def test_constant_rho_profiles_reproduce_the_standard_torus():
         assert poly.geometry(float(phi)) == pytest.approx(ref, abs=1e-14)
         assert tab.geometry(float(phi)) == pytest.approx(ref, abs=1e-14)
     # and the dynamics built on them agree
-    rng = np.random.default_rng(1)
     m_std = TorusModel(TorusParameters(profile=std))
     m_poly = TorusModel(TorusParameters(profile=poly))
     for _ in range(50):

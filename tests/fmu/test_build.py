@@ -13,13 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from by_name import assert_same_names
 from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
 from torus_fmu.fmu import build
 from torus_fmu.fmu.build import FmuSpec, build_all, build_fmu
-from torus_fmu.fmu.rolling_torus import RollingTorus
+from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, STATE_OUTPUTS, RollingTorus
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -63,7 +64,8 @@ def test_model_description_is_complete(torus_fmu):
 
     svs = list(root.find("ModelVariables"))
     specs = {v.name: v for v in RollingTorus.VARIABLES}
-    assert [sv.get("name") for sv in svs] == [v.name for v in RollingTorus.VARIABLES]
+    assert_same_names([sv.get("name") for sv in svs], [v.name for v in RollingTorus.VARIABLES],
+                      "the model description's variables and RollingTorus.VARIABLES")
     for sv in svs:
         spec = specs[sv.get("name")]
         assert sv.get("description"), spec.name
@@ -97,11 +99,11 @@ def test_model_description_is_complete(torus_fmu):
     assert deps[index["phi"]] == ""
     assert set(deps[index["F_long"]].split()) == {str(index["tau_drive"]),
                                                   str(index["tau_steer"])}
-    initial = {int(u.get("index")) for u in root.find("ModelStructure/InitialUnknowns")}
-    assert initial == {index[n] for n in ("phi", "theta", "psi", "x", "y", "phi_dot",
-                                          "theta_dot", "psi_dot", "z", "speed", "x_contact",
-                                          "y_contact", "F_long", "F_lat", "F_normal",
-                                          "mu_required", "energy", "power", "no_slip")}
+    # the initial unknowns: every calculated output (the state outputs, the derived ones)
+    name_of = {i: n for n, i in index.items()}
+    initial = [name_of[int(u.get("index"))] for u in root.find("ModelStructure/InitialUnknowns")]
+    assert_same_names(initial, [*STATE_OUTPUTS, *DERIVED_OUTPUTS, "no_slip"],
+                      "the InitialUnknowns")
 
 
 def test_integer_and_boolean_variables_are_never_continuous(built_fmus):

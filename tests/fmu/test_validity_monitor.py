@@ -202,12 +202,12 @@ def test_rollback_restores_the_episode(torus_fmu):
             inst.slave.freeFMUstate(s)
 
 
-def test_the_force_from_a_known_derivative_is_the_contact_force():
+def test_the_force_from_a_known_derivative_is_the_contact_force(seed):
     """TorusModel.contact_force_of (the monitor's, no solve of (6)) equals
     contact_force over random states and torques."""
     model = paper_wheel()
     rhs = model.make_rhs()
-    rng = random.Random(7)
+    rng = random.Random(seed)
     for _ in range(200):
         y = [rng.uniform(-1.0, 1.0), rng.uniform(-3, 3), rng.uniform(-3, 3), 0.0, 0.0,
              rng.uniform(-3, 3), rng.uniform(-20, 20), rng.uniform(-3, 3)]

@@ -9,6 +9,7 @@ import math
 
 import fmpy
 import numpy as np
+from by_name import assert_close_by_name
 
 from .helpers import ERROR, OK, WARNING, Native
 
@@ -43,8 +44,7 @@ def _drive(fmu, seq, start):
     return np.array(out)
 
 
-def test_law_matches_pythonfmu(native_fmu, built_fmus):
-    rng = np.random.default_rng(7)
+def test_law_matches_pythonfmu(native_fmu, built_fmus, rng, seed):
     seq = []
     for k in range(600):
         seq.append((float(rng.choice([0.001, 0.005, 0.02, 0.3])), {
@@ -57,7 +57,9 @@ def test_law_matches_pythonfmu(native_fmu, built_fmus):
     start = {"phi_ref": 0.1, "speed_ref": 3.0, "tau_steer_max": 5.0}
     nat = _drive(native_fmu("SteeringController", 2), seq, start)
     py = _drive(built_fmus["SteeringController"].fmu, seq, start)
-    np.testing.assert_allclose(nat, py, rtol=1e-12, atol=1e-12)
+    assert_close_by_name(nat, py, OUTS, rtol=1e-12, atol=1e-12, seed=seed, what="outputs",
+                         case=lambda k: "at the start" if k == 0 else
+                         f"after step {k - 1}: h = {seq[k - 1][0]!r}, inputs {seq[k - 1][1]}")
     assert (np.abs(nat[:, 0]) == 5.0).any()  # the sample saturates the steer torque
 
 

@@ -1,6 +1,8 @@
 """The C model is a port of the Python core: right-hand side and every derived output
 agree to 1e-12 (relative) over 10^4 random states and torques, every profile kind
-(standard torus, thin disk, polynomial profile) and non-zero castor angles.
+(standard torus, thin disk, polynomial profile) and non-zero castor angles. The sample
+is seeded (the ``seed`` fixture: printed, ``TORUS_FMU_TEST_SEED`` overrides it); a
+failure names the output, the worst case and its state.
 
 The C functions are reached the way a user reaches them: through the FMI 2.0 Model
 Exchange interface of the native RollingTorus (fmi2SetContinuousStates, fmi2SetReal of
@@ -8,10 +10,12 @@ the torques, fmi2GetDerivatives, fmi2GetReal of the derived outputs)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from ctypes import POINTER, c_double
 
 import numpy as np
 import pytest
+from by_name import assert_close_by_name
 
 from torus_fmu.dynamics import TorusModel, TorusParameters
 from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, START_PARAMETERS, STATE_OUTPUTS
@@ -38,15 +42,30 @@ def _python_model(p: dict) -> TorusModel:
                                       castor_angle=full["castor_angle"], profile=prof))
 
 
+#: the box the random states are drawn from (symmetric about zero, STATE_OUTPUTS order)
+STATE_BOX = np.array([1.19, 20, 20, 50, 50, 8, 30, 8])
+
+
+def random_states(rng, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` states in :data:`STATE_BOX` and torques in [-25, 25] N.m."""
+    ys = STATE_BOX * (2.0 * rng.random((n, 8)) - 1.0)
+    return ys, rng.uniform(-25, 25, (n, 2))
+
+
+def describe_case(ys, taus) -> Callable[[int], str]:
+    """A failure's case: the state (by name) and the torques of sample ``k``."""
+    def case(k: int) -> str:
+        state = ", ".join(f"{n} = {v!r}" for n, v in zip(STATE_OUTPUTS, ys[k].tolist()))
+        return f"{state}; tau_drive = {taus[k][0]!r}, tau_steer = {taus[k][1]!r}"
+    return case
+
+
 @pytest.mark.parametrize("wheel", list(WHEELS))
-def test_rhs_and_outputs_match_python(native_fmu, wheel):
+def test_rhs_and_outputs_match_python(native_fmu, wheel, rng, seed):
     params = WHEELS[wheel]
     model = _python_model(params)
     rhs = model.make_rhs()
-    rng = np.random.default_rng(abs(hash(wheel)) % 2**32)
-    lo = np.array([-1.19, -20, -20, -50, -50, -8, -30, -8])
-    ys = lo + (-2 * lo) * rng.random((N_PER_WHEEL, 8))
-    taus = rng.uniform(-25, 25, (N_PER_WHEEL, 2))
+    ys, taus = random_states(rng, N_PER_WHEEL)
     with Native(native_fmu("RollingTorus", 2), "ModelExchange", logging=False) as fmu:
         assert fmu.initialize(**params) == OK
         c_rhs = np.empty((N_PER_WHEEL, 8))
@@ -66,8 +85,11 @@ def test_rhs_and_outputs_match_python(native_fmu, wheel):
     py_rhs = np.array([rhs(list(y), *t) for y, t in zip(ys, taus)])
     py_out = np.array([[model.outputs(list(y), *t)[n] for n in DERIVED_OUTPUTS]
                        for y, t in zip(ys, taus)])
-    np.testing.assert_allclose(c_rhs, py_rhs, rtol=1e-12, atol=0)
-    np.testing.assert_allclose(c_out, py_out, rtol=1e-12, atol=0)
+    case = describe_case(ys, taus)
+    assert_close_by_name(c_rhs, py_rhs, [f"der({n})" for n in STATE_OUTPUTS], rtol=1e-12,
+                         case=case, seed=seed, what="derivatives")
+    assert_close_by_name(c_out, py_out, DERIVED_OUTPUTS, rtol=1e-12, case=case, seed=seed,
+                         what="derived outputs")
     # the sample covers both signs of the normal load (mu_required = inf when <= 0)
     assert (py_out[:, DERIVED_OUTPUTS.index("F_normal")] > 0).any()
 

@@ -15,11 +15,12 @@ from ctypes import POINTER, c_double
 import fmpy
 import numpy as np
 import pytest
+from by_name import assert_close_by_name
 
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native
-from .test_core import WHEELS
+from .test_core import WHEELS, describe_case, random_states
 
 N_PER_WHEEL = 2500
 #: a road per wheel of test_core, so that both signs of the monitor's margin occur
@@ -37,16 +38,15 @@ def _python_slave(params: dict) -> RollingTorus:
 
 
 @pytest.mark.parametrize("wheel", list(WHEELS))
-def test_monitor_matches_python_over_random_inputs(native_fmu, wheel):
+def test_monitor_matches_python_over_random_inputs(native_fmu, wheel, rng, seed):
     """The ME event indicator of the monitor (outside and inside an episode), the local
-    ``slip_margin`` and the output ``no_slip`` equal the Python definitions."""
+    ``slip_margin`` and the output ``no_slip`` equal the Python definitions (seeded
+    sample: the seed is printed and in a failure's message)."""
     params = {**WHEELS[wheel], "mu_road": ROADS[wheel]}
     slave = _python_slave(params)
     rhs = slave.model.make_rhs()
-    rng = np.random.default_rng(abs(hash(wheel + "monitor")) % 2**32)
-    lo = np.array([-1.19, -20, -20, -50, -50, -8, -30, -8])
-    ys = lo + (-2 * lo) * rng.random((N_PER_WHEEL, 8))
-    taus = rng.uniform(-25, 25, (N_PER_WHEEL, 2))
+    ys, taus = random_states(rng, N_PER_WHEEL)
+    case = describe_case(ys, taus)
     fs = [rhs(list(y), *t) for y, t in zip(ys, taus)]
     py_start = np.array([slave._monitor[0].g(list(y), f) for y, f in zip(ys, fs)])
     py_end = np.array([slave._monitor[1].g(list(y), f) for y, f in zip(ys, fs)])
@@ -71,7 +71,7 @@ def test_monitor_matches_python_over_random_inputs(native_fmu, wheel):
                 x[:] = y
                 f.setContinuousStates(px, 8)
                 f.getEventIndicators(pz, 3)
-                zs.append(z[2])
+                zs.append(z[2])  # (phi_margin, F_normal, slip_margin)
                 margins.append(fmu.get("slip_margin")[0])
                 flags.append(f.getBoolean([fmu.vr["no_slip"]])[0])
             return np.array(zs), np.array(margins), flags
@@ -87,10 +87,14 @@ def test_monitor_matches_python_over_random_inputs(native_fmu, wheel):
         assert not f.newDiscreteStates()[1]  # terminateSimulation
         f.enterContinuousTimeMode()
         c_end, _, _ = sample()
-    np.testing.assert_allclose(c_start, py_start, rtol=1e-12, atol=0)
-    np.testing.assert_array_equal(c_margin, c_start)
-    np.testing.assert_allclose(c_end, py_end, rtol=1e-12, atol=0)
-    assert [bool(b) for b in c_no_slip] == py_no_slip
+    assert_close_by_name(c_start, py_start, ["slip_margin (indicator, no episode)"],
+                         rtol=1e-12, case=case, seed=seed)
+    assert_close_by_name(c_margin, c_start, ["slip_margin (local vs indicator)"], rtol=0.0,
+                         case=case, seed=seed)
+    assert_close_by_name(c_end, py_end, ["slip_margin (indicator, in an episode)"],
+                         rtol=1e-12, case=case, seed=seed)
+    assert_close_by_name([float(b) for b in c_no_slip], [float(b) for b in py_no_slip],
+                         ["no_slip"], rtol=0.0, case=case, seed=seed)
     assert (py_start > 0).any() and (py_start < 0).any()  # both sides of the threshold
     assert any(py_no_slip) and not all(py_no_slip)
 

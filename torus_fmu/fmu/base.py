@@ -72,7 +72,7 @@ from .lifecycle import (
     refusal,
 )
 from .pythonfmu_compat import CompatSlave
-from .variables import Var, finite, non_negative, positive, typed
+from .variables import Var, finite, non_negative, positive, typed, value_references
 
 __all__ = [
     "INITIALIZATION",
@@ -142,11 +142,16 @@ class FmuSlaveBase(CompatSlave):
             from pythonfmu.default_experiment import DefaultExperiment
 
             self.default_experiment = DefaultExperiment(**cls.DEFAULT_EXPERIMENT)
-        self._specs: list[Var] = []
-        self._attr: list[str] = []
-        self._kind: list[str] = []
+        # indexed by value reference (pinned, see Var.vr): a number no variable has is a
+        # hole (None), refused by every get/set like an unknown one
+        vrs = value_references(cls.VARIABLES)
+        n = max(vrs.values(), default=-1) + 1
+        self._specs: list[Var | None] = [None] * n
+        self._attr: list[str | None] = [None] * n
+        self._kind: list[str | None] = [None] * n
         self._lazy_vr: set[int] = set()
         for spec in cls.VARIABLES:
+            vr = vrs[spec.name]
             setattr(self, spec.name, typed(spec.type, spec.start))
             kwargs_v = dict(causality=_CAUSALITY[spec.causality],
                             variability=_VARIABILITY[spec.fmi_variability],
@@ -154,18 +159,18 @@ class FmuSlaveBase(CompatSlave):
             if spec.initial is not None:
                 kwargs_v["initial"] = _INITIAL[spec.initial]
             var_cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[spec.type]
-            self.register_variable(var_cls(spec.name, **kwargs_v))
-            self._specs.append(spec)
-            self._attr.append(spec.name)
-            self._kind.append(spec.type)
+            self._register_pinned(var_cls(spec.name, **kwargs_v), vr)
+            self._specs[vr] = spec
+            self._attr[vr] = spec.name
+            self._kind[vr] = spec.type
             if spec.lazy:
-                self._lazy_vr.add(len(self._specs) - 1)
-        self._by_name = {s.name: i for i, s in enumerate(self._specs)}
-        self._fast_inputs = {i: s.name for i, s in enumerate(self._specs)
+                self._lazy_vr.add(vr)
+        self._by_name = vrs
+        self._fast_inputs = {vrs[s.name]: s.name for s in cls.VARIABLES
                              if s.causality == "input" and s.type == "Real" and s.check is None}
         #: value-reference tuple -> (getter of those attributes, reads a lazy output)
         self._real_getters: dict[tuple, tuple[Callable[[Any], tuple], bool]] = {}
-        self._real_outputs = [s.name for s in self._specs
+        self._real_outputs = [s.name for s in cls.VARIABLES
                               if s.causality == "output" and s.type == "Real"]
         self.phase = INSTANTIATED
         self.time = 0.0
@@ -175,6 +180,17 @@ class FmuSlaveBase(CompatSlave):
         self._outputs_dirty = bool(self._lazy_vr)
         #: names refused at a set call and not corrected since -> message
         self._refused: dict[str, str] = {}
+
+    def _register_pinned(self, var: Any, vr: int) -> None:
+        """pythonfmu's ``register_variable`` (0.7.0) with the pinned value reference: it
+        numbers by registration order, which would renumber every variable after a new
+        one. (Its own get/set, keyed by that number, are all overridden here; its XML
+        writes this one.) The attribute holding the value is the variable's name."""
+        self.vars[vr] = var
+        var.value_reference = vr
+        var.getter = lambda: getattr(self, var.local_name)
+        if var.variability != Fmi2Variability.constant:
+            var.setter = lambda v: setattr(self, var.local_name, v)
 
     # ------------------------------------------------------------------ logging
     def log_error(self, msg: str) -> None:
@@ -506,7 +522,7 @@ class FmuSlaveBase(CompatSlave):
         try:
             return {
                 "fmu": type(self).__name__, "format": STATE_FORMAT,
-                "vars": {name: getattr(self, name) for name in self._attr},
+                "vars": {name: getattr(self, name) for name in self._by_name},
                 "phase": self.phase, "time": self.time, "start_time": self.start_time,
                 "stop_time": self.stop_time, "experiment_tolerance": self.experiment_tolerance,
                 "outputs_dirty": self._outputs_dirty, "refused": dict(self._refused),

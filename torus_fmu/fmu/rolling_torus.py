@@ -106,37 +106,37 @@ STATE_OUTPUTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_d
 START_PARAMETERS = tuple(n + "_start" for n in STATE_OUTPUTS)
 _START_OF = dict(zip(STATE_OUTPUTS, START_PARAMETERS))
 _STATE_OF = dict(zip(START_PARAMETERS, STATE_OUTPUTS))
-PARAMETER_NAMES = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle", "k2", "k4",
-                   "phi_max", "tolerance", "max_step", "mu_road", "slip_ends_run")
-DERIVED_OUTPUTS = ("z", "speed", "x_contact", "y_contact", "F_long", "F_lat", "F_normal",
-                   "mu_required", "energy", "power")
 
 
 def _param(name: str, unit: str, start: float, description: str, check=None,
-           min: float | None = None, max: float | None = None) -> Var:
-    return Var(name, "parameter", unit, description, start, check=check, min=min, max=max)
+           min: float | None = None, max: float | None = None, *, vr: int) -> Var:
+    return Var(name, "parameter", unit, description, start, check=check, min=min, max=max,
+               vr=vr)
 
 
-def _state(name: str, unit: str, start: float, description: str) -> Var:
+def _state(name: str, unit: str, start: float, description: str, *, vr: int) -> Var:
     """A state output: calculated; until the first step it equals ``<name>_start``."""
     return Var(name, "output", unit, f"{description} (initial value: parameter {name}_start)",
-               start)
+               start, vr=vr)
 
 
 def _start(name: str, unit: str, start: float, description: str, check=None,
-           min: float | None = None, max: float | None = None) -> Var:
+           min: float | None = None, max: float | None = None, *, vr: int) -> Var:
     """The initial-state parameter ``<name>_start`` of the state output ``name``."""
     return Var(name + "_start", "parameter", unit, f"Initial value of {name}: {description}",
-               start, check=check, min=min, max=max)
+               start, check=check, min=min, max=max, vr=vr)
 
 
 def _roll_start(value: float) -> str | None:
     return None if abs(value) < _HALF_PI else "must satisfy |phi_start| < pi/2"
 
 
-def _derived(name: str, unit: str, description: str, feedthrough: bool = False) -> Var:
+def _derived(name: str, unit: str, description: str, feedthrough: bool = False, *,
+             vr: int) -> Var:
+    """A derived output: computed on demand by ``TorusModel.outputs`` (the dict key of the
+    same name) -- in C by ``torus_outputs`` (``out[OUT_<name>]``)."""
     return Var(name, "output", unit, description, 0.0, lazy=True,
-               depends_on_inputs=feedthrough)
+               depends_on_inputs=feedthrough, vr=vr)
 
 
 class RollingTorus(FmuSlaveBase):
@@ -151,75 +151,80 @@ class RollingTorus(FmuSlaveBase):
     VALIDATE_OUTPUTS: ClassVar[bool] = False
 
     VARIABLES: ClassVar[tuple[Var, ...]] = (
-        Var("tau_drive", "input", "N.m", "Drive torque about the axle", 0.0),
-        Var("tau_steer", "input", "N.m", "Steer torque about the steer axis", 0.0),
+        Var("tau_drive", "input", "N.m", "Drive torque about the axle", 0.0, vr=0),
+        Var("tau_steer", "input", "N.m", "Steer torque about the steer axis", 0.0, vr=1),
         _param("r", "m", _WHEEL["r"],
                "Tube-centre radius r of the torus (wheel-plane radius r + rho)",
-               non_negative, min=0.0),
+               non_negative, min=0.0, vr=2),
         _param("rho", "m", _WHEEL["rho"],
-               "Tube (crown curvature) radius rho of the tire profile", non_negative, min=0.0),
-        _param("m", "kg", _WHEEL["m"], "Mass of the wheel", positive, min=0.0),
+               "Tube (crown curvature) radius rho of the tire profile", non_negative, min=0.0,
+               vr=3),
+        _param("m", "kg", _WHEEL["m"], "Mass of the wheel", positive, min=0.0, vr=4),
         _param("Ix", "kg.m2", _WHEEL["Ix"],
-               "Diametral moment of inertia about the centre of mass", positive, min=0.0),
+               "Diametral moment of inertia about the centre of mass", positive, min=0.0, vr=5),
         _param("Iy", "kg.m2", _WHEEL["Iy"], "Moment of inertia about the axle", positive,
-               min=0.0),
-        _param("g", "m/s2", _WHEEL["g"], "Gravitational acceleration", non_negative, min=0.0),
+               min=0.0, vr=6),
+        _param("g", "m/s2", _WHEEL["g"], "Gravitational acceleration", non_negative, min=0.0, vr=7),
         _param("castor_angle", "rad", _WHEEL["castor_angle"],
-               "Castor angle theta_st of the steer axis", _castor),
+               "Castor angle theta_st of the steer axis", _castor, vr=8),
         _param("k2", "1", K2, "Profile coefficient (per rad^2): "
-               "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)"),
+               "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)", vr=9),
         _param("k4", "1", K4, "Profile coefficient (per rad^4): "
-               "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)"),
+               "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)", vr=10),
         _param("phi_max", "rad", PHI_MAX, "Roll angle limit: |phi| reaching it ends "
-               "the run (the wheel falls), fmi2Discard", _phi_max, min=0.0, max=_HALF_PI),
+               "the run (the wheel falls), fmi2Discard", _phi_max, min=0.0, max=_HALF_PI, vr=11),
         _param("tolerance", "1", TOLERANCE, "Relative tolerance of the internal "
                "integrator (absolute = 1e-2 x relative); fmi2SetupExperiment's tolerance "
-               "overrides", _tolerance),
+               "overrides", _tolerance, vr=12),
         _param("max_step", "s", MAX_STEP, "Largest internal integration step "
-               "(stretched by up to 5 % to land on a communication point)", positive, min=0.0),
-        _state("phi", "rad", 0.0, "Roll (lean) angle, positive leaned right"),
-        _state("theta", "rad", 0.0, "Pitch (spin) angle about the axle, decreasing forward"),
-        _state("psi", "rad", 0.0, "Heading (yaw) angle, increasing in a right turn"),
-        _state("x", "m", 0.0, "North position of the centre of mass"),
-        _state("y", "m", 0.0, "East position of the centre of mass"),
-        _state("phi_dot", "rad/s", 0.0, "Roll rate"),
+               "(stretched by up to 5 % to land on a communication point)", positive, min=0.0,
+               vr=13),
+        _state("phi", "rad", 0.0, "Roll (lean) angle, positive leaned right", vr=14),
+        _state("theta", "rad", 0.0, "Pitch (spin) angle about the axle, decreasing forward", vr=15),
+        _state("psi", "rad", 0.0, "Heading (yaw) angle, increasing in a right turn", vr=16),
+        _state("x", "m", 0.0, "North position of the centre of mass", vr=17),
+        _state("y", "m", 0.0, "East position of the centre of mass", vr=18),
+        _state("phi_dot", "rad/s", 0.0, "Roll rate", vr=19),
         _state("theta_dot", "rad/s", THETA_DOT_START,
-               "Pitch rate (negative = forward rolling)"),
-        _state("psi_dot", "rad/s", 0.0, "Yaw rate"),
-        _derived("z", "m", "Down position of the centre of mass (NED: negative above ground)"),
-        _derived("speed", "m/s", "Forward speed of the centre of mass, positive forward"),
-        _derived("x_contact", "m", "North position of the ground contact point"),
-        _derived("y_contact", "m", "East position of the ground contact point"),
+               "Pitch rate (negative = forward rolling)", vr=20),
+        _state("psi_dot", "rad/s", 0.0, "Yaw rate", vr=21),
+        _derived("z", "m", "Down position of the centre of mass (NED: negative above ground)",
+                 vr=22),
+        _derived("speed", "m/s", "Forward speed of the centre of mass, positive forward", vr=23),
+        _derived("x_contact", "m", "North position of the ground contact point", vr=24),
+        _derived("y_contact", "m", "East position of the ground contact point", vr=25),
         _derived("F_long", "N", "Longitudinal force of the tire on the road (heading frame)",
-                 True),
-        _derived("F_lat", "N", "Lateral force of the tire on the road (heading frame)", True),
+                 True, vr=26),
+        _derived("F_lat", "N", "Lateral force of the tire on the road (heading frame)", True,
+                 vr=27),
         _derived("F_normal", "N", "Normal force of the road on the tire, > 0 while in contact",
-                 True),
+                 True, vr=28),
         _derived("mu_required", "1", "Friction coefficient the no-slip assumption needs, "
-                 "|tangential| / normal force", True),
-        _derived("energy", "J", "Total mechanical energy (kinetic + potential, zero at ground)"),
-        _derived("power", "W", "Power supplied by the drive and steer torques", True),
-        # the initial state (appended: the value references above are unchanged)
+                 "|tangential| / normal force", True, vr=29),
+        _derived("energy", "J", "Total mechanical energy (kinetic + potential, zero at ground)",
+                 vr=30),
+        _derived("power", "W", "Power supplied by the drive and steer torques", True, vr=31),
+        # the initial state
         _start("phi", "rad", 0.0, "roll angle at the start time", _roll_start,
-               min=-_HALF_PI, max=_HALF_PI),
-        _start("theta", "rad", 0.0, "pitch (spin) angle at the start time"),
-        _start("psi", "rad", 0.0, "heading angle at the start time"),
-        _start("x", "m", 0.0, "north position of the centre of mass at the start time"),
-        _start("y", "m", 0.0, "east position of the centre of mass at the start time"),
-        _start("phi_dot", "rad/s", 0.0, "roll rate at the start time"),
+               min=-_HALF_PI, max=_HALF_PI, vr=32),
+        _start("theta", "rad", 0.0, "pitch (spin) angle at the start time", vr=33),
+        _start("psi", "rad", 0.0, "heading angle at the start time", vr=34),
+        _start("x", "m", 0.0, "north position of the centre of mass at the start time", vr=35),
+        _start("y", "m", 0.0, "east position of the centre of mass at the start time", vr=36),
+        _start("phi_dot", "rad/s", 0.0, "roll rate at the start time", vr=37),
         _start("theta_dot", "rad/s", THETA_DOT_START, "pitch rate at the start time "
-               "(negative = forward rolling)"),
-        _start("psi_dot", "rad/s", 0.0, "yaw rate at the start time"),
+               "(negative = forward rolling)", vr=38),
+        _start("psi_dot", "rad/s", 0.0, "yaw rate at the start time", vr=39),
         _param("mu_road", "1", MU_ROAD, "Friction coefficient of the road: the validity "
                "monitor flags mu_required above it (and a normal load below 1 % of m g)",
-               non_negative, min=0.0),
+               non_negative, min=0.0, vr=40),
         Var("slip_ends_run", "parameter", description="Validity monitor: true ends the run "
             "(fmi2Discard, like a fall) where the no-slip assumption fails; false (default) "
             "only logs a warning with the time, once per episode", start=False,
-            type="Boolean"),
+            type="Boolean", vr=41),
         Var("no_slip", "output", description="Validity monitor: true while rolling without "
             "slipping holds at this state (mu_required <= mu_road and F_normal >= 1 % of "
-            "m g)", start=True, type="Boolean", lazy=True, depends_on_inputs=True),
+            "m g)", start=True, type="Boolean", lazy=True, depends_on_inputs=True, vr=42),
     )
 
     DOC_NOTES: ClassVar[str] = f"""
@@ -418,9 +423,10 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         state output before initialization is an error that also makes initialization
         fail, so an importer using the old way cannot run with a state it did not ask for."""
         msg = super()._set_one(vr, value, kind)
-        if self.phase not in (INSTANTIATED, INITIALIZATION) or not 0 <= vr < len(self._specs):
+        spec = self._specs[vr] if 0 <= vr < len(self._specs) else None
+        if self.phase not in (INSTANTIATED, INITIALIZATION) or spec is None:
             return msg
-        name = self._specs[vr].name
+        name = spec.name
         if msg is None and name in _STATE_OF:
             setattr(self, _STATE_OF[name], getattr(self, name))
         elif msg is not None and name in _START_OF:
@@ -567,3 +573,12 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         self.stepper.set_state(st)
         self._slipping = bool(state.get("slipping", False))
         self.stepper.events[2] = self._monitor[1 if self._slipping else 0]
+
+
+#: the derived outputs: the lazy Real outputs of the table, in its order -- the keys of
+#: ``TorusModel.outputs``, in C ``out[OUT_<name>]`` of ``torus_outputs`` (config.h)
+DERIVED_OUTPUTS = tuple(v.name for v in RollingTorus.VARIABLES if v.lazy and v.type == "Real")
+#: the parameters the model is built from (all but the initial state): a change of one
+#: rebuilds it (Python ``_parameter_key``, C ``MODEL_PARAMETER_VRS``)
+PARAMETER_NAMES = tuple(v.name for v in RollingTorus.VARIABLES
+                        if v.causality == "parameter" and v.name not in START_PARAMETERS)

@@ -71,22 +71,24 @@ def _castor(value: float) -> str | None:
     return None if abs(value) < 0.5 * math.pi else "must satisfy |castor_angle| < pi/2"
 
 
-def _param(name: str, unit: str, start: float, description: str, check=None) -> Var:
-    return Var(name, "parameter", unit, description, start, check=check)
+def _param(name: str, unit: str, start: float, description: str, check=None, *,
+           vr: int) -> Var:
+    return Var(name, "parameter", unit, description, start, check=check, vr=vr)
 
 
-def _wheel(name: str, unit: str, description: str, check) -> Var:
+def _wheel(name: str, unit: str, description: str, check, *, vr: int) -> Var:
     return _param(name, unit, PAPER_WHEEL[name], "Wheel the design is for: "
-                  + description, check)
+                  + description, check, vr=vr)
 
 
-def _meas(name: str, unit: str, start: float, description: str) -> Var:
+def _meas(name: str, unit: str, start: float, description: str, *, vr: int) -> Var:
     return Var(name, "input", unit, "Measured " + description + " (connect the RollingTorus "
-               f"output {name})", start)
+               f"output {name})", start, vr=vr)
 
 
-def _torque(name: str, description: str) -> Var:
-    return Var(name, "output", "N.m", description, 0.0, lazy=True, depends_on_inputs=True)
+def _torque(name: str, description: str, *, vr: int) -> Var:
+    return Var(name, "output", "N.m", description, 0.0, lazy=True, depends_on_inputs=True,
+               vr=vr)
 
 
 class SteeringController(FmuSlaveBase):
@@ -102,38 +104,38 @@ class SteeringController(FmuSlaveBase):
     VALIDATE_OUTPUTS: ClassVar[bool] = False
 
     VARIABLES: ClassVar[tuple[Var, ...]] = (
-        _meas("phi", "rad", 0.0, "roll angle"),
-        _meas("phi_dot", "rad/s", 0.0, "roll rate"),
-        _meas("theta_dot", "rad/s", _DEFAULT_THETA_DOT, "pitch rate (negative forward)"),
-        _meas("psi_dot", "rad/s", 0.0, "yaw rate"),
-        _meas("speed", "m/s", _DEFAULT_SPEED, "forward speed of the centre of mass"),
+        _meas("phi", "rad", 0.0, "roll angle", vr=0),
+        _meas("phi_dot", "rad/s", 0.0, "roll rate", vr=1),
+        _meas("theta_dot", "rad/s", _DEFAULT_THETA_DOT, "pitch rate (negative forward)", vr=2),
+        _meas("psi_dot", "rad/s", 0.0, "yaw rate", vr=3),
+        _meas("speed", "m/s", _DEFAULT_SPEED, "forward speed of the centre of mass", vr=4),
         Var("phi_ref", "input", "rad", "Roll angle reference (its start value is the constant "
-            "reference when not connected); clamped to the scheduled range", 0.0),
+            "reference when not connected); clamped to the scheduled range", 0.0, vr=5),
         Var("speed_ref", "input", "m/s", "Forward speed reference (its start value is the "
             "constant reference when not connected); clamped to the scheduled range",
-            _DEFAULT_SPEED),
-        _torque("tau_steer", "Steer torque command (connect to RollingTorus tau_steer)"),
-        _torque("tau_drive", "Drive torque command (connect to RollingTorus tau_drive)"),
+            _DEFAULT_SPEED, vr=6),
+        _torque("tau_steer", "Steer torque command (connect to RollingTorus tau_steer)", vr=7),
+        _torque("tau_drive", "Drive torque command (connect to RollingTorus tau_drive)", vr=8),
         Var("phi_ref_filtered", "output", "rad", "Roll reference after the reference filter "
-            "and clamping (the set point the law regulates to)", 0.0, lazy=True),
+            "and clamping (the set point the law regulates to)", 0.0, lazy=True, vr=9),
         Var("speed_ref_filtered", "output", "m/s", "Speed reference after the reference filter "
-            "and clamping", _DEFAULT_SPEED, lazy=True),
+            "and clamping", _DEFAULT_SPEED, lazy=True, vr=10),
         _param("tau_steer_max", "N.m", TAU_STEER_MAX,
-               "Steer torque limit (|tau_steer| <= it)", positive),
+               "Steer torque limit (|tau_steer| <= it)", positive, vr=11),
         _param("tau_drive_max", "N.m", TAU_DRIVE_MAX,
-               "Drive torque limit (|tau_drive| <= it)", positive),
+               "Drive torque limit (|tau_drive| <= it)", positive, vr=12),
         _param("roll_ref_omega", "1/s", ROLL_OMEGA, "Pole of the third-order roll "
                "reference filter omega^3/(s + omega)^3 (2 % settling of the filter alone: "
-               "7.5/omega)", positive),
+               "7.5/omega)", positive, vr=13),
         _param("speed_ref_omega", "1/s", SPEED_OMEGA,
-               "Pole of the third-order speed reference filter", positive),
-        _wheel("r", "m", "tube-centre radius r", non_negative),
-        _wheel("rho", "m", "tube radius rho", non_negative),
-        _wheel("m", "kg", "mass", positive),
-        _wheel("Ix", "kg.m2", "diametral moment of inertia", positive),
-        _wheel("Iy", "kg.m2", "axle moment of inertia", positive),
-        _wheel("g", "m/s2", "gravitational acceleration", non_negative),
-        _wheel("castor_angle", "rad", "castor angle of the steer axis", _castor),
+               "Pole of the third-order speed reference filter", positive, vr=14),
+        _wheel("r", "m", "tube-centre radius r", non_negative, vr=15),
+        _wheel("rho", "m", "tube radius rho", non_negative, vr=16),
+        _wheel("m", "kg", "mass", positive, vr=17),
+        _wheel("Ix", "kg.m2", "diametral moment of inertia", positive, vr=18),
+        _wheel("Iy", "kg.m2", "axle moment of inertia", positive, vr=19),
+        _wheel("g", "m/s2", "gravitational acceleration", non_negative, vr=20),
+        _wheel("castor_angle", "rad", "castor angle of the steer axis", _castor, vr=21),
     )
 
     DOC_NOTES: ClassVar[str] = f"""

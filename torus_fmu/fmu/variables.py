@@ -14,11 +14,12 @@ Standard library only: the build copies this module into each FMU.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Var", "finite", "non_negative", "positive", "typed"]
+__all__ = ["Var", "finite", "next_free_vr", "non_negative", "positive", "typed",
+           "value_references"]
 
 
 def finite(value: float) -> str | None:
@@ -72,6 +73,12 @@ class Var:
         output with direct feedthrough from the inputs (model structure).
     min, max:
         optional bounds written into the model description.
+    vr:
+        the value reference, pinned: a tool's saved configuration (an SSP, a connection
+        file) refers to it, so it never changes once released, wherever the variable sits
+        in the table. A new variable takes the next free number (:func:`next_free_vr`
+        says which; the native FMUs' own variables count too). A table without any ``vr``
+        numbers its variables by position (fine for a private test slave only).
     """
 
     name: str
@@ -87,6 +94,7 @@ class Var:
     depends_on_inputs: bool = False
     min: float | None = None
     max: float | None = None
+    vr: int | None = None
 
     @property
     def fmi_variability(self) -> str:
@@ -103,6 +111,37 @@ class Var:
         return (self.causality == "parameter" and self.fmi_variability == "fixed") or (
             self.causality == "output" and self.initial == "exact")
 
+
+def value_references(variables: Sequence[Var]) -> dict[str, int]:
+    """Name -> value reference of a table: each Var's pinned ``vr`` or, when no Var of the
+    table has one, its position. Raises on a table that pins only some, on a duplicate
+    name and on a value reference used twice."""
+    pinned = [v.vr is not None for v in variables]
+    if any(pinned) and not all(pinned):
+        missing = [v.name for v in variables if v.vr is None]
+        raise ValueError(f"value references: {', '.join(missing)} pin no vr= (every "
+                         f"variable of the table must; the next free is "
+                         f"{next_free_vr(variables)})")
+    out: dict[str, int] = {}
+    owner: dict[int, str] = {}
+    for i, v in enumerate(variables):
+        vr = i if v.vr is None else v.vr
+        if v.name in out:
+            raise ValueError(f"variable {v.name!r} is declared twice")
+        if type(vr) is not int or vr < 0:
+            raise ValueError(f"{v.name}: value reference {vr!r} must be an int >= 0")
+        if vr in owner:
+            raise ValueError(f"{v.name}: value reference {vr} is already {owner[vr]!r}'s "
+                             f"(the next free is {next_free_vr(variables)})")
+        out[v.name] = owner[vr] = vr
+    return out
+
+
+def next_free_vr(variables: Sequence[Var], reserved: Iterable[int] = ()) -> int:
+    """The value reference a new variable of ``variables`` takes: one past the highest
+    used, by the table or by ``reserved`` (the native FMUs' own variables)."""
+    used = [i if v.vr is None else v.vr for i, v in enumerate(variables)] + list(reserved)
+    return max(used, default=-1) + 1
 
 
 def typed(kind: str, value: Any) -> Any:

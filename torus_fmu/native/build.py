@@ -55,10 +55,16 @@ class BenchTrivial:
 
 
 
+#: the native controller's continuous states (the law's filter and integrator states)
+CONTROLLER_STATES = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f",
+                     "z_phi", "z_v")
+
+
 def _models() -> dict[str, gen.NativeModel]:
     from ..fmu import rolling_torus as rt
     from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from ..fmu.steering_controller import SteeringController
+    from .schedule import WHEEL_ORDER
 
     return {
         "RollingTorus": gen.NativeModel(
@@ -75,12 +81,20 @@ def _models() -> dict[str, gen.NativeModel]:
             sources=("model.c", "torus.c", "stepper.c"),
             headers=("model.h", "torus.h", "stepper.h"),
             constants={"LOW_LOAD": rt.LOW_LOAD, "MONITOR_HYSTERESIS": rt.MONITOR_HYSTERESIS,
-                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP}),
+                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP},
+            # pinned (see Var.vr): a new Var takes the next number after all of these
+            local_vrs={**{f"der({s})": 43 + i for i, s in enumerate(STATE_OUTPUTS)},
+                       "phi_margin": 51, "slip_margin": 52},
+            tables=(gen.CTable("TORUS_N_DERIVED", "OUT_", rt.DERIVED_OUTPUTS,
+                               {"DERIVED_VRS": "{}"}, "derived outputs (torus_outputs' out[], "
+                               "RollingTorus.DERIVED_OUTPUTS)"),
+                    gen.CTable("N_MODEL_PARAMETERS", "PAR_", rt.PARAMETER_NAMES,
+                               {"MODEL_PARAMETER_VRS": "{}"}, "the parameters the torus is "
+                               "built from (RollingTorus.PARAMETER_NAMES): the cache key"))),
         "SteeringController": gen.NativeModel(
             name="SteeringController", cls=SteeringController,
             description=SteeringController.DESCRIPTION + " (native C FMU, no Python needed)",
-            states=("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f",
-                    "z_phi", "z_v"),
+            states=CONTROLLER_STATES,
             internal_states=(
                 ("phi_f", "rad", "Roll reference filter state (position)"),
                 ("phi_dot_f", "rad/s", "Roll reference filter state (rate)"),
@@ -90,7 +104,12 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("v_ddot_f", "1", "Speed reference filter state (jerk, m/s3)"),
                 ("z_phi", "1", "Integral of the roll error (rad s)"),
                 ("z_v", "m", "Integral of the speed error (m)")),
-            sources=("model.c",), headers=("model.h",)),
+            sources=("model.c",), headers=("model.h",),
+            local_vrs={**{n: 22 + i for i, n in enumerate(CONTROLLER_STATES)},
+                       **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)}},
+            tables=(gen.CTable("N_WHEEL", "WHEEL_", WHEEL_ORDER, {"WHEEL_VRS": "{}"},
+                               "the wheel of the gain schedule (schedule.WHEEL_ORDER)",
+                               names_macro="WHEEL_NAMES"),)),
         # the benchmark's floor (not part of the build): one input, one state = output
         "BenchTrivial": gen.NativeModel(
             name="BenchTrivial", cls=BenchTrivial, description=BenchTrivial.DESCRIPTION,

@@ -5,7 +5,10 @@ One declaration, three products that cannot drift: from a slave class's ``VARIAB
 
 * ``config.h`` -- the C value references (``VR_<name>``), the variable table the FMI
   layer checks every set call against (kind, start value, accepted interval and the
-  Python check's own message), the counts and the instantiation token;
+  Python check's own message), the counts, the instantiation token, and every list the
+  C model indexes (:class:`CTable`: the states, inputs and event indicators, and each
+  model's own, e.g. RollingTorus's derived outputs ``out[OUT_energy]``), so that the C
+  side never mirrors a Python list by position;
 * ``modelDescription.xml`` for FMI 2.0 and for FMI 3.0 (Model Exchange and
   Co-Simulation): the same names, value references, causalities, units and display
   units, start values, descriptions and min/max as the pythonfmu FMUs, plus what Model
@@ -28,8 +31,9 @@ from dataclasses import dataclass, field
 from ..fmu.base import LOG_CATEGORIES, Var
 from ..fmu.model_description import fmt as _fmt
 from ..fmu.model_description import real_attributes, unit_definitions
+from ..fmu.variables import next_free_vr, value_references
 
-__all__ = ["CHECKS", "NativeModel", "NVar", "config_h",
+__all__ = ["CHECKS", "CTable", "NativeModel", "NVar", "config_h", "tables",
            "model_description_fmi2", "model_description_fmi3", "native_variables"]
 
 _HALF_PI = 0.5 * math.pi
@@ -74,6 +78,24 @@ class NVar:
 
 
 @dataclass(frozen=True)
+class CTable:
+    """A list of variables the C model indexes by name, generated into ``config.h``:
+
+    ``#define <count> n``, ``#define <prefix><name> i`` for each name (its index in the
+    list) and, for each ``arrays`` entry ``MACRO: template``, ``#define MACRO {VR_...}``:
+    the value references of ``template.format(name)`` in list order (an initializer:
+    ``static const unsigned STATE_VR[N_STATES] = STATE_VRS;``). With ``names_macro`` the
+    names as a C string-array initializer too."""
+
+    count: str
+    prefix: str
+    names: Sequence[str]
+    arrays: dict[str, str] = field(default_factory=dict)
+    doc: str = ""
+    names_macro: str | None = None
+
+
+@dataclass(frozen=True)
 class NativeModel:
     """What the generator needs to know about one native FMU."""
 
@@ -94,6 +116,12 @@ class NativeModel:
     #: numbers the C model shares with the Python slave (``#define NAME value`` in
     #: config.h), taken from the Python module so they cannot drift
     constants: dict[str, float] = field(default_factory=dict)
+    #: pinned value references of the native-only variables (internal states,
+    #: ``der(state)``, event-indicator locals): name -> vr (see :func:`native_variables`)
+    local_vrs: dict[str, int] = field(default_factory=dict)
+    #: the model's own lists the C code indexes (besides the states, inputs and event
+    #: indicators, which every model gets: see :func:`tables`)
+    tables: Sequence[CTable] = ()
 
 
 def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], str]:
@@ -128,14 +156,18 @@ def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], 
 
 
 def native_variables(model: NativeModel) -> list[NVar]:
-    """The FMU's variables: every Var of the class (value reference = its index, as in the
-    pythonfmu FMU), then the native-only locals -- the internal states, ``der(state)`` of
-    each continuous state and the new event-indicator locals -- numbered after all of them,
-    so that one value reference means the same variable in both FMUs."""
+    """The FMU's variables: every Var of the class, with its pinned value reference (the
+    same as in the pythonfmu FMU), then the native-only locals -- the internal states,
+    ``der(state)`` of each continuous state and the new event-indicator locals -- with
+    theirs from :attr:`NativeModel.local_vrs`, so that one value reference means the same
+    variable in both FMUs and adding a variable anywhere renumbers none. The C layer
+    indexes its table by value reference: they must be 0..n-1 (a build error says the
+    next free one otherwise)."""
     out: list[NVar] = []
     names = set()
     parameters = {v.name for v in model.cls.VARIABLES if v.causality == "parameter"}
-    for i, v in enumerate(model.cls.VARIABLES):
+    vr_of = value_references(model.cls.VARIABLES)
+    for v in model.cls.VARIABLES:
         if v.type not in TYPES:
             raise ValueError(f"{v.name}: {v.type} variables are not supported natively "
                              f"(only {', '.join(TYPES)})")
@@ -156,7 +188,7 @@ def native_variables(model: NativeModel) -> list[NVar]:
                        f"{v.name}_start instead")
         calculated = kind in ("KIND_OUTPUT", "KIND_LOCAL")
         real = v.type == "Real"
-        out.append(NVar(v.name, i, v.causality, v.fmi_variability, kind,
+        out.append(NVar(v.name, vr_of[v.name], v.causality, v.fmi_variability, kind,
                         v.unit if real else "", v.description,
                         None if calculated else float(v.start),
                         initial="exact" if kind == "KIND_STATE" else None,
@@ -164,25 +196,42 @@ def native_variables(model: NativeModel) -> list[NVar]:
                         depends_on_inputs=v.depends_on_inputs, type=v.type,
                         c_start=float(v.start)))
         names.add(v.name)
-    vr = len(out)
     by_name = {v.name: v for v in out}
+    locals_: list[tuple[str, str, str, str | None]] = []
     for name, unit, desc in model.internal_states:
-        out.append(NVar(name, vr, "local", "continuous", "KIND_LOCAL", unit, desc, None))
-        by_name[name] = out[-1]
-        vr += 1
+        locals_.append((name, unit, desc, None))
     for s in model.states:
-        if s not in by_name:
+        if s not in by_name and s not in {n for n, *_ in locals_}:
             raise ValueError(f"state {s!r} is not a variable of {model.name}")
-        base = by_name[s].unit
+        base = by_name[s].unit if s in by_name else dict(
+            (n, u) for n, u, _, _ in locals_)[s]
         unit = {"rad": "rad/s", "m": "m/s", "rad/s": "rad/s2", "m/s": "m/s2"}.get(base, "1")
-        out.append(NVar(f"der({s})", vr, "local", "continuous", "KIND_LOCAL", unit,
-                        f"Time derivative of {s}", None, derivative_of=s))
-        vr += 1
+        locals_.append((f"der({s})", unit, f"Time derivative of {s}", s))
     for name, unit, desc in model.indicators:
-        if name in names or name in by_name:
-            continue
-        out.append(NVar(name, vr, "local", "continuous", "KIND_LOCAL", unit, desc, None))
-        vr += 1
+        if name not in names and name not in {n for n, *_ in locals_}:
+            locals_.append((name, unit, desc, None))
+    free = next_free_vr(model.cls.VARIABLES, model.local_vrs.values())
+    for name, unit, desc, of in locals_:
+        if name in model.local_vrs:
+            vr = model.local_vrs[name]
+        elif model.local_vrs:
+            raise ValueError(f"{model.name}: the native variable {name!r} has no pinned value "
+                             f"reference in local_vrs (the next free is {free})")
+        else:
+            vr = len(out)
+        out.append(NVar(name, vr, "local", "continuous", "KIND_LOCAL", unit, desc, None,
+                        derivative_of=of))
+    owner: dict[int, str] = {}
+    for v in out:
+        if v.vr in owner:
+            raise ValueError(f"{model.name}: value reference {v.vr} is both {owner[v.vr]!r} "
+                             f"and {v.name!r} (the next free is {free})")
+        owner[v.vr] = v.name
+    holes = sorted(set(range(len(out))) - set(owner))
+    if holes:
+        raise ValueError(f"{model.name}: value references {holes} are unused (the C table is "
+                         f"indexed by them: give a new variable the next free number, "
+                         f"{min(holes)})")
     return out
 
 
@@ -203,17 +252,54 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def tables(model: NativeModel, nvars: list[NVar]) -> list[CTable]:
+    """Every list of ``config.h``: the continuous states (``ST_<name>``, ``STATE_VRS``,
+    ``DER_VRS`` and, when each state has a ``<name>_start`` parameter, ``START_VRS``), the
+    inputs (``IN_<name>``, ``INPUT_VRS``), the event indicators (``EI_<name>``,
+    ``INDICATOR_VRS``), then the model's own :attr:`NativeModel.tables`."""
+    names = {v.name for v in nvars}
+    states = {"STATE_VRS": "{}", "DER_VRS": "der({})"}
+    if model.states and all(s + "_start" in names for s in model.states):
+        states["START_VRS"] = "{}_start"
+    return [CTable("N_STATES", "ST_", tuple(model.states), states,
+                   "continuous states (Model Exchange), in state-vector order"),
+            CTable("N_INPUTS", "IN_", tuple(v.name for v in nvars if v.causality == "input"),
+                   {"INPUT_VRS": "{}"}, "inputs"),
+            CTable("N_EVENT_INDICATORS", "EI_", tuple(n for n, _, _ in model.indicators),
+                   {"INDICATOR_VRS": "{}"}, "event indicators (z[EI_<name>])"),
+            *model.tables]
+
+
+def _table_lines(table: CTable, vr_of: dict[str, int]) -> list[str]:
+    lines = [f"/* {table.doc or table.count} */", f"#define {table.count} {len(table.names)}"]
+    lines += [f"#define {table.prefix}{c_name(n)} {i}" for i, n in enumerate(table.names)]
+    for macro, template in table.arrays.items() if table.names else ():
+        refs = []
+        for n in table.names:
+            name = template.format(n)
+            if name not in vr_of:
+                raise ValueError(f"{table.count}: {name!r} is not a variable of the model")
+            refs.append(f"VR_{c_name(name)}")
+        lines.append(f"#define {macro} {{{', '.join(refs)}}}")
+    if table.names_macro and table.names:
+        lines.append(f"#define {table.names_macro} "
+                     f"{{{', '.join(_c_string(n) for n in table.names)}}}")
+    return lines + [""]
+
+
 def _body(model: NativeModel, nvars: list[NVar]) -> str:
     lines = [f"#define MODEL_NAME {_c_string(model.name)}",
-             f"#define N_VARS {len(nvars)}",
-             f"#define N_STATES {len(model.states)}",
-             f"#define N_EVENT_INDICATORS {len(model.indicators)}", ""]
+             f"#define N_VARS {len(nvars)}", ""]
     for name, value in model.constants.items():
         lines.append(f"#define {name} {_c_float(value)}")
     for v in nvars:
         lines.append(f"#define VR_{c_name(v.name)} {v.vr}")
-    lines += ["", "#define VAR_TABLE { \\"]
-    for v in nvars:
+    lines.append("")
+    vr_of = {v.name: v.vr for v in nvars}
+    for table in tables(model, nvars):
+        lines += _table_lines(table, vr_of)
+    lines += ["#define VAR_TABLE { \\"]
+    for v in sorted(nvars, key=lambda x: x.vr):  # (indexed by value reference)
         lo, lo_open, hi, hi_open = v.interval
         lines.append(
             f"    {{{_c_string(v.name)}, {v.kind}, {TYPES[v.type]}, {_c_float(v.c_start)}, "

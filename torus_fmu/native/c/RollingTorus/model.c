@@ -23,40 +23,31 @@
 #define MAX_STEPS ((long)MAX_STEPS_PER_DOSTEP)  /* most internal steps of one DoStep */
 #define SCREEN2 (1e6 * 1e6)
 
-static const unsigned STATE_VR[8] = {VR_phi, VR_theta, VR_psi, VR_x, VR_y,
-                                     VR_phi_dot, VR_theta_dot, VR_psi_dot};
-/* the initial-state parameters <state>_start, in the same order */
-static const unsigned START_VR[8] = {VR_phi_start, VR_theta_start, VR_psi_start, VR_x_start,
-                                     VR_y_start, VR_phi_dot_start, VR_theta_dot_start,
-                                     VR_psi_dot_start};
-static const unsigned DERIVED_VR[TORUS_N_DERIVED] = {
-    VR_z, VR_speed, VR_x_contact, VR_y_contact, VR_F_long, VR_F_lat, VR_F_normal,
-    VR_mu_required, VR_energy, VR_power};
-static const unsigned DER_VR[8] = {VR_der_phi, VR_der_theta, VR_der_psi, VR_der_x,
-                                   VR_der_y, VR_der_phi_dot, VR_der_theta_dot,
-                                   VR_der_psi_dot};
-static const unsigned PARAM_VR[12] = {VR_r, VR_rho, VR_m, VR_Ix, VR_Iy, VR_g,
-                                      VR_castor_angle, VR_k2, VR_k4, VR_phi_max,
-                                      VR_tolerance, VR_max_step};
+/* the lists of config.h (generated from RollingTorus.VARIABLES, indexed by name) */
+static const unsigned STATE_VR[N_STATES] = STATE_VRS;
+static const unsigned START_VR[N_STATES] = START_VRS;  /* the parameters <state>_start */
+static const unsigned DERIVED_VR[TORUS_N_DERIVED] = DERIVED_VRS;
+static const unsigned DER_VR[N_STATES] = DER_VRS;
+static const unsigned PARAM_VR[N_MODEL_PARAMETERS] = MODEL_PARAMETER_VRS;
 
 #define V(name) (in->s.v[VR_##name])
 
 /* the state: until initialization ends, the <state>_start parameters */
 static void state_vector(Instance *in, double *y) {
     const unsigned *vr = in->s.phase & (P_INSTANTIATED | P_INIT) ? START_VR : STATE_VR;
-    for (int i = 0; i < 8; i++) y[i] = in->s.v[vr[i]];
+    for (int i = 0; i < N_STATES; i++) y[i] = in->s.v[vr[i]];
 }
 
 /* the state outputs (and the ME states) start as their <state>_start parameters */
 static void start_states(Instance *in) {
-    for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = in->s.v[START_VR[i]];
+    for (int i = 0; i < N_STATES; i++) in->s.v[STATE_VR[i]] = in->s.v[START_VR[i]];
 }
 
 /* the torus for the current parameters; NULL (message in cache.msg) when invalid */
 static const Torus *torus(Instance *in) {
     ModelCache *c = &in->cache;
-    double key[12];
-    for (int i = 0; i < 12; i++) key[i] = in->s.v[PARAM_VR[i]];
+    double key[N_MODEL_PARAMETERS];
+    for (int i = 0; i < N_MODEL_PARAMETERS; i++) key[i] = in->s.v[PARAM_VR[i]];
     if (c->valid && memcmp(key, c->key, sizeof key) == 0) return &c->torus;
     memcpy(c->key, key, sizeof key);
     c->valid = 0;
@@ -89,8 +80,8 @@ static const char *contact_summary(Instance *in, const Torus *t, const double *y
     double out[TORUS_N_DERIVED];
     char r[32];
     torus_outputs(t, y, V(tau_drive), V(tau_steer), NULL, out);
-    snprintf(buf, len, "mu_required = %.6g, mu_road = %s, F_normal = %.6g N", out[7],
-             py_repr(V(mu_road), r), out[6]);
+    snprintf(buf, len, "mu_required = %.6g, mu_road = %s, F_normal = %.6g N",
+             out[OUT_mu_required], py_repr(V(mu_road), r), out[OUT_F_normal]);
     return buf;
 }
 
@@ -194,7 +185,7 @@ void model_outputs(Instance *in) {
     else torus_rhs(t, y, V(tau_drive), V(tau_steer), f);  /* (6) solved once for both */
     torus_outputs(t, y, V(tau_drive), V(tau_steer), f, out);
     for (int i = 0; i < TORUS_N_DERIVED; i++) in->s.v[DERIVED_VR[i]] = out[i];
-    for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = f[i];
+    for (int i = 0; i < N_STATES; i++) in->s.v[DER_VR[i]] = f[i];
     /* RollingTorus.compute_outputs; the event indicators' locals (model_indicators): the
      * contact force is F_long, F_lat, F_normal */
     Monitor mon = monitor(in);
@@ -209,7 +200,7 @@ static int outputs_finite(Instance *in, const Torus *t, const double *y) {
     torus_outputs(t, y, V(tau_drive), V(tau_steer), NULL, out);
     for (int i = 0; i < TORUS_N_DERIVED; i++) {
         /* mu_required is inf (not a failure) when the normal load is not positive */
-        if (!isfinite(out[i]) && !(DERIVED_VR[i] == VR_mu_required && isinf(out[i])))
+        if (!isfinite(out[i]) && !(i == OUT_mu_required && isinf(out[i])))
             return 0;
     }
     return 1;
@@ -293,7 +284,7 @@ Status model_do_step(Instance *in, double t0, double t1) {
                   t0, t1);
         return S_ERROR;
     }
-    for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = y[i];
+    for (int i = 0; i < N_STATES; i++) in->s.v[STATE_VR[i]] = y[i];
     if (code == ST_OK) return warned ? S_WARNING : S_OK;
     in->s.time = st->t_comm;
     if (code == ST_EVENT_MONITOR)
@@ -323,7 +314,7 @@ Status model_restored(Instance *in) {
 void model_get_states(Instance *in, double x[]) { state_vector(in, x); }
 
 void model_set_states(Instance *in, const double x[]) {
-    for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = x[i];
+    for (int i = 0; i < N_STATES; i++) in->s.v[STATE_VR[i]] = x[i];
 }
 
 void model_derivatives(Instance *in, double dx[]) {
@@ -341,34 +332,34 @@ void model_indicators(Instance *in, double z[]) {
     const Torus *t = torus(in);
     double y[8], f[8];
     state_vector(in, y);
-    z[0] = V(phi_max) - fabs(y[0]);
+    z[EI_phi_margin] = V(phi_max) - fabs(y[0]);
     if (!t) {
-        z[1] = z[2] = 1.0;
+        z[EI_F_normal] = z[EI_slip_margin] = 1.0;
         return;
     }
     torus_rhs(t, y, V(tau_drive), V(tau_steer), f);
-    z[1] = stepper_g_contact(t, y, f);
+    z[EI_F_normal] = stepper_g_contact(t, y, f);
     Monitor mon = monitor(in);
-    z[2] = stepper_g_monitor(t, &mon, y, f);
+    z[EI_slip_margin] = stepper_g_monitor(t, &mon, y, f);
 }
 
 Status model_event(Instance *in, int *terminate) {
     double z[N_EVENT_INDICATORS], y[8];
     *terminate = 0;
     model_indicators(in, z);
-    if (z[0] <= 0.0) {
+    if (z[EI_phi_margin] <= 0.0) {
         layer_log(in, S_OK, LOG_EVENTS, "the wheel fell over: |phi| reached phi_max = %.17g rad "
                   "at t = %.17g s; terminating", V(phi_max), in->s.time);
         *terminate = 1;
         return S_OK;
     }
-    if (z[1] <= 0.0) {
+    if (z[EI_F_normal] <= 0.0) {
         layer_log(in, S_OK, LOG_EVENTS, "the wheel leaves the road: F_normal reached zero at "
                   "t = %.17g s; terminating", in->s.time);
         *terminate = 1;
         return S_OK;
     }
-    if (!(z[2] <= 0.0)) return S_OK;
+    if (!(z[EI_slip_margin] <= 0.0)) return S_OK;
     /* the monitor's indicator crossed zero (or new inputs made it jump there) */
     const Torus *t = torus(in);
     state_vector(in, y);

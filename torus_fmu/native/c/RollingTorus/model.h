@@ -14,7 +14,7 @@ typedef struct {
 typedef struct {
     Torus torus;          /* built from the parameters (profile tables) */
     int valid;            /* torus matches key */
-    double key[12];       /* the parameter values it was built from */
+    double key[N_MODEL_PARAMETERS];  /* the parameter values it was built from */
     char msg[512];        /* why the parameters are invalid */
 } ModelCache;
 

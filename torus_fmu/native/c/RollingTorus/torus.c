@@ -238,14 +238,14 @@ void torus_outputs(const Torus *t, const double *y, double tau_dr, double tau_st
     double i23 = Iy * s - m * c2 * c4, i33 = Ix * c * c + Iy * s * s + m * c2 * c2;
     double kin = 0.5 * (i11 * phid * phid + i22 * thd * thd + 2.0 * i23 * thd * psid
                         + i33 * psid * psid);
-    out[0] = -c3;
-    out[1] = psid * c2 - thd * c4;
-    out[2] = x - sin(psi) * c2;
-    out[3] = yy + cos(psi) * c2;
-    out[4] = fl;
-    out[5] = ft;
-    out[6] = fn;
-    out[7] = fn > 0.0 ? hypot(fl, ft) / fn : INFINITY;
-    out[8] = kin + m * t->g * c3;
-    out[9] = phid * t->sst * tau_st + thd * tau_dr + psid * (s * tau_dr + t->cst * c * tau_st);
+    out[OUT_z] = -c3;
+    out[OUT_speed] = psid * c2 - thd * c4;
+    out[OUT_x_contact] = x - sin(psi) * c2;
+    out[OUT_y_contact] = yy + cos(psi) * c2;
+    out[OUT_F_long] = fl;
+    out[OUT_F_lat] = ft;
+    out[OUT_F_normal] = fn;
+    out[OUT_mu_required] = fn > 0.0 ? hypot(fl, ft) / fn : INFINITY;
+    out[OUT_energy] = kin + m * t->g * c3;
+    out[OUT_power] = phid * t->sst * tau_st + thd * tau_dr + psid * (s * tau_dr + t->cst * c * tau_st);
 }

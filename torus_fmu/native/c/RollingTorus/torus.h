@@ -8,6 +8,8 @@
 #ifndef TORUS_H
 #define TORUS_H
 
+#include "config.h"  /* OUT_<name>, TORUS_N_DERIVED */
+
 #define TORUS_N 8            /* full state: phi theta psi x y phi_dot theta_dot psi_dot */
 #define TORUS_GRID 1024      /* uniform intervals of [0, pi/2] of a curvature profile */
 #define TORUS_NODES (TORUS_GRID + 1)
@@ -42,10 +44,9 @@ double torus_normal_load(const Torus *t, double phi, double phid, double phidd);
  * (dynamics.py TorusModel.contact_force_of: no solve of (6)) */
 void torus_contact_force_of(const Torus *t, const double *y, const double *f, double *fc);
 
-/* derived outputs in the order of DERIVED_OUTPUTS: z, speed, x_contact, y_contact,
- * F_long, F_lat, F_normal, mu_required, energy, power; f: the right-hand side at
- * (y, tau_dr, tau_st) when known (dynamics.py TorusModel.outputs(..., f)), else NULL */
-#define TORUS_N_DERIVED 10
+/* the derived outputs (dynamics.py TorusModel.outputs(..., f)): out[OUT_<name>] for each
+ * name of RollingTorus.DERIVED_OUTPUTS, TORUS_N_DERIVED of them (config.h, generated from
+ * the Var table); f: the right-hand side at (y, tau_dr, tau_st) when known, else NULL */
 void torus_outputs(const Torus *t, const double *y, double tau_dr, double tau_st,
                    const double *f, double *out);
 

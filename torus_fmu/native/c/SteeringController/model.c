@@ -22,12 +22,10 @@
 #define V(name) (in->s.v[VR_##name])
 #define SCHEDULE_FILE "gain_schedule.txt"
 
-static const unsigned STATE_VR[8] = {VR_phi_f, VR_phi_dot_f, VR_phi_ddot_f, VR_v_f,
-                                     VR_v_dot_f, VR_v_ddot_f, VR_z_phi, VR_z_v};
-static const unsigned DER_VR[8] = {VR_der_phi_f, VR_der_phi_dot_f, VR_der_phi_ddot_f,
-                                   VR_der_v_f, VR_der_v_dot_f, VR_der_v_ddot_f,
-                                   VR_der_z_phi, VR_der_z_v};
-static const unsigned WHEEL_VR[7] = {VR_r, VR_rho, VR_m, VR_Ix, VR_Iy, VR_g, VR_castor_angle};
+/* the lists of config.h (generated from the Var table and the native model's states) */
+static const unsigned STATE_VR[N_STATES] = STATE_VRS;
+static const unsigned DER_VR[N_STATES] = DER_VRS;
+static const unsigned WHEEL_VR[N_WHEEL] = WHEEL_VRS;  /* the schedule's wheel order */
 
 void model_free(Instance *in) {
     free(in->cache.block);
@@ -177,12 +175,12 @@ static int load_schedule(Instance *in) {
 
 /* the wheel parameters that differ from the schedule's (GainSchedule.mismatch) */
 static int mismatch(Instance *in, char *buf, size_t len) {
-    static const char *names[7] = {"r", "rho", "m", "Ix", "Iy", "g", "castor_angle"};
+    static const char *names[N_WHEEL] = WHEEL_NAMES;
     ModelCache *c = &in->cache;
     int n = 0;
     size_t used = 0;
     buf[0] = 0;
-    for (int i = 0; i < 7; i++) {
+    for (int i = 0; i < N_WHEEL; i++) {
         double a = in->s.v[WHEEL_VR[i]], b = c->params[i];
         double tol = 1e-9 * (fabs(a) > fabs(b) ? fabs(a) : fabs(b));
         if (tol < 1e-12) tol = 1e-12;
@@ -389,23 +387,24 @@ Status model_initialize(Instance *in) {
 }
 
 /* continuous-time right-hand side of the law's state (Model Exchange) */
-static void law_derivatives(Instance *in, double dx[8]) {
+static void law_derivatives(Instance *in, double dx[N_STATES]) {
     const ModelCache *c = &in->cache;
     double phi_t, v_t, phi_r, v_r, ws = V(speed_ref_omega);
     set_references(in);
     references(c, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
-    dx[0] = V(phi_dot_f);
-    dx[1] = V(phi_ddot_f);
-    dx[2] = phi_dddot_f(in);
-    dx[3] = V(v_dot_f);
-    dx[4] = V(v_ddot_f);
-    dx[5] = ws * ws * ws * (v_t - V(v_f)) - 3.0 * ws * ws * V(v_dot_f) - 3.0 * ws * V(v_ddot_f);
+    dx[ST_phi_f] = V(phi_dot_f);
+    dx[ST_phi_dot_f] = V(phi_ddot_f);
+    dx[ST_phi_ddot_f] = phi_dddot_f(in);
+    dx[ST_v_f] = V(v_dot_f);
+    dx[ST_v_dot_f] = V(v_ddot_f);
+    dx[ST_v_ddot_f] = ws * ws * ws * (v_t - V(v_f)) - 3.0 * ws * ws * V(v_dot_f)
+        - 3.0 * ws * V(v_ddot_f);
     if (saturated(in)) {
-        dx[6] = dx[7] = 0.0;
+        dx[ST_z_phi] = dx[ST_z_v] = 0.0;
     } else {
         references(c, V(phi_f), V(v_f), &phi_r, &v_r);
-        dx[6] = V(phi) - phi_r;
-        dx[7] = V(speed) - v_r;
+        dx[ST_z_phi] = V(phi) - phi_r;
+        dx[ST_z_v] = V(speed) - v_r;
     }
 }
 
@@ -419,7 +418,7 @@ void model_outputs(Instance *in) {
     }
     if (!in->cache.loaded) return;
     set_references(in);
-    double u_dr, u_st, phi_r, v_r, dx[8];
+    double u_dr, u_st, phi_r, v_r, dx[N_STATES];
     raw(in, &u_dr, &u_st);
     V(tau_steer) = clamp(u_st, V(tau_steer_max));
     V(tau_drive) = clamp(u_dr, V(tau_drive_max));
@@ -427,7 +426,7 @@ void model_outputs(Instance *in) {
     V(phi_ref_filtered) = phi_r;
     V(speed_ref_filtered) = v_r;
     law_derivatives(in, dx);
-    for (int i = 0; i < 8; i++) in->s.v[DER_VR[i]] = dx[i];
+    for (int i = 0; i < N_STATES; i++) in->s.v[DER_VR[i]] = dx[i];
 }
 
 Status model_do_step(Instance *in, double t0, double t1) {
@@ -469,11 +468,11 @@ Status model_restored(Instance *in) {
 
 /* ---------------------------------------------------------------- Model Exchange */
 void model_get_states(Instance *in, double x[]) {
-    for (int i = 0; i < 8; i++) x[i] = in->s.v[STATE_VR[i]];
+    for (int i = 0; i < N_STATES; i++) x[i] = in->s.v[STATE_VR[i]];
 }
 
 void model_set_states(Instance *in, const double x[]) {
-    for (int i = 0; i < 8; i++) in->s.v[STATE_VR[i]] = x[i];
+    for (int i = 0; i < N_STATES; i++) in->s.v[STATE_VR[i]] = x[i];
 }
 
 void model_derivatives(Instance *in, double dx[]) {
