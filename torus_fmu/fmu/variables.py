@@ -112,16 +112,25 @@ class Var:
             self.causality == "output" and self.initial == "exact")
 
 
-def value_references(variables: Sequence[Var]) -> dict[str, int]:
+#: the native FMUs number their own variables (der(...), event indicators) too
+_NATIVE_HINT = (" in this table; with a native twin, the next free in both is "
+                "torus_fmu.native.generate.next_vr(<model>)")
+
+
+def value_references(variables: Sequence[Var], reserved: Iterable[int] | None = None
+                     ) -> dict[str, int]:
     """Name -> value reference of a table: each Var's pinned ``vr`` or, when no Var of the
     table has one, its position. Raises on a table that pins only some, on a duplicate
-    name and on a value reference used twice."""
+    name and on a value reference used twice, saying the next free number (past
+    ``reserved`` too: the native FMUs' own variables)."""
+    hint = _NATIVE_HINT if reserved is None else ""
+    reserved = () if reserved is None else tuple(reserved)
     pinned = [v.vr is not None for v in variables]
     if any(pinned) and not all(pinned):
         missing = [v.name for v in variables if v.vr is None]
         raise ValueError(f"value references: {', '.join(missing)} pin no vr= (every "
                          f"variable of the table must; the next free is "
-                         f"{next_free_vr(variables)})")
+                         f"{next_free_vr(variables, reserved)}{hint})")
     out: dict[str, int] = {}
     owner: dict[int, str] = {}
     for i, v in enumerate(variables):
@@ -132,8 +141,9 @@ def value_references(variables: Sequence[Var]) -> dict[str, int]:
             raise ValueError(f"{v.name}: value reference {vr!r} must be an int >= 0")
         if vr in owner:
             raise ValueError(f"{v.name}: value reference {vr} is already {owner[vr]!r}'s "
-                             f"(the next free is {next_free_vr(variables)})")
-        out[v.name] = owner[vr] = vr
+                             f"(the next free is {next_free_vr(variables, reserved)}{hint})")
+        out[v.name] = vr
+        owner[vr] = v.name
     return out
 
 

@@ -84,7 +84,7 @@ def _models() -> dict[str, gen.NativeModel]:
                        "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP},
             # pinned (see Var.vr): a new Var takes the next number after all of these
             local_vrs={**{f"der({s})": 43 + i for i, s in enumerate(STATE_OUTPUTS)},
-                       "phi_margin": 51, "slip_margin": 52},
+                       "phi_margin": 51, "slip_margin": 52, "time": 53},
             tables=(gen.CTable("TORUS_N_DERIVED", "OUT_", rt.DERIVED_OUTPUTS,
                                {"DERIVED_VRS": "{}"}, "derived outputs (torus_outputs' out[], "
                                "RollingTorus.DERIVED_OUTPUTS)"),
@@ -106,7 +106,8 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("z_v", "m", "Integral of the speed error (m)")),
             sources=("model.c",), headers=("model.h",),
             local_vrs={**{n: 22 + i for i, n in enumerate(CONTROLLER_STATES)},
-                       **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)}},
+                       **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)},
+                       "time": 38},
             tables=(gen.CTable("N_WHEEL", "WHEEL_", WHEEL_ORDER, {"WHEEL_VRS": "{}"},
                                "the wheel of the gain schedule (schedule.WHEEL_ORDER)",
                                names_macro="WHEEL_NAMES"),)),

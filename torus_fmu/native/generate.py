@@ -33,7 +33,7 @@ from ..fmu.model_description import fmt as _fmt
 from ..fmu.model_description import real_attributes, unit_definitions
 from ..fmu.variables import next_free_vr, value_references
 
-__all__ = ["CHECKS", "CTable", "NativeModel", "NVar", "config_h", "tables",
+__all__ = ["CHECKS", "CTable", "NativeModel", "NVar", "config_h", "next_vr", "tables",
            "model_description_fmi2", "model_description_fmi3", "native_variables"]
 
 _HALF_PI = 0.5 * math.pi
@@ -160,13 +160,13 @@ def native_variables(model: NativeModel) -> list[NVar]:
     same as in the pythonfmu FMU), then the native-only locals -- the internal states,
     ``der(state)`` of each continuous state and the new event-indicator locals -- with
     theirs from :attr:`NativeModel.local_vrs`, so that one value reference means the same
-    variable in both FMUs and adding a variable anywhere renumbers none. The C layer
-    indexes its table by value reference: they must be 0..n-1 (a build error says the
-    next free one otherwise)."""
+    variable in both FMUs and adding a variable anywhere renumbers none (a build error
+    names a number used twice, and the next free one)."""
     out: list[NVar] = []
     names = set()
     parameters = {v.name for v in model.cls.VARIABLES if v.causality == "parameter"}
-    vr_of = value_references(model.cls.VARIABLES)
+    free = next_vr(model)
+    vr_of = value_references(model.cls.VARIABLES, model.local_vrs.values())
     for v in model.cls.VARIABLES:
         if v.type not in TYPES:
             raise ValueError(f"{v.name}: {v.type} variables are not supported natively "
@@ -210,7 +210,6 @@ def native_variables(model: NativeModel) -> list[NVar]:
     for name, unit, desc in model.indicators:
         if name not in names and name not in {n for n, *_ in locals_}:
             locals_.append((name, unit, desc, None))
-    free = next_free_vr(model.cls.VARIABLES, model.local_vrs.values())
     for name, unit, desc, of in locals_:
         if name in model.local_vrs:
             vr = model.local_vrs[name]
@@ -223,16 +222,34 @@ def native_variables(model: NativeModel) -> list[NVar]:
                         derivative_of=of))
     owner: dict[int, str] = {}
     for v in out:
-        if v.vr in owner:
-            raise ValueError(f"{model.name}: value reference {v.vr} is both {owner[v.vr]!r} "
-                             f"and {v.name!r} (the next free is {free})")
+        if v.vr in owner or v.vr == model.local_vrs.get("time"):
+            raise ValueError(f"{model.name}: value reference {v.vr} is both "
+                             f"{owner.get(v.vr, 'time')!r} and {v.name!r} (the next free is "
+                             f"{free})")
         owner[v.vr] = v.name
-    holes = sorted(set(range(len(out))) - set(owner))
-    if holes:
-        raise ValueError(f"{model.name}: value references {holes} are unused (the C table is "
-                         f"indexed by them: give a new variable the next free number, "
-                         f"{min(holes)})")
     return out
+
+
+def next_vr(model: NativeModel | str) -> int:
+    """The value reference a new variable of ``model`` (a native model or its name) takes:
+    one past every number its Var table and its native-only variables use."""
+    if isinstance(model, str):
+        from .build import models
+
+        model = models()[model]
+    return next_free_vr(model.cls.VARIABLES, model.local_vrs.values())
+
+
+def n_vars(nvars: list[NVar]) -> int:
+    """The size of the C variable table (``N_VARS``): it is indexed by value reference, a
+    number no variable has (a removed one, FMI 3.0's ``time``) is a row of no type."""
+    return max((v.vr for v in nvars), default=-1) + 1
+
+
+def time_vr(model: NativeModel, nvars: list[NVar]) -> int:
+    """FMI 3.0's independent variable ``time``: pinned in :attr:`NativeModel.local_vrs`,
+    else the first value reference after the table."""
+    return model.local_vrs.get("time", n_vars(nvars))
 
 
 def c_name(name: str) -> str:
@@ -289,17 +306,24 @@ def _table_lines(table: CTable, vr_of: dict[str, int]) -> list[str]:
 
 def _body(model: NativeModel, nvars: list[NVar]) -> str:
     lines = [f"#define MODEL_NAME {_c_string(model.name)}",
-             f"#define N_VARS {len(nvars)}", ""]
+             f"#define N_VARS {n_vars(nvars)}", ""]
     for name, value in model.constants.items():
         lines.append(f"#define {name} {_c_float(value)}")
     for v in nvars:
         lines.append(f"#define VR_{c_name(v.name)} {v.vr}")
-    lines.append("")
+    lines += ["/* FMI 3.0's independent variable (not in the table) */",
+              f"#define VR_time {time_vr(model, nvars)}", ""]
     vr_of = {v.name: v.vr for v in nvars}
     for table in tables(model, nvars):
         lines += _table_lines(table, vr_of)
     lines += ["#define VAR_TABLE { \\"]
-    for v in sorted(nvars, key=lambda x: x.vr):  # (indexed by value reference)
+    by_vr = {v.vr: v for v in nvars}
+    for vr in range(n_vars(nvars)):  # (indexed by value reference)
+        v = by_vr.get(vr)
+        if v is None:  # no variable has this number: refused like an unknown one
+            lines.append(f'    {{"", KIND_LOCAL, -1, 0.0, 0, 0, 0, 0, 0.0, 0.0, ""}}, '
+                         f'/* {vr}: none */ \\')
+            continue
         lo, lo_open, hi, hi_open = v.interval
         lines.append(
             f"    {{{_c_string(v.name)}, {v.kind}, {TYPES[v.type]}, {_c_float(v.c_start)}, "
@@ -488,8 +512,8 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
     _experiment(root, model)
     mv = ET.SubElement(root, "ModelVariables")
     by_name = {v.name: v for v in nvars}
-    # FMI 3.0 wants exactly one independent variable (value reference after the others)
-    ET.SubElement(mv, "Float64", name="time", valueReference=str(len(nvars)),
+    # FMI 3.0 wants exactly one independent variable (its value reference pinned too)
+    ET.SubElement(mv, "Float64", name="time", valueReference=str(time_vr(model, nvars)),
                   causality="independent", variability="continuous", unit="s",
                   description="Simulation time")
     for v in nvars:
