@@ -19,6 +19,7 @@ sys.path.insert(0, str(DOCS / "_ext"))
 sys.path.insert(0, str(ROOT))
 
 import torus_fmu  # noqa: E402
+import torus_fmu.defaults  # noqa: E402
 
 project = "torus_fmu"
 author = "torus_fmu developers"
@@ -36,7 +37,11 @@ extensions = [
 ]
 
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
-myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist", "substitution"]
+# facts in the prose come from the code: {{ MU_ROAD }} is torus_fmu.defaults.MU_ROAD, for
+# every number of defaults.py (tests/test_doc_facts.py checks what is written out instead)
+myst_substitutions = {name: repr(value) for name, value in vars(torus_fmu.defaults).items()
+                      if name.isupper() and isinstance(value, (int, float))}
 myst_heading_anchors = 3
 
 # notebooks: executed at every build, a failing cell fails the build

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from torus_fmu.defaults import PHI_MAX
+
 SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench",
                "sweep")
 
@@ -106,7 +108,8 @@ def test_version(tmp_path):
 
 @pytest.mark.parametrize("start, reason", [
     ("m=-1", "m: value -1.0 must be > 0"),
-    ("phi=1.5", "initial roll angle |phi_start| = 1.5 rad is at or beyond phi_max = 1.2 rad"),
+    ("phi=1.5", "initial roll angle |phi_start| = 1.5 rad is at or beyond phi_max = "
+     f"{PHI_MAX!r} rad"),
     ("tolerance=-1", "tolerance: value -1.0 must be in [1e-14, 1)"),
     ("r=-0.2", "r: value -0.2 must be >= 0"),
 ])

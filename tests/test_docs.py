@@ -67,6 +67,18 @@ def test_interface_tables_list_every_variable_with_its_unit(site, cls):
         assert rows[v.name][4] == v.description
 
 
+def test_defaults_in_the_prose_are_substituted_from_the_code(site):
+    """``{{ MU_ROAD }}`` in a page is torus_fmu.defaults.MU_ROAD in the site (docs/conf.py);
+    tests/test_doc_facts.py checks the defaults written out."""
+    from torus_fmu.defaults import MU_ROAD, PHI_MAX
+
+    for page in site.rglob("*.html"):
+        left = re.findall(r"\{\{\s*[A-Z][A-Z0-9_]*\s*\}\}", _text(page))
+        assert not left, f"{page.name}: {left} not substituted"
+    assert f"mu_road (default {MU_ROAD!r})" in _text(site / "behaviour.html")
+    assert f"phi_max, {PHI_MAX!r} rad by default" in _text(site / "equations.html")
+
+
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebooks_ran_and_their_figures_are_in_the_site(site, name):
     page = site / "examples" / f"{name}.html"

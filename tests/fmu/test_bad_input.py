@@ -13,6 +13,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Discard, fmi2Error
 
+from torus_fmu.defaults import PAPER_WHEEL
 from torus_fmu.fmi_driver import Slave
 
 from .reference import run_steps as _run
@@ -119,8 +120,8 @@ def test_a_refused_parameter_can_be_corrected_before_initialization(torus_fmu):
         inst.slave.setupExperiment(startTime=0.0)
         inst.set(m=-1.0)
         assert any("m = -1.0 refused" in m for m in _errors(inst)), inst.messages
-        assert inst.get("m") == [14.7]
-        inst.set(m=14.7, phi_start=0.05)
+        assert inst.get("m") == [PAPER_WHEEL["m"]]
+        inst.set(m=PAPER_WHEEL["m"], phi_start=0.05)
         inst.slave.enterInitializationMode()
         inst.slave.exitInitializationMode()
         assert _run(inst, 0, 10) == ref
@@ -143,7 +144,7 @@ def test_fixed_parameters_and_calculated_outputs_cannot_be_set_while_running(tor
         assert any("phi_start can only be set before" in m for m in errors), errors
         assert any("phi is a calculated output" in m for m in errors), errors
         assert any("F_normal is a calculated output" in m for m in errors), errors
-        assert inst.get("m")[0] == 14.7
+        assert inst.get("m")[0] == PAPER_WHEEL["m"]
         inst.slave.setReal([9999], [1.0])  # no such variable
         assert any("9999" in m for m in _errors(inst))
         rows += _run(inst, 20, 20)

@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torus_fmu import paper_wheel
+from torus_fmu.defaults import PAPER_WHEEL, THETA_DOT_START
 from torus_fmu.fmi_driver import STATE_NAMES, Slave
 
 
@@ -67,9 +68,9 @@ def test_low_level_api_start_values_parameters_and_outputs(torus_fmu):
     inst = Slave(torus_fmu)
     try:
         # defaults readable before initialization: the paper's wheel, upright at 3 m/s
-        assert inst.get("r", "rho", "m", "Ix", "Iy", "g", "castor_angle") == [
-            0.2, 0.1, 14.7, 0.38, 0.64, 9.81, 0.0]
-        assert inst.get("theta_dot", "phi", "tau_drive") == [-10.0, 0.0, 0.0]
+        wheel = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle")
+        assert inst.get(*wheel) == [PAPER_WHEEL[n] for n in wheel]
+        assert inst.get("theta_dot", "phi", "tau_drive") == [THETA_DOT_START, 0.0, 0.0]
         inst.initialize(phi_start=0.1, psi_dot_start=0.3, x_start=1.0, m=10.0)
         assert inst.get("phi", "psi_dot", "x", "m") == [0.1, 0.3, 1.0, 10.0]
         model = paper_wheel(m=10.0)

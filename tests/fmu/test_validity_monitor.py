@@ -1,10 +1,11 @@
 """RollingTorus's validity monitor: the no-slip assumption checked against mu_road.
 
-Requirements: a friction-coefficient parameter ``mu_road`` (default 1.0, from
-torus_fmu.defaults) against which mu_required is checked; where the required friction
-exceeds it, or the normal load gets close to zero, a warning with the time, once per
-episode; ``slip_ends_run`` chooses whether that ends the run (fmi2Discard, like a fall)
-or only warns (default); the output ``no_slip`` says whether the assumption holds now.
+Requirements: a friction-coefficient parameter ``mu_road`` (default
+``torus_fmu.defaults.MU_ROAD``: the tests read it there) against which mu_required is
+checked; where the required friction exceeds it, or the normal load gets close to zero,
+a warning with the time, once per episode; ``slip_ends_run`` chooses whether that ends
+the run (fmi2Discard, like a fall) or only warns (default); the output ``no_slip`` says
+whether the assumption holds now.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ def test_the_interface_of_the_monitor(torus_fmu):
     md = read_model_description(str(torus_fmu))
     v = {x.name: x for x in md.modelVariables}
     assert v["mu_road"].causality == "parameter" and v["mu_road"].variability == "fixed"
-    assert float(v["mu_road"].start) == defaults.MU_ROAD == 1.0
+    assert float(v["mu_road"].start) == defaults.MU_ROAD
     assert v["slip_ends_run"].type == "Boolean" and v["slip_ends_run"].start in ("false", False)
     assert v["no_slip"].type == "Boolean" and v["no_slip"].causality == "output"
     outputs = [u.variable.name for u in md.outputs]
@@ -65,7 +66,8 @@ def test_a_huge_drive_torque_warns_once_with_the_time_and_the_run_goes_on(torus_
         assert statuses == [OK] * 15
         w = _warnings(inst)
         assert len(w) == 1, w
-        assert _times(w) == [pytest.approx(0.1, abs=1e-12)] and "mu_road = 1.0" in w[0], w
+        assert _times(w) == [pytest.approx(0.1, abs=1e-12)], w
+        assert f"mu_road = {defaults.MU_ROAD!r}" in w[0], w
         assert not _no_slip(inst)
         assert inst.get("mu_required")[0] > 100.0
 

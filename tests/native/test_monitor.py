@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from by_name import assert_close_by_name
 
+from torus_fmu.defaults import MU_ROAD
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native
@@ -167,11 +168,12 @@ def test_large_drive_torque_flags_and_warns_once(native_fmu, built_fmus):
     warned = _warnings(nmsg)
     assert len(warned) == 1 and warned == _warnings(pmsg)
     assert warned[0].startswith("t = 0.5 s: the no-slip assumption does not hold (mu_required")
-    assert "mu_road = 1.0" in warned[0] and "slip_ends_run = true ends the run" in warned[0]
+    assert f"mu_road = {MU_ROAD!r}" in warned[0]
+    assert "slip_ends_run = true ends the run" in warned[0]
     # (fmpy records the outputs at t after the step that ends there: the inputs of t - h)
     during = (nat["time"] > 0.5 + 1e-9) & (nat["time"] < 1.5 + 1e-9)
     assert not nat["no_slip"][during].any() and nat["no_slip"][~during].all()
-    assert (nat["mu_required"][during] > 1.0).all()
+    assert (nat["mu_required"][during] > MU_ROAD).all()
     assert nat["time"][-1] == 2.0
     _same(nat, py)
 
