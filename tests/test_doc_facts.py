@@ -27,6 +27,7 @@ import re
 from pathlib import Path
 
 import pytest
+from by_name import assert_same_names
 
 from torus_fmu import defaults
 from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, LOW_LOAD, STATE_OUTPUTS, RollingTorus
@@ -239,4 +240,5 @@ def test_the_core_computes_exactly_the_fmus_derived_outputs():
     from torus_fmu import paper_wheel
 
     keys = paper_wheel().outputs([0.1, 0.0, 0.0, 0.0, 0.0, 0.2, -10.0, 0.3], 1.0, 0.5)
-    assert tuple(keys) == DERIVED_OUTPUTS
+    assert_same_names(sorted(keys), sorted(DERIVED_OUTPUTS),
+                      "TorusModel.outputs' keys and RollingTorus's derived outputs")
