@@ -75,8 +75,10 @@ def test_defaults_in_the_prose_are_substituted_from_the_code(site):
     for page in site.rglob("*.html"):
         left = re.findall(r"\{\{\s*[A-Z][A-Z0-9_]*\s*\}\}", _text(page))
         assert not left, f"{page.name}: {left} not substituted"
-    assert f"mu_road (default {MU_ROAD!r})" in _text(site / "behaviour.html")
-    assert f"phi_max, {PHI_MAX!r} rad by default" in _text(site / "equations.html")
+    behaviour, equations = (" ".join(_text(site / f"{p}.html").split())
+                            for p in ("behaviour", "equations"))
+    assert re.search(rf"mu_road \(default {re.escape(repr(MU_ROAD))}\)", behaviour)
+    assert re.search(rf"phi_max ?, {re.escape(repr(PHI_MAX))} rad by default", equations)
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -92,37 +93,40 @@ def test_adding_a_variable_anywhere_renumbers_no_other(at):
     before = {v.name: v.vr for v in native_variables(native)}
     free = next_free_vr(RollingTorus.VARIABLES, native.local_vrs.values())
     assert free == max([*before.values(), native.local_vrs["time"]]) + 1
-    new = Var("kinetic_energy", "output", "J", "Kinetic energy", lazy=True, vr=free)
+    new = Var("probe_27", "output", "J", "A variable added", lazy=True, vr=free)
     cls = _with(RollingTorus, new, at)
     after = {v.name: v.vr for v in native_variables(dataclasses.replace(native, cls=cls))}
-    assert after == {**before, "kinetic_energy": free}
+    assert after == {**before, "probe_27": free}
     slave = cls(instance_name="t", resources=None)
     assert {v.name: v.value_reference for v in slave.vars.values()} == {
-        **value_references(RollingTorus.VARIABLES), "kinetic_energy": free}
-    # the value lives at its number; the unused numbers below it are refused like unknown
-    slave.kinetic_energy = 1.5
+        **value_references(RollingTorus.VARIABLES), "probe_27": free}
+    # the value lives at its number; a number below it no variable has (in the pythonfmu
+    # FMU: the native-only ones) is refused like an unknown one
+    slave.probe_27 = 1.5
     assert slave.get_real([free]) == [1.5]
+    hole = min(set(range(free)) - set(value_references(cls.VARIABLES).values()))
     errors: list[str] = []
     slave.log_error = errors.append
-    assert FmuSlaveBase.get_real(slave, [free - 1]) != [free - 1] and errors
+    assert math.isnan(FmuSlaveBase.get_real(slave, [hole])[0])
+    assert errors == [f"fmi2GetReal: no Real variable with value reference {hole}"]
 
 
 def test_a_variable_without_its_number_is_a_build_error():
     native = models()["RollingTorus"]
-    cls = _with(RollingTorus, Var("kinetic_energy", "output", "J", "Kinetic energy"), 5)
+    cls = _with(RollingTorus, Var("probe_27", "output", "J", "A variable added"), 5)
     free = next_free_vr(RollingTorus.VARIABLES, native.local_vrs.values())
-    with pytest.raises(ValueError, match=f"kinetic_energy pin no vr=.*next free is {free}"):
+    with pytest.raises(ValueError, match=f"probe_27 pin no vr=.*next free is {free}"):
         native_variables(dataclasses.replace(native, cls=cls))
-    taken = _with(RollingTorus, Var("kinetic_energy", "output", "J", "Kinetic energy",
+    taken = _with(RollingTorus, Var("probe_27", "output", "J", "A variable added",
                                      vr=7), 5)
-    with pytest.raises(ValueError, match=f"value reference 7 is already 'kinetic_energy'.s "
+    with pytest.raises(ValueError, match=f"value reference 7 is already 'probe_27'.s "
                                          rf"\(the next free is {free}\)"):
         native_variables(dataclasses.replace(native, cls=taken))
     # the pythonfmu side alone says where the number is found
     with pytest.raises(ValueError, match="next free in both is torus_fmu.native.generate"):
         value_references(taken.VARIABLES)
-    clash = _with(RollingTorus, Var("kinetic_energy", "output", "J", "Kinetic energy",
+    clash = _with(RollingTorus, Var("probe_27", "output", "J", "A variable added",
                                      vr=native.local_vrs["der(phi)"]), 5)
-    with pytest.raises(ValueError, match=r"both 'der\(phi\)' and 'kinetic_energy'|"
-                                         r"both 'kinetic_energy' and 'der\(phi\)'"):
+    with pytest.raises(ValueError, match=r"both 'der\(phi\)' and 'probe_27'|"
+                                         r"both 'probe_27' and 'der\(phi\)'"):
         native_variables(dataclasses.replace(native, cls=clash))

@@ -53,15 +53,15 @@ def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_generated_table_follows_the_var_table(name):
-    """Every Var of the slave class is in the C table, in order, with its start value and
-    the interval its check accepts (a Var added in Python appears in C, or the build
-    fails with the check it cannot translate)."""
+    """Every Var of the slave class is in the C table, with its pinned value reference,
+    its start value and the interval its check accepts (a Var added in Python appears in
+    C, or the build fails with the check it cannot translate)."""
     model = models()[name]
     nvars = native_variables(model)
     shared = model.cls.VARIABLES
     for i, var in enumerate(shared):
         nv = nvars[i]
-        assert (nv.name, nv.vr, nv.causality, nv.type) == (var.name, i, var.causality,
+        assert (nv.name, nv.vr, nv.causality, nv.type) == (var.name, var.vr, var.causality,
                                                              var.type)
         assert nv.unit == (var.unit if var.type == "Real" else "")
         if nv.start is not None:
