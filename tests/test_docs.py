@@ -73,7 +73,10 @@ def test_defaults_in_the_prose_are_substituted_from_the_code(site):
     from torus_fmu.defaults import MU_ROAD, PHI_MAX
 
     for page in site.rglob("*.html"):
-        left = re.findall(r"\{\{\s*[A-Z][A-Z0-9_]*\s*\}\}", _text(page))
+        # (outside code: conventions.md shows the syntax)
+        prose = re.sub(r"<code[^>]*>.*?</code>", "", page.read_text(encoding="utf-8"),
+                       flags=re.S)
+        left = re.findall(r"\{\{\s*[A-Z][A-Z0-9_]*\s*\}\}", prose)
         assert not left, f"{page.name}: {left} not substituted"
     behaviour, equations = (" ".join(_text(site / f"{p}.html").split())
                             for p in ("behaviour", "equations"))
