@@ -12,7 +12,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["assert_close_by_name", "assert_same_names", "mismatches_by_name"]
+__all__ = ["assert_close_by_name", "assert_results_close", "assert_same_names",
+           "mismatches_by_name"]
 
 
 def mismatches_by_name(actual, expected, names: Sequence[str], rtol: float,
@@ -57,6 +58,17 @@ def assert_close_by_name(actual, expected, names: Sequence[str], rtol: float,
         head = (f"{len(lines)} of {len(names)} {what} differ beyond rtol = {rtol:g}, "
                 f"atol = {atol:g}" + ("" if seed is None else f" (random seed {seed})"))
         raise AssertionError(head + ":\n  " + "\n  ".join(lines))
+
+
+def assert_results_close(actual, expected, names: Sequence[str], rtol: float,
+                         atol: float = 0.0) -> None:
+    """Two simulation results (fmpy's structured arrays, a ``time`` column) agree in the
+    columns ``names``; a failure names the column and the time of its worst row."""
+    __tracebackhide__ = True
+    t = np.asarray(expected["time"])
+    assert_close_by_name(np.column_stack([actual[n] for n in names]),
+                         np.column_stack([expected[n] for n in names]), names, rtol, atol,
+                         case=lambda k: f"at t = {float(t[k])!r} s", what="outputs")
 
 
 def assert_same_names(actual: Sequence[str], expected: Sequence[str],

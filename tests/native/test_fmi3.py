@@ -9,6 +9,7 @@ from ctypes import byref
 import fmpy
 import numpy as np
 import pytest
+from by_name import assert_results_close
 from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 from fmpy.validation import validate_fmu
 
@@ -31,8 +32,7 @@ def test_fmi3_cs_equals_fmi2_cs(native_fmu):
               output=list(STATE_OUTPUTS))
     a = fmpy.simulate_fmu(str(native_fmu("RollingTorus", 3)), **kw)
     b = fmpy.simulate_fmu(str(native_fmu("RollingTorus", 2)), **kw)
-    for n in STATE_OUTPUTS:
-        np.testing.assert_array_equal(a[n], b[n])
+    assert_results_close(a, b, STATE_OUTPUTS, rtol=0.0)  # bit for bit
 
 
 def test_fmi3_model_exchange(native_fmu):

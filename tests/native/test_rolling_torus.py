@@ -11,9 +11,11 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from by_name import assert_results_close
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
+from torus_fmu.defaults import PHI_MAX
 from torus_fmu.fmu.build import _rolling_torus_manoeuvre
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
 from torus_fmu.native.build import VERSIONS
@@ -76,11 +78,10 @@ def test_trajectories_match_pythonfmu(native_fmu, built_fmus, name):
     np.testing.assert_array_equal(nat["time"][:-1], py["time"][:-1])
     for n in ANGLES:
         assert np.max(np.abs(nat[n] - py[n])) <= 1e-9, n
-    for n in STATE_OUTPUTS:
-        np.testing.assert_allclose(nat[n], py[n], rtol=1e-9, atol=1e-9)
+    assert_results_close(nat, py, STATE_OUTPUTS, rtol=1e-9, atol=1e-9)
     if name == "fall":
         assert py["time"][-2] < nat["time"][-1] < py["time"][-2] + step  # the event time
-        assert abs(abs(nat["phi"][-1]) - 1.2) < 1e-9
+        assert abs(abs(nat["phi"][-1]) - start.get("phi_max", PHI_MAX)) < 1e-9
 
 
 def test_model_exchange_agrees_with_co_simulation(native_fmu):
