@@ -163,7 +163,6 @@ def native_variables(model: NativeModel) -> list[NVar]:
     variable in both FMUs and adding a variable anywhere renumbers none (a build error
     names a number used twice, and the next free one)."""
     out: list[NVar] = []
-    names = set()
     parameters = {v.name for v in model.cls.VARIABLES if v.causality == "parameter"}
     free = next_vr(model)
     vr_of = value_references(model.cls.VARIABLES, model.local_vrs.values())
@@ -195,21 +194,16 @@ def native_variables(model: NativeModel) -> list[NVar]:
                         min=v.min, max=v.max, interval=interval, check_message=message,
                         depends_on_inputs=v.depends_on_inputs, type=v.type,
                         c_start=float(v.start)))
-        names.add(v.name)
-    by_name = {v.name: v for v in out}
-    locals_: list[tuple[str, str, str, str | None]] = []
-    for name, unit, desc in model.internal_states:
-        locals_.append((name, unit, desc, None))
+    # the native-only locals: (name, unit, description, derivative of)
+    locals_ = [(name, unit, desc, None) for name, unit, desc in model.internal_states]
+    units = {v.name: v.unit for v in out} | {n: u for n, u, _ in model.internal_states}
     for s in model.states:
-        if s not in by_name and s not in {n for n, *_ in locals_}:
+        if s not in units:
             raise ValueError(f"state {s!r} is not a variable of {model.name}")
-        base = by_name[s].unit if s in by_name else dict(
-            (n, u) for n, u, _, _ in locals_)[s]
-        unit = {"rad": "rad/s", "m": "m/s", "rad/s": "rad/s2", "m/s": "m/s2"}.get(base, "1")
+        unit = {"rad": "rad/s", "m": "m/s", "rad/s": "rad/s2", "m/s": "m/s2"}.get(units[s], "1")
         locals_.append((f"der({s})", unit, f"Time derivative of {s}", s))
-    for name, unit, desc in model.indicators:
-        if name not in names and name not in {n for n, *_ in locals_}:
-            locals_.append((name, unit, desc, None))
+    locals_ += [(name, unit, desc, None) for name, unit, desc in model.indicators
+                if name not in units]
     for name, unit, desc, of in locals_:
         if name in model.local_vrs:
             vr = model.local_vrs[name]
