@@ -9,7 +9,8 @@ Randomness is reproducible: a random test takes the ``seed`` (an int) or ``rng``
 in every process and on every machine, unlike ``hash(str)``), or the value of the
 environment variable ``TORUS_FMU_TEST_SEED`` when set; it is printed, and a failing
 test's report says it with the command that reruns that case. Hypothesis tests run
-derandomized (the ``torus_fmu`` profile below): the same examples every run.
+derandomized (the ``torus_fmu`` profile below): the same examples every run
+(``TORUS_FMU_HYPOTHESIS=explore``: new ones).
 """
 
 from __future__ import annotations
@@ -29,9 +30,12 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 #: environment variable overriding every random test's seed
 SEED_ENV = "TORUS_FMU_TEST_SEED"
 
-# the same examples in every run (a failure can be rerun); database=None: no state kept
+# the same examples in every run (a failure can be rerun); database=None: no state kept.
+# TORUS_FMU_HYPOTHESIS=explore draws new examples each run (a failure prints the blob that
+# reproduces it: @reproduce_failure)
 settings.register_profile("torus_fmu", derandomize=True, database=None, print_blob=True)
-settings.load_profile("torus_fmu")
+settings.register_profile("explore", derandomize=False, database=None, print_blob=True)
+settings.load_profile(os.environ.get("TORUS_FMU_HYPOTHESIS", "torus_fmu"))
 
 
 def stable_seed(text: str) -> int:
