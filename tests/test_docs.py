@@ -67,6 +67,23 @@ def test_interface_tables_list_every_variable_with_its_unit(site, cls):
         assert rows[v.name][4] == v.description
 
 
+def test_defaults_in_the_prose_are_substituted_from_the_code(site):
+    """``{{ MU_ROAD }}`` in a page is torus_fmu.defaults.MU_ROAD in the site (docs/conf.py);
+    tests/test_doc_facts.py checks the defaults written out."""
+    from torus_fmu.defaults import MU_ROAD, PHI_MAX
+
+    for page in site.rglob("*.html"):
+        # (outside code: conventions.md shows the syntax)
+        prose = re.sub(r"<code[^>]*>.*?</code>", "", page.read_text(encoding="utf-8"),
+                       flags=re.S)
+        left = re.findall(r"\{\{\s*[A-Z][A-Z0-9_]*\s*\}\}", prose)
+        assert not left, f"{page.name}: {left} not substituted"
+    behaviour, equations = (" ".join(_text(site / f"{p}.html").split())
+                            for p in ("behaviour", "equations"))
+    assert re.search(rf"mu_road \(default {re.escape(repr(MU_ROAD))}\)", behaviour)
+    assert re.search(rf"phi_max ?, {re.escape(repr(PHI_MAX))} rad by default", equations)
+
+
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebooks_ran_and_their_figures_are_in_the_site(site, name):
     page = site / "examples" / f"{name}.html"

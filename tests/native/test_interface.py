@@ -53,15 +53,15 @@ def test_same_interface_as_pythonfmu(native_fmu, built_fmus, name, version):
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_generated_table_follows_the_var_table(name):
-    """Every Var of the slave class is in the C table, in order, with its start value and
-    the interval its check accepts (a Var added in Python appears in C, or the build
-    fails with the check it cannot translate)."""
+    """Every Var of the slave class is in the C table, with its pinned value reference,
+    its start value and the interval its check accepts (a Var added in Python appears in
+    C, or the build fails with the check it cannot translate)."""
     model = models()[name]
     nvars = native_variables(model)
     shared = model.cls.VARIABLES
     for i, var in enumerate(shared):
         nv = nvars[i]
-        assert (nv.name, nv.vr, nv.causality, nv.type) == (var.name, i, var.causality,
+        assert (nv.name, nv.vr, nv.causality, nv.type) == (var.name, var.vr, var.causality,
                                                              var.type)
         assert nv.unit == (var.unit if var.type == "Real" else "")
         if nv.start is not None:
@@ -76,17 +76,25 @@ def test_generated_table_follows_the_var_table(name):
 
 @pytest.mark.parametrize("name", NATIVE_MODELS)
 def test_c_model_implements_every_var(name):
-    """Every Var of the Python slave is used by the C model (``VR_<name>`` or the
-    ``V(<name>)`` accessor appears in the model's C sources): a Var added in Python
-    without C support fails here by name instead of becoming a silently ignored native
-    variable."""
+    """Every Var of the Python slave is used by the C model (``VR_<name>``, the
+    ``V(<name>)`` accessor or a generated list's ``<PREFIX><name>`` index, e.g.
+    ``out[OUT_energy]``, appears in the model's C sources, or a generated value-reference
+    list holding it does, e.g. ``START_VRS``): a Var added in Python without C support
+    fails here by name instead of becoming a silently ignored native variable."""
     import re
 
     from torus_fmu.native.build import C_DIR
-    from torus_fmu.native.generate import c_name
+    from torus_fmu.native.generate import c_name, native_variables, tables
 
     model = models()[name]
     text = "".join(p.read_text() for p in (C_DIR / name).glob("*.c"))
     used = {a or b for a, b in re.findall(r"\bVR_(\w+)|\bV\((\w+)\)", text)}
+    for table in tables(model, native_variables(model)):
+        for n in table.names:
+            if re.search(rf"\b{table.prefix}{c_name(n)}\b", text):
+                used.add(c_name(n))
+        for macro, template in table.arrays.items():
+            if re.search(rf"\b{macro}\b", text):
+                used.update(c_name(template.format(n)) for n in table.names)
     lacking = tuple(v.name for v in model.cls.VARIABLES if c_name(v.name) not in used)
     assert lacking == (), f"the native {name} lacks these Vars of the Python FMU: {lacking}"

@@ -126,7 +126,7 @@ static int not_scalars(fmi3Instance instance, const char *f, size_t nValues, siz
 /* The independent variable `time` (value reference N_VARS, after the model's variables;
  * modelDescription.xml declares it): its value is the instance's current time wherever
  * getting is allowed; it cannot be set (fmi3SetTime in Model Exchange). */
-#define VR_TIME ((fmi3ValueReference)N_VARS)
+#define VR_TIME ((fmi3ValueReference)VR_time)
 
 static int asks_time(const fmi3ValueReference vr[], size_t n) {
     if (!vr) return 0;
