@@ -11,8 +11,8 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from external_tools import FMU_CHECK_MISSING, fmu_check
 from by_name import assert_results_close
+from external_tools import FMU_CHECK_MISSING, fmu_check
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
