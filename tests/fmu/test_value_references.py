@@ -123,7 +123,7 @@ def test_a_variable_without_its_number_is_a_build_error():
                                          rf"\(the next free is {free}\)"):
         native_variables(dataclasses.replace(native, cls=taken))
     # the pythonfmu side alone says where the number is found
-    with pytest.raises(ValueError, match="next free in both is torus_fmu.native.generate"):
+    with pytest.raises(ValueError, match="next free in both is torus_fmu.native.build"):
         value_references(taken.VARIABLES)
     clash = _with(RollingTorus, Var("probe_27", "output", "J", "A variable added",
                                      vr=native.local_vrs["der(phi)"]), 5)

@@ -31,7 +31,7 @@ from ..fmu.base import Var
 from . import generate as gen
 
 __all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler", "fmi_headers",
-           "mingw_compiler", "native_dir"]
+           "mingw_compiler", "native_dir", "next_vr"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -126,6 +126,12 @@ def models() -> dict[str, gen.NativeModel]:
     if not MODELS:
         MODELS.update(_models())
     return MODELS
+
+
+def next_vr(name: str) -> int:
+    """The value reference a new variable of the native model ``name`` (and of its
+    pythonfmu twin) takes: :func:`torus_fmu.native.generate.next_vr`."""
+    return gen.next_vr(models()[name])
 
 
 def compiler() -> str | None:

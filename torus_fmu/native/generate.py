@@ -224,13 +224,10 @@ def native_variables(model: NativeModel) -> list[NVar]:
     return out
 
 
-def next_vr(model: NativeModel | str) -> int:
-    """The value reference a new variable of ``model`` (a native model or its name) takes:
-    one past every number its Var table and its native-only variables use."""
-    if isinstance(model, str):
-        from .build import models
-
-        model = models()[model]
+def next_vr(model: NativeModel) -> int:
+    """The value reference a new variable of ``model`` takes: one past every number its
+    Var table and its native-only variables use (by the model's name:
+    :func:`torus_fmu.native.build.next_vr`)."""
     return next_free_vr(model.cls.VARIABLES, model.local_vrs.values())
 
 
