@@ -59,6 +59,7 @@ def _models() -> dict[str, gen.NativeModel]:
     from ..fmu import rolling_torus as rt
     from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from ..fmu.steering_controller import SteeringController
+    from . import derivatives
 
     return {
         "RollingTorus": gen.NativeModel(
@@ -72,8 +73,10 @@ def _models() -> dict[str, gen.NativeModel]:
                          "episode min(mu_road F_normal - |F_tangential|, F_normal - "
                          f"{rt.LOW_LOAD!r} m g), during one the margin to its end (an "
                          "episode starts or ends where it reaches zero)")),
-            sources=("model.c", "torus.c", "stepper.c"),
+            sources=("model.c", "torus.c", "stepper.c", "jacobian.c"),
             headers=("model.h", "torus.h", "stepper.h"),
+            directional_derivatives=True, dependencies=derivatives.sparsity,
+            generated_sources=derivatives.generated_sources,
             constants={"LOW_LOAD": rt.LOW_LOAD, "MONITOR_HYSTERESIS": rt.MONITOR_HYSTERESIS,
                        "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP}),
         "SteeringController": gen.NativeModel(
@@ -143,6 +146,8 @@ def sources(model: gen.NativeModel, version: int) -> dict[str, bytes]:
              "layer.h": (C_DIR / "layer.h").read_bytes()}
     for name in (*model.sources, *model.headers):
         files[name] = (C_DIR / model.name / name).read_bytes()
+    if model.generated_sources:
+        files.update(model.generated_sources())
     return files
 
 

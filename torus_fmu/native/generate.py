@@ -22,7 +22,7 @@ import hashlib
 import math
 import uuid
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from ..fmu.base import LOG_CATEGORIES, Var
@@ -94,6 +94,15 @@ class NativeModel:
     #: numbers the C model shares with the Python slave (``#define NAME value`` in
     #: config.h), taken from the Python module so they cannot drift
     constants: dict[str, float] = field(default_factory=dict)
+    #: exact directional (and FMI 3.0 adjoint) derivatives in the C model (its
+    #: ``model_directional``); declared in the model descriptions
+    directional_derivatives: bool = False
+    #: the structural dependencies of derivatives and outputs, ``name -> names of the
+    #: states and inputs``, for the ModelStructure (default: every state, and the inputs
+    #: with feedthrough); a callable, evaluated when a description is written
+    dependencies: Callable[[], dict[str, Sequence[str]]] | None = None
+    #: C files generated at build time, ``() -> {file name: content}``
+    generated_sources: Callable[[], dict[str, bytes]] | None = None
 
 
 def _interval(var: Var) -> tuple[tuple[float | None, bool, float | None, bool], str]:
@@ -207,7 +216,9 @@ def _body(model: NativeModel, nvars: list[NVar]) -> str:
     lines = [f"#define MODEL_NAME {_c_string(model.name)}",
              f"#define N_VARS {len(nvars)}",
              f"#define N_STATES {len(model.states)}",
-             f"#define N_EVENT_INDICATORS {len(model.indicators)}", ""]
+             f"#define N_EVENT_INDICATORS {len(model.indicators)}",
+             f"#define PROVIDES_DIRECTIONAL_DERIVATIVES {int(model.directional_derivatives)}",
+             ""]
     for name, value in model.constants.items():
         lines.append(f"#define {name} {_c_float(value)}")
     for v in nvars:
@@ -300,6 +311,9 @@ def _dependencies(model: NativeModel, nvars: list[NVar], v: NVar) -> list[NVar]:
     inputs = [x for x in nvars if x.causality == "input"]
     if v.name in model.states:
         return [v]
+    declared = model.dependencies() if model.dependencies else {}
+    if v.name in declared:  # the model's structural dependencies
+        return sorted((by_name[n] for n in declared[v.name]), key=lambda x: x.vr)
     deps = list(states)
     if v.depends_on_inputs or v.derivative_of is not None:
         deps += inputs
@@ -329,6 +343,8 @@ def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
     flags = {"modelIdentifier": model.name, "canGetAndSetFMUstate": "true",
              "canSerializeFMUstate": "true", "canNotUseMemoryManagementFunctions": "true",
              "canBeInstantiatedOnlyOncePerProcess": "false"}
+    if model.directional_derivatives:
+        flags["providesDirectionalDerivative"] = "true"
     me = ET.SubElement(root, "ModelExchange", {**flags,
                                                 "completedIntegratorStepNotNeeded": "true"})
     cs = ET.SubElement(root, "CoSimulation", {**flags,
@@ -391,6 +407,8 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
     root = _header(model, True, token)
     flags = {"modelIdentifier": model.name, "canGetAndSetFMUState": "true",
              "canSerializeFMUState": "true"}
+    if model.directional_derivatives:
+        flags.update(providesDirectionalDerivatives="true", providesAdjointDerivatives="true")
     ET.SubElement(root, "ModelExchange", {**flags, "needsCompletedIntegratorStep": "false"})
     ET.SubElement(root, "CoSimulation", {**flags,
                                          "canHandleVariableCommunicationStepSize": "true",
