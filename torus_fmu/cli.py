@@ -675,6 +675,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .viewer.command import add_animate  # torus-fmu animate (torus_fmu.viewer)
 
     add_animate(add)
+
+    from .linearize_command import add_linearize  # torus-fmu linearize
+
+    add_linearize(add)
     return parser
 
 

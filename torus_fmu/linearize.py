@@ -36,7 +36,8 @@ import numpy as np
 
 from .fmi_driver import extracted
 
-__all__ = ["FMULinearizer", "Linearization", "linearize", "modes"]
+__all__ = ["FMULinearizer", "Linearization", "critical_speeds", "linearize", "modes",
+           "roll_lambda_squared", "stability_chart"]
 
 #: default relative step of the central differences (error ~ h^2 f''' vs eps / h)
 STEP = 1e-6
@@ -128,8 +129,10 @@ class Linearization:
         out.mkdir(parents=True, exist_ok=True)
         paths = [out / f"{stem}.json"]
         paths[0].write_text(json.dumps(self.to_dict(), indent=1, allow_nan=True) + "\n")
-        blocks = {"A": (self.A, self.states, self.states), "B": (self.B, self.states, self.inputs),
-                  "C": (self.C, self.outputs, self.states), "D": (self.D, self.outputs, self.inputs)}
+        blocks = {"A": (self.A, self.states, self.states),
+                  "B": (self.B, self.states, self.inputs),
+                  "C": (self.C, self.outputs, self.states),
+                  "D": (self.D, self.outputs, self.inputs)}
         for name, (mat, rows, cols) in blocks.items():
             p = out / f"{stem}_{name}.csv"
             lines = [",".join(["", *cols])]
@@ -330,13 +333,18 @@ class FMULinearizer:
         dx, _ = self.evaluate(x, np.zeros(len(self.inputs)))
         return float(dx[self.states.index("phi_dot")])
 
-    def _turn(self, phi: float, thd: float, branch: str, tol: float) -> dict[str, float]:
+    def turn_quadratic(self, phi: float, thd: float) -> tuple[float, float, float]:
+        """``(a, b, c)`` of ``der(phi_dot) = a psi_dot^2 + b psi_dot + c`` at roll ``phi``,
+        pitch rate ``thd``, ``phi_dot = 0`` and zero inputs (eq. (10) divided by I11),
+        fitted exactly from three evaluations of the FMU's derivatives."""
         scale = max(abs(thd), 1.0)
         r0, rp, rm = (self._residual(phi, thd, w) for w in (0.0, scale, -scale))
-        a = (rp + rm - 2.0 * r0) / (2.0 * scale * scale)
-        b = (rp - rm) / (2.0 * scale)
-        if a == 0.0:
-            roots = [-r0 / b] if b != 0.0 else []
+        return (rp + rm - 2.0 * r0) / (2.0 * scale * scale), (rp - rm) / (2.0 * scale), r0
+
+    def _turn(self, phi: float, thd: float, branch: str, tol: float) -> dict[str, float]:
+        a, b, r0 = self.turn_quadratic(phi, thd)
+        if a == 0.0:  # upright: straight running (at rest too, where b = c = 0)
+            roots = [-r0 / b] if b != 0.0 else [0.0] if r0 == 0.0 else []
         else:
             disc = b * b - 4.0 * a * r0
             if disc < 0.0:
@@ -408,3 +416,118 @@ def linearize(fmu: str | Path, x: Mapping[str, float] | Sequence[float] | None =
     :class:`FMULinearizer` for the arguments."""
     with FMULinearizer(fmu, parameters, outputs, method, step) as lin:
         return lin.linearize(x, u)
+
+
+# ------------------------------------------------------------------ the paper's Fig. 3
+#: the reduced states of (6), in the paper's order
+REDUCED = ("phi", "phi_dot", "theta_dot", "psi_dot")
+
+
+def roll_lambda_squared(A: np.ndarray) -> float:
+    """``lambda^2`` of the non-zero eigenvalue pair of the reduced (6) at a steady turn,
+    from its 4x4 Jacobian ``A`` alone: there the characteristic polynomial is
+    ``lambda^2 (lambda^2 + E2)`` (trace and the odd coefficients vanish), ``E2`` the sum of
+    the principal 2x2 minors, so ``lambda^2 = -E2`` -- no eigensolver."""
+    e2 = 0.0
+    for i in range(4):
+        for j in range(i + 1, 4):
+            e2 += A[i, i] * A[j, j] - A[i, j] * A[j, i]
+    return -e2
+
+
+def _reduced_a(lin: FMULinearizer, turn: dict[str, float]) -> np.ndarray:
+    res = lin.linearize({n: turn[n] for n in REDUCED})
+    return res.select(states=REDUCED).A
+
+
+def stability_chart(fmu: str | Path | FMULinearizer, phis_deg=range(0, 41, 2),
+                    n_speeds: int = 400, theta_dot_max_deg: float = 350.0):
+    """The paper's Fig. 3 from an FMU: at each roll angle and pitch-rate magnitude on
+    ``linspace(0, theta_dot_max_deg, n_speeds)`` (deg/s), both steady turns trimmed
+    through the FMU (:meth:`FMULinearizer.steady_turn`) and the signed natural frequency
+    (rad/s) of the FMU's Jacobian there (:func:`roll_lambda_squared`). Returns an
+    :class:`torus_fmu.analysis.StabilityChart` (``critical``: from :func:`critical_speeds`),
+    to compare with :func:`torus_fmu.analysis.stability_chart`."""
+    from .analysis import StabilityChart, signed_frequency
+
+    lin = fmu if isinstance(fmu, FMULinearizer) else FMULinearizer(fmu)
+    try:
+        phis = np.asarray(list(phis_deg), dtype=float)
+        speeds = np.linspace(0.0, float(theta_dot_max_deg), int(n_speeds))
+        shape = (phis.size, speeds.size)
+        psi = {b: np.full(shape, np.nan) for b in ("green", "blue")}
+        freq = {b: np.full(shape, np.nan) for b in ("green", "blue")}
+        critical = np.full((phis.size, 3), np.nan)
+        for i, phi_deg in enumerate(phis):
+            phi = math.radians(phi_deg)
+            crit = critical_pitch_rate(lin, phi)
+            if phi_deg != 0.0:
+                turn = lin.steady_turn(phi, theta_dot=-crit * (1.0 + 1e-12))
+                critical[i] = (math.degrees(crit), turn["psi_dot"], signed_frequency(
+                    roll_lambda_squared(_reduced_a(lin, turn))))
+            for j, speed in enumerate(speeds):
+                thd = -math.radians(speed)
+                if abs(thd) < crit:
+                    continue
+                for branch in ("green", "blue") if phi_deg != 0.0 else ("green",):
+                    try:
+                        turn = lin.steady_turn(phi, theta_dot=thd, branch=branch)
+                    except ValueError:
+                        continue
+                    psi[branch][i, j] = turn["psi_dot"]
+                    freq[branch][i, j] = signed_frequency(
+                        roll_lambda_squared(_reduced_a(lin, turn)))
+        return StabilityChart(phis, speeds, psi, freq, critical)
+    finally:
+        if lin is not fmu:
+            lin.close()
+
+
+def critical_pitch_rate(lin: FMULinearizer, phi: float) -> float:
+    """Smallest |theta_dot| (rad/s) with a steady turn at roll ``phi``: where the
+    discriminant of the FMU's quadratic (:meth:`FMULinearizer.turn_quadratic`) reaches 0
+    (0 upright: straight running at any speed)."""
+    from scipy.optimize import brentq
+
+    if phi == 0.0:
+        return 0.0
+
+    def disc(speed: float) -> float:
+        a, b, c = lin.turn_quadratic(phi, -speed)
+        return b * b - 4.0 * a * c
+
+    hi = 1.0
+    while disc(hi) < 0.0:
+        hi *= 2.0
+        if hi > 1e6:
+            raise ValueError(f"no steady turn at phi = {phi!r} rad below 1e6 rad/s")
+    return brentq(disc, 0.0, hi, xtol=1e-14, rtol=1e-14) if disc(0.0) < 0.0 else 0.0
+
+
+def critical_speeds(fmu: str | Path | FMULinearizer, phi: float, branch: str = "green",
+                    speed_max: float = math.radians(350.0), n_scan: int = 200
+                    ) -> list[float]:
+    """|theta_dot| (rad/s) at roll ``phi``: the critical pitch rate (the slowest steady
+    turn), then where the branch changes stability (``lambda^2`` of the FMU's Jacobian
+    changes sign; a scan, then Brent's method) -- at 18 deg the paper's 107, 118, 152
+    deg/s."""
+    from scipy.optimize import brentq
+
+    lin = fmu if isinstance(fmu, FMULinearizer) else FMULinearizer(fmu)
+    try:
+        crit = critical_pitch_rate(lin, phi)
+
+        def lam2(speed: float) -> float:
+            return roll_lambda_squared(_reduced_a(lin, lin.steady_turn(
+                phi, theta_dot=-speed, branch=branch)))
+
+        speeds = np.linspace(crit * (1.0 + 1e-9) + 1e-12, speed_max, n_scan)
+        vals = [lam2(s) for s in speeds]
+        out = [crit]
+        for s0, v0, s1, v1 in zip(speeds, vals, speeds[1:], vals[1:]):
+            if (v0 > 0.0) != (v1 > 0.0):
+                out.append(brentq(lam2, s0, s1, xtol=1e-12, rtol=1e-12))
+        return out
+    finally:
+        if lin is not fmu:
+            lin.close()
