@@ -36,8 +36,8 @@ import numpy as np
 
 from .fmi_driver import extracted
 
-__all__ = ["FMULinearizer", "Linearization", "critical_speeds", "linearize", "modes",
-           "roll_lambda_squared", "stability_chart"]
+__all__ = ["FMULinearizer", "Linearization", "critical_speeds", "interconnect", "linearize",
+           "modes", "roll_lambda_squared", "stability_chart"]
 
 #: default relative step of the central differences (error ~ h^2 f''' vs eps / h)
 STEP = 1e-6
@@ -416,6 +416,63 @@ def linearize(fmu: str | Path, x: Mapping[str, float] | Sequence[float] | None =
     :class:`FMULinearizer` for the arguments."""
     with FMULinearizer(fmu, parameters, outputs, method, step) as lin:
         return lin.linearize(x, u)
+
+
+def interconnect(*systems: Linearization) -> Linearization:
+    """The linearized system of FMUs connected by name, as the project's master connects
+    them (:func:`torus_fmu.cosim.connect_by_name`): every input with the name of another
+    system's output is fed by it; the other inputs stay inputs. States and outputs are
+    the systems' own, prefixed ``<k>.`` by the system's position when names clash.
+    Direct feedthrough is solved exactly (``y = (I - D M)^-1 (C x + D E r)``)."""
+    names_out = [o for s in systems for o in s.outputs]
+    clash = len(set(names_out)) < len(names_out) or len(
+        {n for s in systems for n in s.states}) < sum(len(s.states) for s in systems)
+
+    def label(k: int, n: str) -> str:
+        return f"{k}.{n}" if clash else n
+
+    def block(mats):
+        rows = sum(m.shape[0] for m in mats)
+        cols = sum(m.shape[1] for m in mats)
+        out = np.zeros((rows, cols))
+        r = c = 0
+        for m in mats:
+            out[r:r + m.shape[0], c:c + m.shape[1]] = m
+            r, c = r + m.shape[0], c + m.shape[1]
+        return out
+
+    A, B = block([s.A for s in systems]), block([s.B for s in systems])
+    C, D = block([s.C for s in systems]), block([s.D for s in systems])
+    inputs = [(k, n) for k, s in enumerate(systems) for n in s.inputs]
+    outputs = [(k, n) for k, s in enumerate(systems) for n in s.outputs]
+    source = {}
+    for j, (k, n) in enumerate(outputs):
+        source.setdefault(n, []).append((k, j))
+    M = np.zeros((len(inputs), len(outputs)))  # u = M y + E r
+    external = []
+    for i, (k, n) in enumerate(inputs):
+        feeds = [j for kk, j in source.get(n, []) if kk != k]
+        if len(feeds) > 1:
+            raise ValueError(f"input {n!r} of system {k} has {len(feeds)} sources")
+        if feeds:
+            M[i, feeds[0]] = 1.0
+        else:
+            external.append(i)
+    E = np.zeros((len(inputs), len(external)))
+    for c, i in enumerate(external):
+        E[i, c] = 1.0
+    L = np.linalg.inv(np.eye(len(outputs)) - D @ M)
+    Cy, Dy = L @ C, L @ D @ E
+    Acl = A + B @ M @ Cy
+    Bcl = B @ (M @ Dy + E)
+    x = np.concatenate([s.x for s in systems])
+    u_all = np.concatenate([s.u for s in systems])
+    return Linearization(Acl, Bcl, Cy, Dy,
+                         tuple(label(k, n) for k, s in enumerate(systems) for n in s.states),
+                         tuple(label(*inputs[i]) for i in external),
+                         tuple(label(k, n) for k, n in outputs), x, u_all[external],
+                         " + ".join(sorted({s.method for s in systems})),
+                         max((s.step for s in systems if s.step), default=None))
 
 
 # ------------------------------------------------------------------ the paper's Fig. 3

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -130,3 +131,55 @@ def test_cli(native_fmu, tmp_path, capsys):
     assert main(["linearize", "--dist", str(dist), "--phi", "18deg", "--speed",
                  "50deg/s"]) == 2
     assert "no steady turn" in capsys.readouterr().err
+
+
+def test_closed_loop_from_the_two_fmus_is_the_design(native_fmu, wheel):
+    """torus + SteeringController at the flagship turn, each linearized through its FMU
+    (the torus by directional derivatives, the controller by central differences) and
+    connected by name: the loop's eigenvalues are the design's LQR poles (A_a - B_a K,
+    K the schedule's gains there), the reference filters' poles and four zeros (theta,
+    psi, x, y are not fed back)."""
+    from torus_fmu import control_design
+    from torus_fmu.control_design import lqr_problem
+    from torus_fmu.control_law import GainSchedule
+    from torus_fmu.defaults import ROLL_OMEGA, SPEED_OMEGA
+    from torus_fmu.linearize import interconnect
+    from torus_fmu.systems import FLAGSHIP_TURN, green_turn
+
+    phi, thd = FLAGSHIP_TURN
+    op = green_turn(phi, thd)
+    x = {"phi": phi, "phi_dot": 0.0, "theta_dot": thd, "psi_dot": op["psi_dot"]}
+    plant = linearize(native_fmu("RollingTorus", 2), x)
+    refs = {"phi_ref": phi, "speed_ref": op["speed"]}
+    meas = {**x, "speed": op["speed"], **refs}
+    ctrl = linearize(native_fmu("SteeringController", 2), None, meas, parameters=refs,
+                     outputs=["tau_steer", "tau_drive"])
+    assert np.abs(ctrl.dx).max() < 1e-12  # the controller is at rest at the turn
+    loop = interconnect(plant, ctrl)
+    assert loop.inputs == ("phi_ref", "speed_ref")
+    ev = list(np.linalg.eigvals(loop.A))
+    data = json.loads((Path(control_design.__file__).parent / "gain_schedule.json")
+                      .read_text())
+    _, _, K, _ = GainSchedule(data).lookup(phi, op["speed"])
+    Aa, Ba, _, _ = lqr_problem(wheel, (phi, 0.0, thd, op["psi_dot"]), data["weights"])
+    design = np.linalg.eigvals(np.array(Aa) - np.array(Ba) @ np.array(K))
+    assert (design.real < 0).all()
+    for lam in design:
+        j = int(np.argmin([abs(e - lam) for e in ev]))
+        assert abs(ev[j] - lam) <= 1e-8 * abs(lam), (lam, ev[j])
+        ev.pop(j)
+    ev = np.array(ev)
+    assert np.sum(np.abs(ev) < 1e-9) == 4
+    rest = np.sort(ev[np.abs(ev) >= 1e-9].real)
+    # triple poles of the filters: central differences perturb them by ~(1e-9)^(1/3)
+    assert np.allclose(rest, sorted([-ROLL_OMEGA] * 3 + [-SPEED_OMEGA] * 3), rtol=1e-2)
+
+
+def test_the_docs_example_runs(native_fmu, docs_block):
+    code = docs_block("linearize.md", "linearize-example")
+    path = native_fmu("RollingTorus", 2)
+    assert "dist/native/fmi2/RollingTorus.fmu" in code
+    env: dict = {}
+    exec(code.replace("dist/native/fmi2/RollingTorus.fmu", str(path)), env)
+    assert env["result"].method == "directional derivatives"
+    assert max(env["reduced"].eigenvalues().real) == pytest.approx(1.114066484, rel=1e-8)
