@@ -298,3 +298,75 @@ def test_bad_calls_are_answered(native_fmu):
         assert math.isfinite(fmu.column(fmu.vr["r"])[0])
     finally:
         fmu.close()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_co_simulation_and_misuse(native_fmu, version):
+    """Co-Simulation provides the same derivatives (after a step too); calls out of place
+    or with bad arguments get an error status and a message, never a crash."""
+    from ctypes import POINTER, c_double, c_uint, c_void_p, cast
+
+    from . import helpers
+    from .helpers import ERROR, OK, Native
+
+    path = native_fmu("RollingTorus", version)
+    probe = InitFMU(path)
+    unknowns = probe.unknowns
+    probe.close()
+    with Native(path) as cs, Native(path, "ModelExchange") as me:
+        dd = "getDirectionalDerivative"
+
+        def args(f, known, unk=unknowns):
+            if f.version == 2:
+                return (unk, [known], [1.0])
+            return (unk, [known], [1.0], len(unk))
+
+        st, _ = cs.call(dd, *args(cs, cs.vr["phi_dot"]))
+        assert st == ERROR and "not before initialization mode" in cs.messages[-1][2]
+        start = {"phi_start": 0.3, "theta_dot_start": -3.0, "psi_dot_start": 1.0}
+        assert cs.initialize(**start) == OK and me.initialize(**start) == OK
+        for known in ("phi", "phi_dot", "theta_dot", "psi_dot", "tau_steer"):
+            a = cs.call(dd, *args(cs, cs.vr[known]))
+            b = me.call(dd, *args(me, me.vr[known]))
+            assert a[0] == b[0] == OK and list(a[1]) == list(b[1]), known
+        st, _ = cs.call(dd, *args(cs, cs.vr["no_slip"]))
+        assert st == ERROR and "not a known" in cs.messages[-1][2]
+        st, _ = cs.call(dd, *args(cs, cs.vr["phi"], unknowns + [cs.vr["r"]]))
+        assert st == ERROR and "not an unknown" in cs.messages[-1][2]
+        # after a step: the derivatives at the new state (still exact: compare with ME)
+        assert cs.call("doStep", 0.0, 0.1)[0] == OK
+        y = cs.get("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
+        st, after = cs.call(dd, *args(cs, cs.vr["phi"]))
+        if version == 2:
+            me.call("enterContinuousTimeMode")
+        else:
+            me.call("updateDiscreteStates")
+            me.call("enterContinuousTimeMode")
+        assert me.call("setContinuousStates", (c_double * 8)(*y), 8)[0] == OK
+        st2, ref = me.call(dd, *args(me, me.vr["phi"]))
+        assert st == st2 == OK and list(after) == list(ref)
+        # NULL arrays with non-zero lengths
+        comp = cs.f.component
+
+        def raw(name, *a):
+            helpers._CURRENT[0] = cs.name  # (FMI 3.0 messages go to the current instance)
+            try:
+                return getattr(cs.f, name)(comp, *a)
+            except FMICallException as exc:
+                return exc.status
+
+        null = cast(c_void_p(0), POINTER(c_uint))
+        nulld = cast(c_void_p(0), POINTER(c_double))
+        if version == 2:
+            res = raw("fmi2GetDirectionalDerivative", null, 3, null, 1, nulld, nulld)
+        else:
+            res = raw("fmi3GetDirectionalDerivative", null, 3, null, 1, nulld, 1, nulld, 3)
+        assert res == ERROR and "NULL" in cs.messages[-1][2]
+        if version == 3:  # the seed's and the sensitivity's lengths are checked
+            vr = (c_uint * 1)(cs.vr["der(phi)"])
+            kn = (c_uint * 1)(cs.vr["phi_dot"])
+            seed, sens = (c_double * 1)(1.0), (c_double * 2)()
+            assert raw("fmi3GetDirectionalDerivative", vr, 1, kn, 1, seed, 1, sens, 2) == ERROR
+            assert "nSensitivity" in cs.messages[-1][2]
+            assert raw("fmi3GetAdjointDerivative", vr, 1, kn, 1, seed, 1, sens, 1) == OK
+            assert sens[0] == 1.0  # der(phi) = phi_dot
