@@ -225,7 +225,8 @@ def test_parameter_derivatives(native_fmu):
                 for d in (h, -h, h / 2, -h / 2):
                     fmu.set({**base, name: params[name] + d})
                     vals.append(np.array(fmu.f.getReal(fmu.unknowns)))
-                fd = (4 * (vals[2] - vals[3]) / h - (vals[0] - vals[1]) / (2 * h)) / 3
+                with np.errstate(invalid="ignore"):  # mu_required = inf - inf where F_n <= 0
+                    fd = (4 * (vals[2] - vals[3]) / h - (vals[0] - vals[1]) / (2 * h)) / 3
                 ok = np.isfinite(fd)
                 scale = max(np.abs(fd[ok]).max(), 1e-300)
                 assert np.abs(dd - fd)[ok].max() <= 1e-6 * scale, (name, dd, fd)

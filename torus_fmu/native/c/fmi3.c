@@ -257,13 +257,13 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
     Status model_directional(Instance *, const char *, const unsigned[], size_t,
                              const unsigned[], size_t, const double[], double[], int);
     if (instance && (nSeed != nKnowns || nSensitivity != nUnknowns)) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetDirectionalDerivative: nSeed = %zu and nSensitivity = %zu "
-                  "must be nKnowns = %zu and nUnknowns = %zu", nSeed, nSensitivity, nKnowns,
-                  nUnknowns);
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetDirectionalDerivative: nSeed = %zu and "
+                  "nSensitivity = %zu must be nKnowns = %zu and nUnknowns = %zu", nSeed,
+                  nSensitivity, nKnowns, nUnknowns);
         return fmi3Error;
     }
-    return (fmi3Status)model_directional(IN, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns,
-                                         nKnowns, seed, sensitivity, 0);
+    return (fmi3Status)model_directional(IN, "fmi3GetDirectionalDerivative", unknowns, nUnknowns,
+                                         knowns, nKnowns, seed, sensitivity, 0);
 #else
     (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
     (void)sensitivity; (void)nSensitivity;
@@ -279,13 +279,13 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     Status model_directional(Instance *, const char *, const unsigned[], size_t,
                              const unsigned[], size_t, const double[], double[], int);
     if (instance && (nSeed != nUnknowns || nSensitivity != nKnowns)) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetAdjointDerivative: nSeed = %zu and nSensitivity = %zu "
-                  "must be nUnknowns = %zu and nKnowns = %zu", nSeed, nSensitivity, nUnknowns,
-                  nKnowns);
+        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetAdjointDerivative: nSeed = %zu and "
+                  "nSensitivity = %zu must be nUnknowns = %zu and nKnowns = %zu", nSeed,
+                  nSensitivity, nUnknowns, nKnowns);
         return fmi3Error;
     }
-    return (fmi3Status)model_directional(IN, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns,
-                                         nKnowns, seed, sensitivity, 1);
+    return (fmi3Status)model_directional(IN, "fmi3GetAdjointDerivative", unknowns, nUnknowns,
+                                         knowns, nKnowns, seed, sensitivity, 1);
 #else
     (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
     (void)sensitivity; (void)nSensitivity;
