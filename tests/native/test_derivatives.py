@@ -92,7 +92,7 @@ def _reference(model, z):
             zz[j] = _Cx(z[j], _H)
             y = zz[:8]
             out = model.outputs(y, zz[8], zz[9])
-            f = list(rhs(y, zz[8], zz[9])) + [out[n] for n in DERIVED_OUTPUTS]
+            f = list(rhs(y, zz[8], zz[9])) + [out[n] for n in ROWS[8:]]
             cols.append([complex(v).imag / _H for v in f])
     return np.array(cols).T
 
@@ -141,6 +141,8 @@ def _random_point(rng):
 
 def test_directional_derivatives_match_the_python_core(native_fmu):
     """10^4 random cases, FMI 2.0: the worst per-row relative error <= 1e-8."""
+    # every derived output of the FMU has its row (a new one must be added to ROWS)
+    assert set(ROWS[8:]) == set(DERIVED_OUTPUTS)
     rng = np.random.default_rng(24)
     fmu = InitFMU(native_fmu("RollingTorus", 2))
     worst, n, kinds = 0.0, 0, set()

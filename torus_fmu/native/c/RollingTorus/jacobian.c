@@ -71,10 +71,12 @@ static void geometry_derivative(const Torus *t, double phi, double *d) {
     d[0] = sign * t->rho * a * (2.0 * t->k2 + 4.0 * t->k4 * a * a);
 }
 
-/* the extended Jacobian J[N_ROWS][N_COLS] at state y (inputs and parameters of in) */
-static void jacobian(Instance *in, const Torus *t, const double *y, double *J) {
+/* the extended Jacobian J[N_ROWS][N_COLS] at state y (inputs and parameters of in), f the
+ * right-hand side there */
+static void jacobian(Instance *in, const Torus *t, const double *y, const double *f,
+                     double *J) {
     const double *v = in->s.v;
-    double a[JAC_ARGS], tr[6], dg[3], out[TORUS_N_DERIVED];
+    double a[JAC_ARGS], tr[6], dg[3], fc[3];
     for (int k = 0; k < 8; k++) a[k] = y[k];
     a[JAC_ARG_tau_drive] = v[VR_tau_drive];
     a[JAC_ARG_tau_steer] = v[VR_tau_steer];
@@ -96,8 +98,8 @@ static void jacobian(Instance *in, const Torus *t, const double *y, double *J) {
         row[COL_R] = -tr[0] * g[JAC_ARG_C2] + tr[1] * g[JAC_ARG_C3];
         row[COL_RHO] = g[JAC_ARG_RHO] + g[JAC_ARG_C3];
     }
-    torus_outputs(t, y, v[VR_tau_drive], v[VR_tau_steer], NULL, out);
-    double fl = out[4], ft = out[5], fn = out[6], h = hypot(fl, ft);
+    torus_contact_force_of(t, y, f, fc);  /* (F_long, F_lat, F_normal) */
+    double fl = fc[0], ft = fc[1], fn = fc[2], h = hypot(fl, ft);
     double *mu = J + JAC_ROW_mu_required * N_COLS;
     const double *jl = J + JAC_ROW_F_long * N_COLS, *jt = J + JAC_ROW_F_lat * N_COLS,
                  *jn = J + JAC_ROW_F_normal * N_COLS;
@@ -182,7 +184,7 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
         }
     }
     double Jl[N_ROWS * N_COLS];
-    jacobian(in, t, y, Jl);
+    jacobian(in, t, y, f, Jl);
     if (!adjoint) {
         double dv[N_COLS] = {0.0};
         for (size_t j = 0; j < n_known; j++) dv[column_of(in, t, knowns[j])] += seed[j];
