@@ -470,6 +470,19 @@ class StabilityChart:
     frequency: dict[str, np.ndarray]
     critical: np.ndarray
 
+    @classmethod
+    def empty(cls, phis_deg: Iterable[float], n_speeds: int,
+              theta_dot_max_deg: float) -> StabilityChart:
+        """The chart's grid (speeds ``linspace(0, theta_dot_max_deg, n_speeds)``), every
+        value NaN: :func:`stability_chart` and :func:`torus_fmu.linearize.stability_chart`
+        fill it."""
+        phis = np.asarray(list(phis_deg), dtype=float)
+        speeds = np.linspace(0.0, float(theta_dot_max_deg), int(n_speeds))
+        shape = (phis.size, speeds.size)
+        return cls(phis, speeds, {b: np.full(shape, np.nan) for b in ("green", "blue")},
+                   {b: np.full(shape, np.nan) for b in ("green", "blue")},
+                   np.full((phis.size, 3), np.nan))
+
     def rows(self) -> list[tuple[float, str, float, float, float]]:
         """Long-format rows ``(phi_deg, branch, theta_dot_deg_s, psi_dot, signed_frequency)``
         for every existing equilibrium."""
@@ -497,12 +510,9 @@ def stability_chart(model: TorusModel, phis_deg: Iterable[float] = range(0, 41, 
     """
     if method not in ("reduced", "eig"):
         raise ValueError("method must be 'reduced' or 'eig'")
-    phis = np.asarray(list(phis_deg), dtype=float)
-    speeds = np.linspace(0.0, float(theta_dot_max_deg), int(n_speeds))
-    shape = (phis.size, speeds.size)
-    psi = {b: np.full(shape, np.nan) for b in ("green", "blue")}
-    freq = {b: np.full(shape, np.nan) for b in ("green", "blue")}
-    critical = np.full((phis.size, 3), np.nan)
+    empty = StabilityChart.empty(phis_deg, n_speeds, theta_dot_max_deg)
+    phis, speeds, psi, freq, critical = (empty.phis_deg, empty.speeds_deg, empty.psi_dot,
+                                         empty.frequency, empty.critical)
 
     def sfreq(phi: float, thd: float, psid: float) -> float:
         if method == "reduced":
@@ -529,7 +539,7 @@ def stability_chart(model: TorusModel, phis_deg: Iterable[float] = range(0, 41, 
                 if math.isfinite(psid):
                     psi[branch][i, j] = psid
                     freq[branch][i, j] = sfreq(phi, thd, psid)
-    return StabilityChart(phis, speeds, psi, freq, critical)
+    return empty
 
 
 def write_stability_chart(model: TorusModel, out_dir: str | Path, n_speeds: int = 400,

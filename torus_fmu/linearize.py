@@ -509,12 +509,9 @@ def stability_chart(fmu: str | Path | FMULinearizer, phis_deg=range(0, 41, 2),
 
     lin = fmu if isinstance(fmu, FMULinearizer) else FMULinearizer(fmu)
     try:
-        phis = np.asarray(list(phis_deg), dtype=float)
-        speeds = np.linspace(0.0, float(theta_dot_max_deg), int(n_speeds))
-        shape = (phis.size, speeds.size)
-        psi = {b: np.full(shape, np.nan) for b in ("green", "blue")}
-        freq = {b: np.full(shape, np.nan) for b in ("green", "blue")}
-        critical = np.full((phis.size, 3), np.nan)
+        chart = StabilityChart.empty(phis_deg, n_speeds, theta_dot_max_deg)
+        phis, speeds, psi, freq, critical = (chart.phis_deg, chart.speeds_deg, chart.psi_dot,
+                                             chart.frequency, chart.critical)
         for i, phi_deg in enumerate(phis):
             phi = math.radians(phi_deg)
             crit = critical_pitch_rate(lin, phi)
@@ -534,7 +531,7 @@ def stability_chart(fmu: str | Path | FMULinearizer, phis_deg=range(0, 41, 2),
                     psi[branch][i, j] = turn["psi_dot"]
                     freq[branch][i, j] = signed_frequency(
                         roll_lambda_squared(_reduced_a(lin, turn)))
-        return StabilityChart(phis, speeds, psi, freq, critical)
+        return chart
     finally:
         if lin is not fmu:
             lin.close()
