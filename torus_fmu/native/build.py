@@ -64,8 +64,8 @@ def _models() -> dict[str, gen.NativeModel]:
     from ..fmu import rolling_torus as rt
     from ..fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from ..fmu.steering_controller import SteeringController
-    from .schedule import WHEEL_ORDER
     from . import derivatives
+    from .schedule import WHEEL_ORDER
 
     return {
         "RollingTorus": gen.NativeModel(
