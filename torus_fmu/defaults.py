@@ -52,3 +52,8 @@ SPEED_OMEGA = 2.0
 PHI_GRID_DEG = tuple(2.0 * k for k in range(-15, 16))
 SPEED_GRID_RANGE = (0.2, 4.0)
 SPEED_GRID_POINTS = 17
+
+# ----------------------------------------------------- linearization (torus_fmu.linearize)
+#: relative step of the central differences where an FMU gives no directional
+#: derivatives: h = LINEARIZE_STEP max(1, |z|)
+LINEARIZE_STEP = 1e-6

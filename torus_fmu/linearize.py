@@ -34,13 +34,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import LINEARIZE_STEP
 from .fmi_driver import extracted
 
 __all__ = ["FMULinearizer", "Linearization", "critical_speeds", "interconnect", "linearize",
            "modes", "roll_lambda_squared", "stability_chart"]
 
-#: default relative step of the central differences (error ~ h^2 f''' vs eps / h)
-STEP = 1e-6
+#: default relative step of the central differences (error ~ h^2 f''' vs eps / h): the
+#: one of torus_fmu.defaults
+STEP = LINEARIZE_STEP
 
 
 def modes(eigenvalues: Sequence[complex]) -> list[dict]:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .arguments import Assignment, CLIError, assignments, number_with_unit, positive, value_for
+from .defaults import LINEARIZE_STEP
 
 __all__ = ["add_linearize", "cmd_linearize"]
 
@@ -49,8 +50,8 @@ def add_linearize(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argum
     p.add_argument("--method", choices=("auto", "directional", "differences"), default="auto",
                    help="directional derivatives when the FMU provides them (auto), or "
                         "central differences")
-    p.add_argument("--step", type=positive, default=1e-6,
-                   help="relative step of the central differences (1e-6)")
+    p.add_argument("--step", type=positive, default=LINEARIZE_STEP,
+                   help=f"relative step of the central differences ({LINEARIZE_STEP:g})")
     p.add_argument("--reduced", action="store_true",
                    help="print and write only the paper's states (6): phi, phi_dot, "
                         "theta_dot, psi_dot")

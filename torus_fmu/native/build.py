@@ -29,6 +29,7 @@ from typing import ClassVar
 
 from ..fmu.base import Var
 from . import generate as gen
+from .cache import cached_object, store_object
 
 __all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler", "fmi_headers",
            "mingw_compiler", "native_dir", "next_vr"]
@@ -205,50 +206,6 @@ def _documentation(model: gen.NativeModel, nvars: list[gen.NVar], version: int) 
             "</table></body></html>")
 
 
-_OBJECTS: dict[str, bytes] = {}  # compiled objects of this process, by content hash
-
-
-def _cache_dir() -> Path | None:
-    """A per-user object cache (like ccache): $TORUS_FMU_CACHE, else
-    $XDG_CACHE_HOME/torus_fmu/objects or ~/.cache/torus_fmu/objects; None if unusable."""
-    base = os.environ.get("TORUS_FMU_CACHE")
-    if base is None:
-        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-        base = str(Path(xdg) / "torus_fmu" / "objects")
-    try:
-        path = Path(base)
-        path.mkdir(parents=True, exist_ok=True)
-        return path
-    except OSError:
-        return None
-
-
-def _cached_object(key: str) -> bytes | None:
-    if key in _OBJECTS:
-        return _OBJECTS[key]
-    cache = _cache_dir()
-    if cache is not None and (cache / f"{key}.o").is_file():
-        try:
-            _OBJECTS[key] = (cache / f"{key}.o").read_bytes()
-            return _OBJECTS[key]
-        except OSError:
-            return None
-    return None
-
-
-def _store_object(key: str, data: bytes) -> None:
-    _OBJECTS[key] = data
-    cache = _cache_dir()
-    if cache is None:
-        return
-    try:  # write then rename: concurrent builds never see a partial object
-        tmp = cache / f"{key}.{os.getpid()}.tmp"
-        tmp.write_bytes(data)
-        os.replace(tmp, cache / f"{key}.o")
-    except OSError:
-        pass
-
-
 def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
     """Compile every ``stage/*.c`` (in parallel; objects cached by the content of the
     source, the headers, the flags and the compiler binary) and link."""
@@ -262,7 +219,7 @@ def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
                              + c.read_bytes()).hexdigest()
         obj = stage / (c.stem + (".obj" if windows else ".o"))
         objects.append(obj)
-        cached = _cached_object(key)
+        cached = cached_object(key)
         if cached is not None:
             obj.write_bytes(cached)
             continue
@@ -273,7 +230,7 @@ def _compile(cc: str, stage: Path, out: Path, windows: bool = False) -> None:
         _, err = proc.communicate()
         if proc.returncode != 0:
             raise RuntimeError(f"compiling for {out.name} failed:\n{' '.join(cmd)}\n{err}")
-        _store_object(key, obj.read_bytes())
+        store_object(key, obj.read_bytes())
     link = [cc, "-shared", *[str(o) for o in objects], "-o", str(out)]
     link += ["-static-libgcc"] if windows else ["-lm"]
     res = subprocess.run(link, capture_output=True, text=True)

@@ -162,19 +162,19 @@ def _products() -> dict:
     objects) by the content of ``dynamics.py``, of this module and sympy's version: the
     trace and the simplification take seconds, and change only with those."""
     from .. import dynamics
-    from .build import _cached_object, _store_object
+    from .cache import cached_object, store_object
 
     key = hashlib.sha256(Path(dynamics.__file__).read_bytes() + Path(__file__).read_bytes()
                          + metadata.version("sympy").encode()).hexdigest()
     key = "jacobian-" + key
-    cached = _cached_object(key)
+    cached = cached_object(key)
     if cached is not None:
         try:
             return json.loads(cached)
         except ValueError:
             pass
     out = {"header": _jacobian_c(), "sparsity": _sparsity()}
-    _store_object(key, json.dumps(out).encode())
+    store_object(key, json.dumps(out).encode())
     return out
 
 
