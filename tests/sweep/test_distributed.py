@@ -23,7 +23,7 @@ from torus_fmu.sweep import Sweep, grid, read_table, run_sweep
 from torus_fmu.sweep.studies import make_sweep, turn_recovery
 
 #: columns that say where and how long a case ran, not what it gave
-RUN_COLUMNS = ["wall_s", "worker"]
+RUN_COLUMNS = ["wall_s", "cpu_s", "worker"]
 
 
 def _results(table: pd.DataFrame) -> pd.DataFrame:

@@ -11,7 +11,8 @@ from torus_fmu.sweep import ResultStore, read_table
 
 def _row(i, status="ok", **metrics):
     return {"case": i, "case_key": f"k{i}", "x": float(i), **metrics, "status": status,
-            "message": "" if status == "ok" else "boom", "wall_s": 0.1, "worker": "h:1"}
+            "message": "" if status == "ok" else "boom", "wall_s": 0.1, "cpu_s": 0.1,
+            "worker": "h:1"}
 
 
 def test_parts_are_readable_before_the_merge_and_merged_once(tmp_path):
@@ -26,7 +27,7 @@ def test_parts_are_readable_before_the_merge_and_merged_once(tmp_path):
     assert path.is_file() and path.with_suffix(".csv").is_file()
     assert not (tmp_path / "s.parquet.parts").exists()
     assert list(table.columns) == ["case", "case_key", "x", "y", "status", "message",
-                                   "wall_s", "worker"]
+                                   "wall_s", "cpu_s", "worker"]
     assert list(table["y"]) == [0.0, 10.0, 20.0]
     csv = pd.read_csv(path.with_suffix(".csv"), keep_default_na=False)
     pd.testing.assert_frame_equal(csv, table, check_dtype=False)

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from .cases import Case, case_key, normalize
-from .runtime import FMUSet, Scenario, run_case
+from .runtime import FMUSet, Scenario, run_batch, run_case
 from .store import ResultStore
 
 __all__ = ["Sweep", "SweepRun", "native_fmu_dir", "run_sweep"]
@@ -93,13 +93,22 @@ def native_fmu_dir(fmu_dir: str | os.PathLike = "dist") -> Path:
     return native_dir(fmu_dir, 2)
 
 
-def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool) -> FMUSet:
+def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool,
+             native_loop: bool = True) -> FMUSet:
     if native:
         d = native_fmu_dir(fmu_dir)
-        return FMUSet.from_dir(d, sweep.fmus, hint=(
+        fmus = FMUSet.from_dir(d, sweep.fmus, hint=(
             f"--native needs the native (C) FMUs in {d}/; build them with the project's "
             f"native build (see the README, section on non-Python tools), or run without "
             f"--native to use the pythonfmu FMUs"))
+        if not native_loop:
+            return fmus
+        from ..native.runner import build_library
+
+        try:
+            return fmus.with_loop(build_library(fmu_dir))
+        except RuntimeError as err:  # no compiler, not Linux: say what to do
+            raise ValueError(str(err)) from None
     return FMUSet.from_dir(fmu_dir, sweep.fmus)
 
 
@@ -117,16 +126,21 @@ def _connect(scheduler: str | None, workers: int | None,
             report(f"waiting for {workers} worker(s) at {address} ...")
             client.wait_for_workers(workers, timeout=300)
         return client, None
+    import dask
+
     n = workers or os.cpu_count() or 1
     dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=dashboard, silence_logs=logging.ERROR)
+    # a task whose worker dies is given to one more worker, then reported to the client
+    # (KilledWorker), which reruns a batch case by case (_run_batches)
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=dashboard, silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
 def _failure(index: int, key: str, inputs: Case, message: str) -> dict[str, Any]:
     return {"case": index, "case_key": key, **inputs, "status": "failed", "message": message,
-            "wall_s": math.nan, "worker": ""}
+            "wall_s": math.nan, "cpu_s": math.nan, "worker": ""}
 
 
 class _Progress:
@@ -152,24 +166,139 @@ class _Progress:
             self.bar.close()
 
 
+#: the embedded cluster's retries of a task whose worker died (dask's default is 3)
+ALLOWED_FAILURES = 1
+#: tasks kept in flight per worker: one running, one queued behind it
+IN_FLIGHT_PER_WORKER = 2
+#: the largest batch, whatever the case time
+MAX_BATCH = 5000
+
+
+class _Batches:
+    """Which cases the next task runs.
+
+    The first tasks hold one case each (a timed sample); from then on a batch holds as
+    many cases as take ``target_s`` at the median time of the cases recorded so far,
+    never more than leaves each worker two batches of what remains (an even finish),
+    at most :data:`MAX_BATCH`. Cases of a batch whose worker died come back one per task
+    (:meth:`split`), so a case that kills its worker is recorded as failed alone.
+    """
+
+    def __init__(self, todo: Sequence[int], n_workers: int, target_s: float) -> None:
+        from collections import deque
+
+        self.queue = deque(todo)
+        self.singles: Any = deque()
+        self.n_workers = max(1, n_workers)
+        self.target_s = float(target_s)
+        self.times: Any = deque(maxlen=256)
+        self.sizes: list[int] = []
+        self.retried = 0
+
+    def observe(self, row: Mapping[str, Any]) -> None:
+        if row.get("status") == "ok" and math.isfinite(float(row.get("wall_s", math.nan))):
+            self.times.append(float(row["wall_s"]))
+
+    def size(self) -> int:
+        if not self.times:
+            return 1
+        t = sorted(self.times)[len(self.times) // 2]
+        n = int(self.target_s / max(t, 1e-6))
+        tail = math.ceil(len(self.queue) / (2 * self.n_workers))
+        return max(1, min(n, tail, MAX_BATCH))
+
+    def next(self) -> list[int]:
+        if self.singles:
+            return [self.singles.popleft()]
+        n = min(self.size(), len(self.queue))
+        batch = [self.queue.popleft() for _ in range(n)]
+        if batch:
+            self.sizes.append(len(batch))
+        return batch
+
+    def split(self, batch: Sequence[int]) -> None:
+        self.retried += len(batch)
+        self.singles.extend(batch)
+
+    def __bool__(self) -> bool:
+        return bool(self.queue or self.singles)
+
+    def describe(self) -> str:
+        if not self.sizes:
+            return "no batches"
+        big = max(self.sizes)
+        return (f"{len(self.sizes)} task(s), batches of up to {big} case(s)"
+                + (f"; {self.retried} case(s) rerun one by one after a worker died"
+                   if self.retried else ""))
+
+
+def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
+                 cases: Sequence[Case], batches: _Batches, futures: set[Any],
+                 record: Callable[[Mapping[str, Any]], None]) -> None:
+    """Keep :data:`IN_FLIGHT_PER_WORKER` batch tasks per worker in flight; record every
+    row as its batch returns; rerun a failed batch case by case (see :class:`_Batches`)."""
+    from distributed import as_completed
+
+    shared = client.scatter(fmus, broadcast=True, hash=False)
+    limit = IN_FLIGHT_PER_WORKER * batches.n_workers
+    which: dict[str, list[int]] = {}
+    done = as_completed()
+    serial = 0
+
+    def submit() -> None:
+        nonlocal serial
+        while batches and len(futures) < limit:
+            batch = batches.next()
+            serial += 1
+            f = client.submit(run_batch, sweep.scenario, shared,
+                              [(i, keys[i], cases[i]) for i in batch],
+                              key=f"{sweep.name}-{serial}-{keys[batch[0]]}", pure=False)
+            which[f.key] = batch
+            futures.add(f)
+            done.add(f)
+
+    submit()
+    for f in done:
+        batch = which.pop(f.key)
+        futures.discard(f)
+        try:
+            rows = f.result()
+        except Exception as err:  # noqa: BLE001 - KilledWorker, a lost connection, ...
+            if len(batch) > 1:
+                batches.split(batch)
+            else:
+                i = batch[0]
+                record(_failure(i, keys[i], cases[i], f"{type(err).__name__}: {err}"))
+            rows = []
+        f.release()
+        for row in rows:
+            batches.observe(row)
+            record(row)
+        submit()
+
+
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
               scheduler: str | None = None, workers: int | None = None,
               serial: bool = False, resume: bool = False, csv: bool = False,
               native: bool = False, fmu_dir: str | os.PathLike = "dist",
               progress: bool = True, plot: bool = True, flush_every: float = 2.0,
+              batch_seconds: float = 1.0, native_loop: bool = True,
               report: Callable[[str], None] | None = None,
               on_row: Callable[[Mapping[str, Any]], None] | None = None) -> SweepRun:
     """Run ``sweep``; write ``out_dir/<name>.parquet`` (and ``.csv`` with ``csv``) and
     its picture; return a :class:`SweepRun`. See the module docstring for the cluster.
 
     ``report`` receives one-line messages (default: stderr); ``on_row`` is called with
-    each newly recorded row (in this process, in completion order).
+    each newly recorded row (in this process, in completion order). ``batch_seconds``:
+    the run time a task aims at (:class:`_Batches`); ``native_loop`` (with ``native``):
+    run each case in the C loop (:mod:`torus_fmu.native.runner`) rather than the Python
+    master over the native FMUs.
     """
     if report is None:
         def report(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
     t0 = time.perf_counter()
-    fmus = _fmu_set(sweep, fmu_dir, native)
+    fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
     keys = [case_key(i, c) for i, c in enumerate(cases)]
     out = Path(out_dir)
@@ -191,7 +320,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     dashboard = None
     n_workers = 1
     client = cluster = None
-    futures: list[Any] = []
+    futures: set[Any] = set()
+    notes: list[str] = []
 
     def record(row: Mapping[str, Any]) -> None:
         nonlocal n_run, n_failed
@@ -208,8 +338,6 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
             for i in todo:
                 record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
         elif todo:
-            from distributed import as_completed
-
             client, cluster = _connect(scheduler, workers, report)
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
             try:
@@ -219,29 +347,17 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
             report(f"[{sweep.name}] {len(todo)} case(s) on {n_workers} worker(s) "
                    f"({client.scheduler.address})"
                    + (f"; dashboard {dashboard}" if dashboard else ""))
-            shared = client.scatter(fmus, broadcast=True, hash=False)
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
-            by_key: dict[str, int] = {}
-            for i in todo:
-                f = client.submit(run_case, sweep.scenario, shared, i, keys[i], cases[i],
-                                  key=f"{sweep.name}-{i}-{keys[i]}", pure=False)
-                by_key[f.key] = i
-                futures.append(f)
-            for f in as_completed(futures):
-                i = by_key[f.key]
-                try:
-                    row = f.result()
-                except Exception as err:  # noqa: BLE001 - e.g. KilledWorker
-                    row = _failure(i, keys[i], cases[i], f"{type(err).__name__}: {err}")
-                record(row)
-                f.release()
+            batches = _Batches(todo, n_workers, batch_seconds)
+            _run_batches(client, sweep, fmus, keys, cases, batches, futures, record)
+            notes.append(batches.describe())
     except KeyboardInterrupt:
         interrupted = True
     finally:
         bar.close()
         if client is not None:
             try:
-                client.cancel(futures)
+                client.cancel(list(futures))
             except Exception:  # noqa: BLE001 - best effort when shutting down
                 pass
             client.close()
@@ -256,5 +372,5 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    n_cases=len(cases), n_previous=store.n_previous, n_run=n_run,
                    n_failed=n_failed, wall_s=time.perf_counter() - t0,
                    workers=1 if serial else n_workers, dashboard=dashboard,
-                   interrupted=interrupted)
+                   interrupted=interrupted, notes=notes)
     return run

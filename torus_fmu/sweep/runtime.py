@@ -8,8 +8,9 @@ per system (FMUs extracted once, instances created on the first case and ``fmi2R
 between cases: ``reuse_instances``). pythonfmu FMUs run inside the host interpreter and
 share its modules, so a worker process runs one case at a time (one thread per worker).
 
-:func:`run_case` is the task a worker runs: the scenario function on one case, its
-metrics or -- when it raises -- the exception as a recorded failure.
+:func:`run_case` runs the scenario function on one case: its metrics or -- when it
+raises -- the exception as a recorded failure. :func:`run_batch` is the task a worker
+runs: a batch of cases one after the other, their rows.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CaseEnv", "FMUSet", "run_case"]
+__all__ = ["CaseEnv", "FMUSet", "run_batch", "run_case"]
 
 #: the signature of a scenario function: one case in, a flat record of metrics out
 Scenario = Callable[[Mapping[str, Any], "CaseEnv"], Mapping[str, Any]]
@@ -35,10 +36,15 @@ Scenario = Callable[[Mapping[str, Any], "CaseEnv"], Mapping[str, Any]]
 
 @dataclass(frozen=True)
 class FMUSet:
-    """The FMU files a sweep needs, as bytes: ``{model name: (sha256, bytes)}``."""
+    """The FMU files a sweep needs, as bytes: ``{model name: (sha256, bytes)}``; with
+    ``loop`` (``(sha256, bytes)`` of the built C loop library,
+    :func:`torus_fmu.native.runner.build_library`) :meth:`CaseEnv.master` runs each case
+    in the C loop (:class:`torus_fmu.native.runner.LoopMaster`) instead of the Python
+    master (native FMUs only)."""
 
     files: Mapping[str, tuple[str, bytes]]
     origin: str = ""
+    loop: tuple[str, bytes] | None = None
 
     @classmethod
     def from_dir(cls, fmu_dir: str | os.PathLike, names: Sequence[str],
@@ -62,7 +68,14 @@ class FMUSet:
         h = hashlib.sha256()
         for n in sorted(self.files):
             h.update(n.encode() + b"\0" + self.files[n][0].encode())
+        if self.loop is not None:
+            h.update(b"loop\0" + self.loop[0].encode())
         return h.hexdigest()[:16]
+
+    def with_loop(self, library: str | os.PathLike) -> FMUSet:
+        """This set with the C loop library at ``library`` (its bytes travel with it)."""
+        data = Path(library).read_bytes()
+        return FMUSet(self.files, self.origin, (hashlib.sha256(data).hexdigest(), data))
 
 
 class CaseEnv:
@@ -78,6 +91,7 @@ class CaseEnv:
         self._paths: dict[str, Path] = {}
         self._masters: dict[Any, Any] = {}
         self._starts: dict[str, dict[str, Any]] = {}
+        self._loop_path: Path | None = None
         self.cases_run = 0
 
     def fmu(self, name: str) -> Path:
@@ -101,14 +115,28 @@ class CaseEnv:
             self._starts[name] = {v.name: v.start for v in md.modelVariables}
         return self._starts[name]
 
+    def loop_library(self) -> Path | None:
+        """Path of the C loop library in this process (written on first use), or None."""
+        if self.fmus.loop is None:
+            return None
+        if self._loop_path is None:
+            sha, data = self.fmus.loop
+            p = self.folder / f"cosim_loop-{sha[:12]}.so"
+            p.write_bytes(data)
+            self._loop_path = p
+        return self._loop_path
+
     def master(self, units: Sequence[tuple[str, str]],
                connections: Sequence[tuple[str, str]] | str, step_size: float,
                ordering: str = "gauss-seidel") -> Any:
-        """The kept :class:`~torus_fmu.cosim.Master` of ``units = [(instance, model)]``.
+        """The kept master of ``units = [(instance, model)]``: a
+        :class:`~torus_fmu.cosim.Master`, or with the sweep's C loop
+        (:attr:`FMUSet.loop`) a :class:`~torus_fmu.native.runner.LoopMaster` (the same
+        results, no Python statement per step).
 
         ``connections``: ``(source, target)`` pairs or ``"by_name"`` (every input fed by
         the other units' output of the same name). Start values are given per case to
-        ``Master.simulate``; the master is built on the first call and reused after.
+        ``simulate``; the master is built on the first call and reused after.
         """
         from ..cosim import Master, Unit
 
@@ -117,8 +145,14 @@ class CaseEnv:
         m = self._masters.get(key)
         if m is None:
             us = [Unit(inst, self.fmu(model)) for inst, model in units]
-            m = Master(us, connections, step_size, ordering=ordering, reuse_instances=True,
-                       strict=True)
+            library = self.loop_library()
+            if library is not None:
+                from ..native.runner import LoopMaster
+
+                m = LoopMaster(us, connections, step_size, library, ordering=ordering)
+            else:
+                m = Master(us, connections, step_size, ordering=ordering,
+                           reuse_instances=True, strict=True)
             self._masters[key] = m
         return m
 
@@ -155,13 +189,14 @@ def env_for(fmus: FMUSet) -> CaseEnv:
 
 def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
              inputs: Mapping[str, Any]) -> dict[str, Any]:
-    """Run one case: ``{case, case_key, **inputs, **metrics, status, message, wall_s, worker}``.
+    """Run one case: ``{case, case_key, **inputs, **metrics, status, message, wall_s, cpu_s,
+    worker}`` (``wall_s``, ``cpu_s``: the case's own wall-clock and CPU time).
 
     A scenario that raises gives ``status = "failed"`` and the exception (type, message
     and the line it came from) as ``message``; the metrics are then absent (NaN in the
     table). A metric must not reuse an input's name or a bookkeeping column's.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     status, message, metrics = "ok", "", {}
     try:
         metrics = dict(scenario(dict(inputs), env_for(fmus)))
@@ -172,10 +207,17 @@ def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
         at = f" (at {Path(where[0].filename).name}:{where[0].lineno})" if where else ""
         message = f"{type(err).__name__}: {err}{at}"
     clash = set(metrics) & (set(inputs) | {"case", "case_key", "status", "message",
-                                            "wall_s", "worker"})
+                                            "wall_s", "cpu_s", "worker"})
     if clash:
         status, metrics = "failed", {}
         message = f"the scenario's metrics reuse the column names {sorted(clash)}"
     return {"case": int(index), "case_key": key, **inputs, **metrics, "status": status,
             "message": message, "wall_s": time.perf_counter() - t0,
-            "worker": f"{socket.gethostname()}:{os.getpid()}"}
+            "cpu_s": time.thread_time() - c0, "worker": f"{socket.gethostname()}:{os.getpid()}"}
+
+
+def run_batch(scenario: Scenario, fmus: FMUSet,
+              batch: Sequence[tuple[int, str, Mapping[str, Any]]]) -> list[dict[str, Any]]:
+    """Run the cases ``[(index, key, inputs), ...]`` one after the other
+    (:func:`run_case` each); their rows in that order."""
+    return [run_case(scenario, fmus, i, key, inputs) for i, key, inputs in batch]

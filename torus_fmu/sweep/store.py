@@ -2,8 +2,8 @@
 
 One tidy table, one row per case: ``case`` (its position in the sweep), ``case_key``
 (:func:`torus_fmu.sweep.cases.case_key`), the case's inputs, the scenario's metrics,
-``status`` (``"ok"`` or ``"failed"``), ``message`` (why it failed), ``wall_s`` (the case's
-own run time in its worker) and ``worker`` (``host:pid``).
+``status`` (``"ok"`` or ``"failed"``), ``message`` (why it failed), ``wall_s`` and ``cpu_s``
+(the case's own wall-clock and CPU time in its worker) and ``worker`` (``host:pid``).
 
 Layout on disk, for ``DIR/NAME.parquet``:
 
@@ -34,7 +34,7 @@ __all__ = ["ResultStore", "read_table"]
 #: columns every row has, in this order, before the inputs and metrics
 FRONT = ("case", "case_key")
 #: columns every row has after the inputs and metrics
-BACK = ("status", "message", "wall_s", "worker")
+BACK = ("status", "message", "wall_s", "cpu_s", "worker")
 
 
 def _parts_dir(path: Path) -> Path:

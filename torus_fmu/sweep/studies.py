@@ -17,7 +17,11 @@
   linearization's (:func:`torus_fmu.analysis.branch_lambda_squared`).
 
 Each has a ``tiny`` size (a handful of short cases, for smoke tests) and a ``full`` one
-(the study). :data:`SWEEPS` maps the name to ``make(size) -> Sweep``.
+(the study); ``large`` is the study at the scale of the C loop (``--native``): the
+robustness Monte Carlo over 1e5 plants (:data:`LARGE_PLANT_BOUNDS`: m, Ix, Iy, rho, r
+each x 0.7..1.3 and the castor angle -10..10 deg, Latin hypercube, seed 25) and the basin
+at 4x the resolution in both kicks (0.5 deg by 2.5 deg/s: 12 675 cases); fig3's large is
+its full grid. :data:`SWEEPS` maps the name to ``make(size) -> Sweep``.
 """
 
 from __future__ import annotations
@@ -33,12 +37,18 @@ from .runner import Sweep
 __all__ = ["SIZES", "SWEEPS", "FlagshipTurn", "flagship_turn", "make_sweep", "steady_turn",
            "turn_recovery"]
 
-SIZES = ("tiny", "full")
+SIZES = ("tiny", "full", "large")
 
 #: the recovery band and the time by which a case must be inside it for good
 BAND_DEG, HOLD_FROM_S = 0.2, 5.0
 #: the wheel parameters the robustness sweep scales in the plant
 PLANT = ("m", "Ix", "Iy", "rho")
+#: every wheel parameter a case may scale in the plant (``<name>_scale``)
+SCALABLE = (*PLANT, "r")
+#: the ``large`` robustness study: the plant's wheel scales and castor angle (the
+#: controller is designed for the paper's wheel: scale 1, castor 0) and its sample count
+LARGE_PLANT_BOUNDS = {**{f"{p}_scale": (0.7, 1.3) for p in SCALABLE}, "castor_deg": (-10.0, 10.0)}
+LARGE_PLANTS = 100_000
 
 
 class FlagshipTurn(NamedTuple):
@@ -76,8 +86,8 @@ def _check_inputs(case: Mapping[str, Any], allowed: set[str]) -> None:
                        f"{sorted(allowed)}")
 
 
-TURN_INPUTS = {"roll_kick_deg", "roll_rate_kick_deg_s", "speed_kick_rel"} | {
-    f"{p}_scale" for p in PLANT}
+TURN_INPUTS = {"roll_kick_deg", "roll_rate_kick_deg_s", "speed_kick_rel", "castor_deg"} | {
+    f"{p}_scale" for p in SCALABLE}
 
 
 def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
@@ -86,8 +96,9 @@ def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
 
     Inputs (all optional): ``roll_kick_deg`` (added to phi), ``roll_rate_kick_deg_s``
     (phi_dot), ``speed_kick_rel`` (theta_dot and psi_dot scaled by ``1 + k``, so the
-    speed too), ``m_scale``, ``Ix_scale``, ``Iy_scale``, ``rho_scale`` (the plant's wheel
-    relative to the wheel the controller is designed for: its start values). The
+    speed too), ``m_scale``, ``Ix_scale``, ``Iy_scale``, ``rho_scale``, ``r_scale`` (the
+    plant's wheel relative to the wheel the controller is designed for: its start
+    values), ``castor_deg`` (the plant's castor angle; the design's is 0). The
     controller's references are the turn's roll and speed. A fall (Discard) is a result
     (``fell``); an FMU error raises.
     """
@@ -100,9 +111,11 @@ def turn_recovery(case: Mapping[str, Any], env: Any, duration: float = 6.0,
     torus = {"phi_start": op.phi + math.radians(float(case.get("roll_kick_deg", 0.0))),
              "phi_dot_start": math.radians(float(case.get("roll_rate_kick_deg_s", 0.0))),
              "theta_dot_start": op.theta_dot * k, "psi_dot_start": op.psi_dot * k}
-    for p in PLANT:
+    for p in SCALABLE:
         if f"{p}_scale" in case:
             torus[p] = float(design[p]) * float(case[f"{p}_scale"])
+    if "castor_deg" in case:
+        torus["castor_angle"] = math.radians(float(case["castor_deg"]))
     master = env.master(_units("RollingTorus", "SteeringController"), "by_name",
                         step_size)
     res = master.simulate(duration, record=["torus.phi", "torus.speed",
@@ -208,6 +221,11 @@ def _basin(size: str) -> Sweep:
         cases = grid(speed_kick_rel=[0.0, 0.1], roll_rate_kick_deg_s=[0.0, 40.0],
                      roll_kick_deg=[1.0, 10.0])
         scen = functools.partial(turn_recovery, duration=1.0)
+    elif size == "large":  # 4x full's resolution in both kicks: 0.5 deg, 2.5 deg/s
+        cases = grid(speed_kick_rel=[-0.2, 0.0, 0.2],
+                     roll_rate_kick_deg_s=[-80.0 + 2.5 * i for i in range(65)],
+                     roll_kick_deg=[-16.0 + 0.5 * i for i in range(65)])
+        scen = turn_recovery
     else:
         cases = grid(speed_kick_rel=[-0.2, 0.0, 0.2],
                      roll_rate_kick_deg_s=[-80.0 + 10.0 * i for i in range(17)],
@@ -219,8 +237,15 @@ def _basin(size: str) -> Sweep:
 
 
 def _robustness(size: str) -> Sweep:
-    from .pictures import plot_robustness, summary_robustness
+    from .pictures import plot_robustness, plot_robustness_large, summary_robustness
 
+    if size == "large":
+        return Sweep("robustness", product(sample(LARGE_PLANTS, LARGE_PLANT_BOUNDS, seed=25),
+                                           [{"roll_kick_deg": 1.0}]), turn_recovery,
+                     plot=plot_robustness_large, summary=summary_robustness,
+                     description="robustness Monte Carlo: 1e5 plant wheels (m, Ix, Iy, rho, "
+                                 "r x 0.7..1.3, castor -10..10 deg), controller for the "
+                                 "paper's wheel, +1 deg roll kick at the flagship turn")
     bounds = {f"{p}_scale": (0.7, 1.3) for p in PLANT}
     if size == "tiny":
         cases = sample(4, bounds, seed=15)
@@ -252,7 +277,7 @@ def _fig3(size: str) -> Sweep:
 
     from .pictures import plot_fig3, summary_fig3
 
-    if size == "tiny":
+    if size == "tiny":  # (large is the full grid: its cases are not the costly part)
         cases = fig3_cases([18.0], [112.0, 135.0, 200.0])
         scen = functools.partial(steady_turn, duration=1.0)
     else:
