@@ -232,7 +232,12 @@ def test_bench_smoke_tiny(work):
         # the native FMUs' rows (torus_fmu.native.bench)
         "native_doStep_1ms_at_most_1.5x_trivial_native",
         "native_at_least_5x_cheaper_than_pythonfmu_inputs_changing",
-        "c_host_closed_loop_under_1%_of_real_time"}
+        "c_host_closed_loop_under_1%_of_real_time",
+        # --native sweeps (torus_fmu.sweep.bench)
+        "sweep_native_case_at_most_3ms_cpu_all_included",
+        "sweep_native_overhead_outside_cases_under_5%",
+        "sweep_native_2_workers_at_least_1.8x_1_worker", "sweep_native_1e5_cases_under_10_min",
+        "sweep_memory_growth_under_5MB_per_1000_cases"}
 
 
 def test_demo_builds_validates_and_runs_the_flagship(tmp_path):

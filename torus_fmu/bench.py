@@ -493,6 +493,7 @@ def targets(results: dict, size_name: str) -> dict[str, bool]:
     }
     out = {name: fn(r(sec)) for name, (sec, fn) in checks.items() if r(sec) is not None}
     out.update((r("native") or {}).get("targets", {}))
+    out.update((r("sweep") or {}).get("targets", {}))  # --native sweeps (sweep.bench)
     if size_name == "full" and r("viewer"):  # the 35 s flagship (tiny draws 1 s, no browser)
         out["viewer_mp4_of_35s_under_60s"] = r("viewer")["mp4"]["wall_s"] < 60.0
         out["viewer_html_opens_and_plays_under_5s"] = \

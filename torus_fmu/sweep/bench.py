@@ -8,6 +8,14 @@
 * ``overhead``: on the 1-worker run, the time per case spent outside the case itself
   (scheduling, transfer, recording the row, the table), ``(wall - sum of the cases'
   own times) / n``, as a fraction of a case's own time;
+* ``native``: the same kind of case as the issue's target -- the closed loop, 6 s at
+  5 ms (``full``: 2000 cases) -- with ``--native`` (the C loop,
+  :mod:`torus_fmu.native.runner`) on 1 and 2 warm workers: the CPU time per case of the
+  client (which hosts the embedded scheduler) and the workers together, so scheduling,
+  transfer and recording included; the overhead outside the cases; the speed-up; the
+  time 10^5 such cases take at the 2-worker rate (a projection from the measured rate,
+  said so); the resident memory of the client and the workers before and after (growth
+  per 1000 cases);
 * ``fig3``: the ``fig3-by-simulation`` sweep of that size on all local cores, from
   cluster start to picture.
 """
@@ -24,8 +32,10 @@ from typing import Any
 
 __all__ = ["SIZES", "bench_sweep"]
 
-SIZES = {"tiny": dict(cases=4, duration=0.5, fig3="tiny"),
-         "full": dict(cases=64, duration=5.0, fig3="full")}
+SIZES = {"tiny": dict(cases=4, duration=0.5, fig3="tiny", native=20, native_duration=0.5),
+         "full": dict(cases=64, duration=5.0, fig3="full", native=2000, native_duration=6.0)}
+#: the case count the issue's throughput target is stated for
+TARGET_CASES = 100_000
 
 
 def _kicks(n: int, duration: float) -> Any:
@@ -48,6 +58,89 @@ def _on_cluster(n_workers: int, fn: Callable[[str], Any]) -> tuple[Any, float]:
                       dashboard_address=None, silence_logs=logging.ERROR) as cluster:
         startup = time.perf_counter() - t0
         return fn(cluster.scheduler_address), startup
+
+
+def _cpu_and_rss() -> tuple[float, float]:
+    """This process's CPU time (s, user + system, every thread) and resident memory (MB)."""
+    import psutil
+
+    p = psutil.Process()
+    t = p.cpu_times()
+    return t.user + t.system, p.memory_info().rss / 2**20
+
+
+def _native_run(n_workers: int, n: int, duration: float, fmu_dir: Path, tmp: Path) -> dict:
+    """One timed ``--native`` sweep of ``n`` kick cases on a warm embedded cluster."""
+    from distributed import Client
+
+    from .runner import run_sweep
+
+    def go(address: str) -> dict:
+        kw = dict(scheduler=address, fmu_dir=fmu_dir, native=True, progress=False,
+                  plot=False, report=lambda m: None)
+        run_sweep(_kicks(4 * n_workers, 0.05), tmp / f"nwarm{n_workers}", **kw)
+        with Client(address) as c:
+            before = c.run(_cpu_and_rss)
+            cpu0, rss0 = _cpu_and_rss()
+            t0 = time.perf_counter()
+            run = run_sweep(_kicks(n, duration), tmp / f"native{n_workers}", **kw)
+            wall = time.perf_counter() - t0
+            cpu1, rss1 = _cpu_and_rss()
+            after = c.run(_cpu_and_rss)
+        if run.n_failed:
+            raise RuntimeError(f"{run.n_failed} native benchmark case(s) failed: "
+                               f"{run.table['message'].iloc[0]}")
+        workers_cpu = sum(after[w][0] - before[w][0] for w in after if w in before)
+        own = float(run.table["wall_s"].sum())
+        return {"workers": n_workers, "cases": run.n_run, "wall_s": wall,
+                "cases_per_s": run.n_run / wall,
+                "cpu_per_case_s": (workers_cpu + cpu1 - cpu0) / run.n_run,
+                "case_cpu_s": float(run.table["cpu_s"].median()),
+                "mean_case_s": own / run.n_run,
+                "overhead_fraction": (wall * n_workers - own) / own,
+                "client_rss_mb": [rss0, rss1],
+                "worker_rss_mb": [[before[w][1], after[w][1]] for w in after if w in before],
+                "batches": run.notes}
+
+    return _on_cluster(n_workers, go)[0]
+
+
+def bench_native_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -> dict:
+    """The ``native`` measurements (see the module docstring) and their targets."""
+    size = SIZES[size_name]
+    n, dur = size["native"], size["native_duration"]
+    out: dict[str, Any] = {"cases": n, "case_duration_s": dur, "step_s": 0.005,
+                           "load_average_at_start": os.getloadavg()}
+    with tempfile.TemporaryDirectory(prefix="bench_native_sweep_") as tmp:
+        runs = {k: _native_run(k, n, dur, fmu_dir, Path(tmp)) for k in (1, 2)}
+    for k, r in runs.items():
+        grow = max([r["client_rss_mb"][1] - r["client_rss_mb"][0]]
+                   + [b - a for a, b in r["worker_rss_mb"]])
+        r["rss_growth_mb_per_1000_cases"] = 1000.0 * grow / r["cases"]
+        report(f"  --native, {r['cases']} cases of {dur:g} s at 5 ms on {k} worker(s): "
+               f"{r['wall_s']:.2f} s ({r['cases_per_s']:.0f} cases/s), "
+               f"{1e3 * r['cpu_per_case_s']:.2f} ms of CPU per case all included (the case "
+               f"itself {1e3 * r['case_cpu_s']:.2f} ms), overhead outside the cases "
+               f"{100 * r['overhead_fraction']:.1f} %, memory growth "
+               f"{r['rss_growth_mb_per_1000_cases']:.1f} MB per 1000 cases; "
+               + "; ".join(r["batches"]))
+    one, two = runs[1], runs[2]
+    out["runs"] = [one, two]
+    out["speedup_2_over_1"] = one["wall_s"] / two["wall_s"]
+    out["projected_1e5_cases_s"] = TARGET_CASES / two["cases_per_s"]
+    report(f"  --native speed-up 2 workers / 1: {out['speedup_2_over_1']:.2f}x; 10^5 such "
+           f"cases at the measured 2-worker rate (a projection): "
+           f"{out['projected_1e5_cases_s'] / 60:.1f} min; load average at the start "
+           f"{out['load_average_at_start'][0]:.1f}")
+    out["targets"] = {
+        "sweep_native_case_at_most_3ms_cpu_all_included": one["cpu_per_case_s"] <= 3e-3,
+        "sweep_native_overhead_outside_cases_under_5%": one["overhead_fraction"] < 0.05,
+        "sweep_native_2_workers_at_least_1.8x_1_worker": out["speedup_2_over_1"] >= 1.8,
+        "sweep_native_1e5_cases_under_10_min": out["projected_1e5_cases_s"] < 600.0,
+        "sweep_memory_growth_under_5MB_per_1000_cases": max(
+            r["rss_growth_mb_per_1000_cases"] for r in runs.values()) < 5.0,
+    }
+    return out
 
 
 def bench_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -> dict:
@@ -98,4 +191,6 @@ def bench_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], None]) ->
                        "wall_s": wall, "workers": fig3.workers}
         report(f"  fig3-by-simulation ({size['fig3']}): {fig3.n_run} cases on {fig3.workers} "
                f"worker(s) in {wall:.1f} s")
+    out["native"] = bench_native_sweep(fmu_dir, size_name, report)
+    out["targets"] = out["native"]["targets"]
     return out

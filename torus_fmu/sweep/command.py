@@ -1,9 +1,11 @@
 """The ``torus-fmu sweep NAME`` subcommand (its options and what it runs).
 
-``torus-fmu sweep NAME [--size tiny|full] [--scheduler ADDRESS] [--workers N] [--out DIR]
-[--resume] [--csv] [--native] [--serial]``; ``torus-fmu sweep --list`` lists the
-built-in sweeps. Exit status 0 when every case is in the table (failed cases included:
-a failure is a recorded result), 130 when interrupted (rerun with ``--resume``).
+``torus-fmu sweep NAME [--size tiny|full|large] [--scheduler ADDRESS] [--workers N]
+[--out DIR] [--resume] [--csv] [--native] [--serial] [--dry-run]``; ``torus-fmu sweep
+--list`` lists the built-in sweeps. Exit status 0 when every case is in the table
+(failed cases included: a failure is a recorded result), 130 when interrupted (rerun
+with ``--resume``); ``--dry-run`` runs nothing but a timed sample and prints the
+estimate.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"the sweep: {', '.join(SWEEPS)}")
     p.add_argument("--list", action="store_true", help="list the built-in sweeps")
     p.add_argument("--size", choices=SIZES, default="full",
-                   help="tiny: a handful of short cases (smoke test); full: the study")
+                   help="tiny: a handful of short cases (smoke test); full: the study; "
+                        "large: the study at the C loop's scale (use with --native): "
+                        "robustness over 1e5 plants, basin at 4x resolution")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="an existing dask scheduler, e.g. tcp://HOST:8786 (default: "
                         "$DASK_SCHEDULER_ADDRESS, else an embedded LocalCluster)")
@@ -38,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--native", action="store_true",
                    help="use the native FMUs in DIST/native/fmi2/ instead of the pythonfmu ones")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--dry-run", action="store_true",
+                   help="run nothing: print the cases, the batches and an estimate of the "
+                        "time from a short timed sample of cases in this process")
 
 
 def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
@@ -52,7 +59,7 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
         return 0
     import importlib.util
 
-    need = ["pandas", "pyarrow"] + ([] if args.serial else ["distributed"]) + (
+    need = ["pandas", "pyarrow"] + ([] if args.serial or args.dry_run else ["distributed"]) + (
         [] if args.no_progress else ["tqdm"])
     missing = [m for m in need if importlib.util.find_spec(m) is None]
     if missing:
@@ -60,6 +67,15 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
     if args.workers is not None and args.workers < 1:
         raise error("--workers must be >= 1")
     sweep = make_sweep(args.name, args.size)
+    if args.dry_run:
+        from .runner import estimate_sweep
+
+        try:
+            print(estimate_sweep(sweep, args.out, workers=args.workers, resume=args.resume,
+                                 native=args.native, fmu_dir=args.dist))
+        except (FMUNotFoundError, ValueError) as err:
+            raise error(str(err)) from None
+        return 0
     try:
         run = run_sweep(sweep, args.out, scheduler=args.scheduler, workers=args.workers,
                         serial=args.serial, resume=args.resume, csv=args.csv,
@@ -70,8 +86,8 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
     rate = run.n_run / run.wall_s if run.wall_s > 0 else float("nan")
     print(f"[{sweep.name}] {len(run.table)} of {run.n_cases} cases in the table "
           f"({run.n_previous} from before, {run.n_run} run now, {run.n_failed} failed) "
-          f"in {run.wall_s:.1f} s on {run.workers} worker(s): {rate:.2f} cases/s",
-          file=sys.stderr)
+          f"in {run.wall_s:.1f} s on {run.workers} worker(s): {rate:.2f} cases/s"
+          + "".join(f"; {n}" for n in run.notes), file=sys.stderr)
     if run.interrupted:
         print(f"[{sweep.name}] interrupted: rerun with --resume to run the "
               f"{run.n_cases - len(run.table)} missing case(s)", file=sys.stderr)

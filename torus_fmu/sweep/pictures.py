@@ -4,7 +4,10 @@
   coloured by the settling time into 18 +- 0.2 deg; black: the wheel fell; the white
   line encloses the kicks the controller recovers from by 5 s.
 * ``robustness.png`` -- the plant's wheel scale factors, pairwise: green dots hold the
-  turn, orange crosses stay upright but miss it (roll or speed), red crosses fall.
+  turn, orange crosses stay upright but miss it (roll or speed), red crosses fall; at
+  ``--size large`` (1e5 plants) instead: the probability of holding the turn against
+  each plant parameter (ranked by influence, with 95 % bands) and over the two that
+  matter most.
 * ``fig3-by-simulation.png`` -- left: the linearized Fig. 3 chart (lines) with the
   frequencies measured in the simulations (dots); right: |measured - linearized|
   against the distance to the nearest stability boundary.
@@ -16,8 +19,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-__all__ = ["plot_basin", "plot_fig3", "plot_robustness", "summary_basin", "summary_fig3",
-           "summary_robustness"]
+__all__ = ["plot_basin", "plot_fig3", "plot_robustness", "plot_robustness_large",
+           "summary_basin", "summary_fig3", "summary_robustness"]
+
+#: the inputs of a robustness sweep that describe the plant, in display order
+PLANT_INPUTS = ("m_scale", "Ix_scale", "Iy_scale", "rho_scale", "r_scale", "castor_deg")
 
 #: cases closer than this (deg/s) to a stability boundary are "near" it in fig3's summary
 NEAR_BOUNDARY_DEG_S = 10.0
@@ -67,12 +73,11 @@ def plot_basin(table: Any, out_dir: Path, name: str) -> list[Path]:
         settle = np.full((len(ys), len(xs)), np.nan)
         fell = np.zeros_like(settle)
         rec = np.zeros_like(settle)
-        for _, r in d.iterrows():
-            i, j = np.searchsorted(ys, r["roll_rate_kick_deg_s"]), np.searchsorted(
-                xs, r["roll_kick_deg"])
-            settle[i, j] = min(float(r["settling_time_s"]), t_max)
-            fell[i, j] = bool(r["fell"])
-            rec[i, j] = bool(r["recovered"])
+        i = np.searchsorted(ys, d["roll_rate_kick_deg_s"].to_numpy())
+        j = np.searchsorted(xs, d["roll_kick_deg"].to_numpy())
+        settle[i, j] = np.minimum(d["settling_time_s"].to_numpy(dtype=float), t_max)
+        fell[i, j] = d["fell"].to_numpy(dtype=bool)
+        rec[i, j] = d["recovered"].to_numpy(dtype=bool)
         shown = np.where(fell > 0, np.nan, settle)
         mesh = ax.pcolormesh(xs, ys, shown, shading="nearest", cmap="viridis", vmin=0.0,
                              vmax=t_max)
@@ -136,16 +141,79 @@ def plot_robustness(table: Any, out_dir: Path, name: str) -> list[Path]:
     return _save(fig, out_dir, name)
 
 
+def _plant_inputs(table: Any) -> list[str]:
+    return [c for c in PLANT_INPUTS if c in table.columns and table[c].nunique() > 1]
+
+
+def _pretty(name: str) -> str:
+    return "castor angle (deg)" if name == "castor_deg" else \
+        f"plant {name.removesuffix('_scale')} / design"
+
+
+def plot_robustness_large(table: Any, out_dir: Path, name: str) -> list[Path]:
+    """A Monte Carlo's picture: P(holds the turn) against each plant parameter, ranked by
+    influence, with 95 % bands; the two most influential as a map."""
+    import numpy as np
+
+    from .stats import binned_probability, sensitivity, wilson_interval
+
+    plt = _plt()
+    ok = _ok(table)
+    names = _plant_inputs(ok)
+    holds = ok["holds_turn"].astype(bool)
+    ranking = sensitivity(ok, names, "holds_turn")
+    k, n = int(holds.sum()), len(ok)
+    lo, hi = wilson_interval(k, n)
+    cols = 4
+    rows = math.ceil((len(ranking) + 1) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    flat = list(axes.flat)
+    for ax, sens in zip(flat, ranking):
+        c, p, plo, phi = binned_probability(ok[sens.name], holds, bins=24)
+        ax.fill_between(c, plo, phi, color="tab:green", alpha=0.25, lw=0)
+        ax.plot(c, p, "-", color="tab:green", lw=1.6)
+        ax.axhline(k / n, color="k", lw=0.6, ls=":")
+        ax.axvline(0.0 if sens.name == "castor_deg" else 1.0, color="gray", lw=0.6)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel(_pretty(sens.name))
+        ax.set_title(f"#{ranking.index(sens) + 1}: KS distance {sens.ks_distance:.2f}",
+                     fontsize=9)
+        ax.grid(True, lw=0.3)
+    flat[0].set_ylabel("P(holds the turn), 95 % band")
+    ax = flat[len(ranking)]
+    if len(ranking) >= 2:
+        a, b = ranking[0].name, ranking[1].name
+        hb = ax.hexbin(ok[a], ok[b], C=holds.astype(float), reduce_C_function=np.mean,
+                       gridsize=28, cmap="RdYlGn", vmin=0.0, vmax=1.0)
+        fig.colorbar(hb, ax=ax, label="P(holds the turn)")
+        ax.set_xlabel(_pretty(a))
+        ax.set_ylabel(_pretty(b))
+        ax.set_title("the two that matter most", fontsize=9)
+    for extra in flat[len(ranking) + 1:]:
+        extra.axis("off")
+    fig.suptitle(f"Robustness of the stabilized turn over {n} plant wheels (controller for "
+                 f"the paper's wheel, +1 deg kick): holds the turn with probability "
+                 f"{k / n:.4f} (95 % interval {lo:.4f}..{hi:.4f}); falls in "
+                 f"{int(ok['fell'].astype(bool).sum())}", fontsize=10)
+    return _save(fig, out_dir, name)
+
+
 def summary_robustness(table: Any) -> str:
+    from .stats import sensitivity, wilson_interval
+
     ok = _ok(table)
     holds = ok["holds_turn"].astype(bool)
-    parts = [f"holds the turn in {int(holds.sum())} of {len(ok)} plants, "
-             f"falls in {int(ok['fell'].astype(bool).sum())}"]
-    for c in ("m_scale", "Ix_scale", "Iy_scale", "rho_scale"):
-        if c in ok.columns:
-            lo, hi = ok[c] < 0.9, ok[c] > 1.1
-            parts.append(f"{c.removesuffix('_scale')} < 0.9: {100 * holds[lo].mean():.0f} %, "
-                         f"> 1.1: {100 * holds[hi].mean():.0f} %")
+    k, n = int(holds.sum()), len(ok)
+    lo, hi = wilson_interval(k, n)
+    parts = [f"holds the turn in {k} of {n} plants: P = {k / max(n, 1):.4f} "
+             f"(95 % interval {lo:.4f}..{hi:.4f}), falls in "
+             f"{int(ok['fell'].astype(bool).sum())}"]
+    names = _plant_inputs(ok)
+    if names and n:
+        ranked = sensitivity(ok, names, "holds_turn")
+        parts.append("what matters (KS distance; P in the lowest / highest tenth): " + ", ".join(
+            f"{s.name.removesuffix('_scale')} {s.ks_distance:.2f} "
+            f"({100 * s.p_low:.0f} % / {100 * s.p_high:.0f} %)" for s in ranked))
     return "; ".join(parts) + _failed_note(table)
 
 

@@ -1,9 +1,9 @@
 """Running a sweep on dask.distributed (or serially in this process).
 
-:func:`run_sweep` sends every case not yet recorded to a dask cluster as one task
-(:func:`torus_fmu.sweep.runtime.run_case`), records each finished row as it arrives
-(:class:`torus_fmu.sweep.store.ResultStore`), shows a progress bar, and at the end
-merges the table and draws the sweep's picture.
+:func:`run_sweep` sends the cases not yet recorded to a dask cluster in batches (below),
+records each finished row as it arrives (:class:`torus_fmu.sweep.store.ResultStore`),
+shows a progress bar, and at the end merges the table and draws the sweep's picture;
+:func:`estimate_sweep` times a short sample instead (``--dry-run``).
 
 Which cluster:
 
@@ -16,10 +16,21 @@ Which cluster:
 * ``serial=True``: no dask at all, every case in this process, in order (the reference
   the distributed runs are compared with).
 
-A worker that dies takes its running case with it; the scheduler gives that case to
-another worker (dask's ``allowed-failures``, default 3 retries), and a case that kills
-every worker it meets is recorded as failed. An interrupt (Ctrl-C) cancels what is
-queued and keeps every finished row; ``resume=True`` runs only the missing cases.
+**Batches.** A task is a batch of cases (:func:`torus_fmu.sweep.runtime.run_batch`):
+the first tasks hold one case each, then a batch holds as many cases as take about
+``batch_seconds`` (1 s) at the median time of the cases recorded so far, so scheduling
+costs a few milliseconds per second of work whatever a case costs (a native case takes
+~2 ms, a pythonfmu one ~0.1 s). One task per worker is in flight (the client's memory
+and the scheduler's queue do not grow with the number of cases), and the rows of each
+finished batch are recorded as it returns.
+
+A worker that dies takes its running batch with it. On an embedded cluster the
+scheduler reports that at once (``allowed-failures = 0``; an existing scheduler retries
+by its own setting first) and the client reruns the batch's cases one per task; a case
+alone in its task has two attempts, so a case that kills every worker it meets is
+recorded as failed and every other case still runs. An interrupt (Ctrl-C) cancels
+what is in flight and keeps every finished row; ``resume=True`` runs only the missing
+cases.
 """
 
 from __future__ import annotations
@@ -38,7 +49,7 @@ from .cases import Case, case_key, normalize
 from .runtime import FMUSet, Scenario, run_batch, run_case
 from .store import ResultStore
 
-__all__ = ["Sweep", "SweepRun", "native_fmu_dir", "run_sweep"]
+__all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "native_fmu_dir", "run_sweep"]
 
 
 
@@ -166,10 +177,17 @@ class _Progress:
             self.bar.close()
 
 
-#: the embedded cluster's retries of a task whose worker died (dask's default is 3)
-ALLOWED_FAILURES = 1
-#: tasks kept in flight per worker: one running, one queued behind it
-IN_FLIGHT_PER_WORKER = 2
+#: the embedded cluster's retries of a task whose worker died (dask's default is 3): none,
+#: the client decides (a batch is rerun case by case, a single case once more)
+ALLOWED_FAILURES = 0
+#: how many times a case alone in its task may lose its worker before it is recorded failed
+SINGLE_ATTEMPTS = 2
+#: tasks kept in flight per worker: one -- a worker that dies then takes only the batch it
+#: was running with it (dask fails every task assigned to a dead worker, queued or not);
+#: the next batch's round trip (milliseconds) is small beside a batch of ~1 s
+IN_FLIGHT_PER_WORKER = 1
+#: how long a sweep waits for a worker when every worker has died (s)
+WORKER_WAIT_S = 300.0
 #: the largest batch, whatever the case time
 MAX_BATCH = 5000
 
@@ -181,7 +199,8 @@ class _Batches:
     many cases as take ``target_s`` at the median time of the cases recorded so far,
     never more than leaves each worker two batches of what remains (an even finish),
     at most :data:`MAX_BATCH`. Cases of a batch whose worker died come back one per task
-    (:meth:`split`), so a case that kills its worker is recorded as failed alone.
+    (:meth:`split`); a case alone in its task gets :data:`SINGLE_ATTEMPTS`, so a case
+    that kills its worker is recorded as failed alone and the others still run.
     """
 
     def __init__(self, todo: Sequence[int], n_workers: int, target_s: float) -> None:
@@ -194,6 +213,7 @@ class _Batches:
         self.times: Any = deque(maxlen=256)
         self.sizes: list[int] = []
         self.retried = 0
+        self.attempts: dict[int, int] = {}
 
     def observe(self, row: Mapping[str, Any]) -> None:
         if row.get("status") == "ok" and math.isfinite(float(row.get("wall_s", math.nan))):
@@ -216,9 +236,21 @@ class _Batches:
             self.sizes.append(len(batch))
         return batch
 
-    def split(self, batch: Sequence[int]) -> None:
-        self.retried += len(batch)
+    def split(self, batch: Sequence[int]) -> bool:
+        """Requeue the cases of a task whose worker died, one per task; False when it
+        was a single case that has had all its attempts."""
+        if len(batch) == 1:
+            i = batch[0]
+            self.attempts[i] = self.attempts.get(i, 1) + 1
+            if self.attempts[i] > SINGLE_ATTEMPTS:
+                return False
+        self.retried += len(batch) if len(batch) > 1 else 0
         self.singles.extend(batch)
+        return True
+
+    def requeue(self, batch: Sequence[int]) -> None:
+        """Put back the cases of a task cancelled through no fault of its own."""
+        self.queue.extendleft(reversed(batch))
 
     def __bool__(self) -> bool:
         return bool(self.queue or self.singles)
@@ -239,7 +271,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
     row as its batch returns; rerun a failed batch case by case (see :class:`_Batches`)."""
     from distributed import as_completed
 
-    shared = client.scatter(fmus, broadcast=True, hash=False)
+    shared = [client.scatter(fmus, broadcast=True, hash=False)]
     limit = IN_FLIGHT_PER_WORKER * batches.n_workers
     which: dict[str, list[int]] = {}
     done = as_completed()
@@ -250,7 +282,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
         while batches and len(futures) < limit:
             batch = batches.next()
             serial += 1
-            f = client.submit(run_batch, sweep.scenario, shared,
+            f = client.submit(run_batch, sweep.scenario, shared[0],
                               [(i, keys[i], cases[i]) for i in batch],
                               key=f"{sweep.name}-{serial}-{keys[batch[0]]}", pure=False)
             which[f.key] = batch
@@ -264,12 +296,16 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
         try:
             rows = f.result()
         except Exception as err:  # noqa: BLE001 - KilledWorker, a lost connection, ...
-            if len(batch) > 1:
-                batches.split(batch)
-            else:
-                i = batch[0]
-                record(_failure(i, keys[i], cases[i], f"{type(err).__name__}: {err}"))
             rows = []
+            if shared[0].status != "finished":  # the workers that held the FMUs died
+                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+                shared[0] = client.scatter(fmus, broadcast=True, hash=False)
+            if "lost dependencies" in str(err):  # cancelled for that: not the batch's fault
+                batches.requeue(batch)
+            elif not batches.split(batch):
+                i = batch[0]
+                record(_failure(i, keys[i], cases[i], f"its worker died running it alone "
+                                f"{SINGLE_ATTEMPTS} times ({type(err).__name__}: {err})"))
         f.release()
         for row in rows:
             batches.observe(row)
@@ -374,3 +410,69 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    workers=1 if serial else n_workers, dashboard=dashboard,
                    interrupted=interrupted, notes=notes)
     return run
+
+
+@dataclass
+class Estimate:
+    """What :func:`estimate_sweep` found: cases, batches and the time a run will take."""
+
+    name: str
+    n_cases: int
+    n_todo: int
+    workers: int
+    sample_cases: int
+    warm_up_s: float
+    case_s: float
+    batch: int
+    tasks: int
+    run_s: float
+
+    def __str__(self) -> str:
+        return (f"[{self.name}] {self.n_cases} cases, {self.n_todo} to run; a timed sample of "
+                f"{self.sample_cases} in this process: {1e3 * self.case_s:.1f} ms per case "
+                f"(the first {self.warm_up_s:.2f} s: loading); batches of about {self.batch} "
+                f"case(s) (~1 s per task), about {self.tasks} task(s); estimate "
+                f"{self.run_s:.0f} s on {self.workers} worker(s), plus the cluster's start "
+                f"(a few seconds)")
+
+
+def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
+                   workers: int | None = None, resume: bool = False, native: bool = False,
+                   fmu_dir: str | os.PathLike = "dist", sample_s: float = 2.0,
+                   max_sample: int = 50, batch_seconds: float = 1.0,
+                   native_loop: bool = True) -> Estimate:
+    """Time a short sample of the sweep's cases in this process (nothing is recorded) and
+    estimate the run: ``--dry-run``. The sample takes cases spread evenly over those to
+    run (a case after the first, which pays for loading the FMUs, until ``sample_s`` or
+    ``max_sample`` cases); the estimate is cases x time per case / workers (one worker
+    process per CPU by default) and 3 % for scheduling and recording (``torus-fmu
+    bench``, section sweep, measures that share)."""
+    from .store import read_table
+
+    fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
+    cases = [normalize(c) for c in sweep.cases]
+    keys = [case_key(i, c) for i, c in enumerate(cases)]
+    done = set()
+    if resume:
+        previous = read_table(Path(out_dir) / f"{sweep.name}.parquet")
+        done = set(previous["case_key"]) if len(previous) else set()
+    todo = [i for i, k in enumerate(keys) if k not in done]
+    n_workers = max(1, workers or os.cpu_count() or 1)
+    if not todo:
+        return Estimate(sweep.name, len(cases), 0, n_workers, 0, 0.0, 0.0, 0, 0, 0.0)
+    stride = max(1, len(todo) // max_sample)
+    picks = todo[::stride][:max_sample]
+    t0 = time.perf_counter()
+    run_case(sweep.scenario, fmus, picks[0], keys[picks[0]], cases[picks[0]])
+    warm = time.perf_counter() - t0
+    times: list[float] = []
+    t1 = time.perf_counter()
+    for i in picks[1:]:
+        times.append(run_case(sweep.scenario, fmus, i, keys[i], cases[i])["wall_s"])
+        if time.perf_counter() - t1 > sample_s:
+            break
+    case_s = sum(times) / len(times) if times else warm
+    batch = max(1, min(MAX_BATCH, int(batch_seconds / max(case_s, 1e-6))))
+    return Estimate(sweep.name, len(cases), len(todo), n_workers, 1 + len(times), warm,
+                    case_s, batch, math.ceil(len(todo) / batch),
+                    len(todo) * case_s / n_workers * 1.03)
