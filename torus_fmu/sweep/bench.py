@@ -12,7 +12,9 @@
   5 ms (``full``: 2000 cases) -- with ``--native`` (the C loop,
   :mod:`torus_fmu.native.runner`) on 1 and 2 warm workers: the CPU time per case of the
   client (which hosts the embedded scheduler) and the workers together, so scheduling,
-  transfer and recording included; the overhead outside the cases; the speed-up; the
+  transfer and recording included; the overhead outside the cases while they stream
+  (the once-per-sweep connect, FMU transfer and final merge reported apart); the
+  speed-up of the streaming rate; the
   time 10^5 such cases take at the 2-worker rate (a projection from the measured rate,
   said so); the resident memory of the client and the workers before and after (growth
   per 1000 cases);
@@ -77,27 +79,42 @@ def _native_run(n_workers: int, n: int, duration: float, fmu_dir: Path, tmp: Pat
 
     def go(address: str) -> dict:
         kw = dict(scheduler=address, fmu_dir=fmu_dir, native=True, progress=False,
-                  plot=False, report=lambda m: None)
-        run_sweep(_kicks(4 * n_workers, 0.05), tmp / f"nwarm{n_workers}", **kw)
-        with Client(address) as c:
+                  plot=False)
+        run_sweep(_kicks(4 * n_workers, 0.05), tmp / f"nwarm{n_workers}", report=lambda m: None,
+                  **kw)
+        marks: dict[str, tuple[float, float]] = {}
+
+        def started(msg: str) -> None:  # the cases start streaming after this message
+            marks.setdefault("start", _cpu_and_rss())
+
+        seen = [0]
+
+        def row(r: Any) -> None:  # the last row's arrival ends the stream
+            seen[0] += 1
+            if seen[0] == n:
+                marks["end"] = _cpu_and_rss()
+
+        with Client(address) as c:  # closed during the run: one client, as a user has
             before = c.run(_cpu_and_rss)
-            cpu0, rss0 = _cpu_and_rss()
-            t0 = time.perf_counter()
-            run = run_sweep(_kicks(n, duration), tmp / f"native{n_workers}", **kw)
-            wall = time.perf_counter() - t0
-            cpu1, rss1 = _cpu_and_rss()
+        t0 = time.perf_counter()
+        run = run_sweep(_kicks(n, duration), tmp / f"native{n_workers}", report=started,
+                        on_row=row, **kw)
+        wall = time.perf_counter() - t0
+        with Client(address) as c:
             after = c.run(_cpu_and_rss)
+        (cpu0, rss0), (cpu1, rss1) = marks["start"], marks["end"]
         if run.n_failed:
             raise RuntimeError(f"{run.n_failed} native benchmark case(s) failed: "
                                f"{run.table['message'].iloc[0]}")
         workers_cpu = sum(after[w][0] - before[w][0] for w in after if w in before)
         own = float(run.table["wall_s"].sum())
         return {"workers": n_workers, "cases": run.n_run, "wall_s": wall,
-                "cases_per_s": run.n_run / wall,
+                "stream_s": run.stream_s, "fixed_s": wall - run.stream_s,
+                "cases_per_s": run.n_run / run.stream_s,
                 "cpu_per_case_s": (workers_cpu + cpu1 - cpu0) / run.n_run,
                 "case_cpu_s": float(run.table["cpu_s"].median()),
                 "mean_case_s": own / run.n_run,
-                "overhead_fraction": (wall * n_workers - own) / own,
+                "overhead_fraction": (run.stream_s * n_workers - own) / own,
                 "client_rss_mb": [rss0, rss1],
                 "worker_rss_mb": [[before[w][1], after[w][1]] for w in after if w in before],
                 "batches": run.notes}
@@ -118,16 +135,17 @@ def bench_native_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], No
                    + [b - a for a, b in r["worker_rss_mb"]])
         r["rss_growth_mb_per_1000_cases"] = 1000.0 * grow / r["cases"]
         report(f"  --native, {r['cases']} cases of {dur:g} s at 5 ms on {k} worker(s): "
-               f"{r['wall_s']:.2f} s ({r['cases_per_s']:.0f} cases/s), "
-               f"{1e3 * r['cpu_per_case_s']:.2f} ms of CPU per case all included (the case "
-               f"itself {1e3 * r['case_cpu_s']:.2f} ms), overhead outside the cases "
-               f"{100 * r['overhead_fraction']:.1f} %, memory growth "
+               f"{r['wall_s']:.2f} s ({r['fixed_s']:.2f} s of it once per sweep: connect, "
+               f"send the FMUs, merge the table; then {r['cases_per_s']:.0f} cases/s), "
+               f"{1e3 * r['cpu_per_case_s']:.2f} ms of CPU per case, client (and scheduler) "
+               f"and workers (the case itself {1e3 * r['case_cpu_s']:.2f} ms), overhead "
+               f"outside the cases {100 * r['overhead_fraction']:.1f} %, memory growth "
                f"{r['rss_growth_mb_per_1000_cases']:.1f} MB per 1000 cases; "
                + "; ".join(r["batches"]))
     one, two = runs[1], runs[2]
     out["runs"] = [one, two]
-    out["speedup_2_over_1"] = one["wall_s"] / two["wall_s"]
-    out["projected_1e5_cases_s"] = TARGET_CASES / two["cases_per_s"]
+    out["speedup_2_over_1"] = two["cases_per_s"] / one["cases_per_s"]
+    out["projected_1e5_cases_s"] = two["fixed_s"] + TARGET_CASES / two["cases_per_s"]
     report(f"  --native speed-up 2 workers / 1: {out['speedup_2_over_1']:.2f}x; 10^5 such "
            f"cases at the measured 2-worker rate (a projection): "
            f"{out['projected_1e5_cases_s'] / 60:.1f} min; load average at the start "

@@ -90,6 +90,9 @@ class SweepRun:
     dashboard: str | None = None
     interrupted: bool = False
     notes: list[str] = field(default_factory=list)
+    #: the time spent running the cases and recording their rows (from the first task's
+    #: submission to the last row; ``wall_s`` adds the cluster, the merge and the picture)
+    stream_s: float = 0.0
 
     @property
     def complete(self) -> bool:
@@ -358,6 +361,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     client = cluster = None
     futures: set[Any] = set()
     notes: list[str] = []
+    stream_s = 0.0
 
     def record(row: Mapping[str, Any]) -> None:
         nonlocal n_run, n_failed
@@ -371,8 +375,10 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     try:
         if serial:
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
+            t_stream = time.perf_counter()
             for i in todo:
                 record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+            stream_s = time.perf_counter() - t_stream
         elif todo:
             client, cluster = _connect(scheduler, workers, report)
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
@@ -385,7 +391,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    + (f"; dashboard {dashboard}" if dashboard else ""))
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
             batches = _Batches(todo, n_workers, batch_seconds)
+            t_stream = time.perf_counter()
             _run_batches(client, sweep, fmus, keys, cases, batches, futures, record)
+            stream_s = time.perf_counter() - t_stream
             notes.append(batches.describe())
     except KeyboardInterrupt:
         interrupted = True
@@ -408,7 +416,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    n_cases=len(cases), n_previous=store.n_previous, n_run=n_run,
                    n_failed=n_failed, wall_s=time.perf_counter() - t0,
                    workers=1 if serial else n_workers, dashboard=dashboard,
-                   interrupted=interrupted, notes=notes)
+                   interrupted=interrupted, notes=notes, stream_s=stream_s)
     return run
 
 
