@@ -53,11 +53,15 @@ def _kicks(n: int, duration: float) -> Any:
 def _on_cluster(n_workers: int, fn: Callable[[str], Any]) -> tuple[Any, float]:
     import logging
 
+    import dask
     from distributed import LocalCluster
 
+    from .runner import CLUSTER_CONFIG
+
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+    with dask.config.set(CLUSTER_CONFIG), LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+            silence_logs=logging.ERROR) as cluster:
         startup = time.perf_counter() - t0
         return fn(cluster.scheduler_address), startup
 

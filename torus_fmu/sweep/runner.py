@@ -144,9 +144,7 @@ def _connect(scheduler: str | None, workers: int | None,
 
     n = workers or os.cpu_count() or 1
     dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
-    # a task whose worker dies is given to one more worker, then reported to the client
-    # (KilledWorker), which reruns a batch case by case (_run_batches)
-    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+    with dask.config.set(CLUSTER_CONFIG):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=dashboard, silence_logs=logging.ERROR)
     return Client(cluster), cluster
@@ -189,6 +187,11 @@ SINGLE_ATTEMPTS = 2
 #: was running with it (dask fails every task assigned to a dead worker, queued or not);
 #: the next batch's round trip (milliseconds) is small beside a batch of ~1 s
 IN_FLIGHT_PER_WORKER = 1
+#: the embedded cluster's settings: a task whose worker dies is reported to the client at
+#: once (KilledWorker), which reruns a batch case by case (_run_batches); no statistical
+#: profiler sampling the workers' threads 100 times a second while they run cases
+CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                  "distributed.worker.profile.enabled": False}
 #: how long a sweep waits for a worker when every worker has died (s)
 WORKER_WAIT_S = 300.0
 #: the largest batch, whatever the case time
