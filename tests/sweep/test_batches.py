@@ -48,10 +48,14 @@ def test_batches_grow_to_about_a_second_and_even_out_at_the_end():
     for _ in range(50):
         b.observe({"status": "ok", "wall_s": 0.002})
     assert len(b.next()) == 500                         # 1 s / 2 ms
-    while len(b.queue) > 400:
+    while len(b.queue) > 1000:
         b.next()
     left = len(b.queue)                                 # the tail: two batches per worker
-    assert len(b.next()) == math.ceil(left / 4)
+    assert 500 < left <= 1000 and len(b.next()) == math.ceil(left / 4)
+    sizes = []
+    while b.queue:
+        sizes.append(len(b.next()))
+    assert sizes[-2] == 125 and min(sizes[:-1]) == 125  # ... of at least 1/4 s
     b.split([7, 8])
     assert b.next() == [7] and b.next() == [8]
     assert b.split([7]) and not b.split([7])            # a single case: two attempts
