@@ -1,9 +1,9 @@
 """Running a sweep on dask.distributed (or serially in this process).
 
-:func:`run_sweep` sends every case not yet recorded to a dask cluster as one task
-(:func:`torus_fmu.sweep.runtime.run_case`), records each finished row as it arrives
-(:class:`torus_fmu.sweep.store.ResultStore`), shows a progress bar, and at the end
-merges the table and draws the sweep's picture.
+:func:`run_sweep` sends the cases not yet recorded to a dask cluster in batches (below),
+records each finished row as it arrives (:class:`torus_fmu.sweep.store.ResultStore`),
+shows a progress bar, and at the end merges the table and draws the sweep's picture;
+:func:`estimate_sweep` times a short sample instead (``--dry-run``).
 
 Which cluster:
 
@@ -16,10 +16,21 @@ Which cluster:
 * ``serial=True``: no dask at all, every case in this process, in order (the reference
   the distributed runs are compared with).
 
-A worker that dies takes its running case with it; the scheduler gives that case to
-another worker (dask's ``allowed-failures``, default 3 retries), and a case that kills
-every worker it meets is recorded as failed. An interrupt (Ctrl-C) cancels what is
-queued and keeps every finished row; ``resume=True`` runs only the missing cases.
+**Batches.** A task is a batch of cases (:func:`torus_fmu.sweep.runtime.run_batch`):
+the first tasks hold one case each, then a batch holds as many cases as take about
+``batch_seconds`` (1 s) at the median time of the cases recorded so far, so scheduling
+costs a few milliseconds per second of work whatever a case costs (a native case takes
+~2 ms, a pythonfmu one ~0.1 s). One task per worker is in flight (the client's memory
+and the scheduler's queue do not grow with the number of cases), and the rows of each
+finished batch are recorded as it returns.
+
+A worker that dies takes its running batch with it. On an embedded cluster the
+scheduler reports that at once (``allowed-failures = 0``; an existing scheduler retries
+by its own setting first) and the client reruns the batch's cases one per task; a case
+alone in its task has two attempts, so a case that kills every worker it meets is
+recorded as failed and every other case still runs. An interrupt (Ctrl-C) cancels
+what is in flight and keeps every finished row; ``resume=True`` runs only the missing
+cases.
 """
 
 from __future__ import annotations
@@ -35,10 +46,10 @@ from pathlib import Path
 from typing import Any
 
 from .cases import Case, case_key, normalize
-from .runtime import FMUSet, Scenario, run_case
+from .runtime import FMUSet, Scenario, run_batch, run_case
 from .store import ResultStore
 
-__all__ = ["Sweep", "SweepRun", "native_fmu_dir", "run_sweep"]
+__all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "native_fmu_dir", "run_sweep"]
 
 
 
@@ -79,6 +90,9 @@ class SweepRun:
     dashboard: str | None = None
     interrupted: bool = False
     notes: list[str] = field(default_factory=list)
+    #: the time spent running the cases and recording their rows (from the first task's
+    #: submission to the last row; ``wall_s`` adds the cluster, the merge and the picture)
+    stream_s: float = 0.0
 
     @property
     def complete(self) -> bool:
@@ -93,13 +107,22 @@ def native_fmu_dir(fmu_dir: str | os.PathLike = "dist") -> Path:
     return native_dir(fmu_dir, 2)
 
 
-def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool) -> FMUSet:
+def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool,
+             native_loop: bool = True) -> FMUSet:
     if native:
         d = native_fmu_dir(fmu_dir)
-        return FMUSet.from_dir(d, sweep.fmus, hint=(
+        fmus = FMUSet.from_dir(d, sweep.fmus, hint=(
             f"--native needs the native (C) FMUs in {d}/; build them with the project's "
             f"native build (see the README, section on non-Python tools), or run without "
             f"--native to use the pythonfmu FMUs"))
+        if not native_loop:
+            return fmus
+        from ..native.runner import build_library
+
+        try:
+            return fmus.with_loop(build_library(fmu_dir))
+        except RuntimeError as err:  # no compiler, not Linux: say what to do
+            raise ValueError(str(err)) from None
     return FMUSet.from_dir(fmu_dir, sweep.fmus)
 
 
@@ -117,16 +140,19 @@ def _connect(scheduler: str | None, workers: int | None,
             report(f"waiting for {workers} worker(s) at {address} ...")
             client.wait_for_workers(workers, timeout=300)
         return client, None
+    import dask
+
     n = workers or os.cpu_count() or 1
     dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=dashboard, silence_logs=logging.ERROR)
+    with dask.config.set(CLUSTER_CONFIG):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=dashboard, silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
 def _failure(index: int, key: str, inputs: Case, message: str) -> dict[str, Any]:
     return {"case": index, "case_key": key, **inputs, "status": "failed", "message": message,
-            "wall_s": math.nan, "worker": ""}
+            "wall_s": math.nan, "cpu_s": math.nan, "worker": ""}
 
 
 class _Progress:
@@ -152,24 +178,172 @@ class _Progress:
             self.bar.close()
 
 
+#: the embedded cluster's retries of a task whose worker died (dask's default is 3): none,
+#: the client decides (a batch is rerun case by case, a single case once more)
+ALLOWED_FAILURES = 0
+#: how many times a case alone in its task may lose its worker before it is recorded failed
+SINGLE_ATTEMPTS = 2
+#: tasks kept in flight per worker: one -- a worker that dies then takes only the batch it
+#: was running with it (dask fails every task assigned to a dead worker, queued or not);
+#: the next batch's round trip (milliseconds) is small beside a batch of ~1 s
+IN_FLIGHT_PER_WORKER = 1
+#: the embedded cluster's settings: a task whose worker dies is reported to the client at
+#: once (KilledWorker), which reruns a batch case by case (_run_batches); no statistical
+#: profiler sampling the workers' threads 100 times a second while they run cases
+CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                  "distributed.worker.profile.enabled": False}
+#: how long a sweep waits for a worker when every worker has died (s)
+WORKER_WAIT_S = 300.0
+#: the largest batch, whatever the case time
+MAX_BATCH = 5000
+
+
+class _Batches:
+    """Which cases the next task runs.
+
+    The first tasks hold one case each (a timed sample); from then on a batch holds as
+    many cases as take ``target_s`` at the median time of the cases recorded so far,
+    never more than leaves each worker two batches of what remains (an even finish) but
+    not under a quarter of that, at most :data:`MAX_BATCH`. Cases of a batch whose
+    worker died come back one per task (:meth:`split`); a case alone in its task gets
+    :data:`SINGLE_ATTEMPTS`, so a case that kills its worker is recorded as failed alone
+    and the others still run.
+    """
+
+    def __init__(self, todo: Sequence[int], n_workers: int, target_s: float) -> None:
+        from collections import deque
+
+        self.queue = deque(todo)
+        self.singles: Any = deque()
+        self.n_workers = max(1, n_workers)
+        self.target_s = float(target_s)
+        self.times: Any = deque(maxlen=256)
+        self.sizes: list[int] = []
+        self.retried = 0
+        self.attempts: dict[int, int] = {}
+
+    def observe(self, row: Mapping[str, Any]) -> None:
+        if row.get("status") == "ok" and math.isfinite(float(row.get("wall_s", math.nan))):
+            self.times.append(float(row["wall_s"]))
+
+    def size(self) -> int:
+        if not self.times:
+            return 1
+        t = sorted(self.times)[len(self.times) // 2]
+        n = int(self.target_s / max(t, 1e-6))
+        # near the end: two batches per worker of what remains, but none under a quarter
+        # of the target (each task costs a round trip)
+        tail = max(math.ceil(len(self.queue) / (2 * self.n_workers)), n // 4)
+        return max(1, min(n, tail, MAX_BATCH))
+
+    def next(self) -> list[int]:
+        if self.singles:
+            return [self.singles.popleft()]
+        n = min(self.size(), len(self.queue))
+        batch = [self.queue.popleft() for _ in range(n)]
+        if batch:
+            self.sizes.append(len(batch))
+        return batch
+
+    def split(self, batch: Sequence[int]) -> bool:
+        """Requeue the cases of a task whose worker died, one per task; False when it
+        was a single case that has had all its attempts."""
+        if len(batch) == 1:
+            i = batch[0]
+            self.attempts[i] = self.attempts.get(i, 1) + 1
+            if self.attempts[i] > SINGLE_ATTEMPTS:
+                return False
+        self.retried += len(batch) if len(batch) > 1 else 0
+        self.singles.extend(batch)
+        return True
+
+    def requeue(self, batch: Sequence[int]) -> None:
+        """Put back the cases of a task cancelled through no fault of its own."""
+        self.queue.extendleft(reversed(batch))
+
+    def __bool__(self) -> bool:
+        return bool(self.queue or self.singles)
+
+    def describe(self) -> str:
+        if not self.sizes:
+            return "no batches"
+        big = max(self.sizes)
+        return (f"{len(self.sizes)} task(s), batches of up to {big} case(s)"
+                + (f"; {self.retried} case(s) rerun one by one after a worker died"
+                   if self.retried else ""))
+
+
+def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
+                 cases: Sequence[Case], batches: _Batches, futures: set[Any],
+                 record: Callable[[Mapping[str, Any]], None]) -> None:
+    """Keep :data:`IN_FLIGHT_PER_WORKER` batch tasks per worker in flight; record every
+    row as its batch returns; rerun a failed batch case by case (see :class:`_Batches`)."""
+    from distributed import as_completed
+
+    shared = [client.scatter(fmus, broadcast=True, hash=False)]
+    limit = IN_FLIGHT_PER_WORKER * batches.n_workers
+    which: dict[str, list[int]] = {}
+    done = as_completed()
+    serial = 0
+
+    def submit() -> None:
+        nonlocal serial
+        while batches and len(futures) < limit:
+            batch = batches.next()
+            serial += 1
+            f = client.submit(run_batch, sweep.scenario, shared[0],
+                              [(i, keys[i], cases[i]) for i in batch],
+                              key=f"{sweep.name}-{serial}-{keys[batch[0]]}", pure=False)
+            which[f.key] = batch
+            futures.add(f)
+            done.add(f)
+
+    submit()
+    for f in done:
+        batch = which.pop(f.key)
+        futures.discard(f)
+        try:
+            rows = f.result()
+        except Exception as err:  # noqa: BLE001 - KilledWorker, a lost connection, ...
+            rows = []
+            if shared[0].status != "finished":  # the workers that held the FMUs died
+                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+                shared[0] = client.scatter(fmus, broadcast=True, hash=False)
+            if "lost dependencies" in str(err):  # cancelled for that: not the batch's fault
+                batches.requeue(batch)
+            elif not batches.split(batch):
+                i = batch[0]
+                record(_failure(i, keys[i], cases[i], f"its worker died running it alone "
+                                f"{SINGLE_ATTEMPTS} times ({type(err).__name__}: {err})"))
+        f.release()
+        for row in rows:
+            batches.observe(row)
+            record(row)
+        submit()
+
+
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
               scheduler: str | None = None, workers: int | None = None,
               serial: bool = False, resume: bool = False, csv: bool = False,
               native: bool = False, fmu_dir: str | os.PathLike = "dist",
               progress: bool = True, plot: bool = True, flush_every: float = 2.0,
+              batch_seconds: float = 1.0, native_loop: bool = True,
               report: Callable[[str], None] | None = None,
               on_row: Callable[[Mapping[str, Any]], None] | None = None) -> SweepRun:
     """Run ``sweep``; write ``out_dir/<name>.parquet`` (and ``.csv`` with ``csv``) and
     its picture; return a :class:`SweepRun`. See the module docstring for the cluster.
 
     ``report`` receives one-line messages (default: stderr); ``on_row`` is called with
-    each newly recorded row (in this process, in completion order).
+    each newly recorded row (in this process, in completion order). ``batch_seconds``:
+    the run time a task aims at (:class:`_Batches`); ``native_loop`` (with ``native``):
+    run each case in the C loop (:mod:`torus_fmu.native.runner`) rather than the Python
+    master over the native FMUs.
     """
     if report is None:
         def report(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
     t0 = time.perf_counter()
-    fmus = _fmu_set(sweep, fmu_dir, native)
+    fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
     keys = [case_key(i, c) for i, c in enumerate(cases)]
     out = Path(out_dir)
@@ -191,7 +365,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     dashboard = None
     n_workers = 1
     client = cluster = None
-    futures: list[Any] = []
+    futures: set[Any] = set()
+    notes: list[str] = []
+    stream_s = 0.0
 
     def record(row: Mapping[str, Any]) -> None:
         nonlocal n_run, n_failed
@@ -205,11 +381,11 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     try:
         if serial:
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
+            t_stream = time.perf_counter()
             for i in todo:
                 record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+            stream_s = time.perf_counter() - t_stream
         elif todo:
-            from distributed import as_completed
-
             client, cluster = _connect(scheduler, workers, report)
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
             try:
@@ -219,29 +395,19 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
             report(f"[{sweep.name}] {len(todo)} case(s) on {n_workers} worker(s) "
                    f"({client.scheduler.address})"
                    + (f"; dashboard {dashboard}" if dashboard else ""))
-            shared = client.scatter(fmus, broadcast=True, hash=False)
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
-            by_key: dict[str, int] = {}
-            for i in todo:
-                f = client.submit(run_case, sweep.scenario, shared, i, keys[i], cases[i],
-                                  key=f"{sweep.name}-{i}-{keys[i]}", pure=False)
-                by_key[f.key] = i
-                futures.append(f)
-            for f in as_completed(futures):
-                i = by_key[f.key]
-                try:
-                    row = f.result()
-                except Exception as err:  # noqa: BLE001 - e.g. KilledWorker
-                    row = _failure(i, keys[i], cases[i], f"{type(err).__name__}: {err}")
-                record(row)
-                f.release()
+            batches = _Batches(todo, n_workers, batch_seconds)
+            t_stream = time.perf_counter()
+            _run_batches(client, sweep, fmus, keys, cases, batches, futures, record)
+            stream_s = time.perf_counter() - t_stream
+            notes.append(batches.describe())
     except KeyboardInterrupt:
         interrupted = True
     finally:
         bar.close()
         if client is not None:
             try:
-                client.cancel(futures)
+                client.cancel(list(futures))
             except Exception:  # noqa: BLE001 - best effort when shutting down
                 pass
             client.close()
@@ -256,5 +422,71 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    n_cases=len(cases), n_previous=store.n_previous, n_run=n_run,
                    n_failed=n_failed, wall_s=time.perf_counter() - t0,
                    workers=1 if serial else n_workers, dashboard=dashboard,
-                   interrupted=interrupted)
+                   interrupted=interrupted, notes=notes, stream_s=stream_s)
     return run
+
+
+@dataclass
+class Estimate:
+    """What :func:`estimate_sweep` found: cases, batches and the time a run will take."""
+
+    name: str
+    n_cases: int
+    n_todo: int
+    workers: int
+    sample_cases: int
+    warm_up_s: float
+    case_s: float
+    batch: int
+    tasks: int
+    run_s: float
+
+    def __str__(self) -> str:
+        return (f"[{self.name}] {self.n_cases} cases, {self.n_todo} to run; a timed sample of "
+                f"{self.sample_cases} in this process: {1e3 * self.case_s:.1f} ms per case "
+                f"(the first {self.warm_up_s:.2f} s: loading); batches of about {self.batch} "
+                f"case(s) (~1 s per task), about {self.tasks} task(s); estimate "
+                f"{self.run_s:.0f} s on {self.workers} worker(s), plus the cluster's start "
+                f"(a few seconds)")
+
+
+def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
+                   workers: int | None = None, resume: bool = False, native: bool = False,
+                   fmu_dir: str | os.PathLike = "dist", sample_s: float = 2.0,
+                   max_sample: int = 50, batch_seconds: float = 1.0,
+                   native_loop: bool = True) -> Estimate:
+    """Time a short sample of the sweep's cases in this process (nothing is recorded) and
+    estimate the run: ``--dry-run``. The sample takes cases spread evenly over those to
+    run (a case after the first, which pays for loading the FMUs, until ``sample_s`` or
+    ``max_sample`` cases); the estimate is cases x time per case / workers (one worker
+    process per CPU by default) and 3 % for scheduling and recording (``torus-fmu
+    bench``, section sweep, measures that share)."""
+    from .store import read_table
+
+    fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
+    cases = [normalize(c) for c in sweep.cases]
+    keys = [case_key(i, c) for i, c in enumerate(cases)]
+    done = set()
+    if resume:
+        previous = read_table(Path(out_dir) / f"{sweep.name}.parquet")
+        done = set(previous["case_key"]) if len(previous) else set()
+    todo = [i for i, k in enumerate(keys) if k not in done]
+    n_workers = max(1, workers or os.cpu_count() or 1)
+    if not todo:
+        return Estimate(sweep.name, len(cases), 0, n_workers, 0, 0.0, 0.0, 0, 0, 0.0)
+    stride = max(1, len(todo) // max_sample)
+    picks = todo[::stride][:max_sample]
+    t0 = time.perf_counter()
+    run_case(sweep.scenario, fmus, picks[0], keys[picks[0]], cases[picks[0]])
+    warm = time.perf_counter() - t0
+    times: list[float] = []
+    t1 = time.perf_counter()
+    for i in picks[1:]:
+        times.append(run_case(sweep.scenario, fmus, i, keys[i], cases[i])["wall_s"])
+        if time.perf_counter() - t1 > sample_s:
+            break
+    case_s = sum(times) / len(times) if times else warm
+    batch = max(1, min(MAX_BATCH, int(batch_seconds / max(case_s, 1e-6))))
+    return Estimate(sweep.name, len(cases), len(todo), n_workers, 1 + len(times), warm,
+                    case_s, batch, math.ceil(len(todo) / batch),
+                    len(todo) * case_s / n_workers * 1.03)
