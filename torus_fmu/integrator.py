@@ -275,6 +275,9 @@ class DormandPrince45:
         self.n_evals = int(st["n_evals"])
 
 
+#: why Stepper.advance fails at a NaN event function (stepper.c: ST_FAIL_DOMAIN)
+EVENT_NAN = "the motion left the model's domain (an event function is not a number)"
+
 def _rms(v: list) -> float:
     return math.sqrt(sum(x * x for x in v) / len(v))
 
@@ -488,7 +491,9 @@ class Stepper:
             sv.step(math.inf if self.lookahead else t_end - sv.t)
             for i, ev in enumerate(events):
                 g_new = ev.g(sv.y, sv.f)
-                if (g_old[i] > 0.0) != (g_new > 0.0) or g_new != g_new:
+                if g_new != g_new:
+                    raise FloatingPointError(EVENT_NAN)
+                if (g_old[i] > 0.0) != (g_new > 0.0):
                     te = self._locate(ev, g_old[i], sv.t_old, sv.t)
                     self.event_pending = (i, te, sv.dense(te))
                     break

@@ -220,7 +220,7 @@ def test_bad_steps_are_refused_with_the_state_kept(native_fmu):
             assert f.get(*STATE_OUTPUTS) == before
         assert any("step size 0 must be finite and > 0" in m for m in f.texts(ERROR))
         assert any("not the last communication point" in m for m in f.texts(ERROR))
-        assert any("more than 1000000 internal steps" in m for m in f.texts(ERROR))
+        assert any("more than 2000 internal steps" in m for m in f.texts(ERROR))
         assert f.do_step(0.1, 0.1)[0] == OK
         assert f.f.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(0.2, abs=1e-15)
 

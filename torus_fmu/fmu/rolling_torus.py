@@ -60,9 +60,15 @@ __all__ = ["RollingTorus", "DERIVED_OUTPUTS", "LOW_LOAD", "MONITOR_HYSTERESIS",
 _HALF_PI = 0.5 * math.pi
 _WHEEL = PAPER_WHEEL  # names as the parameters
 
-#: most internal integrator steps one fmi2DoStep may take (seconds of computing); a step
-#: that needs more is refused up front (step_size > this x max_step) or fails (terminated)
-MAX_STEPS_PER_DOSTEP = 1_000_000
+#: the work budget of one fmi2DoStep: the most right-hand sides of the model it may
+#: evaluate, every one counted (steps, rejected steps, event location, extrapolation);
+#: a step that needs more fails with a message. The native FMU's worst case is about 20 ms
+#: (docs/robustness.md), this FMU's about 3 s.
+MAX_RHS_PER_DOSTEP = 100_000
+#: a step longer than this many internal steps of max_step is refused up front: a long step
+#: is integrated by extrapolation, 50 right-hand sides per internal step (Extrapolation's
+#: k^2 + 1), so it could not finish within the budget
+MAX_STEPS_PER_DOSTEP = MAX_RHS_PER_DOSTEP // 50
 #: size of the rates and torques (root of the sum of squares) above which every step's
 #: derived outputs are computed and checked for overflow (below it, with a wheel of
 #: ordinary size -- parameters within 1e-6..1e6 -- they cannot overflow)
@@ -74,6 +80,12 @@ LOW_LOAD = 0.01
 #: the load above LOW_LOAD / (1 - this) m g): no warning storm at the threshold
 MONITOR_HYSTERESIS = 0.01
 _MONITOR_EVENTS = ("slip", "slip_end")
+#: why a step fails when it exceeds the work budget (C: model.c)
+_OVER_BUDGET = (f"more than {MAX_RHS_PER_DOSTEP} right-hand sides in one communication step "
+                "(the work budget)")
+#: why a step fails when the validity monitor switches twice at one time (C: model.c)
+_ZERO_EPISODE = ("the validity monitor switched back at once at t = {t!r} s (the contact "
+                 "forces jump within a time ulp: the motion is too violent to integrate)")
 # (no classes besides the slave here: see the pythonfmu notes in torus_fmu.fmu.base)
 
 
@@ -276,7 +288,7 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         self.model: TorusModel | None = None
         self.stepper: Stepper | None = None
         self._model_key: tuple | None = None
-        self._work = [0]  # internal steps of the current doStep (counted by the fall event)
+        self._work = [0]  # right-hand sides of the current doStep (the work budget)
         self._max_span = MAX_STEPS_PER_DOSTEP * MAX_STEP  # longest step check_step accepts
         self._check_all = False  # wheel parameters of unusual size: check every step
         self._slipping = False  # validity monitor: inside an episode (no-slip fails)
@@ -304,16 +316,8 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
             return [str(exc)]
         self.model = model
         phi_max = self.phi_max
-        work = self._work = [0]
-        budget = MAX_STEPS_PER_DOSTEP
 
         def g_fall(y, f):
-            # evaluated once per internal step (and per bisection step of an event): the
-            # work budget of a doStep, so that no call can hang the host
-            n = work[0] = work[0] + 1
-            if n > budget:
-                raise RuntimeError(f"more than {budget} internal integration steps "
-                                         "in one communication step")
             return phi_max - abs(y[0])
 
         force_of = model.contact_force_of
@@ -406,6 +410,19 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         """Dormand-Prince 5(4) with dense output for short communication steps and
         look-ahead, extrapolation (GBS, order 14) for long ones (>= 50 ms); events."""
         rtol, atol = self._tolerances()
+        work = self._work = [0]
+        budget = MAX_RHS_PER_DOSTEP
+        plain = rhs
+
+        def rhs(y, tau_drive, tau_steer):
+            # every right-hand side of a doStep is counted (steps, rejections, event
+            # location, extrapolation): its work budget, so that no call can hang the host
+            # (one call and an add per right-hand side of ~15 us: below the noise)
+            n = work[0] = work[0] + 1
+            if n > budget:
+                raise RuntimeError(_OVER_BUDGET)
+            return plain(y, tau_drive, tau_steer)
+
         solver = DormandPrince45(rhs, t0, y0, rtol=rtol, atol=atol, h_max=self.max_step,
                                  args=args)
         return Stepper(solver, self._events,
@@ -446,8 +463,14 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
         if args != st.solver.args and self._monitor_jump(t0, st.y_comm, args):
             return self._terminal(self._monitor[0], t0, st.y_comm)  # slip_ends_run
         ev = st.advance(t1, args)
+        t_switch = None
         while ev is not None and ev.name in _MONITOR_EVENTS and not (
                 ev.name == "slip" and self.slip_ends_run):
+            if st.t_comm == t_switch:
+                # the opposite switch at the very time of the last one: the contact forces
+                # jump across both thresholds within a time ulp (no episode to warn about)
+                raise FloatingPointError(_ZERO_EPISODE.format(t=st.t_comm))
+            t_switch = st.t_comm
             self._monitor_switch(ev, st.t_comm, st.y_comm)  # warn, then go on to t1
             ev = st.advance(t1, args)
         y = st.y_comm
@@ -519,6 +542,7 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
 
     def on_failure(self) -> None:
         st = self.stepper
+        self._work[0] = 0  # (the restart below evaluates the model: not this step's work)
         # the outputs first: restarting the solver evaluates the model and may fail too
         (self.phi, self.theta, self.psi, self.x, self.y, self.phi_dot, self.theta_dot,
          self.psi_dot) = st.y_comm

@@ -75,7 +75,8 @@ def _models() -> dict[str, gen.NativeModel]:
             sources=("model.c", "torus.c", "stepper.c"),
             headers=("model.h", "torus.h", "stepper.h"),
             constants={"LOW_LOAD": rt.LOW_LOAD, "MONITOR_HYSTERESIS": rt.MONITOR_HYSTERESIS,
-                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP}),
+                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP,
+                       "MAX_RHS_PER_DOSTEP": rt.MAX_RHS_PER_DOSTEP}),
         "SteeringController": gen.NativeModel(
             name="SteeringController", cls=SteeringController,
             description=SteeringController.DESCRIPTION + " (native C FMU, no Python needed)",
@@ -90,7 +91,7 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("v_ddot_f", "1", "Speed reference filter state (jerk, m/s3)"),
                 ("z_phi", "1", "Integral of the roll error (rad s)"),
                 ("z_v", "m", "Integral of the speed error (m)")),
-            sources=("model.c",), headers=("model.h",)),
+            sources=("model.c", "schedule.c"), headers=("model.h", "schedule.h")),
         # the benchmark's floor (not part of the build): one input, one state = output
         "BenchTrivial": gen.NativeModel(
             name="BenchTrivial", cls=BenchTrivial, description=BenchTrivial.DESCRIPTION,

@@ -1,4 +1,5 @@
 /* FMI 2.0 API (Model Exchange and Co-Simulation) over the shared layer (layer.h). */
+#include <ctype.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -23,7 +24,8 @@ static void emit2(Instance *in, Status status, const char *category, const char 
     cb->logger(cb->componentEnvironment, in->name, (fmi2Status)status, category, buf);
 }
 
-/* "file:///a/b%20c" -> "/a/b c" (NULL when not a file URI) */
+/* "file:///a/b%20c" -> "/a/b c" (NULL when not a file URI, or when an escape is not two
+ * hex digits or decodes to NUL: the path would be cut onto another one) */
 static char *uri_to_path(const char *uri) {
     if (!uri || strncmp(uri, "file:", 5) != 0) return NULL;
     const char *p = uri + 5;
@@ -36,9 +38,15 @@ static char *uri_to_path(const char *uri) {
     char *out = malloc(strlen(p) + 1), *o = out;
     if (!out) return NULL;
     while (*p) {
-        if (p[0] == '%' && p[1] && p[2]) {
-            char hex[3] = {p[1], p[2], 0};
-            *o++ = (char)strtol(hex, NULL, 16);
+        if (p[0] == '%') {
+            char hex[3] = {p[1], p[1] ? p[2] : 0, 0}, *end;
+            long byte = strtol(hex, &end, 16);
+            if (!isxdigit((unsigned char)hex[0]) || !isxdigit((unsigned char)hex[1])
+                || end != hex + 2 || byte == 0) {
+                free(out);
+                return NULL;
+            }
+            *o++ = (char)byte;
             p += 3;
         } else {
             *o++ = *p++;
@@ -53,8 +61,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
                                const fmi2String categories[]) {
-    if (layer_allowed(IN, F_DEBUG_LOGGING, "fmi2SetDebugLogging")) return fmi2Error;
-    return ST(layer_set_debug_logging(IN, loggingOn, n, categories));
+    return ST(layer_set_debug_logging(IN, "fmi2SetDebugLogging", loggingOn, n, categories));
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
@@ -73,6 +80,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!in) {
         /* the layer logged the reason through a temporary instance */
         free(cb);
+        return NULL;
+    }
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
+        layer_log(in, S_ERROR, LOG_ERROR, "fmi2Instantiate: fmuType %d is neither "
+                  "fmi2ModelExchange nor fmi2CoSimulation", (int)fmuType);
+        fmi2FreeInstance(in);
         return NULL;
     }
     return in;
@@ -97,8 +110,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    if (layer_allowed(IN, F_ENTER_INIT, "fmi2EnterInitializationMode")) return fmi2Error;
-    IN->s.phase = P_INIT;
+    if (layer_enter_phase(IN, F_ENTER_INIT, "fmi2EnterInitializationMode", P_INIT))
+        return fmi2Error;
     IN->s.outputs_dirty = 1;
     return fmi2OK;
 }
@@ -109,16 +122,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    if (layer_allowed(IN, F_TERMINATE, "fmi2Terminate")) return fmi2Error;
-    IN->s.phase = P_TERMINATED;
-    return fmi2OK;
+    return ST(layer_enter_phase(IN, F_TERMINATE, "fmi2Terminate", P_TERMINATED));
 }
 
-fmi2Status fmi2Reset(fmi2Component c) {
-    if (layer_allowed(IN, F_RESET, "fmi2Reset")) return fmi2Error;
-    layer_reset(IN);
-    return fmi2OK;
-}
+fmi2Status fmi2Reset(fmi2Component c) { return ST(layer_reset_call(IN, "fmi2Reset")); }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
@@ -140,32 +147,16 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return ST(layer_set_booleans(IN, "fmi2SetBoolean", vr, nvr, value, sizeof *value));
 }
 
-static fmi2Status no_such(fmi2Component c, size_t nvr, const char *f) {
-    if (nvr == 0) return fmi2OK;
-    layer_log(IN, S_ERROR, LOG_ERROR, "%s: this FMU has no variables of that type", f);
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-    (void)vr; (void)value;
-    return no_such(c, nvr, "fmi2GetInteger");
-}
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[]) {
-    (void)vr; (void)value;
-    return no_such(c, nvr, "fmi2GetString");
-}
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-    (void)vr; (void)value;
-    return no_such(c, nvr, "fmi2SetInteger");
-}
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
-    (void)vr; (void)value;
-    return no_such(c, nvr, "fmi2SetString");
-}
+#define NO_VARIABLES(Name, T, CONST)                                                     \
+    fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,   \
+                          CONST T value[]) {                                            \
+        (void)vr; (void)value;                                                          \
+        return ST(layer_no_variables(IN, nvr, "fmi2" #Name));                           \
+    }
+NO_VARIABLES(GetInteger, fmi2Integer, )
+NO_VARIABLES(GetString, fmi2String, )
+NO_VARIABLES(SetInteger, fmi2Integer, const)
+NO_VARIABLES(SetString, fmi2String, const)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     return ST(layer_get_state(IN, FMUstate));
@@ -177,9 +168,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     return ST(layer_free_state(IN, FMUstate));
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    (void)c; (void)FMUstate;
-    *size = layer_serialized_size();
-    return fmi2OK;
+    return ST(layer_serialized_size_of(IN, FMUstate, size));
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size) {
@@ -202,15 +191,14 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 
 /* ---------------------------------------------------------------- Model Exchange */
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
-    if (layer_allowed(IN, F_ENTER_EVENT, "fmi2EnterEventMode")) return fmi2Error;
-    IN->s.phase = P_EVENT;
-    return fmi2OK;
+    return ST(layer_enter_phase(IN, F_ENTER_EVENT, "fmi2EnterEventMode", P_EVENT));
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
-    if (layer_allowed(IN, F_NEW_DISCRETE, "fmi2NewDiscreteStates")) return fmi2Error;
     int terminate = 0;
-    Status st = layer_event_update(IN, &terminate);
+    if (IN && layer_null(IN, info, "fmi2NewDiscreteStates", "the event info")) return fmi2Error;
+    Status st = layer_event_update(IN, "fmi2NewDiscreteStates", &terminate);
+    if (st >= S_ERROR) return ST(st);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = terminate ? fmi2True : fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
@@ -221,16 +209,16 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    if (layer_allowed(IN, F_ENTER_CONT, "fmi2EnterContinuousTimeMode")) return fmi2Error;
-    IN->s.phase = P_CONT;
-    return fmi2OK;
+    return ST(layer_enter_phase(IN, F_ENTER_CONT, "fmi2EnterContinuousTimeMode", P_CONT));
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (layer_allowed(IN, F_COMPLETED_STEP, "fmi2CompletedIntegratorStep")) return fmi2Error;
+    if (layer_completed_step(IN, "fmi2CompletedIntegratorStep", enterEventMode,
+                             terminateSimulation))
+        return fmi2Error;
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
     return fmi2OK;
@@ -255,15 +243,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    if (layer_allowed(IN, F_GET_NOMINALS, "fmi2GetNominalsOfContinuousStates"))
-        return fmi2Error;
-    if (nx != N_STATES) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi2GetNominalsOfContinuousStates: nx = %zu, the "
-                  "FMU has %d states", nx, N_STATES);
-        return fmi2Error;
-    }
-    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
-    return fmi2OK;
+    return ST(layer_get_nominals(IN, "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
 }
 
 /* ---------------------------------------------------------------- Co-Simulation */
@@ -271,20 +251,18 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
-    if (nvr == 0) return fmi2OK;
-    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2SetRealInputDerivatives: the FMU cannot "
-              "interpolate inputs (canInterpolateInputs = false)");
-    return fmi2Error;
+    if (!IN || nvr == 0) return IN ? fmi2OK : fmi2Error;
+    return ST(layer_unsupported(IN, "fmi2SetRealInputDerivatives", "the FMU cannot "
+                                "interpolate inputs (canInterpolateInputs = false)"));
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
-    if (nvr == 0) return fmi2OK;
-    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2GetRealOutputDerivatives: not provided "
-              "(maxOutputDerivativeOrder = 0)");
-    return fmi2Error;
+    if (!IN || nvr == 0) return IN ? fmi2OK : fmi2Error;
+    return ST(layer_unsupported(IN, "fmi2GetRealOutputDerivatives", "not provided "
+                                "(maxOutputDerivativeOrder = 0)"));
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
@@ -296,23 +274,27 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    layer_log(IN, S_ERROR, LOG_ERROR, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending");
-    return fmi2Error;
+    return ST(layer_unsupported(IN, "fmi2CancelStep", "fmi2DoStep never returns fmi2Pending"));
+}
+
+/* fmi2Get*Status: allowed after a step; value must not be NULL; S_DISCARD: no such status */
+static Status status_call(fmi2Component c, const void *value, const char *function) {
+    if (layer_allowed(IN, F_STATUS, function)) return S_ERROR;
+    return layer_null(IN, value, function, "the value pointer") ? S_ERROR : S_OK;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    if (layer_allowed(IN, F_STATUS, "fmi2GetStatus")) return fmi2Error;
+    if (status_call(c, value, "fmi2GetStatus")) return fmi2Error;
     if (s == fmi2DoStepStatus) {
         layer_log(IN, S_DISCARD, LOG_DISCARD, "fmi2GetStatus(fmi2DoStepStatus): only after "
                   "fmi2Pending, which this FMU never returns");
         return fmi2Discard;
     }
-    (void)value;
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    if (layer_allowed(IN, F_STATUS, "fmi2GetRealStatus")) return fmi2Error;
+    if (status_call(c, value, "fmi2GetRealStatus")) return fmi2Error;
     if (s == fmi2LastSuccessfulTime) {
         *value = IN->s.last_successful_time;
         return fmi2OK;
@@ -321,13 +303,12 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s; (void)value;
-    if (layer_allowed(IN, F_STATUS, "fmi2GetIntegerStatus")) return fmi2Error;
-    return fmi2Discard;
+    (void)s;
+    return status_call(c, value, "fmi2GetIntegerStatus") ? fmi2Error : fmi2Discard;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    if (layer_allowed(IN, F_STATUS, "fmi2GetBooleanStatus")) return fmi2Error;
+    if (status_call(c, value, "fmi2GetBooleanStatus")) return fmi2Error;
     if (s == fmi2Terminated) {
         *value = IN->s.terminated ? fmi2True : fmi2False;
         return fmi2OK;
@@ -336,7 +317,6 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s; (void)value;
-    if (layer_allowed(IN, F_STATUS, "fmi2GetStringStatus")) return fmi2Error;
-    return fmi2Discard;
+    (void)s;
+    return status_call(c, value, "fmi2GetStringStatus") ? fmi2Error : fmi2Discard;
 }

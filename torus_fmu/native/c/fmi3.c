@@ -28,8 +28,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
                                size_t nCategories, const fmi3String categories[]) {
-    if (layer_allowed(IN, F_DEBUG_LOGGING, "fmi3SetDebugLogging")) return fmi3Error;
-    return ST(layer_set_debug_logging(IN, loggingOn, nCategories, categories));
+    return ST(layer_set_debug_logging(IN, "fmi3SetDebugLogging", loggingOn, nCategories,
+                                      categories));
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
@@ -59,7 +59,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
         layer_free(in);
         return NULL;
     }
-    in->early_return_allowed = earlyReturnAllowed;
+    in->early_return_allowed = earlyReturnAllowed ? 1 : 0;
     return in;
 }
 
@@ -93,30 +93,21 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    if (IN && IN->model_exchange == 0) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3EnterEventMode: Co-Simulation without event "
-                  "mode (hasEventMode = false)");
-        return fmi3Error;
-    }
-    if (layer_allowed(IN, F_ENTER_EVENT, "fmi3EnterEventMode")) return fmi3Error;
-    IN->s.phase = P_EVENT;
-    return fmi3OK;
+    if (IN && IN->model_exchange == 0)
+        return ST(layer_unsupported(IN, "fmi3EnterEventMode", "Co-Simulation without event "
+                                    "mode (hasEventMode = false)"));
+    return ST(layer_enter_phase(IN, F_ENTER_EVENT, "fmi3EnterEventMode", P_EVENT));
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    if (layer_allowed(IN, F_TERMINATE, "fmi3Terminate")) return fmi3Error;
-    IN->s.phase = P_TERMINATED;
-    return fmi3OK;
+    return ST(layer_enter_phase(IN, F_TERMINATE, "fmi3Terminate", P_TERMINATED));
 }
 
-fmi3Status fmi3Reset(fmi3Instance instance) {
-    if (layer_allowed(IN, F_RESET, "fmi3Reset")) return fmi3Error;
-    layer_reset(IN);
-    return fmi3OK;
-}
+fmi3Status fmi3Reset(fmi3Instance instance) { return ST(layer_reset_call(IN, "fmi3Reset")); }
 
 /* the FMU has scalar variables only: one value per value reference */
 static int not_scalars(fmi3Instance instance, const char *f, size_t nValues, size_t n) {
+    if (!IN) return 1;
     if (nValues == n) return 0;
     layer_log(IN, S_ERROR, LOG_ERROR, "%s: nValues %zu != nValueReferences %zu (the FMU has "
               "scalars only)", f, nValues, n);
@@ -150,11 +141,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return ST(layer_set_booleans(IN, "fmi3SetBoolean", vr, n, values, sizeof *values));
 }
 
-static fmi3Status none(fmi3Instance instance, size_t n, const char *f) {
-    if (n == 0) return fmi3OK;
-    layer_log(IN, S_ERROR, LOG_ERROR, "%s: this FMU has no variables of that type", f);
-    return fmi3Error;
-}
+#define none(instance, n, f) ST(layer_no_variables(IN, n, f))
 
 #define NO_GET(T, Name)                                                                  \
     fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference vr[],       \
@@ -202,8 +189,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
 }
 
 static fmi3Status unsupported(fmi3Instance instance, const char *f) {
-    layer_log(IN, S_ERROR, LOG_ERROR, "%s: not supported by this FMU", f);
-    return fmi3Error;
+    return ST(layer_unsupported(IN, f, "not supported by this FMU"));
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
@@ -234,9 +220,7 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size) {
-    (void)instance; (void)FMUState;
-    *size = layer_serialized_size();
-    return fmi3OK;
+    return ST(layer_serialized_size_of(IN, FMUState, size));
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
@@ -318,8 +302,7 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    (void)instance;
-    return fmi3OK;
+    return IN ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
@@ -329,9 +312,19 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    if (layer_allowed(IN, F_NEW_DISCRETE, "fmi3UpdateDiscreteStates")) return fmi3Error;
+    static const char *F = "fmi3UpdateDiscreteStates";
     int terminate = 0;
-    Status st = layer_event_update(IN, &terminate);
+    if (IN && (layer_null(IN, discreteStatesNeedUpdate, F, "discreteStatesNeedUpdate")
+               || layer_null(IN, terminateSimulation, F, "terminateSimulation")
+               || layer_null(IN, nominalsOfContinuousStatesChanged, F,
+                             "nominalsOfContinuousStatesChanged")
+               || layer_null(IN, valuesOfContinuousStatesChanged, F,
+                             "valuesOfContinuousStatesChanged")
+               || layer_null(IN, nextEventTimeDefined, F, "nextEventTimeDefined")
+               || layer_null(IN, nextEventTime, F, "nextEventTime")))
+        return fmi3Error;
+    Status st = layer_event_update(IN, F, &terminate);
+    if (st >= S_ERROR) return ST(st);
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = terminate ? fmi3True : fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
@@ -343,9 +336,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
 
 /* ---------------------------------------------------------------- Model Exchange */
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    if (layer_allowed(IN, F_ENTER_CONT, "fmi3EnterContinuousTimeMode")) return fmi3Error;
-    IN->s.phase = P_CONT;
-    return fmi3OK;
+    return ST(layer_enter_phase(IN, F_ENTER_CONT, "fmi3EnterContinuousTimeMode", P_CONT));
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
@@ -353,7 +344,9 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (layer_allowed(IN, F_COMPLETED_STEP, "fmi3CompletedIntegratorStep")) return fmi3Error;
+    if (layer_completed_step(IN, "fmi3CompletedIntegratorStep", enterEventMode,
+                             terminateSimulation))
+        return fmi3Error;
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
     return fmi3OK;
@@ -382,27 +375,15 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t n) {
-    if (layer_allowed(IN, F_GET_NOMINALS, "fmi3GetNominalsOfContinuousStates"))
-        return fmi3Error;
-    if (n != N_STATES) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetNominalsOfContinuousStates: %zu values for "
-                  "%d states", n, N_STATES);
-        return fmi3Error;
-    }
-    for (size_t i = 0; i < n; i++) nominals[i] = 1.0;
-    return fmi3OK;
+    return ST(layer_get_nominals(IN, "fmi3GetNominalsOfContinuousStates", nominals, n));
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
-    (void)instance;
-    *n = N_EVENT_INDICATORS;
-    return fmi3OK;
+    return ST(layer_get_count(IN, "fmi3GetNumberOfEventIndicators", n, N_EVENT_INDICATORS));
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
-    (void)instance;
-    *n = N_STATES;
-    return fmi3OK;
+    return ST(layer_get_count(IN, "fmi3GetNumberOfContinuousStates", n, N_STATES));
 }
 
 /* ---------------------------------------------------------------- Co-Simulation */
@@ -414,7 +395,7 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
                                     size_t n, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues) {
     (void)vr; (void)orders; (void)values; (void)nValues;
-    if (n == 0) return fmi3OK;
+    if (!IN || n == 0) return IN ? fmi3OK : fmi3Error;
     return unsupported(instance, "fmi3GetOutputDerivatives (maxOutputDerivativeOrder = 0)");
 }
 
@@ -424,14 +405,20 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     (void)noSetFMUStatePriorToCurrentPoint;
+    static const char *F = "fmi3DoStep";
     int terminal = 0;
+    if (IN && (layer_null(IN, eventHandlingNeeded, F, "eventHandlingNeeded")
+               || layer_null(IN, terminateSimulation, F, "terminateSimulation")
+               || layer_null(IN, earlyReturn, F, "earlyReturn")
+               || layer_null(IN, lastSuccessfulTime, F, "lastSuccessfulTime")))
+        return fmi3Error;
     Status st = layer_do_step(IN, currentCommunicationPoint, communicationStepSize,
                               &terminal);
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = terminal ? fmi3True : fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
     if (lastSuccessfulTime && IN) *lastSuccessfulTime = IN->s.last_successful_time;
-    if (terminal && IN->early_return_allowed) {
+    if (terminal && IN && IN->early_return_allowed) {
         /* the step returns early at the event: OK, the outputs belong to the event time */
         if (earlyReturn) *earlyReturn = fmi3True;
         return fmi3OK;

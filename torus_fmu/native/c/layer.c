@@ -142,7 +142,14 @@ Status layer_allowed(Instance *in, FmiFunction f, const char *function) {
     return S_ERROR;
 }
 
-Status layer_set_debug_logging(Instance *in, int on, size_t n, const char *const cats[]) {
+Status layer_set_debug_logging(Instance *in, const char *function, int on, size_t n,
+                               const char *const cats[]) {
+    if (layer_allowed(in, F_DEBUG_LOGGING, function)) return S_ERROR;
+    on = on != 0;
+    if (n > 0 && !cats) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: %zu categories but a NULL array", function, n);
+        return S_ERROR;
+    }
     in->logging_on = on;
     if (n == 0) {
         for (int i = 0; i < LOG_N; i++) in->categories[i] = on;
@@ -157,8 +164,9 @@ Status layer_set_debug_logging(Instance *in, int on, size_t n, const char *const
             }
         }
         if (!found) {
-            layer_log(in, S_ERROR, LOG_ERROR, "SetDebugLogging: unknown log category \"%s\" "
-                      "(see LogCategories in modelDescription.xml)", cats[k] ? cats[k] : "");
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: unknown log category \"%.100s\" (see "
+                      "LogCategories in modelDescription.xml)", function,
+                      cats[k] ? cats[k] : "(null)");
             return S_ERROR;
         }
     }
@@ -184,14 +192,23 @@ Instance *layer_new(const char *name, const char *token, const char *resources, 
     in->env = env;
     in->logger = logger;
     in->emit = emit;
-    in->logging_on = logging_on;
-    for (int i = 0; i < LOG_N; i++) in->categories[i] = logging_on;
+    in->logging_on = logging_on != 0;
+    for (int i = 0; i < LOG_N; i++) in->categories[i] = in->logging_on;
     if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
         layer_log(in, S_ERROR, LOG_ERROR, "Instantiate: wrong GUID/instantiation token \"%s\" "
                   "(this binary is %s)", token ? token : "(null)", INSTANTIATION_TOKEN);
         layer_free(in);
         return NULL;
     }
+#if MODEL_NEEDS_RESOURCES
+    if (!resources) {
+        layer_log(in, S_ERROR, LOG_ERROR, "Instantiate: no usable resource location (FMI 2.0: "
+                  "a file: URI, FMI 3.0: a directory path); this FMU reads its resources/ "
+                  "folder (%s)", MODEL_RESOURCE_FILE);
+        layer_free(in);
+        return NULL;
+    }
+#endif
     layer_reset(in);
     return in;
 }
@@ -321,7 +338,10 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
 
 /* Booleans pass through the variables' doubles (0.0 / 1.0), in chunks on the stack */
 static int flag_at(const void *values, size_t i, size_t width) {
-    return width == sizeof(int) ? ((const int *)values)[i] != 0 : ((const bool *)values)[i];
+    /* an fmi3Boolean is read as its byte: a byte other than 0 or 1 is true, not undefined
+     * behaviour (a bool holding 2 is a trap representation) */
+    return width == sizeof(int) ? ((const int *)values)[i] != 0
+                                : ((const unsigned char *)values)[i] != 0;
 }
 
 static void put_flag(void *values, size_t i, size_t width, int flag) {
@@ -439,6 +459,11 @@ Status layer_do_step(Instance *in, double t, double h, int *terminal) {
         return S_ERROR;
     }
     double t_end = t + h;
+    if (!isfinite(t_end)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep at t = %.17g s: the end time t + h = %g is "
+                  "not finite; step refused, state kept", t, t_end);
+        return S_ERROR;
+    }
     Status st = model_do_step(in, t_last, t_end);
     in->s.outputs_dirty = 1;
     if (st == S_OK || st == S_WARNING) {
@@ -460,33 +485,145 @@ Status layer_do_step(Instance *in, double t, double h, int *terminal) {
 }
 
 /* ---------------------------------------------------------------- FMU states */
+/* A state handle is a StateBlob: a tag (which FMU binary, which interface, how big) and
+ * the FmuState. Handles and serialized bytes are untrusted: a handle whose tag is not this
+ * FMU's (another FMU's, the other interface's, a forged one) is refused before anything
+ * is read beyond its tag, and every state is validated field by field (layer_state_problem
+ * and the model's model_state_problem) before it replaces the instance's; a refused state
+ * leaves the instance as it was. Serialized: a header (magic, layout version, size, token,
+ * interface, an FNV-1a checksum of the state bytes) and the FmuState. */
+#define TAG_MAGIC 0x474154534f524f54ULL /* "TOROSTAG" */
+typedef struct {
+    unsigned long long magic, token;   /* token: FNV-1a of INSTANTIATION_TOKEN */
+    unsigned fmi_version, model_exchange, size, reserved;
+} StateTag;
+
+typedef struct {
+    StateTag tag;
+    FmuState s;
+} StateBlob;
+
 #define STATE_MAGIC "TORUSFMU"
+#define STATE_LAYOUT 2
 typedef struct {
     char magic[8];
     unsigned version, size;
     char token[64];
+    unsigned fmi_version, model_exchange;
+    unsigned long long checksum;       /* FNV-1a 64 of the FmuState bytes that follow */
 } StateHeader;
 
+static unsigned long long fnv1a(const void *data, size_t n) {
+    const unsigned char *p = data;
+    unsigned long long h = 0xcbf29ce484222325ULL;
+    for (size_t i = 0; i < n; i++) h = (h ^ p[i]) * 0x100000001b3ULL;
+    return h;
+}
+
+static StateTag own_tag(const Instance *in) {
+    StateTag t = {TAG_MAGIC, fnv1a(INSTANTIATION_TOKEN, strlen(INSTANTIATION_TOKEN)),
+                  (unsigned)in->fmi_version, (unsigned)in->model_exchange,
+                  (unsigned)sizeof(FmuState), 0};
+    return t;
+}
+
+/* the handle as this instance's state, or NULL (logged) when it is not one */
+static StateBlob *own_state(Instance *in, const void *state, const char *function) {
+    StateTag t = own_tag(in);
+    const StateBlob *b = state;
+    if (!b || memcmp(&b->tag, &t, sizeof t) != 0) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: %s is not a state of this FMU (%s, %s)",
+                  function, b ? "the FMU state" : "a NULL FMU state", MODEL_NAME,
+                  in->model_exchange ? "Model Exchange" : "Co-Simulation");
+        return NULL;
+    }
+    return (StateBlob *)b;
+}
+
+#define STATE_PHASES_CS (P_INSTANTIATED | P_INIT | P_STEP | P_STEP_FAILED | P_TERMINATED \
+                         | P_ERROR)
+#define STATE_PHASES_ME (P_INSTANTIATED | P_INIT | P_EVENT | P_CONT | P_TERMINATED | P_ERROR)
+
+static int is_flag(int x) { return x == 0 || x == 1; }
+
+/* NULL when variable vr may hold x (the checks of a set call), else why not */
+static const char *out_of_range(const VarInfo *v, double x) {
+    if (v->type == T_BOOLEAN) return x == 0.0 || x == 1.0 ? NULL : "a Boolean not 0 or 1";
+    if (!isfinite(x)) return "not finite";
+    int bad = (v->has_lo && (v->lo_open ? !(x > v->lo) : !(x >= v->lo)))
+        || (v->has_hi && (v->hi_open ? !(x < v->hi) : !(x <= v->hi)));
+    return bad ? v->check_message : NULL;
+}
+
+const char *layer_state_problem(const Instance *in, const FmuState *s, char *buf,
+                                size_t len) {
+    unsigned p = s->phase, phases = in->model_exchange ? STATE_PHASES_ME : STATE_PHASES_CS;
+    if (!(p & phases) || (p & (p - 1))) {
+        snprintf(buf, len, "phase %#x is not a phase of this interface", p);
+        return buf;
+    }
+    if (!is_flag(s->outputs_dirty) || !is_flag(s->tolerance_defined)
+        || !is_flag(s->terminated)) {
+        snprintf(buf, len, "a flag is neither 0 nor 1");
+        return buf;
+    }
+    if (!isfinite(s->time) || !isfinite(s->last_successful_time)
+        || (s->tolerance_defined && !(s->tolerance > 0.0 && s->tolerance < 1.0))) {
+        snprintf(buf, len, "time %g, last successful time %g or tolerance %g out of range",
+                 s->time, s->last_successful_time, s->tolerance);
+        return buf;
+    }
+    int n = 0;
+    for (int i = 0; i < N_VARS; i++) {
+        const VarInfo *v = &VARS[i];
+        const char *why = v->kind == KIND_PARAMETER || v->kind == KIND_INPUT
+            || v->kind == KIND_STATE ? out_of_range(v, s->v[i]) : NULL;
+        if (why) {
+            char r[32];
+            snprintf(buf, len, "%s = %s: %s", v->name, py_repr(s->v[i], r), why);
+            return buf;
+        }
+        if (s->refused[i] > 1) {
+            snprintf(buf, len, "the refusal flag of %s is %u", v->name, s->refused[i]);
+            return buf;
+        }
+        n += s->refused[i];
+    }
+    if (n != s->n_refused) {
+        snprintf(buf, len, "%d refusal flags set, %d counted", n, s->n_refused);
+        return buf;
+    }
+    return model_state_problem(in, s, buf, len);
+}
+
 Status layer_get_state(Instance *in, void **state) {
-    if (layer_allowed(in, F_GET_STATE, "GetFMUstate")) return S_ERROR;
-    if (!state) return S_ERROR;
-    if (!*state) *state = malloc(sizeof(FmuState));
-    if (!*state) {
-        layer_log(in, S_ERROR, LOG_ERROR, "GetFMUstate: out of memory");
+    if (layer_allowed(in, F_GET_STATE, "GetFMUState")) return S_ERROR;
+    if (!state) {
+        layer_log(in, S_ERROR, LOG_ERROR, "GetFMUState: NULL pointer to the FMU state");
         return S_ERROR;
     }
-    memcpy(*state, &in->s, sizeof(FmuState));
+    StateBlob *b = *state ? own_state(in, *state, "GetFMUState") : malloc(sizeof *b);
+    if (!b) {
+        if (!*state) layer_log(in, S_ERROR, LOG_ERROR, "GetFMUState: out of memory");
+        return S_ERROR;
+    }
+    b->tag = own_tag(in);
+    memcpy(&b->s, &in->s, sizeof(FmuState));
+    *state = b;
     return S_OK;
 }
 
-Status layer_set_state(Instance *in, const void *state) {
-    if (layer_allowed(in, F_SET_STATE, "SetFMUstate")) return S_ERROR;
-    if (!state) {
-        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUstate: NULL state");
+/* replace the instance's state by s (validated); S_ERROR (logged) leaves it as it was */
+static Status restore(Instance *in, const FmuState *s, const char *function) {
+    char why[256];
+    if (layer_state_problem(in, s, why, sizeof why)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: invalid FMU state (%s); refused, the instance "
+                  "is unchanged", function, why);
         return S_ERROR;
     }
     FmuState saved = in->s;
-    memcpy(&in->s, state, sizeof(FmuState));
+    memcpy(&in->s, s, sizeof(FmuState));
+    in->s.outputs_dirty = 1;  /* the calculated outputs are recomputed from the state */
     if (model_restored(in) >= S_ERROR) {
         in->s = saved;
         model_restored(in);
@@ -495,54 +632,103 @@ Status layer_set_state(Instance *in, const void *state) {
     return S_OK;
 }
 
+Status layer_set_state(Instance *in, const void *state) {
+    if (layer_allowed(in, F_SET_STATE, "SetFMUState")) return S_ERROR;
+    const StateBlob *b = own_state(in, state, "SetFMUState");
+    return b ? restore(in, &b->s, "SetFMUState") : S_ERROR;
+}
+
 Status layer_free_state(Instance *in, void **state) {
-    (void)in;
-    if (state && *state) {
-        free(*state);
-        *state = NULL;
-    }
+    if (!state || !*state) return S_OK;  /* nothing to free (as the standards allow) */
+    StateBlob *b = own_state(in, *state, "FreeFMUState");
+    if (!b) return S_ERROR;
+    b->tag.magic = 0;  /* a freed handle given again is refused by its tag (when intact) */
+    free(b);
+    *state = NULL;
     return S_OK;
 }
 
 size_t layer_serialized_size(void) { return sizeof(StateHeader) + sizeof(FmuState); }
 
+Status layer_serialized_size_of(Instance *in, const void *state, size_t *size) {
+    if (layer_allowed(in, F_GET_STATE, "SerializedFMUStateSize")) return S_ERROR;
+    if (!size) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SerializedFMUStateSize: NULL size pointer");
+        return S_ERROR;
+    }
+    if (!own_state(in, state, "SerializedFMUStateSize")) return S_ERROR;
+    *size = layer_serialized_size();
+    return S_OK;
+}
+
 Status layer_serialize(Instance *in, const void *state, char *buf, size_t size) {
-    if (!state || !buf || size < layer_serialized_size()) {
-        layer_log(in, S_ERROR, LOG_ERROR, "SerializeFMUstate: NULL state or buffer, or the "
-                  "buffer is shorter than SerializedFMUstateSize (%zu bytes)",
-                  layer_serialized_size());
+    if (layer_allowed(in, F_GET_STATE, "SerializeFMUState")) return S_ERROR;
+    const StateBlob *b = own_state(in, state, "SerializeFMUState");
+    if (!b) return S_ERROR;
+    if (!buf || size < layer_serialized_size()) {
+        layer_log(in, S_ERROR, LOG_ERROR, "SerializeFMUState: NULL buffer, or the buffer is "
+                  "shorter than SerializedFMUStateSize (%zu bytes)", layer_serialized_size());
         return S_ERROR;
     }
     StateHeader h;
     memset(&h, 0, sizeof h);
     memcpy(h.magic, STATE_MAGIC, 8);
-    h.version = 1;
+    h.version = STATE_LAYOUT;
     h.size = (unsigned)sizeof(FmuState);
     strncpy(h.token, INSTANTIATION_TOKEN, sizeof h.token - 1);
+    h.fmi_version = (unsigned)in->fmi_version;
+    h.model_exchange = (unsigned)in->model_exchange;
+    h.checksum = fnv1a(&b->s, sizeof(FmuState));
     memcpy(buf, &h, sizeof h);
-    memcpy(buf + sizeof h, state, sizeof(FmuState));
+    memcpy(buf + sizeof h, &b->s, sizeof(FmuState));
     return S_OK;
 }
 
 Status layer_deserialize(Instance *in, const char *buf, size_t size, void **state) {
     StateHeader h;
+    if (layer_allowed(in, F_GET_STATE, "DeserializeFMUState")) return S_ERROR;
     if (!buf || !state || size != layer_serialized_size()) {
-        layer_log(in, S_ERROR, LOG_ERROR, "DeSerializeFMUstate: %zu bytes given, a state of "
-                  "this FMU has %zu", size, layer_serialized_size());
+        layer_log(in, S_ERROR, LOG_ERROR, "DeserializeFMUState: %zu bytes given%s, a state of "
+                  "this FMU has %zu", size, buf && state ? "" : " (or a NULL pointer)",
+                  layer_serialized_size());
         return S_ERROR;
     }
     memcpy(&h, buf, sizeof h);
-    if (memcmp(h.magic, STATE_MAGIC, 8) != 0 || h.version != 1
-        || h.size != sizeof(FmuState)
-        || strncmp(h.token, INSTANTIATION_TOKEN, sizeof h.token - 1) != 0) {
-        layer_log(in, S_ERROR, LOG_ERROR, "DeSerializeFMUstate: not a serialized state of this "
-                  "FMU (%s)", INSTANTIATION_TOKEN);
+    if (memcmp(h.magic, STATE_MAGIC, 8) != 0 || h.version != STATE_LAYOUT
+        || h.size != sizeof(FmuState) || h.token[sizeof h.token - 1] != 0
+        || strcmp(h.token, INSTANTIATION_TOKEN) != 0
+        || h.fmi_version != (unsigned)in->fmi_version
+        || h.model_exchange != (unsigned)in->model_exchange) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DeserializeFMUState: not a serialized state of this "
+                  "FMU (%s %s, %s)", MODEL_NAME, INSTANTIATION_TOKEN,
+                  in->model_exchange ? "Model Exchange" : "Co-Simulation");
         return S_ERROR;
     }
-    FmuState *s = *state ? *state : malloc(sizeof(FmuState));
-    if (!s) return S_ERROR;
+    FmuState *s = malloc(sizeof *s);
+    if (!s) {
+        layer_log(in, S_ERROR, LOG_ERROR, "DeserializeFMUState: out of memory");
+        return S_ERROR;
+    }
     memcpy(s, buf + sizeof h, sizeof(FmuState));
-    *state = s;
+    char why[256];
+    const char *problem = fnv1a(s, sizeof *s) != h.checksum ? "the checksum does not match "
+        "(the bytes were changed or cut)" : layer_state_problem(in, s, why, sizeof why);
+    if (problem) {
+        free(s);
+        layer_log(in, S_ERROR, LOG_ERROR, "DeserializeFMUState: invalid FMU state (%s); "
+                  "refused", problem);
+        return S_ERROR;
+    }
+    StateBlob *b = *state ? own_state(in, *state, "DeserializeFMUState") : malloc(sizeof *b);
+    if (!b) {
+        free(s);
+        if (!*state) layer_log(in, S_ERROR, LOG_ERROR, "DeserializeFMUState: out of memory");
+        return S_ERROR;
+    }
+    b->tag = own_tag(in);
+    memcpy(&b->s, s, sizeof *s);
+    free(s);
+    *state = b;
     return S_OK;
 }
 
@@ -611,9 +797,64 @@ Status layer_get_indicators(Instance *in, double z[], size_t n) {
     return S_OK;
 }
 
-Status layer_event_update(Instance *in, int *terminate) {
+Status layer_event_update(Instance *in, const char *function, int *terminate) {
+    *terminate = 0;
+    if (layer_allowed(in, F_NEW_DISCRETE, function)) return S_ERROR;
     Status st = model_event(in, terminate);
     if (*terminate) in->s.terminated = 1;
     in->s.outputs_dirty = 1;
     return st;
+}
+
+/* ---------------------------------------------------------------- the FMI wrappers' shapes */
+int layer_null(Instance *in, const void *p, const char *function, const char *what) {
+    if (p) return 0;
+    layer_log(in, S_ERROR, LOG_ERROR, "%s: %s is NULL", function, what);
+    return 1;
+}
+
+Status layer_no_variables(Instance *in, size_t n, const char *function) {
+    if (!in) return S_ERROR;
+    if (n == 0) return S_OK;
+    layer_log(in, S_ERROR, LOG_ERROR, "%s: this FMU has no variables of that type", function);
+    return S_ERROR;
+}
+
+Status layer_unsupported(Instance *in, const char *function, const char *why) {
+    layer_log(in, S_ERROR, LOG_ERROR, "%s: %s", function, why);
+    return S_ERROR;
+}
+
+Status layer_enter_phase(Instance *in, FmiFunction f, const char *function, unsigned phase) {
+    if (layer_allowed(in, f, function)) return S_ERROR;
+    in->s.phase = phase;
+    return S_OK;
+}
+
+Status layer_reset_call(Instance *in, const char *function) {
+    if (layer_allowed(in, F_RESET, function)) return S_ERROR;
+    layer_reset(in);
+    return S_OK;
+}
+
+Status layer_completed_step(Instance *in, const char *function, const void *enter_event,
+                            const void *terminate) {
+    if (layer_allowed(in, F_COMPLETED_STEP, function)) return S_ERROR;
+    if (layer_null(in, enter_event, function, "enterEventMode")
+        || layer_null(in, terminate, function, "terminateSimulation"))
+        return S_ERROR;
+    return S_OK;
+}
+
+Status layer_get_nominals(Instance *in, const char *function, double x[], size_t n) {
+    if (layer_allowed(in, F_GET_NOMINALS, function)) return S_ERROR;
+    if (check_n(in, x, n, N_STATES, function)) return S_ERROR;
+    for (size_t i = 0; i < n; i++) x[i] = 1.0;
+    return S_OK;
+}
+
+Status layer_get_count(Instance *in, const char *function, size_t *out, size_t value) {
+    if (!in || layer_null(in, out, function, "the count pointer")) return S_ERROR;
+    *out = value;
+    return S_OK;
 }

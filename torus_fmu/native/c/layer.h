@@ -11,6 +11,10 @@
 #include "config.h"
 #include "model.h"
 
+#ifndef MODEL_NEEDS_RESOURCES
+#define MODEL_NEEDS_RESOURCES 0   /* model.h: 1 when Instantiate needs the resources folder */
+#endif
+
 /* FMI statuses; S_REFUSED (model_do_step only): refused up front, state and phase kept */
 typedef enum { S_OK = 0, S_WARNING = 1, S_DISCARD = 2, S_ERROR = 3, S_FATAL = 4, S_REFUSED = 10
 } Status;
@@ -109,7 +113,8 @@ void layer_log(Instance *in, Status status, int category, const char *fmt, ...)
 const char *py_repr(double x, char buf[32]);
 /* check that `function` may be called now; logs and returns S_ERROR otherwise */
 Status layer_allowed(Instance *in, FmiFunction f, const char *function);
-Status layer_set_debug_logging(Instance *in, int on, size_t n, const char *const cats[]);
+Status layer_set_debug_logging(Instance *in, const char *function, int on, size_t n,
+                               const char *const cats[]);
 void layer_reset(Instance *in);
 /* Get/Set of the variables of one FMI type (T_REAL, T_BOOLEAN), values as doubles;
  * `function` names the FMI call in messages */
@@ -135,15 +140,28 @@ Status layer_get_state(Instance *in, void **state);
 Status layer_set_state(Instance *in, const void *state);
 Status layer_free_state(Instance *in, void **state);
 size_t layer_serialized_size(void);
+Status layer_serialized_size_of(Instance *in, const void *state, size_t *size);
 Status layer_serialize(Instance *in, const void *state, char *buf, size_t size);
 Status layer_deserialize(Instance *in, const char *buf, size_t size, void **state);
+/* NULL when s is a state this instance could have produced, else why not (in buf) */
+const char *layer_state_problem(const Instance *in, const FmuState *s, char *buf, size_t len);
 /* ME */
 Status layer_set_time(Instance *in, double t);
 Status layer_set_states(Instance *in, const double x[], size_t n);
 Status layer_get_states(Instance *in, double x[], size_t n);
 Status layer_get_derivatives(Instance *in, double dx[], size_t n);
 Status layer_get_indicators(Instance *in, double z[], size_t n);
-Status layer_event_update(Instance *in, int *terminate);
+Status layer_event_update(Instance *in, const char *function, int *terminate);
+/* the shapes the FMI 2.0 and 3.0 wrappers share (`function` names the call in messages) */
+int layer_null(Instance *in, const void *p, const char *function, const char *what);
+Status layer_no_variables(Instance *in, size_t n, const char *function);
+Status layer_unsupported(Instance *in, const char *function, const char *why);
+Status layer_enter_phase(Instance *in, FmiFunction f, const char *function, unsigned phase);
+Status layer_reset_call(Instance *in, const char *function);
+Status layer_completed_step(Instance *in, const char *function, const void *enter_event,
+                            const void *terminate);
+Status layer_get_nominals(Instance *in, const char *function, double x[], size_t n);
+Status layer_get_count(Instance *in, const char *function, size_t *out, size_t value);
 
 /* ---------------------------------------------------------------- model.c */
 /* model data after the start values are set (fmi*Instantiate, fmi*Reset) */
@@ -161,6 +179,10 @@ Status model_do_step(Instance *in, double t0, double t1);
 void model_free(Instance *in);
 /* after an FMU state was restored: rebuild the cache for its parameters */
 Status model_restored(Instance *in);
+/* the model's part of validating an FMU state before it is restored (layer_state_problem
+ * checked the layer's fields and the parameters' and inputs' ranges): NULL, or why the
+ * state is not one this FMU could have produced (written to buf) */
+const char *model_state_problem(const Instance *in, const FmuState *s, char *buf, size_t len);
 /* ME (N_STATES continuous states, N_EVENT_INDICATORS indicators) */
 void model_get_states(Instance *in, double x[]);
 void model_set_states(Instance *in, const double x[]);

@@ -2,6 +2,7 @@
  * that is also the one output, dx/dt = u - x (exact step in Co-Simulation). It measures
  * the cost floor of a native FMU of this project in `torus-fmu bench`. */
 #include <math.h>
+#include <string.h>
 
 #include "layer.h"
 
@@ -18,6 +19,11 @@ Status model_do_step(Instance *in, double t0, double t1) {
 }
 
 Status model_restored(Instance *in) { (void)in; return S_OK; }
+const char *model_state_problem(const Instance *in, const FmuState *s, char *buf,
+                                size_t len) {
+    (void)in; (void)len;
+    return isfinite(s->v[VR_x]) ? NULL : strcpy(buf, "x is not finite");
+}
 void model_get_states(Instance *in, double x[]) { x[0] = in->s.v[VR_x]; }
 void model_set_states(Instance *in, const double x[]) { in->s.v[VR_x] = x[0]; }
 void model_derivatives(Instance *in, double dx[]) { dx[0] = in->s.v[VR_u] - in->s.v[VR_x]; }

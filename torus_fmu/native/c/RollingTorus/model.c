@@ -20,7 +20,8 @@
 
 #include "layer.h"
 
-#define MAX_STEPS ((long)MAX_STEPS_PER_DOSTEP)  /* most internal steps of one DoStep */
+#define MAX_STEPS ((long)MAX_STEPS_PER_DOSTEP)  /* longest DoStep: this many max_steps */
+#define MAX_RHS ((long)MAX_RHS_PER_DOSTEP)      /* the work budget: right-hand sides */
 #define SCREEN2 (1e6 * 1e6)
 
 static const unsigned STATE_VR[8] = {VR_phi, VR_theta, VR_psi, VR_x, VR_y,
@@ -167,7 +168,7 @@ Status model_initialize(Instance *in) {
     if (!in->model_exchange) {
         double args[2] = {V(tau_drive), V(tau_steer)};
         stepper_init(&in->s.m.st, t, in->s.time, y, args, rt, rt * 1e-2, V(max_step),
-                     V(phi_max), MAX_STEPS);
+                     V(phi_max), MAX_RHS);
         in->s.m.ready = 1;
     }
     in->s.m.slipping = 0;
@@ -232,9 +233,10 @@ Status model_do_step(Instance *in, double t0, double t1) {
     }
     Stepper saved = *st;
     double args[2] = {V(tau_drive), V(tau_steer)};
-    int warned = in->s.m.slipping;
+    int warned = in->s.m.slipping, slipping0 = in->s.m.slipping;
     Monitor mon = monitor(in);
     st->work = 0;
+    st->budget = MAX_RHS;
     if (args[0] != st->sv.args[0] || args[1] != st->sv.args[1]) {
         /* RollingTorus._monitor_jump: new inputs may start or end an episode at once (the
          * solver restarts with them here; its first derivative is the one to check) */
@@ -248,8 +250,17 @@ Status model_do_step(Instance *in, double t0, double t1) {
             mon.slipping = in->s.m.slipping;
         }
     }
-    int code = stepper_advance(st, t, t1, args, &mon);
+    int code = stepper_advance(st, t, t1, args, &mon), switched = 0;
+    double t_switch = 0.0;
     while (code == ST_EVENT_MONITOR && (mon.slipping || V(slip_ends_run) == 0.0)) {
+        if (switched && st->t_comm == t_switch) {
+            /* the opposite switch at the very time of the last one: the contact forces
+             * jump across both thresholds within a time ulp (RollingTorus._ZERO_EPISODE) */
+            code = ST_FAIL_ZERO_EPISODE;
+            break;
+        }
+        switched = 1;
+        t_switch = st->t_comm;
         monitor_switch(in, t, st->t_comm, st->y_comm);  /* warn, then go on to t1 */
         mon.slipping = in->s.m.slipping;
         code = stepper_advance(st, t, t1, args, &mon);
@@ -257,10 +268,18 @@ Status model_do_step(Instance *in, double t0, double t1) {
     warned = !warned && in->s.m.slipping;  /* an episode started in this step */
     if (code < 0) {
         *st = saved;
-        char why[128];
+        in->s.m.slipping = slipping0;  /* (a switch logged in this failed step is undone) */
+        char why[256], r[32];
         if (code == ST_FAIL_BUDGET)
-            snprintf(why, sizeof why, "more than %ld internal integration steps in one "
-                     "communication step", MAX_STEPS);
+            snprintf(why, sizeof why, "more than %ld right-hand sides in one communication "
+                     "step (the work budget)", MAX_RHS);
+        else if (code == ST_FAIL_ZERO_EPISODE)
+            snprintf(why, sizeof why, "the validity monitor switched back at once at t = %s s "
+                     "(the contact forces jump within a time ulp: the motion is too violent to "
+                     "integrate)", py_repr(t_switch, r));
+        else if (code == ST_FAIL_DOMAIN)
+            snprintf(why, sizeof why, "the motion left the model's domain (an event function "
+                     "is not a number)");
         else
             snprintf(why, sizeof why, "the step size underflowed (the motion is too violent to "
                      "integrate)");
@@ -317,6 +336,28 @@ Status model_restored(Instance *in) {
         return S_ERROR;
     }
     return S_OK;
+}
+
+const char *model_state_problem(const Instance *in, const FmuState *s, char *buf,
+                                size_t len) {
+    const ModelData *m = &s->m;
+    const double *v = s->v;
+    if ((m->ready != 0 && m->ready != 1) || (m->check_all != 0 && m->check_all != 1)
+        || (m->slipping != 0 && m->slipping != 1))
+        return strcpy(buf, "a flag of the model is neither 0 nor 1");
+    for (int i = 0; i < 8; i++)
+        if (!isfinite(v[STATE_VR[i]])) return strcpy(buf, "a state is not finite");
+    int running = (s->phase & (P_STEP | P_STEP_FAILED)) != 0;
+    if (in->model_exchange ? m->ready : (running && !m->ready)
+        || (m->ready && (s->phase & (P_INSTANTIATED | P_INIT))))
+        return strcpy(buf, "the integrator's flag does not fit the phase");
+    if (!m->ready) return NULL;
+    double rt = s->tolerance_defined ? s->tolerance : v[VR_tolerance];
+    const char *why = stepper_problem(&m->st, rt, rt * 1e-2, v[VR_max_step], v[VR_phi_max],
+                                      MAX_RHS);
+    if (!why && m->st.t_comm != s->time) why = "the integrator's time is not the FMU's";
+    if (why) snprintf(buf, len, "%s", why);
+    return why ? buf : NULL;
 }
 
 /* ---------------------------------------------------------------- Model Exchange */

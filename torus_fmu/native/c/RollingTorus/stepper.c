@@ -59,12 +59,16 @@ typedef struct {
     const Torus *t;
     Stepper *st;
     const Monitor *mon;
+    int budgeted;              /* inside stepper_advance: the work budget may longjmp */
     jmp_buf jb;
 } Ctx;
 
 static double ulp(double x) { return nextafter(x, INFINITY) - x; }
 
+/* every right-hand side of the model goes through here: it counts the work of one
+ * advance (RollingTorus's counted rhs), event location and rejected steps included */
 static void fun(Ctx *c, const double *y, const double *args, double *f) {
+    if (++c->st->work > c->st->budget && c->budgeted) longjmp(c->jb, ST_FAIL_BUDGET);
     torus_rhs(c->t, y, args[0], args[1], f);
 }
 
@@ -94,13 +98,9 @@ double stepper_g_monitor(const Torus *t, const Monitor *mon, const double *y,
     return stepper_monitor_margin(mon, hypot(fc[0], fc[1]), fc[2]);
 }
 
-/* event i at (y, f); the fall event counts the work of an advance (RollingTorus g_fall) */
+/* event i at (y, f) */
 static double g_event(Ctx *c, int i, const double *y, const double *f) {
-    if (i == 0) {
-        Stepper *st = c->st;
-        if (++st->work > st->budget) longjmp(c->jb, ST_FAIL_BUDGET);
-        return stepper_g_fall(st, y);
-    }
+    if (i == 0) return stepper_g_fall(c->st, y);
     if (i == 1) return stepper_g_contact(c->t, y, f);
     return stepper_g_monitor(c->t, c->mon, y, f);
 }
@@ -425,7 +425,10 @@ static int advance_dopri(Ctx *c, double t_end, const double *args, int allow_loo
         g_all(c, sv->y, sv->f, g_all_new);
         for (int e = 0; e < NEV; e++) {
             double g_new = g_all_new[e];
-            if ((g_old[e] > 0.0) != (g_new > 0.0) || g_new != g_new) {
+            /* a NaN event function: the state or its derivative is not finite (the motion
+             * left the model's domain; Stepper._advance_dopri raises the same) */
+            if (g_new != g_new) longjmp(c->jb, ST_FAIL_DOMAIN);
+            if ((g_old[e] > 0.0) != (g_new > 0.0)) {
                 double te = locate(c, e, g_old[e], sv->t_old, sv->t);
                 st->pend = 1;
                 st->pend_i = e;
@@ -497,6 +500,7 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
     c.t = t;
     c.st = st;
     c.mon = NULL;
+    c.budgeted = 0;
     st->phi_max = phi_max;
     st->budget = budget;
     st->sv.rtol = rtol; st->sv.atol = atol; st->sv.h_max = h_max;
@@ -513,6 +517,7 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
     c.t = t;
     c.st = st;
     c.mon = NULL;
+    c.budgeted = 0;
     st->sv.h = 0.0;
     dp_restart(&c, &st->sv, t0, y0, args, NULL);
     st->ex.h = 0.0;
@@ -528,6 +533,7 @@ const double *stepper_set_inputs(Stepper *st, const Torus *t, const double *args
     c.t = t;
     c.st = st;
     c.mon = NULL;
+    c.budgeted = 0;
     set_inputs(&c, args);  /* (evaluates only the right-hand side: no longjmp) */
     return st->sv.f;
 }
@@ -538,10 +544,48 @@ int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *arg
     c.t = t;
     c.st = st;
     c.mon = mon;
+    c.budgeted = 1;
     int code = setjmp(c.jb);
     if (code != 0) return code;
     double span = t_end - st->t_comm;
     if (!st->pend && span >= LONG_INTERVAL && span > 2.0 * st->sv.h)
         return advance_long(&c, t_end, args);
     return advance_dopri(&c, t_end, args, 1);
+}
+
+static int all_finite(const double *x, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+const char *stepper_problem(const Stepper *st, double rtol, double atol, double h_max,
+                            double phi_max, long budget) {
+    const Dopri *d = &st->sv;
+    const Extrap *e = &st->ex;
+    if (d->rtol != rtol || d->atol != atol || d->h_max != h_max || e->rtol != rtol
+        || e->atol != atol || e->h_max != h_max || st->phi_max != phi_max
+        || st->budget != budget)
+        return "the integrator's settings are not the parameters'";
+    if (!all_finite(&d->t, 1) || !all_finite(d->y, SN) || !all_finite(d->f, SN)
+        || !(d->h >= 0.0 && d->h < INFINITY) || !all_finite(&d->t_old, 1)
+        || !all_finite(d->y_old, SN) || !(d->h_used >= 0.0 && d->h_used < INFINITY)
+        || !all_finite(d->args, 2) || !(e->h >= 0.0 && e->h < INFINITY)
+        || !all_finite(&st->t_comm, 1) || !all_finite(st->y_comm, SN)
+        || (d->has_K && !all_finite(&d->K[0][0], 7 * SN))
+        || (d->has_Q && !all_finite(&d->Q[0][0], 4 * SN))
+        || (st->pend && (!all_finite(&st->pend_t, 1) || !all_finite(st->pend_y, SN))))
+        return "a number of the integrator's state is not finite (or a step size < 0)";
+    if ((d->has_K != 0 && d->has_K != 1) || (d->has_Q != 0 && d->has_Q != 1)
+        || (d->has_Q && !d->has_K) || (st->lookahead != 0 && st->lookahead != 1)
+        || (st->inputs_changed != 0 && st->inputs_changed != 1)
+        || (st->pend != 0 && st->pend != 1) || (st->pend && (st->pend_i < 0
+                                                             || st->pend_i >= NEV)))
+        return "a flag of the integrator's state is out of its set";
+    if (d->n_steps < 0 || d->n_rejected < 0 || d->n_evals < 0 || e->n_steps < 0
+        || e->n_rejected < 0 || e->n_evals < 0 || st->work < 0)
+        return "a counter of the integrator's state is negative";
+    if (d->t_old > d->t || st->t_comm > d->t)
+        return "the integrator's times are out of order";
+    return NULL;
 }

@@ -45,7 +45,7 @@ typedef struct {
     int pend, pend_i;          /* an event located beyond the last communication point */
     double pend_t, pend_y[SN];
     double phi_max;            /* fall event: |phi| reaching it */
-    long work, budget;         /* event-function evaluations of one advance (step budget) */
+    long work, budget;         /* right-hand sides of one DoStep (every one: the work budget) */
 } Stepper;
 
 /* advance() results */
@@ -55,6 +55,8 @@ typedef struct {
 #define ST_EVENT_MONITOR 3       /* the monitor's event (episode start or end) */
 #define ST_FAIL_UNDERFLOW (-1)
 #define ST_FAIL_BUDGET (-2)
+#define ST_FAIL_DOMAIN (-3)      /* an event function is NaN: the state left the domain */
+#define ST_FAIL_ZERO_EPISODE (-4) /* (model.c) the monitor switched twice at one time */
 
 void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
                   const double *args, double rtol, double atol, double h_max,
@@ -63,13 +65,19 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
                    const double *args);
 /* integrate to t_end with the inputs args held; on an event t_comm/y_comm hold the
  * state at the event (the last time the event function still had its old sign). The
- * work budget counts from the last time st->work was set to zero (once per DoStep). */
+ * work budget counts every right-hand side from the last time st->work was set to zero
+ * (once per DoStep): more than st->budget fail the advance with ST_FAIL_BUDGET. */
 int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
                     const Monitor *mon);
 /* Stepper.set_inputs: new inputs from the communication point on (the solver restarts
  * there); returns the derivative at (y_comm, args). stepper_advance does it itself when
  * its args differ; a caller that checks the new inputs first calls it before. */
 const double *stepper_set_inputs(Stepper *st, const Torus *t, const double *args);
+
+/* NULL when st is a stepper state stepper_init/stepper_advance could have left with
+ * these settings (every double finite, flags in their sets), else why not */
+const char *stepper_problem(const Stepper *st, double rtol, double atol, double h_max,
+                            double phi_max, long budget);
 
 /* the event functions g(y, f): fall (phi_max - |phi|), lift-off (F_normal) and the
  * monitor's (> 0 while rolling without slipping is plausible; during an episode > 0

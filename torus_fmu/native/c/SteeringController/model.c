@@ -18,9 +18,10 @@
 #include <string.h>
 
 #include "layer.h"
+#include "schedule.h"
 
 #define V(name) (in->s.v[VR_##name])
-#define SCHEDULE_FILE "gain_schedule.txt"
+#define SCHEDULE_FILE MODEL_RESOURCE_FILE
 
 static const unsigned STATE_VR[8] = {VR_phi_f, VR_phi_dot_f, VR_phi_ddot_f, VR_v_f,
                                      VR_v_dot_f, VR_v_ddot_f, VR_z_phi, VR_z_v};
@@ -39,141 +40,8 @@ void model_defaults(Instance *in) {
 }
 
 /* ---------------------------------------------------------------- the schedule file */
-static int read_array(Instance *in, char **p, const char *label, double *out, int n) {
-    ModelCache *c = &in->cache;
-    char *end;
-    while (**p == ' ' || **p == '\n' || **p == '\r' || **p == '\t') (*p)++;
-    size_t len = strlen(label);
-    if (strncmp(*p, label, len) != 0 || (*p)[len] != ' ') {
-        snprintf(c->msg, sizeof c->msg, "%s: expected the array \"%s\"", SCHEDULE_FILE, label);
-        return 0;
-    }
-    *p += len;
-    long count = strtol(*p, &end, 10);
-    if (end == *p || (n >= 0 && count != n)) {
-        snprintf(c->msg, sizeof c->msg, "%s: array \"%s\" has %ld values, expected %d",
-                 SCHEDULE_FILE, label, count, n);
-        return 0;
-    }
-    *p = end;
-    for (long i = 0; i < count; i++) {
-        double v = strtod(*p, &end);
-        if (end == *p || !isfinite(v)) {
-            snprintf(c->msg, sizeof c->msg, "%s: array \"%s\": value %ld is not a finite "
-                     "number", SCHEDULE_FILE, label, i);
-            return 0;
-        }
-        out[i] = v;
-        *p = end;
-    }
-    return 1;
-}
-
-static int count_of(char *p, const char *label) {
-    char *q = strstr(p, label);
-    return q ? (int)strtol(q + strlen(label), NULL, 10) : -1;
-}
-
-/* control_law._slopes: node derivatives, three-point formula inside, secants at the ends;
- * values[k * stride] over grid[0..n-1] */
-static void slopes(const double *grid, int n, const double *values, int stride,
-                   double *out) {
-#define VAL(k) values[(k) * stride]
-    out[0] = (VAL(1) - VAL(0)) / (grid[1] - grid[0]);
-    for (int k = 1; k < n - 1; k++) {
-        double h0 = grid[k] - grid[k - 1], h1 = grid[k + 1] - grid[k];
-        out[k * stride] = (h0 * h0 * (VAL(k + 1) - VAL(k)) + h1 * h1 * (VAL(k) - VAL(k - 1)))
-            / (h0 * h1 * (h0 + h1));
-    }
-    out[(n - 1) * stride] = (VAL(n - 1) - VAL(n - 2)) / (grid[n - 1] - grid[n - 2]);
-#undef VAL
-}
-
-/* GainSchedule._eq: slopes of an equilibrium table [v][phi] along phi (rows) and v */
-static void equilibrium_slopes(ModelCache *c, const double *tab, double *d_phi, double *d_v) {
-    for (int i = 0; i < c->n_v; i++)
-        slopes(c->phi_grid, c->n_phi, tab + i * c->n_phi, 1, d_phi + i * c->n_phi);
-    for (int j = 0; j < c->n_phi; j++)
-        slopes(c->speed_grid, c->n_v, tab + j, c->n_phi, d_v + j);
-}
-
-/* load resources/gain_schedule.txt into the cache (once); 0 with cache.msg on failure */
-static int load_schedule(Instance *in) {
-    ModelCache *c = &in->cache;
-    if (c->loaded) return 1;
-    char path[4096];
-    const char *dir = in->resources ? in->resources : "";
-    size_t dl = strlen(dir);
-    snprintf(path, sizeof path, "%s%s%s", dir, dl && dir[dl - 1] != '/' && dir[dl - 1] != '\\'
-             ? "/" : "", SCHEDULE_FILE);
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        snprintf(c->msg, sizeof c->msg, "cannot read the gain schedule %s (the FMU's "
-                 "resources directory: %s)", path, in->resources ? in->resources : "not given");
-        return 0;
-    }
-    fseek(f, 0, SEEK_END);
-    long size = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *text = malloc((size_t)size + 1);
-    if (!text || fread(text, 1, (size_t)size, f) != (size_t)size) {
-        fclose(f);
-        free(text);
-        snprintf(c->msg, sizeof c->msg, "cannot read %s", path);
-        return 0;
-    }
-    fclose(f);
-    text[size] = 0;
-    int n_phi = count_of(text, "\nphi_grid "), n_v = count_of(text, "\nspeed_grid ");
-    if (n_phi < 2 || n_v < 2 || n_phi > 10000 || n_v > 10000) {
-        free(text);
-        snprintf(c->msg, sizeof c->msg, "%s: malformed (grids)", path);
-        return 0;
-    }
-    size_t np = (size_t)n_phi * n_v;
-    free(c->block);
-    c->block = malloc(sizeof(double) * (n_phi + 2 * n_v + 2 * np + 12 * np + 16 * np
-                                        + 4 * np));
-    if (!c->block) {
-        free(text);
-        snprintf(c->msg, sizeof c->msg, "out of memory reading %s", path);
-        return 0;
-    }
-    c->phi_grid = c->block;
-    c->speed_grid = c->phi_grid + n_phi;
-    c->phi_max = c->speed_grid + n_v;
-    c->theta_dot = c->phi_max + n_v;
-    c->psi_dot = c->theta_dot + np;
-    c->K = c->psi_dot + np;
-    c->F = c->K + 12 * np;
-    c->dphi_thd = c->F + 16 * np;
-    c->dv_thd = c->dphi_thd + np;
-    c->dphi_psid = c->dv_thd + np;
-    c->dv_psid = c->dphi_psid + np;
-    char *p = strchr(text, '\n');
-    int ok = p && read_array(in, &p, "params", c->params, 7)
-        && read_array(in, &p, "phi_grid", c->phi_grid, n_phi)
-        && read_array(in, &p, "speed_grid", c->speed_grid, n_v)
-        && read_array(in, &p, "phi_max", c->phi_max, n_v)
-        && read_array(in, &p, "theta_dot", c->theta_dot, (int)np)
-        && read_array(in, &p, "psi_dot", c->psi_dot, (int)np)
-        && read_array(in, &p, "K", c->K, (int)(12 * np))
-        && read_array(in, &p, "F", c->F, (int)(16 * np));
-    free(text);
-    if (!ok) return 0;
-    for (int i = 0; i + 1 < n_phi; i++) ok = ok && c->phi_grid[i + 1] > c->phi_grid[i];
-    for (int i = 0; i + 1 < n_v; i++) ok = ok && c->speed_grid[i + 1] > c->speed_grid[i];
-    if (!ok) {
-        snprintf(c->msg, sizeof c->msg, "%s: the grids must be strictly increasing", path);
-        return 0;
-    }
-    c->n_phi = n_phi;
-    c->n_v = n_v;
-    equilibrium_slopes(c, c->theta_dot, c->dphi_thd, c->dv_thd);
-    equilibrium_slopes(c, c->psi_dot, c->dphi_psid, c->dv_psid);
-    c->loaded = 1;
-    return 1;
-}
+/* load resources/gain_schedule.txt into the cache (once; schedule.c); 0 with cache.msg */
+static int load_schedule(Instance *in) { return schedule_load(&in->cache, in->resources); }
 
 /* the wheel parameters that differ from the schedule's (GainSchedule.mismatch) */
 static int mismatch(Instance *in, char *buf, size_t len) {
@@ -465,6 +333,19 @@ Status model_restored(Instance *in) {
         return S_ERROR;
     }
     return S_OK;
+}
+
+const char *model_state_problem(const Instance *in, const FmuState *s, char *buf,
+                                size_t len) {
+    (void)in; (void)len;
+    const ModelData *m = &s->m;
+    if ((m->ready != 0 && m->ready != 1) || (m->clamped != 0 && m->clamped != 1))
+        return strcpy(buf, "a flag of the model is neither 0 nor 1");
+    if (!isfinite(m->phi_target) || !isfinite(m->v_target))
+        return strcpy(buf, "a reference target is not finite");
+    for (int i = 0; i < 8; i++)
+        if (!isfinite(s->v[STATE_VR[i]])) return strcpy(buf, "a state of the law is not finite");
+    return NULL;
 }
 
 /* ---------------------------------------------------------------- Model Exchange */

@@ -2,6 +2,10 @@
 #ifndef MODEL_H
 #define MODEL_H
 
+/* Instantiate refuses a NULL or non-file: resource location: the schedule is needed */
+#define MODEL_NEEDS_RESOURCES 1
+#define MODEL_RESOURCE_FILE "gain_schedule.txt"
+
 typedef struct {
     double phi_target, v_target;  /* the references the filters run towards */
     int ready;                    /* the law is initialized (reset at the references) */
