@@ -259,24 +259,57 @@ class DormandPrince45:
         }
 
     def set_state(self, st: dict) -> None:
-        """Restore what :meth:`get_state` returned."""
-        self.t = float(st["t"])
-        self.y = [float(v) for v in st["y"]]
-        self.f = [float(v) for v in st["f"]]
-        self.h = float(st["h"])
-        self.t_old = float(st["t_old"])
-        self.y_old = [float(v) for v in st["y_old"]]
-        self.h_used = float(st["h_used"])
-        self.K = None if st["K"] is None else tuple([float(v) for v in k] for k in st["K"])
-        self._Q = None
-        self.args = tuple(float(v) for v in st["args"])
-        self.rtol, self.atol, self.h_max = float(st["rtol"]), float(st["atol"]), float(st["h_max"])
-        self.n_steps, self.n_rejected = int(st["n_steps"]), int(st["n_rejected"])
-        self.n_evals = int(st["n_evals"])
+        """Restore what :meth:`get_state` returned. The state may come from a file: every
+        number is checked (finite, the right count, step sizes >= 0, tolerances > 0)
+        before anything changes; ValueError says what is wrong."""
+        n = len(self.y)
+        t, t_old = _number(st["t"], "t"), _number(st["t_old"], "t_old")
+        y, f = _numbers(st["y"], n, "y"), _numbers(st["f"], n, "f")
+        y_old = _numbers(st["y_old"], n, "y_old")
+        h, h_used = _number(st["h"], "h", 0.0), _number(st["h_used"], "h_used", 0.0)
+        K = None if st["K"] is None else tuple(
+            _numbers(k, n, "K") for k in _items(st["K"], 7, "K"))
+        args = tuple(_numbers(st["args"], len(self.args), "args"))
+        rtol, atol = _number(st["rtol"], "rtol", 0.0, True), _number(st["atol"], "atol", 0.0,
+                                                                        True)
+        h_max = st["h_max"]
+        if not (h_max == math.inf or _number(h_max, "h_max", 0.0, True)):
+            raise ValueError(f"h_max = {h_max!r} in the state is not > 0")
+        counts = [_count(st[k], k) for k in ("n_steps", "n_rejected", "n_evals")]
+        if t_old > t:
+            raise ValueError("t_old > t in the integrator state")
+        self.t, self.y, self.f, self.h, self.t_old, self.y_old = t, y, f, h, t_old, y_old
+        self.h_used, self.K, self._Q, self.args = h_used, K, None, args
+        self.rtol, self.atol, self.h_max = rtol, atol, float(h_max)
+        self.n_steps, self.n_rejected, self.n_evals = counts
 
 
 #: why Stepper.advance fails at a NaN event function (stepper.c: ST_FAIL_DOMAIN)
 EVENT_NAN = "the motion left the model's domain (an event function is not a number)"
+
+def _number(x, what: str, lo: float | None = None, open_lo: bool = False) -> float:
+    """A finite number of a saved state (>= lo, or > lo with open_lo), else ValueError."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or (
+            lo is not None and (x <= lo if open_lo else x < lo)):
+        raise ValueError(f"{what} = {x!r} in the state is not a finite number"
+                         + ("" if lo is None else f" {'>' if open_lo else '>='} {lo!r}"))
+    return float(x)
+
+
+def _items(x, n: int, what: str) -> list:
+    if not isinstance(x, list) or len(x) != n:
+        raise ValueError(f"{what} in the state is not a list of {n} items")
+    return x
+
+
+def _numbers(x, n: int, what: str) -> list:
+    return [_number(v, what) for v in _items(x, n, what)]
+
+
+def _count(x, what: str) -> int:
+    if isinstance(x, bool) or not isinstance(x, int) or x < 0:
+        raise ValueError(f"{what} = {x!r} in the state is not a count")
+    return x
 
 def _rms(v: list) -> float:
     return math.sqrt(sum(x * x for x in v) / len(v))
@@ -581,15 +614,35 @@ class Stepper:
         }
 
     def set_state(self, st: dict) -> None:
-        self.solver.set_state(st["solver"])
-        self.t_comm = float(st["t_comm"])
-        self.y_comm = [float(v) for v in st["y_comm"]]
-        self.lookahead = bool(st["lookahead"])
-        self._inputs_changed = False
+        """Restore what :meth:`get_state` returned, every field checked first
+        (ValueError); on a refusal the stepper is unchanged."""
+        n = len(self.y_comm)
+        t_comm = _number(st["t_comm"], "t_comm")
+        y_comm = _numbers(st["y_comm"], n, "y_comm")
+        if not isinstance(st["lookahead"], bool):
+            raise ValueError("lookahead in the state is not a boolean")
         pend = st["event_pending"]
-        self.event_pending = None if pend is None else (
-            int(pend[0]), float(pend[1]), [float(v) for v in pend[2]])
+        if pend is not None:
+            pend = _items(pend, 3, "event_pending")
+            i = _count(pend[0], "the pending event")
+            if i >= len(self.events):
+                raise ValueError(f"pending event {i} in the state: there are {len(self.events)}")
+            pend = (i, _number(pend[1], "the pending event's time"),
+                    _numbers(pend[2], n, "the pending event's state"))
         ex, saved = self.extrapolation, st.get("extrapolation")
         if ex is not None and saved is not None:
-            ex.h = float(saved[0])
-            ex.n_steps, ex.n_rejected, ex.n_evals = (int(v) for v in saved[1:])
+            saved = _items(saved, 4, "extrapolation")
+            saved = [_number(saved[0], "the extrapolation step", 0.0),
+                     *(_count(v, "an extrapolation counter") for v in saved[1:])]
+        solver = self.solver
+        backup = solver.get_state()
+        solver.set_state(st["solver"])
+        if t_comm > solver.t:
+            solver.set_state(backup)
+            raise ValueError("t_comm is after the integrator's time in the state")
+        self.t_comm, self.y_comm, self.lookahead = t_comm, y_comm, st["lookahead"]
+        self._inputs_changed = False
+        self.event_pending = pend
+        if ex is not None and saved is not None:
+            ex.h = saved[0]
+            ex.n_steps, ex.n_rejected, ex.n_evals = saved[1:]

@@ -100,6 +100,8 @@ LOG_CATEGORIES: dict[str, str] = {
 
 #: version of the FMU state layout (``_get_fmu_state``); a state of another layout is refused
 STATE_FORMAT = 1
+#: serialized FMU states longer than this are refused unread (a state has a few kB)
+MAX_STATE_BYTES = 1 << 20
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
@@ -556,12 +558,23 @@ class FmuSlaveBase(CompatSlave):
                 if not isinstance(value, bool):
                     raise TypeError(f"{name} = {value!r} in the state is not a boolean")
                 values[name] = value
+            spec = self._specs[self._by_name[name]]
+            # a settable variable holds only values its set call accepts (a refused value
+            # is never stored): anything else is a forged or damaged state
+            problem = spec.check(values[name]) if spec.check is not None and \
+                spec.causality in ("parameter", "input") else None
+            if problem:
+                raise ValueError(f"{name} = {value!r} in the state {problem}")
         phase = state["phase"]
         if phase not in PHASES:
             raise ValueError(f"unknown lifecycle phase {phase!r} in the state")
         times = [_finite_float(state[k], k) for k in ("time", "start_time")]
         stop = state["stop_time"]
-        stop = None if stop is None else float(stop)
+        stop = None if stop is None else _finite_float(stop, "stop_time")
+        if not isinstance(state["outputs_dirty"], bool):
+            raise TypeError("outputs_dirty in the state is not a boolean")
+        if not isinstance(state["refused"], dict):
+            raise TypeError("the refused values of the state are not a dict")
         tol = state["experiment_tolerance"]
         tol = None if tol is None else _finite_float(tol, "experiment_tolerance")
         refused = {str(k): str(v) for k, v in dict(state["refused"]).items()}
@@ -588,6 +601,8 @@ class FmuSlaveBase(CompatSlave):
     @staticmethod
     def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
         try:
+            if len(state) > MAX_STATE_BYTES:  # never parse a huge buffer: refused as unreadable
+                return {}
             out = json.loads(bytes(state).decode("utf-8"))
             return out if isinstance(out, dict) else {}
         except Exception:  # noqa: BLE001 - unreadable bytes: fmi2SetFMUstate logs it

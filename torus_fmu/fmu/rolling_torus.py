@@ -586,8 +586,17 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
             problems = self._build()
             if problems:
                 raise ValueError("the saved parameters are invalid: " + "; ".join(problems))
-            self.stepper = self._make_stepper(self.model.make_rhs(), st["t_comm"],
-                                              st["y_comm"], tuple(st["solver"]["args"]))
+            self.stepper = self._make_stepper(self.model.make_rhs(), self.time,
+                                              [getattr(self, n) for n in STATE_OUTPUTS],
+                                              (self.tau_drive, self.tau_steer))
+        slipping = state.get("slipping", False)
+        solver = st.get("solver") if isinstance(st, dict) else None
+        rtol, atol = self._tolerances()
+        if not isinstance(slipping, bool) or not isinstance(solver, dict) or (
+                solver.get("rtol"), solver.get("atol"), solver.get("h_max")) != (
+                rtol, atol, self.max_step):
+            raise ValueError("the integrator state does not fit the saved parameters "
+                             "(tolerances, max_step) or is malformed")
         self.stepper.set_state(st)
-        self._slipping = bool(state.get("slipping", False))
+        self._slipping = slipping
         self.stepper.events[2] = self._monitor[1 if self._slipping else 0]

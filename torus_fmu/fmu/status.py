@@ -31,7 +31,8 @@ STATUS_TABLE: tuple[tuple[str, str], ...] = (
      "nothing is integrated"),
     ("fmi2DoStep with a step size <= 0 or not finite, from a time other than the last "
      "communication point, or a step the model refuses up front (RollingTorus: one that "
-     "would need more than 2000 internal steps of max_step, i.e. more than its work budget of 10^5 right-hand sides)",
+     "would need more than 2000 internal steps of max_step, i.e. more than its work budget "
+     "of 10^5 right-hand sides)",
      "logged fmi2Error, fmi2Discard, state unchanged; a corrected call continues normally"),
     ("a call in the wrong state: fmi2SetupExperiment after fmi2EnterInitializationMode, "
      "entering initialization twice or after it, exiting without entering, fmi2DoStep "

@@ -1,0 +1,124 @@
+"""libFuzzer targets over the native FMUs (sources in this folder; see docs/robustness.md).
+
+:func:`build_target` compiles one target with clang ``-fsanitize=fuzzer,address,undefined``
+against the FMU's own C sources (staged as :func:`torus_fmu.native.build.build_native_fmu`
+stages them, with the generated ``config.h``); :func:`run_target` runs it for a bounded
+time on a seed corpus and returns libFuzzer's statistics.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import build as nb
+from .. import generate as gen
+
+__all__ = ["FUZZ_DIR", "TARGETS", "FuzzRun", "build_target", "build_targets", "clang",
+           "run_target"]
+
+FUZZ_DIR = Path(__file__).resolve().parent
+
+#: target -> (harness, model, FMI version, extra defines)
+TARGETS: dict[str, tuple[str, str, int, tuple[str, ...]]] = {
+    "fmi2_RollingTorus": ("fuzz_fmi.c", "RollingTorus", 2, ()),
+    "fmi3_RollingTorus": ("fuzz_fmi.c", "RollingTorus", 3, ()),
+    "fmi2_SteeringController": ("fuzz_fmi.c", "SteeringController", 2, ()),
+    "fmi3_SteeringController": ("fuzz_fmi.c", "SteeringController", 3, ()),
+    "state_RollingTorus": ("fuzz_fmi.c", "RollingTorus", 2, ("-DFUZZ_STATE",)),
+    "state_SteeringController": ("fuzz_fmi.c", "SteeringController", 3, ("-DFUZZ_STATE",)),
+    "schedule": ("fuzz_schedule.c", "SteeringController", 2, ()),
+}
+
+SANITIZE = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=undefined")
+
+
+def clang() -> str | None:
+    """Debian's clang (libFuzzer and the sanitizers), when installed."""
+    return shutil.which(os.environ.get("FUZZ_CC", "clang"))
+
+
+def build_target(name: str, dest: str | Path) -> Path:
+    """Compile the target ``name`` of :data:`TARGETS` into ``dest/name/fuzz`` (its staged
+    sources and, for the controller, its resources folder beside it)."""
+    cc = clang()
+    if cc is None:
+        raise RuntimeError("clang not found (apt-get install clang): the fuzz targets need "
+                           "libFuzzer")
+    harness, model_name, version, defines = TARGETS[name]
+    model = nb.models()[model_name]
+    stage = Path(dest) / name
+    shutil.rmtree(stage, ignore_errors=True)
+    (stage / "resources").mkdir(parents=True)
+    nvars = gen.native_variables(model)
+    srcs = nb.sources(model, version)
+    token = gen.instantiation_token(model, nvars, b"fuzz")
+    srcs["config.h"] = gen.config_h(model, nvars, token).encode()
+    for fname, data in {**srcs, **nb.fmi_headers(version)}.items():
+        (stage / fname).write_bytes(data)
+    for fname, data in nb.resources(model).items():
+        (stage / "resources" / fname).write_bytes(data)
+    if harness == "fuzz_schedule.c":
+        c_files = [stage / "schedule.c"]
+    else:
+        c_files = sorted(stage.glob("*.c"))
+        res = str((stage / "resources").resolve())
+        if nb.resources(model):
+            defines = (*defines, f'-DFUZZ_RESOURCES="{res}"')
+    out = stage / "fuzz"
+    cmd = [cc, "-g", "-O1", "-std=c99", *SANITIZE, f"-DFMI_VERSION={version}", *defines,
+           "-I", str(stage), str(FUZZ_DIR / harness), *map(str, c_files), "-lm", "-o",
+           str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"building fuzz target {name} failed:\n{' '.join(cmd)}\n"
+                           f"{res.stderr}")
+    return out
+
+
+def build_targets(names, dest: str | Path, jobs: int = 2) -> dict[str, Path]:
+    """:func:`build_target` for each of ``names``, ``jobs`` compilers at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    names = list(names)
+    with ThreadPoolExecutor(jobs) as pool:
+        return dict(zip(names, pool.map(lambda n: build_target(n, dest), names)))
+
+
+@dataclass
+class FuzzRun:
+    returncode: int
+    executions: int
+    coverage: int        # libFuzzer's "cov": edges of the instrumented code reached
+    features: int        # libFuzzer's "ft"
+    seconds: float
+    output: str          # the end of libFuzzer's log (the finding, when there is one)
+
+
+def run_target(binary: str | Path, corpus: str | Path, seconds: int, work: str | Path,
+               jobs: int = 1) -> FuzzRun:
+    """Run ``binary`` for ``seconds`` on the seed ``corpus`` (read only; new inputs go to
+    ``work/corpus``, a finding to ``work/``). Each input must finish within 2 s
+    (``-timeout``) and allocate at most 256 MB at once (``-malloc_limit_mb``)."""
+    work = Path(work)
+    (work / "corpus").mkdir(parents=True, exist_ok=True)
+    cmd = [str(binary), str(work / "corpus"), str(corpus), f"-max_total_time={seconds}",
+           "-timeout=2", "-rss_limit_mb=2048", "-malloc_limit_mb=256",
+           "-print_final_stats=1", f"-artifact_prefix={work}/", "-max_len=4096"]
+    if jobs > 1:
+        cmd += [f"-fork={jobs}"]
+    env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
+           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                         timeout=seconds + 120)
+    log = res.stderr
+    execs = re.findall(r"stat::number_of_executed_units:\s*(\d+)", log)
+    cov = re.findall(r"cov: (\d+) ft: (\d+)", log)
+    secs = re.findall(r"Done \d+ runs in (\d+) second", log)
+    return FuzzRun(res.returncode, int(execs[-1]) if execs else 0,
+                   int(cov[-1][0]) if cov else 0, int(cov[-1][1]) if cov else 0,
+                   float(secs[-1]) if secs else float(seconds), log[-4000:])
