@@ -81,8 +81,7 @@ LOW_LOAD = 0.01
 MONITOR_HYSTERESIS = 0.01
 _MONITOR_EVENTS = ("slip", "slip_end")
 #: why a step fails when it exceeds the work budget (C: model.c)
-_OVER_BUDGET = (f"more than {MAX_RHS_PER_DOSTEP} right-hand sides in one communication step "
-                "(the work budget)")
+_OVER_BUDGET = "more than {} right-hand sides in one communication step (the work budget)"
 #: why a step fails when the validity monitor switches twice at one time (C: model.c)
 _ZERO_EPISODE = ("the validity monitor switched back at once at t = {t!r} s (the contact "
                  "forces jump within a time ulp: the motion is too violent to integrate)")
@@ -420,7 +419,7 @@ for the default wheel); the default start (theta_dot_start = {THETA_DOT_START!r}
             # (one call and an add per right-hand side of ~15 us: below the noise)
             n = work[0] = work[0] + 1
             if n > budget:
-                raise RuntimeError(_OVER_BUDGET)
+                raise RuntimeError(_OVER_BUDGET.format(budget))
             return plain(y, tau_drive, tau_steer)
 
         solver = DormandPrince45(rhs, t0, y0, rtol=rtol, atol=atol, h_max=self.max_step,

@@ -572,8 +572,7 @@ const char *stepper_problem(const Stepper *st, double rtol, double atol, double 
         || !all_finite(d->y_old, SN) || !(d->h_used >= 0.0 && d->h_used < INFINITY)
         || !all_finite(d->args, 2) || !(e->h >= 0.0 && e->h < INFINITY)
         || !all_finite(&st->t_comm, 1) || !all_finite(st->y_comm, SN)
-        || (d->has_K && !all_finite(&d->K[0][0], 7 * SN))
-        || (d->has_Q && !all_finite(&d->Q[0][0], 4 * SN))
+        || !all_finite(&d->K[0][0], 7 * SN) || !all_finite(&d->Q[0][0], 4 * SN)
         || (st->pend && (!all_finite(&st->pend_t, 1) || !all_finite(st->pend_y, SN))))
         return "a number of the integrator's state is not finite (or a step size < 0)";
     if ((d->has_K != 0 && d->has_K != 1) || (d->has_Q != 0 && d->has_Q != 1)
