@@ -13,7 +13,7 @@ import os
 import shutil
 import struct
 import time
-from ctypes import byref, c_double, c_int, c_size_t, c_uint8
+from ctypes import byref, c_size_t, c_uint8
 
 import pytest
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
@@ -21,7 +21,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from torus_fmu.fmi_driver import extracted
 from torus_fmu.fmu.rolling_torus import MAX_RHS_PER_DOSTEP, STATE_OUTPUTS
 
-from .helpers import DISCARD, ERROR, OK, Native
+from .helpers import ERROR, OK, Native
 
 #: layer.c's StateHeader: magic 8, version 4, size 4, token 64, fmi_version 4, ME 4,
 #: checksum 8 (the FmuState follows)
@@ -241,20 +241,28 @@ def test_hostile_schedule_files_are_refused_with_a_message(native_fmu, tmp_path,
     else:
         with open(sched, "wb") as fh:
             fh.truncate(17 << 20)  # sparse: 17 MB of zeros
-    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
     from fmpy.model_description import read_model_description
 
+    log: list[str] = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, st, cat, msg: log.append(msg.decode()))
     md = read_model_description(str(dest / "modelDescription.xml"))
     f = FMU2Slave(guid=md.guid, unzipDirectory=str(dest),
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=kind)
-    f.instantiate()
+    f.instantiate(callbacks=cb)
     f.setupExperiment(startTime=0.0)
     f.enterInitializationMode()
     t0 = time.perf_counter()
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         f.exitInitializationMode()
     assert time.perf_counter() - t0 < 1.0
     f.freeInstance()
+    expected = {"directory": "not a regular file", "fifo": "not a regular file",
+                "huge counts": "promise more values than the file holds",
+                "too large": "is larger than"}[kind]
+    assert any(expected in m for m in log), log
     assert text  # (the packaged schedule was there)
 
 
@@ -319,4 +327,3 @@ def test_controller_time_stays_finite(native_fmu):
         assert math.isfinite(f.f.getRealStatus(fmi2LastSuccessfulTime))
 
 
-_unused = (c_double, c_int, DISCARD)
