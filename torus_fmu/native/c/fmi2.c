@@ -216,12 +216,8 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (layer_completed_step(IN, "fmi2CompletedIntegratorStep", enterEventMode,
-                             terminateSimulation))
-        return fmi2Error;
-    *enterEventMode = fmi2False;
-    *terminateSimulation = fmi2False;
-    return fmi2OK;
+    return ST(layer_completed_step(IN, "fmi2CompletedIntegratorStep", enterEventMode,
+                                   terminateSimulation, sizeof *enterEventMode));
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) { return ST(layer_set_time(IN, time)); }

@@ -344,12 +344,8 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (layer_completed_step(IN, "fmi3CompletedIntegratorStep", enterEventMode,
-                             terminateSimulation))
-        return fmi3Error;
-    *enterEventMode = fmi3False;
-    *terminateSimulation = fmi3False;
-    return fmi3OK;
+    return ST(layer_completed_step(IN, "fmi3CompletedIntegratorStep", enterEventMode,
+                                   terminateSimulation, sizeof *enterEventMode));
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {

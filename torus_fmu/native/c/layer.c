@@ -837,12 +837,14 @@ Status layer_reset_call(Instance *in, const char *function) {
     return S_OK;
 }
 
-Status layer_completed_step(Instance *in, const char *function, const void *enter_event,
-                            const void *terminate) {
+Status layer_completed_step(Instance *in, const char *function, void *enter_event,
+                            void *terminate, size_t width) {
     if (layer_allowed(in, F_COMPLETED_STEP, function)) return S_ERROR;
     if (layer_null(in, enter_event, function, "enterEventMode")
         || layer_null(in, terminate, function, "terminateSimulation"))
         return S_ERROR;
+    put_flag(enter_event, 0, width, 0);  /* no step events, no termination from here */
+    put_flag(terminate, 0, width, 0);
     return S_OK;
 }
 

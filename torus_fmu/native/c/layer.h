@@ -158,8 +158,9 @@ Status layer_no_variables(Instance *in, size_t n, const char *function);
 Status layer_unsupported(Instance *in, const char *function, const char *why);
 Status layer_enter_phase(Instance *in, FmiFunction f, const char *function, unsigned phase);
 Status layer_reset_call(Instance *in, const char *function);
-Status layer_completed_step(Instance *in, const char *function, const void *enter_event,
-                            const void *terminate);
+/* CompletedIntegratorStep: its two out-flags (`width` bytes each: the FMI Boolean) */
+Status layer_completed_step(Instance *in, const char *function, void *enter_event,
+                            void *terminate, size_t width);
 Status layer_get_nominals(Instance *in, const char *function, double x[], size_t n);
 Status layer_get_count(Instance *in, const char *function, size_t *out, size_t value);
 

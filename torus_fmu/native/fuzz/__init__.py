@@ -102,12 +102,14 @@ class FuzzRun:
 def run_target(binary: str | Path, corpus: str | Path, seconds: int, work: str | Path,
                jobs: int = 1) -> FuzzRun:
     """Run ``binary`` for ``seconds`` on the seed ``corpus`` (read only; new inputs go to
-    ``work/corpus``, a finding to ``work/``). Each input must finish within 2 s
-    (``-timeout``) and allocate at most 256 MB at once (``-malloc_limit_mb``)."""
+    ``work/corpus``, a finding to ``work/``). An input must finish within 30 s of wall
+    time (``-timeout``: a hang; a program of up to 64 calls, each bounded -- the harness
+    aborts on a DoStep over 2 s of CPU -- on a loaded machine) and allocate at most
+    256 MB at once (``-malloc_limit_mb``)."""
     work = Path(work)
     (work / "corpus").mkdir(parents=True, exist_ok=True)
     cmd = [str(binary), str(work / "corpus"), str(corpus), f"-max_total_time={seconds}",
-           "-timeout=2", "-rss_limit_mb=2048", "-malloc_limit_mb=256",
+           "-timeout=30", "-rss_limit_mb=2048", "-malloc_limit_mb=256",
            "-print_final_stats=1", f"-artifact_prefix={work}/", "-max_len=4096"]
     if jobs > 1:
         cmd += [f"-fork={jobs}"]

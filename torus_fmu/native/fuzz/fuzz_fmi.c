@@ -6,13 +6,15 @@
  * NULL pointers where the standard requires non-NULL, Booleans other than 0/1 and the
  * Model Exchange calls. With FUZZ_STATE the input is instead the bytes written over a
  * valid serialized state. Properties: no sanitizer report, no leak, no crash, and every
- * call returns within libFuzzer's -timeout. */
+ * DoStep's work is bounded: one call that takes more than CALL_CPU_SECONDS of CPU time
+ * (instrumented code: about 10 times the native FMU's) aborts with its arguments. */
 #include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "layer.h"
 #if FMI_VERSION == 2
@@ -29,10 +31,23 @@
 #define RESOURCE_PATH NULL
 #endif
 
+#define CALL_CPU_SECONDS 2.0
+
 typedef struct {
     const uint8_t *p;
     size_t n;
 } Bytes;
+
+static clock_t call_start;
+static void call_begin(void) { call_start = clock(); }
+static void call_end(const char *what, double t, double h) {
+    double cpu = (double)(clock() - call_start) / CLOCKS_PER_SEC;
+    if (cpu > CALL_CPU_SECONDS) {
+        fprintf(stderr, "unbounded work: %s(t = %g, h = %g) took %.2f s of CPU\n", what, t, h,
+                cpu);
+        abort();
+    }
+}
 
 static uint8_t u8(Bytes *b) {
     if (!b->n) return 0;
@@ -95,7 +110,11 @@ static void init(Inst c, double tol, double t0) {
     fmi2ExitInitializationMode(c);
 }
 static void set_real(Inst c, unsigned vr, double x) { fmi2SetReal(c, &vr, 1, &x); }
-static void step(Inst c, double t, double h) { fmi2DoStep(c, t, h, fmi2True); }
+static void step(Inst c, double t, double h) {
+    call_begin();
+    fmi2DoStep(c, t, h, fmi2True);
+    call_end("fmi2DoStep", t, h);
+}
 #else
 static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
                    fmi3String message) {
@@ -125,7 +144,9 @@ static void set_real(Inst c, unsigned vr, double x) { fmi3SetFloat64(c, &vr, 1, 
 static void step(Inst c, double t, double h) {
     bool a, b, e;
     double last;
+    call_begin();
     fmi3DoStep(c, t, h, true, &a, &b, &e, &last);
+    call_end("fmi3DoStep", t, h);
 }
 #endif
 

@@ -63,6 +63,13 @@ typedef struct {
     jmp_buf jb;
 } Ctx;
 
+static void ctx_init(Ctx *c, const Torus *t, Stepper *st, const Monitor *mon, int budgeted) {
+    c->t = t;
+    c->st = st;
+    c->mon = mon;
+    c->budgeted = budgeted;
+}
+
 static double ulp(double x) { return nextafter(x, INFINITY) - x; }
 
 /* every right-hand side of the model goes through here: it counts the work of one
@@ -497,10 +504,7 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
                   double phi_max, long budget) {
     Ctx c;
     memset(st, 0, sizeof *st);
-    c.t = t;
-    c.st = st;
-    c.mon = NULL;
-    c.budgeted = 0;
+    ctx_init(&c, t, st, NULL, 0);
     st->phi_max = phi_max;
     st->budget = budget;
     st->sv.rtol = rtol; st->sv.atol = atol; st->sv.h_max = h_max;
@@ -514,10 +518,7 @@ void stepper_init(Stepper *st, const Torus *t, double t0, const double *y0,
 void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
                    const double *args) {
     Ctx c;
-    c.t = t;
-    c.st = st;
-    c.mon = NULL;
-    c.budgeted = 0;
+    ctx_init(&c, t, st, NULL, 0);
     st->sv.h = 0.0;
     dp_restart(&c, &st->sv, t0, y0, args, NULL);
     st->ex.h = 0.0;
@@ -530,10 +531,7 @@ void stepper_reset(Stepper *st, const Torus *t, double t0, const double *y0,
 
 const double *stepper_set_inputs(Stepper *st, const Torus *t, const double *args) {
     Ctx c;
-    c.t = t;
-    c.st = st;
-    c.mon = NULL;
-    c.budgeted = 0;
+    ctx_init(&c, t, st, NULL, 0);
     set_inputs(&c, args);  /* (evaluates only the right-hand side: no longjmp) */
     return st->sv.f;
 }
@@ -541,10 +539,7 @@ const double *stepper_set_inputs(Stepper *st, const Torus *t, const double *args
 int stepper_advance(Stepper *st, const Torus *t, double t_end, const double *args,
                     const Monitor *mon) {
     Ctx c;
-    c.t = t;
-    c.st = st;
-    c.mon = mon;
-    c.budgeted = 1;
+    ctx_init(&c, t, st, mon, 1);
     int code = setjmp(c.jb);
     if (code != 0) return code;
     double span = t_end - st->t_comm;
