@@ -203,7 +203,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     for (unsigned i = 0; i < N_VARS; i++) vrs[i] = i;
     State saved = NULL;
     for (int ops = 0; b.n && ops < 64; ops++) {
-        uint8_t op = u8(&b) % 20;
+        uint8_t op = u8(&b) % 22;
         switch (op) {
         case 0: case 1: set_real(c, u8(&b) % (N_VARS + 2), f64(&b)); break;
         case 2: {
@@ -323,6 +323,71 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
 #else
             const char *cats[2] = {"logAll", u8(&b) & 1 ? "nonsense" : NULL};
             fmi3SetDebugLogging(c, u8(&b) & 1, u8(&b) % 3, cats);
+#endif
+            break;
+        }
+        case 16: case 17: {  /* the rest of the API: unsupported calls, other types */
+            size_t n = u8(&b) % 3;
+            unsigned vr[2] = {u8(&b) % (N_VARS + 2), u8(&b)};
+            double d[2] = {0.0, 0.0};
+#if FMI_VERSION == 2
+            fmi2Integer iv[2] = {0, 0};
+            fmi2String sv[2] = {"", ""};
+            fmi2Boolean bv[2] = {0, 0};
+            fmi2Status stv;
+            fmi2Real rv;
+            fmi2Integer order[2] = {1, 1};
+            fmi2GetTypesPlatform();
+            fmi2GetVersion();
+            fmi2GetInteger(c, vr, n, iv);
+            fmi2SetInteger(c, vr, n, iv);
+            fmi2GetString(c, vr, n, sv);
+            fmi2SetString(c, vr, n, sv);
+            fmi2GetBoolean(c, vr, n, bv);
+            fmi2SetRealInputDerivatives(c, vr, n, order, d);
+            fmi2GetRealOutputDerivatives(c, vr, n, order, d);
+            fmi2GetDirectionalDerivative(c, vr, n, vr, n, d, d);
+            fmi2CancelStep(c);
+            fmi2GetStatus(c, (fmi2StatusKind)(u8(&b) % 4), &stv);
+            fmi2GetRealStatus(c, (fmi2StatusKind)(u8(&b) % 4), &rv);
+            fmi2GetIntegerStatus(c, fmi2DoStepStatus, iv);
+            fmi2GetBooleanStatus(c, (fmi2StatusKind)(u8(&b) % 4), bv);
+            fmi2GetStringStatus(c, fmi2PendingStatus, sv);
+            fmi2GetReal(c, vr, n, d);
+#else
+            int32_t i32[2] = {0, 0};
+            uint64_t u64[2] = {0, 0};
+            fmi3String sv[2] = {"", ""};
+            bool bv[2] = {false, false};
+            size_t sizes[2] = {0, 0}, deps = 0;
+            fmi3Binary bin[2] = {NULL, NULL};
+            fmi3Clock clk[2] = {false, false};
+            fmi3IntervalQualifier q[2];
+            fmi3GetVersion();
+            fmi3GetInt32(c, vr, n, i32, n);
+            fmi3SetInt32(c, vr, n, i32, n);
+            fmi3GetUInt64(c, vr, n, u64, n);
+            fmi3GetString(c, vr, n, sv, n);
+            fmi3SetString(c, vr, n, sv, n);
+            fmi3GetBinary(c, vr, n, sizes, bin, n);
+            fmi3SetBinary(c, vr, n, sizes, (const fmi3Binary *)bin, n);
+            fmi3GetClock(c, vr, n, clk);
+            fmi3SetClock(c, vr, n, clk);
+            fmi3GetBoolean(c, vr, n, bv, n);
+            fmi3GetFloat64(c, vr, n, d, u8(&b) % 3);
+            fmi3GetNumberOfVariableDependencies(c, vr[0], &deps);
+            fmi3GetDirectionalDerivative(c, vr, n, vr, n, d, n, d, n);
+            fmi3GetAdjointDerivative(c, vr, n, vr, n, d, n, d, n);
+            fmi3EnterConfigurationMode(c);
+            fmi3ExitConfigurationMode(c);
+            fmi3GetIntervalDecimal(c, vr, n, d, q);
+            fmi3GetIntervalFraction(c, vr, n, u64, u64, q);
+            fmi3SetIntervalDecimal(c, vr, n, d);
+            fmi3EvaluateDiscreteStates(c);
+            fmi3EnterStepMode(c);
+            fmi3EnterEventMode(c);
+            fmi3GetOutputDerivatives(c, vr, n, i32, d, n);
+            fmi3ActivateModelPartition(c, vr[0], 0.0);
 #endif
             break;
         }
