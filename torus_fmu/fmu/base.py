@@ -559,10 +559,15 @@ class FmuSlaveBase(CompatSlave):
                     raise TypeError(f"{name} = {value!r} in the state is not a boolean")
                 values[name] = value
             spec = self._specs[self._by_name[name]]
-            # a settable variable holds only values its set call accepts (a refused value
-            # is never stored): anything else is a forged or damaged state
-            problem = spec.check(values[name]) if spec.check is not None and \
-                spec.causality in ("parameter", "input") else None
+            # a settable variable holds only values its set call accepts (finite, its
+            # check; a refused value is never stored): anything else is a forged or
+            # damaged state
+            problem = None
+            if spec.causality in ("parameter", "input"):
+                if kind == "Real" and not math.isfinite(values[name]):
+                    problem = "is not finite"
+                elif spec.check is not None:
+                    problem = spec.check(values[name])
             if problem:
                 raise ValueError(f"{name} = {value!r} in the state {problem}")
         phase = state["phase"]

@@ -1,0 +1,98 @@
+"""The pythonfmu FMUs' serialized states are untrusted (issue 23): a mutated, truncated or
+oversized JSON state is refused with fmi2Error in the log and the instance is unchanged
+(the next step is bit for bit the one it would have taken)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import pytest
+
+from torus_fmu.fmu.base import MAX_STATE_BYTES
+from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
+
+
+def _running():
+    msgs: list[str] = []
+    s = RollingTorus(instance_name="state", resources=None)
+    s.log = lambda msg, *a, **k: msgs.append(msg)
+    s.phi_start = 0.05
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    assert s.do_step(0.0, 0.1)
+    return s, msgs
+
+
+def _set(d: dict, path: tuple, value):
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+
+
+MUTATIONS = [
+    (("model", "stepper", "solver", "h_max"), math.nan),   # the native FMU's endless loop
+    (("model", "stepper", "solver", "h"), -1.0),
+    (("model", "stepper", "solver", "rtol"), 0.5),         # not the parameters' tolerance
+    (("model", "stepper", "solver", "y"), [0.0] * 3),
+    (("model", "stepper", "solver", "K"), [[math.inf] * 8] * 7),
+    (("model", "stepper", "solver", "n_evals"), -5),
+    (("model", "stepper", "t_comm"), "0.1"),
+    (("model", "stepper", "y_comm"), [math.nan] * 8),
+    (("model", "stepper", "event_pending"), [99, 0.1, [0.0] * 8]),
+    (("model", "stepper", "lookahead"), 2),
+    (("model", "slipping"), "yes"),
+    (("vars", "mu_road"), math.nan),                       # the 4.2 s step of the issue
+    (("vars", "tau_drive"), math.inf),
+    (("vars", "r"), -1.0),
+    (("phase",), 0),                                       # the instance that refused all
+    (("time",), math.nan),
+    (("stop_time",), "never"),
+    (("outputs_dirty",), "no"),
+    (("refused",), []),
+]
+
+
+@pytest.mark.parametrize("path, value", MUTATIONS, ids=[".".join(p) for p, _ in MUTATIONS])
+def test_a_mutated_state_is_refused_and_the_instance_unchanged(path, value):
+    s, msgs = _running()
+    control, _ = _running()
+    state = copy.deepcopy(s._get_fmu_state())
+    _set(state, path, value)
+    blob = s._fmu_state_to_bytes(state)
+    n = len(msgs)
+    s._set_fmu_state(s._fmu_state_from_bytes(blob))
+    assert any("fmi2SetFMUstate" in m for m in msgs[n:]), msgs[n:]
+    assert s.do_step(0.1, 0.1) and control.do_step(0.1, 0.1)
+    assert [getattr(s, v) for v in STATE_OUTPUTS] == [getattr(control, v) for v in STATE_OUTPUTS]
+
+
+@pytest.mark.parametrize("cut", [1, 10, 100, 1000])
+def test_a_truncated_state_is_refused(cut):
+    s, msgs = _running()
+    blob = s._fmu_state_to_bytes(s._get_fmu_state())
+    n = len(msgs)
+    s._set_fmu_state(s._fmu_state_from_bytes(blob[:-cut]))
+    assert any("unreadable" in m for m in msgs[n:])
+    assert s.do_step(0.1, 0.1)
+
+
+def test_an_oversized_state_is_refused_unread():
+    s, msgs = _running()
+    state = s._get_fmu_state()
+    state["padding"] = "x" * MAX_STATE_BYTES
+    blob = json.dumps(state).encode()
+    assert s._fmu_state_from_bytes(blob) == {}
+    assert s._fmu_state_from_bytes(s._fmu_state_to_bytes(s._get_fmu_state()))  # a real one
+
+
+def test_an_unchanged_state_restores():
+    s, _ = _running()
+    blob = s._fmu_state_to_bytes(s._get_fmu_state())
+    assert s.do_step(0.1, 0.1)
+    after = [getattr(s, v) for v in STATE_OUTPUTS]
+    s._set_fmu_state(s._fmu_state_from_bytes(blob))
+    assert s.do_step(0.1, 0.1)
+    assert [getattr(s, v) for v in STATE_OUTPUTS] == after
