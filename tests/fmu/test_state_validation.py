@@ -96,3 +96,18 @@ def test_an_unchanged_state_restores():
     s._set_fmu_state(s._fmu_state_from_bytes(blob))
     assert s.do_step(0.1, 0.1)
     assert [getattr(s, v) for v in STATE_OUTPUTS] == after
+
+
+def test_a_step_to_an_infinite_time_is_refused():
+    """As the native FMUs: DoStep(1e308, 1e308) would make the time infinite."""
+    from torus_fmu.fmu.steering_controller import SteeringController
+
+    msgs: list[str] = []
+    s = SteeringController(instance_name="time", resources=None)
+    s.log = lambda msg, *a, **k: msgs.append(msg)
+    s.setup_experiment(1e308)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    assert not s.do_step(1e308, 1e308)
+    assert "is not finite; step refused, state kept" in msgs[-1]
+    assert s.time == 1e308

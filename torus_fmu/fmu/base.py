@@ -329,6 +329,10 @@ class FmuSlaveBase(CompatSlave):
                            + "; state kept, set valid values to continue")
             return False
         t_end = current_time + step_size
+        if not math.isfinite(t_end):  # (the native FMUs' layer_do_step refuses it the same)
+            self.log_error(f"fmi2DoStep at t = {current_time!r}: the end time t + h = "
+                           f"{t_end!r} is not finite; step refused, state kept")
+            return False
         try:
             problem = self.check_step(t_last, t_end)
         except Exception as exc:  # noqa: BLE001
