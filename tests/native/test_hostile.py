@@ -19,7 +19,7 @@ import pytest
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 
 from torus_fmu.fmi_driver import extracted
-from torus_fmu.fmu.rolling_torus import MAX_RHS_PER_DOSTEP, STATE_OUTPUTS
+from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
 
 from .helpers import ERROR, OK, Native
 
@@ -68,45 +68,6 @@ def test_hostile_torque_is_answered_at_once_with_one_message(native_fmu, version
         assert len(new) <= 3  # at most one episode warned (and its end), one error
         assert "too violent to integrate" in new[-1][2]
         assert f.call("reset")[0] == OK  # the instance is usable again
-
-
-def test_pythonfmu_counts_every_right_hand_side(monkeypatch):
-    """The pythonfmu RollingTorus counts every right-hand side of a doStep (event location
-    included) against the same budget as the native FMU, and fails with its message."""
-    from torus_fmu.fmu import rolling_torus as rt
-
-    msgs: list[str] = []
-    s = rt.RollingTorus(instance_name="budget", resources=None)
-    s.log = lambda msg, *a, **k: msgs.append(msg)
-    s.phi_start, s.theta_dot_start = 0.3, 0.0  # falls: an event is located
-    s.setup_experiment(0.0)
-    s.enter_initialization_mode()
-    s.exit_initialization_mode()
-    calls = [0]
-    plain = s.stepper.solver.fun
-
-    def counting(*a):
-        calls[0] += 1
-        return plain(*a)
-
-    s.stepper.solver.fun = s.stepper.extrapolation.fun = counting
-    t, ok = 0.0, True
-    while ok:
-        calls[0] = 0
-        ok = s.do_step(t, 0.25)
-        # every evaluation of the doStep: steps, extrapolation, the event's bisection
-        assert s._work[0] == calls[0] > 0
-        t += 0.25
-    assert "fell over" in msgs[-1]
-    assert rt.MAX_RHS_PER_DOSTEP == MAX_RHS_PER_DOSTEP
-    monkeypatch.setattr(rt, "MAX_RHS_PER_DOSTEP", 50)
-    s2 = rt.RollingTorus(instance_name="small budget", resources=None)
-    s2.log = lambda msg, *a, **k: msgs.append(msg)
-    s2.setup_experiment(0.0)
-    s2.enter_initialization_mode()
-    s2.exit_initialization_mode()
-    assert not s2.do_step(0.0, 1.0)
-    assert "more than 50 right-hand sides in one communication step" in msgs[-1]
 
 
 # ------------------------------------------------------------------ 2. forged states

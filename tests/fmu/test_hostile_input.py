@@ -1,6 +1,8 @@
-"""The pythonfmu FMUs' serialized states are untrusted (issue 23): a mutated, truncated or
+"""The pythonfmu FMUs under hostile input (issue 23; the native FMUs': tests/native/
+test_hostile.py): the work budget counts every right-hand side; a mutated, truncated or
 oversized JSON state is refused with fmi2Error in the log and the instance is unchanged
-(the next step is bit for bit the one it would have taken)."""
+(the next step is bit for bit the one it would have taken); a step to an infinite time is
+refused."""
 
 from __future__ import annotations
 
@@ -14,14 +16,21 @@ from torus_fmu.fmu.base import MAX_STATE_BYTES
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
 
 
-def _running():
+def _started(cls=RollingTorus, start_time: float = 0.0, **values):
+    """An initialized slave (called directly, no wrapper) and the list of its messages."""
     msgs: list[str] = []
-    s = RollingTorus(instance_name="state", resources=None)
+    s = cls(instance_name="hostile", resources=None)
     s.log = lambda msg, *a, **k: msgs.append(msg)
-    s.phi_start = 0.05
-    s.setup_experiment(0.0)
+    for k, v in values.items():
+        setattr(s, k, v)
+    s.setup_experiment(start_time)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
+    return s, msgs
+
+
+def _running():
+    s, msgs = _started(phi_start=0.05)
     assert s.do_step(0.0, 0.1)
     return s, msgs
 
@@ -102,12 +111,35 @@ def test_a_step_to_an_infinite_time_is_refused():
     """As the native FMUs: DoStep(1e308, 1e308) would make the time infinite."""
     from torus_fmu.fmu.steering_controller import SteeringController
 
-    msgs: list[str] = []
-    s = SteeringController(instance_name="time", resources=None)
-    s.log = lambda msg, *a, **k: msgs.append(msg)
-    s.setup_experiment(1e308)
-    s.enter_initialization_mode()
-    s.exit_initialization_mode()
+    s, msgs = _started(SteeringController, 1e308)
     assert not s.do_step(1e308, 1e308)
     assert "is not finite; step refused, state kept" in msgs[-1]
     assert s.time == 1e308
+
+
+def test_pythonfmu_counts_every_right_hand_side(monkeypatch):
+    """The pythonfmu RollingTorus counts every right-hand side of a doStep (event location
+    included) against the same budget as the native FMU, and fails with its message."""
+    from torus_fmu.fmu import rolling_torus as rt
+
+    s, msgs = _started(phi_start=0.3, theta_dot_start=0.0)  # falls: an event is located
+    calls = [0]
+    plain = s.stepper.solver.fun
+
+    def counting(*a):
+        calls[0] += 1
+        return plain(*a)
+
+    s.stepper.solver.fun = s.stepper.extrapolation.fun = counting
+    t, ok = 0.0, True
+    while ok:
+        calls[0] = 0
+        ok = s.do_step(t, 0.25)
+        # every evaluation of the doStep: steps, extrapolation, the event's bisection
+        assert s._work[0] == calls[0] > 0
+        t += 0.25
+    assert "fell over" in msgs[-1]
+    monkeypatch.setattr(rt, "MAX_RHS_PER_DOSTEP", 50)
+    s2, msgs = _started()
+    assert not s2.do_step(0.0, 1.0)
+    assert "more than 50 right-hand sides in one communication step" in msgs[-1]
