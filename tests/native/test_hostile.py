@@ -166,11 +166,18 @@ def _instantiate2(native_fmu, uri: bytes | None):
     cb.logger = fmi2CallbackLoggerTYPE(logger)
     f = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="res")
-    f.dll.fmi2Instantiate.restype = ctypes.c_void_p
-    c = f.dll.fmi2Instantiate(b"res", 1, md.guid.encode(), uri, byref(cb), 0, 1)
-    if c:
-        f.dll.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
-        f.dll.fmi2FreeInstance(c)
+    d = f.dll
+    d.fmi2Instantiate.restype = ctypes.c_void_p
+    c = d.fmi2Instantiate(b"res", 1, md.guid.encode(), uri, byref(cb), 0, 1)
+    if c:  # initialize: the schedule is read at ExitInitializationMode
+        for name in ("fmi2SetupExperiment", "fmi2EnterInitializationMode",
+                     "fmi2ExitInitializationMode", "fmi2FreeInstance"):
+            getattr(d, name).argtypes = None
+        d.fmi2SetupExperiment(ctypes.c_void_p(c), 0, ctypes.c_double(0.0),
+                              ctypes.c_double(0.0), 0, ctypes.c_double(0.0))
+        d.fmi2EnterInitializationMode(ctypes.c_void_p(c))
+        d.fmi2ExitInitializationMode(ctypes.c_void_p(c))
+        d.fmi2FreeInstance(ctypes.c_void_p(c))
     return c, log, cb
 
 
@@ -231,7 +238,8 @@ def test_a_long_resource_path_is_not_cut(native_fmu, tmp_path):
     """Before: a resource path over 4095 bytes was silently cut (onto another path)."""
     long_dir = "/tmp/" + "d" * 5000
     c, log, _ = _instantiate2(native_fmu, ("file://" + long_dir).encode())
-    assert c  # instantiated; the schedule is read at initialization, with the whole path
+    assert c  # instantiated; initialization opens the whole path, which is too long
+    assert any("File name too long" in m for m in log), log
 
 
 # ------------------------------------------------------------------ 5. pointers, Booleans, times

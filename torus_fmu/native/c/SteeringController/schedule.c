@@ -145,7 +145,7 @@ static FILE *open_regular(ModelCache *c, const char *path, long *size) {
 #if defined(_WIN32)
     FILE *f = fopen(path, "rb");
     struct _stat64 st;
-    if (!f) return fail(c, "cannot open the gain schedule %s: %s", path, strerror(errno)),
+    if (!f) return fail(c, "cannot open the gain schedule (%s): %s", strerror(errno), path),
         NULL;
     if (_fstat64(_fileno(f), &st) != 0 || (st.st_mode & _S_IFMT) != _S_IFREG) {
         fclose(f);
@@ -155,7 +155,7 @@ static FILE *open_regular(ModelCache *c, const char *path, long *size) {
     /* O_NONBLOCK: opening a FIFO does not wait for a writer (it is refused below) */
     int fd = open(path, O_RDONLY | O_NONBLOCK);
     struct stat st;
-    if (fd < 0) return fail(c, "cannot open the gain schedule %s: %s", path, strerror(errno)),
+    if (fd < 0) return fail(c, "cannot open the gain schedule (%s): %s", strerror(errno), path),
         NULL;
     if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
         close(fd);
@@ -164,7 +164,7 @@ static FILE *open_regular(ModelCache *c, const char *path, long *size) {
     FILE *f = fdopen(fd, "rb");
     if (!f) {
         close(fd);
-        return fail(c, "cannot read the gain schedule %s: %s", path, strerror(errno)), NULL;
+        return fail(c, "cannot read the gain schedule (%s): %s", strerror(errno), path), NULL;
     }
 #endif
     if (st.st_size < 0 || st.st_size > SCHEDULE_MAX_BYTES) {
