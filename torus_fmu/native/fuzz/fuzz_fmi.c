@@ -99,6 +99,14 @@ typedef fmi2FMUstate State;
 #define SETSTATE fmi2SetFMUstate
 #define FREESTATE fmi2FreeFMUstate
 
+#define F(name) fmi2##name
+typedef fmi2Boolean BoolT;
+#define GET_DERIVATIVES fmi2GetDerivatives
+static void update_discrete(Inst c) {
+    fmi2EventInfo info;
+    fmi2NewDiscreteStates(c, &info);
+}
+
 static Inst instantiate(int me, const char *token) {
     return fmi2Instantiate("fuzz", me ? fmi2ModelExchange : fmi2CoSimulation, token,
                            RESOURCE_URI, &CALLBACKS,
@@ -128,6 +136,15 @@ typedef fmi3FMUState State;
 #define GETSTATE fmi3GetFMUState
 #define SETSTATE fmi3SetFMUState
 #define FREESTATE fmi3FreeFMUState
+
+#define F(name) fmi3##name
+typedef bool BoolT;
+#define GET_DERIVATIVES fmi3GetContinuousStateDerivatives
+static void update_discrete(Inst c) {
+    bool a, b, d, e, g;
+    double next;
+    fmi3UpdateDiscreteStates(c, &a, &b, &d, &e, &g, &next);
+}
 
 static Inst instantiate(int me, const char *token) {
     if (me)
@@ -184,11 +201,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     int n = u8(&b) % 16 + 1;
     state_round_trip(c, &b, n, u8(&b) & 1);
     step(c, 0.01, 0.01);
-#if FMI_VERSION == 2
-    fmi2FreeInstance(c);
-#else
-    fmi3FreeInstance(c);
-#endif
+    F(FreeInstance)(c);
     return 0;
 }
 #else
@@ -238,50 +251,23 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
         case 8: if (saved) SETSTATE(c, saved); break;
         case 9: state_round_trip(c, &b, u8(&b) % 4, u8(&b) & 1); break;
         case 10:
-#if FMI_VERSION == 2
-            fmi2Reset(c);
-#else
-            fmi3Reset(c);
-#endif
+            F(Reset)(c);
             t = 0.0;
             break;
-        case 11:
-#if FMI_VERSION == 2
-            fmi2Terminate(c);
-#else
-            fmi3Terminate(c);
-#endif
-            break;
+        case 11: F(Terminate)(c); break;
         case 12: {  /* Model Exchange */
+            BoolT enter, term;
             for (int i = 0; i < N_STATES; i++) x[i] = f64(&b);
-#if FMI_VERSION == 2
-            fmi2Boolean enter, term;
-            fmi2EventInfo info;
-            fmi2EnterContinuousTimeMode(c);
-            fmi2SetTime(c, f64(&b));
-            fmi2SetContinuousStates(c, x, N_STATES);
-            fmi2GetDerivatives(c, dx, N_STATES);
-            fmi2GetEventIndicators(c, z, N_EVENT_INDICATORS);
-            fmi2CompletedIntegratorStep(c, fmi2True, &enter, &term);
-            fmi2EnterEventMode(c);
-            fmi2NewDiscreteStates(c, &info);
-            fmi2GetContinuousStates(c, x, N_STATES);
-            fmi2GetNominalsOfContinuousStates(c, x, N_STATES);
-#else
-            bool a, bb, cc, d, e, g;
-            double next;
-            fmi3EnterContinuousTimeMode(c);
-            fmi3SetTime(c, f64(&b));
-            fmi3SetContinuousStates(c, x, N_STATES);
-            fmi3GetContinuousStateDerivatives(c, dx, N_STATES);
-            fmi3GetEventIndicators(c, z, N_EVENT_INDICATORS);
-            fmi3CompletedIntegratorStep(c, true, &a, &bb);
-            fmi3EnterEventMode(c);
-            fmi3UpdateDiscreteStates(c, &a, &bb, &cc, &d, &e, &next);
-            fmi3GetContinuousStates(c, x, N_STATES);
-            fmi3GetNominalsOfContinuousStates(c, x, N_STATES);
-            (void)g;
-#endif
+            F(EnterContinuousTimeMode)(c);
+            F(SetTime)(c, f64(&b));
+            F(SetContinuousStates)(c, x, N_STATES);
+            GET_DERIVATIVES(c, dx, N_STATES);
+            F(GetEventIndicators)(c, z, N_EVENT_INDICATORS);
+            F(CompletedIntegratorStep)(c, 1, &enter, &term);
+            F(EnterEventMode)(c);
+            update_discrete(c);
+            F(GetContinuousStates)(c, x, N_STATES);
+            F(GetNominalsOfContinuousStates)(c, x, N_STATES);
             break;
         }
         case 13: {  /* NULL where the standard requires a pointer */
@@ -317,13 +303,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             break;
         }
         case 15: {
-#if FMI_VERSION == 2
             const char *cats[2] = {"logAll", u8(&b) & 1 ? "nonsense" : NULL};
-            fmi2SetDebugLogging(c, (fmi2Boolean)u8(&b), u8(&b) % 3, cats);
-#else
-            const char *cats[2] = {"logAll", u8(&b) & 1 ? "nonsense" : NULL};
-            fmi3SetDebugLogging(c, u8(&b) & 1, u8(&b) % 3, cats);
-#endif
+            F(SetDebugLogging)(c, (BoolT)u8(&b), u8(&b) % 3, cats);
             break;
         }
         case 16: case 17: {  /* the rest of the API: unsupported calls, other types */
@@ -401,11 +382,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
         }
     }
     FREESTATE(c, &saved);
-#if FMI_VERSION == 2
-    fmi2FreeInstance(c);
-#else
-    fmi3FreeInstance(c);
-#endif
+    F(FreeInstance)(c);
     return 0;
 }
 #endif
