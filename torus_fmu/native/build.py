@@ -85,7 +85,8 @@ def _models() -> dict[str, gen.NativeModel]:
             directional_derivatives=True, dependencies=derivatives.sparsity,
             generated_sources=derivatives.generated_sources,
             constants={"LOW_LOAD": rt.LOW_LOAD, "MONITOR_HYSTERESIS": rt.MONITOR_HYSTERESIS,
-                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP},
+                       "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP,
+                       "MAX_RHS_PER_DOSTEP": rt.MAX_RHS_PER_DOSTEP},
             # pinned (see Var.vr): a new Var takes the next number after all of these
             local_vrs={**{f"der({s})": 43 + i for i, s in enumerate(STATE_OUTPUTS)},
                        "phi_margin": 51, "slip_margin": 52, "time": 53},
@@ -108,7 +109,7 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("v_ddot_f", "1", "Speed reference filter state (jerk, m/s3)"),
                 ("z_phi", "1", "Integral of the roll error (rad s)"),
                 ("z_v", "m", "Integral of the speed error (m)")),
-            sources=("model.c",), headers=("model.h",),
+            sources=("model.c", "schedule.c"), headers=("model.h", "schedule.h"),
             local_vrs={**{n: 22 + i for i, n in enumerate(CONTROLLER_STATES)},
                        **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)},
                        "time": 38},
