@@ -19,13 +19,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+from .measure import HOLD_FROM_S
+
 __all__ = ["plot_basin", "plot_fig3", "plot_robustness", "plot_robustness_large",
            "summary_basin", "summary_fig3", "summary_robustness"]
 
 #: the inputs of a robustness sweep that describe the plant, in display order
 PLANT_INPUTS = ("m_scale", "Ix_scale", "Iy_scale", "rho_scale", "r_scale", "castor_deg")
-
-from .measure import HOLD_FROM_S
 
 #: cases closer than this (deg/s) to a stability boundary are "near" it in fig3's summary
 NEAR_BOUNDARY_DEG_S = 10.0
