@@ -34,6 +34,15 @@ SPEED_START = 3.0
 TOLERANCE = 1e-8
 #: largest internal integration step (s)
 MAX_STEP = 0.1
+#: the work budget of one DoStep (both FMU kinds): the most right-hand sides of the model
+#: it may evaluate, every one counted (steps, rejected steps, event location,
+#: extrapolation); a step that needs more fails with a message. The native FMU's worst
+#: case is about 20 ms (docs/robustness.md), the pythonfmu FMU's about 3 s.
+MAX_RHS_PER_DOSTEP = 100_000
+#: a step longer than this many internal steps of max_step is refused up front: a long step
+#: is integrated by extrapolation, 50 right-hand sides per internal step (Extrapolation's
+#: k^2 + 1), so it could not finish within the budget
+MAX_STEPS_PER_DOSTEP = MAX_RHS_PER_DOSTEP // 50
 #: roll angle (rad) whose reaching ends the run: the wheel fell over
 PHI_MAX = 1.2
 #: friction coefficient of the road (a dry road) the validity monitor checks mu_required

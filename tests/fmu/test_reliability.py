@@ -79,6 +79,11 @@ def _check_lifecycles(c):
 
 def test_lifecycles_reduced_including_failed_steps(fmus):
     c = stress.lifecycles(fmus, 24)
+    if c["py_growth"] > 4 * 1024 * c["cycles"]:
+        # tracemalloc counts every thread of the process: in the full suite a thread an
+        # earlier test left (once 3.9 MB during the 24 cycles, never alone nor in 200
+        # cycles) can allocate meanwhile. A leak of the FMUs grows in a second run too.
+        c = stress.lifecycles(fmus, 24)
     _check_lifecycles(c)
     assert sum(c["counts"].values()) == 2 * 24
 

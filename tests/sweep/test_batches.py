@@ -29,9 +29,9 @@ def poisoned(case, env):
     return {"twice": 2 * case["i"]}
 
 
-def test_a_case_that_kills_its_worker_is_recorded_failed_and_the_rest_run(tmp_path):
+def test_a_case_that_kills_its_worker_is_recorded_failed_and_the_rest_run(fmu_dir, tmp_path):
     run = run_sweep(Sweep("poison", grid(i=list(range(40))), poisoned), tmp_path, workers=2,
-                    progress=False, plot=False, report=lambda m: None)
+                    fmu_dir=fmu_dir, progress=False, plot=False, report=lambda m: None)
     t = run.table.set_index("case")
     assert run.complete and run.n_failed == 1
     assert t.loc[POISON, "status"] == "failed"

@@ -33,7 +33,9 @@ from typing import ClassVar
 from torus_fmu.defaults import (
     K2,
     K4,
+    MAX_RHS_PER_DOSTEP,
     MAX_STEP,
+    MAX_STEPS_PER_DOSTEP,
     MU_ROAD,
     PAPER_WHEEL,
     PHI_MAX,
@@ -60,15 +62,6 @@ __all__ = ["RollingTorus", "DERIVED_OUTPUTS", "LOW_LOAD", "MONITOR_HYSTERESIS",
 _HALF_PI = 0.5 * math.pi
 _WHEEL = PAPER_WHEEL  # names as the parameters
 
-#: the work budget of one fmi2DoStep: the most right-hand sides of the model it may
-#: evaluate, every one counted (steps, rejected steps, event location, extrapolation);
-#: a step that needs more fails with a message. The native FMU's worst case is about 20 ms
-#: (docs/robustness.md), this FMU's about 3 s.
-MAX_RHS_PER_DOSTEP = 100_000
-#: a step longer than this many internal steps of max_step is refused up front: a long step
-#: is integrated by extrapolation, 50 right-hand sides per internal step (Extrapolation's
-#: k^2 + 1), so it could not finish within the budget
-MAX_STEPS_PER_DOSTEP = MAX_RHS_PER_DOSTEP // 50
 #: size of the rates and torques (root of the sum of squares) above which every step's
 #: derived outputs are computed and checked for overflow (below it, with a wheel of
 #: ordinary size -- parameters within 1e-6..1e6 -- they cannot overflow)
