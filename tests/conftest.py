@@ -114,3 +114,39 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+# fmpy's C logger proxy (fmpy.logging.addLoggerProxy) keeps ONE process-wide pointer to
+# the Python logger it forwards to: the logger of the last instantiate_fmu(logger=...) or
+# addLoggerProxy call. When that FMU object is collected, the pointer dangles, and the
+# next FMU instantiated with fmpy's default callbacks (whose logger is the proxy) crashes
+# the process the first time it logs (seen: a C-host test's simulate_fmu(logger=...) then
+# a derivative test's error message). After each test the proxy is pointed at a logger
+# that lives as long as the process.
+def _drop_message(env, instance_name, status, category, message):
+    pass
+
+
+try:
+    from ctypes import byref
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.logging import addLoggerProxy
+
+    _PROXY_TARGET = fmi2CallbackFunctions()
+    _PROXY_TARGET.logger = fmi2CallbackLoggerTYPE(_drop_message)
+except Exception:  # an fmpy without its logging library: nothing to re-point
+    addLoggerProxy = None
+
+
+@pytest.fixture(autouse=True)
+def _fmpy_logger_proxy_stays_valid():
+    yield
+    if addLoggerProxy is not None:
+        target = fmi2CallbackFunctions()
+        target.logger = _PROXY_TARGET.logger
+        _KEEP.append(target)  # addLoggerProxy rewrites target.logger; keep both alive
+        addLoggerProxy(byref(target))
+
+
+_KEEP: list = []

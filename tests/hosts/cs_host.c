@@ -39,6 +39,7 @@ static const char *lib_error(void) { return dlerror(); }
 
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
+#include "../../torus_fmu/native/host/host_xml.h"  /* read_file, attribute: the model description */
 
 typedef struct {
     int version;
@@ -84,32 +85,6 @@ static int fail(const char *what, const char *detail) {
     return 2;
 }
 
-static char *read_file(const char *path) {
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *s = malloc((size_t)n + 1);
-    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) { free(s); s = NULL; }
-    if (s) s[n] = 0;
-    fclose(f);
-    return s;
-}
-
-/* the value of attribute `attr` in the first element after `from` (minimal XML scan) */
-static int attribute(const char *from, const char *attr, char *out, size_t len) {
-    char key[64];
-    snprintf(key, sizeof key, " %s=\"", attr);
-    const char *p = strstr(from, key);
-    if (!p) return 0;
-    p += strlen(key);
-    const char *q = strchr(p, '"');
-    if (!q || (size_t)(q - p) >= len) return 0;
-    memcpy(out, p, (size_t)(q - p));
-    out[q - p] = 0;
-    return 1;
-}
 
 static unsigned vr(const Fmu *f, const char *name) {
     char key[160], val[32];

@@ -22,6 +22,7 @@
 #include <time.h>
 
 #include "fmi2Functions.h"
+#include "host_xml.h"  /* read_file, attribute: the model description */
 
 typedef struct {
     void *lib;
@@ -50,32 +51,6 @@ static int fail(const char *what) {
     return 2;
 }
 
-static char *read_file(const char *path) {
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *s = malloc((size_t)n + 1);
-    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) { free(s); s = NULL; }
-    if (s) s[n] = 0;
-    fclose(f);
-    return s;
-}
-
-/* the value of attribute `attr` in the first element after `from` (minimal XML scan) */
-static int attribute(const char *from, const char *attr, char *out, size_t len) {
-    char key[64];
-    snprintf(key, sizeof key, " %s=\"", attr);
-    const char *p = strstr(from, key);
-    if (!p) return 0;
-    p += strlen(key);
-    const char *q = strchr(p, '"');
-    if (!q || (size_t)(q - p) >= len) return 0;
-    memcpy(out, p, (size_t)(q - p));
-    out[q - p] = 0;
-    return 1;
-}
 
 static fmi2ValueReference vr(const Fmu *f, const char *name) {
     char key[128], val[32];

@@ -51,14 +51,7 @@ static void geometry_derivative(const Torus *t, double phi, double *d) {
         return;
     }
     double a = phi < 0.0 ? -phi : phi, sign = phi < 0.0 ? -1.0 : 1.0;
-    int lo = 0, hi = TORUS_NODES;  /* the interval torus.c's geometry_sc uses */
-    while (lo < hi) {
-        int mid = (lo + hi) / 2;
-        if (a < t->nodes[mid]) hi = mid; else lo = mid + 1;
-    }
-    int i = lo - 1;
-    if (i >= TORUS_GRID) i = TORUS_GRID - 1;
-    if (i < 0) i = 0;
+    int i = torus_interval(t, a);  /* the interval torus.c's geometry uses */
     double tt = (a - t->nodes[i]) * t->inv_dx[i], t2 = tt * tt;
     /* d/dtt of the Hermite basis h00, h10, h01, h11 */
     double g00 = 6.0 * t2 - 6.0 * tt, g10 = 3.0 * t2 - 4.0 * tt + 1.0;

@@ -51,15 +51,7 @@ static void tabulate(Torus *t) {
 
 /* torus_geometry with s = sin(phi), c = cos(phi) known (used by the standard torus only:
  * every caller needs them anyway, so they are computed once) */
-static void geometry_sc(const Torus *t, double phi, double s, double c, double *rho,
-                        double *c2, double *c3) {
-    if (!t->curvature) {
-        *rho = t->rho;
-        *c2 = -t->r * s;
-        *c3 = t->rho + t->r * c;
-        return;
-    }
-    double a = phi < 0.0 ? -phi : phi;
+int torus_interval(const Torus *t, double a) {
     /* bisect_right(nodes, a) - 1, clamped to the last interval */
     int lo = 0, hi = TORUS_NODES;
     while (lo < hi) {
@@ -69,6 +61,19 @@ static void geometry_sc(const Torus *t, double phi, double s, double c, double *
     int i = lo - 1;
     if (i >= TORUS_GRID) i = TORUS_GRID - 1;
     if (i < 0) i = 0;
+    return i;
+}
+
+static void geometry_sc(const Torus *t, double phi, double s, double c, double *rho,
+                        double *c2, double *c3) {
+    if (!t->curvature) {
+        *rho = t->rho;
+        *c2 = -t->r * s;
+        *c3 = t->rho + t->r * c;
+        return;
+    }
+    double a = phi < 0.0 ? -phi : phi;
+    int i = torus_interval(t, a);
     double tt = (a - t->nodes[i]) * t->inv_dx[i];
     double t2 = tt * tt, t3 = t2 * tt;
     double h00 = 2.0 * t3 - 3.0 * t2 + 1.0, h10 = t3 - 2.0 * t2 + tt;

@@ -31,6 +31,9 @@ const char *torus_setup(Torus *t, double r, double rho, double m, double Ix, dou
                         double g, double castor, double k2, double k4, double phi_max,
                         char *msg, int msg_len);
 
+/* the table interval of |phi| = a the tabulated (curvature) profile interpolates on */
+int torus_interval(const Torus *t, double a);
+
 /* (rho, c2, c3) at the roll angle phi, eq. (1) */
 void torus_geometry(const Torus *t, double phi, double *rho, double *c2, double *c3);
 
