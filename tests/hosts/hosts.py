@@ -6,18 +6,19 @@ every figure is the physics core (:func:`torus_fmu.reference.simulate`, DOP853 a
 The same runners serve the focused tests and the compatibility matrix
 (:mod:`tests.hosts.matrix`).
 
-The external tools (``fmusim``, ``fmuCheck.linux64``) are found in ``$TORUS_FMU_TOOLS``,
-else in ``shared/tools`` beside the repository (``../shared/tools``) or a folder above it.
+The external tools (``fmusim``, ``fmuCheck.linux64``) are found by tests/external_tools.py
+(``$TORUS_FMUSIM``, ``$TORUS_FMUCHECK``, else ``shared/tools`` beside the repository or a
+folder above it).
 """
 
 from __future__ import annotations
 
-import os
 import subprocess
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+import external_tools
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -32,16 +33,12 @@ ANGLES = ("phi", "theta", "psi")
 
 
 def tool(name: str) -> Path | None:
-    """``fmusim`` or ``fmuCheck.linux64``: $TORUS_FMU_TOOLS, else shared/tools above."""
-    env = os.environ.get("TORUS_FMU_TOOLS")
-    dirs = [Path(env)] if env else [d / "shared" / "tools" for d in ROOT.parents]
-    return next((d / name for d in dirs if (d / name).is_file()), None)
+    """``fmusim`` or ``fmuCheck.linux64`` (tests/external_tools.py finds them)."""
+    return external_tools.tool(name)
 
 
 def why_no_tool(name: str) -> str:
-    return (f"{name} not found in $TORUS_FMU_TOOLS or shared/tools beside the repository "
-            "(see /work/shared/tools/README.md: Reference-FMUs v0.0.39 fmusim, the FMU "
-            "Compliance Checker)")
+    return external_tools.missing(name)
 
 
 @dataclass
