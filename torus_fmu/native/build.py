@@ -31,7 +31,8 @@ from ..fmu.base import Var
 from . import generate as gen
 from .cache import cached_object, store_object
 
-__all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler", "fmi_headers",
+__all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler",
+           "controller_dependencies", "fmi_headers",
            "mingw_compiler", "native_dir", "next_vr"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
@@ -59,6 +60,43 @@ class BenchTrivial:
 #: the native controller's continuous states (the law's filter and integrator states)
 CONTROLLER_STATES = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "v_ddot_f",
                      "z_phi", "z_v")
+
+
+def controller_dependencies() -> dict[str, tuple[str, ...]]:
+    """The structural dependencies of the native SteeringController's derivatives and
+    outputs on its states and inputs (its ModelStructure), from the law of
+    :mod:`torus_fmu.control_law` as ``SteeringController/model.c`` evaluates it in
+    continuous time (``tests/native/test_controller_derivatives.py`` checks them against
+    the non-zeros of the FMU's exact derivatives):
+
+    - the set point ``(phi_r, v_r)`` is the filter states ``(phi_f, v_f)`` clamped to the
+      scheduled region (``phi_r`` also on ``v_f``, through the roll limit), the filters'
+      targets the references ``(phi_ref, speed_ref)`` clamped alike;
+    - the torques: the set point, the feedforward of ``(phi_dot_f, phi_ddot_f,
+      phi_dddot_f, v_dot_f)`` (``phi_dddot_f`` on the roll target), the errors of ``phi,
+      phi_dot, theta_dot, psi_dot`` and the integrators -- not ``speed`` or ``v_ddot_f``;
+    - the integrators' derivatives ``phi - phi_r`` and ``speed - v_r``, frozen while a
+      torque saturates: that switch makes them depend on everything the torques do (a
+      jump, where the partial derivatives are zero), listed so that no tool takes them for
+      independent of it.
+    """
+    ref = ("phi_ref", "speed_ref")
+    torques = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "z_phi", "z_v",
+               "phi", "phi_dot", "theta_dot", "psi_dot", *ref)
+    return {
+        "der(phi_f)": ("phi_dot_f",),
+        "der(phi_dot_f)": ("phi_ddot_f",),
+        "der(phi_ddot_f)": ("phi_f", "phi_dot_f", "phi_ddot_f", *ref),
+        "der(v_f)": ("v_dot_f",),
+        "der(v_dot_f)": ("v_ddot_f",),
+        "der(v_ddot_f)": ("v_f", "v_dot_f", "v_ddot_f", "speed_ref"),
+        "der(z_phi)": torques,
+        "der(z_v)": (*torques, "speed"),
+        "tau_steer": torques,
+        "tau_drive": torques,
+        "phi_ref_filtered": ("phi_f", "v_f"),
+        "speed_ref_filtered": ("v_f",),
+    }
 
 
 def _models() -> dict[str, gen.NativeModel]:
@@ -110,6 +148,7 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("z_phi", "1", "Integral of the roll error (rad s)"),
                 ("z_v", "m", "Integral of the speed error (m)")),
             sources=("model.c", "schedule.c"), headers=("model.h", "schedule.h"),
+            directional_derivatives=True, dependencies=controller_dependencies,
             local_vrs={**{n: 22 + i for i, n in enumerate(CONTROLLER_STATES)},
                        **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)},
                        "time": 38},

@@ -371,3 +371,276 @@ Status model_event(Instance *in, int *terminate) {
     *terminate = 0;
     return S_OK;
 }
+
+/* ---------------------------------------------------------------- directional derivatives
+ * Exact directional (FMI 2.0, 3.0) and adjoint (FMI 3.0) derivatives: the tangent-linear
+ * (forward-mode) code of the law above, line by line -- each *_d function returns the
+ * derivative of its primal along a direction of the knowns, taking the same branches
+ * (clamps, grid cells, saturation) as the primal, so the derivative is exact to round-off
+ * wherever the law is differentiable (away from the clamps' corners, the grid lines of the
+ * bilinear gains and the saturation switch, where it is one of the one-sided ones). The
+ * primal code is not touched: the outputs stay bit for bit what they were.
+ *
+ * Knowns (columns): the 8 law states, the 7 inputs, and the parameters tau_steer_max,
+ * tau_drive_max, roll_ref_omega, speed_ref_omega; the wheel parameters select the gain
+ * schedule (a mismatch fails initialization) and are refused. Unknowns (rows): the 8
+ * derivatives and the 4 Real outputs. tests/native/test_controller_derivatives.py ties
+ * them to control_law.py by central differences. */
+enum { N_DCOLS = N_STATES + N_INPUTS + 4, N_DROWS = N_STATES + 4 };
+static const unsigned DPARAM_VR[4] = {VR_tau_steer_max, VR_tau_drive_max, VR_roll_ref_omega,
+                                      VR_speed_ref_omega};
+static const unsigned DOUT_VR[4] = {VR_tau_steer, VR_tau_drive, VR_phi_ref_filtered,
+                                    VR_speed_ref_filtered};
+static const unsigned DIN_VR[N_INPUTS] = INPUT_VRS;
+
+/* the direction: the derivative of every variable along it (indexed by value reference) */
+#define D(name) (dv[VR_##name])
+
+/* locate's weight w and its derivative along dx */
+static void locate_d(const double *grid, int n, double x, double dx, int *i, double *w,
+                     double *dw) {
+    locate(grid, n, x, i, w);
+    *dw = (n == 1 || x <= grid[0] || x >= grid[n - 1]) ? 0.0
+        : dx / (grid[*i + 1] - grid[*i]);
+}
+
+/* references with derivatives (the primal's comparisons, in its order) */
+static void references_d(const ModelCache *c, double phi_ref, double v_ref, double dphi_ref,
+                         double dv_ref, double *phi, double *v, double *dphi, double *dv) {
+    double lo = c->speed_grid[0], hi = c->speed_grid[c->n_v - 1];
+    double vv = v_ref > lo ? v_ref : lo, dvv = v_ref > lo ? dv_ref : 0.0;
+    if (!(vv < hi)) { vv = hi; dvv = 0.0; }
+    int i;
+    double w, dw;
+    locate_d(c->speed_grid, c->n_v, vv, dvv, &i, &w, &dw);
+    double lim = (1.0 - w) * c->phi_max[i] + w * c->phi_max[i + 1];
+    double dlim = dw * (c->phi_max[i + 1] - c->phi_max[i]);
+    if (c->phi_grid[c->n_phi - 1] < lim) { lim = c->phi_grid[c->n_phi - 1]; dlim = 0.0; }
+    if (-c->phi_grid[0] < lim) { lim = -c->phi_grid[0]; dlim = 0.0; }
+    double pp = phi_ref > -lim ? phi_ref : -lim, dpp = phi_ref > -lim ? dphi_ref : -dlim;
+    *phi = pp < lim ? pp : lim;
+    *dphi = pp < lim ? dpp : dlim;
+    *v = vv;
+    *dv = dvv;
+}
+
+/* d/dt of the Hermite weights (hermite), times dt */
+static void hermite_d(double t, double h, double dt, double *w) {
+    double t2 = t * t;
+    w[0] = (6.0 * t2 - 6.0 * t) * dt;
+    w[1] = (6.0 * t - 6.0 * t2) * dt;
+    w[2] = h * (3.0 * t2 - 4.0 * t + 1.0) * dt;
+    w[3] = h * (3.0 * t2 - 2.0 * t) * dt;
+}
+
+/* the derivatives of lookup's (theta_dot*, psi_dot*, K, F) along (dphi_r, dv_r) */
+static void lookup_d(const ModelCache *c, double phi_r, double v_r, double dphi_r,
+                     double dv_r, double *dthd, double *dpsid, double dK[12], double dF[16]) {
+    int i, j;
+    double wv, wp, dwv, dwp;
+    locate_d(c->speed_grid, c->n_v, v_r, dv_r, &i, &wv, &dwv);
+    locate_d(c->phi_grid, c->n_phi, phi_r, dphi_r, &j, &wp, &dwp);
+    double d00 = -dwv * (1.0 - wp) - (1.0 - wv) * dwp, d01 = -dwv * wp + (1.0 - wv) * dwp,
+           d10 = dwv * (1.0 - wp) - wv * dwp, d11 = dwv * wp + wv * dwp;
+    int n = c->n_phi, a = i * n + j, b = i * n + j + 1, d = (i + 1) * n + j,
+        e = (i + 1) * n + j + 1;
+    double hv[4], hp[4], dhv[4], dhp[4];
+    double gv = c->speed_grid[i + 1] - c->speed_grid[i], gp = c->phi_grid[j + 1] - c->phi_grid[j];
+    hermite(wv, gv, hv);
+    hermite(wp, gp, hp);
+    hermite_d(wv, gv, dwv, dhv);
+    hermite_d(wp, gp, dwp, dhp);
+    /* smooth is bilinear in the two weight vectors */
+    *dthd = smooth(c, c->theta_dot, c->dphi_thd, c->dv_thd, i, j, dhv, hp)
+        + smooth(c, c->theta_dot, c->dphi_thd, c->dv_thd, i, j, hv, dhp);
+    *dpsid = smooth(c, c->psi_dot, c->dphi_psid, c->dv_psid, i, j, dhv, hp)
+        + smooth(c, c->psi_dot, c->dphi_psid, c->dv_psid, i, j, hv, dhp);
+    for (int k = 0; k < 12; k++)
+        dK[k] = d00 * c->K[12 * a + k] + d01 * c->K[12 * b + k] + d10 * c->K[12 * d + k]
+            + d11 * c->K[12 * e + k];
+    for (int k = 0; k < 16; k++)
+        dF[k] = d00 * c->F[16 * a + k] + d01 * c->F[16 * b + k] + d10 * c->F[16 * d + k]
+            + d11 * c->F[16 * e + k];
+}
+
+/* phi_dddot_f and its derivative */
+static double phi_dddot_f_d(Instance *in, const double *dv, double *dd) {
+    double w = V(roll_ref_omega), dw = D(roll_ref_omega), phi_t, v_t, dphi_t, dv_t;
+    references_d(&in->cache, in->s.m.phi_target, in->s.m.v_target, D(phi_ref), D(speed_ref),
+                 &phi_t, &v_t, &dphi_t, &dv_t);
+    double a = phi_t - V(phi_f);
+    *dd = 3.0 * w * w * dw * a + w * w * w * (dphi_t - D(phi_f))
+        - 6.0 * w * dw * V(phi_dot_f) - 3.0 * w * w * D(phi_dot_f)
+        - 3.0 * dw * V(phi_ddot_f) - 3.0 * w * D(phi_ddot_f);
+    return w * w * w * a - 3.0 * w * w * V(phi_dot_f) - 3.0 * w * V(phi_ddot_f);
+}
+
+/* raw's (u_dr, u_st) and their derivatives */
+static void raw_d(Instance *in, const double *dv, double *u_dr, double *u_st, double *du_dr,
+                  double *du_st) {
+    const ModelCache *c = &in->cache;
+    double phi_r, v_r, dphi_r, dv_r, thd_eq, psid_eq, K[12], F[16], dthd, dpsid, dK[12],
+           dF[16], dd2;
+    references_d(c, V(phi_f), V(v_f), D(phi_f), D(v_f), &phi_r, &v_r, &dphi_r, &dv_r);
+    lookup(c, phi_r, v_r, &thd_eq, &psid_eq, K, F);
+    lookup_d(c, phi_r, v_r, dphi_r, dv_r, &dthd, &dpsid, dK, dF);
+    double d2 = phi_dddot_f_d(in, dv, &dd2);
+    double d[4] = {V(phi_dot_f), V(phi_ddot_f), d2, V(v_dot_f)},
+           dd[4] = {D(phi_dot_f), D(phi_ddot_f), dd2, D(v_dot_f)}, ff[4], dff[4];
+    for (int r = 0; r < 4; r++) {
+        double s = 0.0, ds = 0.0;
+        for (int k = 0; k < 4; k++) {
+            s += F[4 * r + k] * d[k];
+            ds += dF[4 * r + k] * d[k] + F[4 * r + k] * dd[k];
+        }
+        ff[r] = s;
+        dff[r] = ds;
+    }
+    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), V(theta_dot) - thd_eq - ff[0],
+                   V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
+    double de[6] = {D(phi) - dphi_r, D(phi_dot) - D(phi_dot_f), D(theta_dot) - dthd - dff[0],
+                    D(psi_dot) - dpsid - dff[1], D(z_phi), D(z_v)};
+    double s0 = 0.0, s1 = 0.0, ds0 = 0.0, ds1 = 0.0;
+    for (int k = 0; k < 6; k++) {
+        s0 += K[k] * e[k];
+        s1 += K[6 + k] * e[k];
+        ds0 += dK[k] * e[k] + K[k] * de[k];
+        ds1 += dK[6 + k] * e[k] + K[6 + k] * de[k];
+    }
+    *u_dr = ff[2] - s0;
+    *u_st = ff[3] - s1;
+    *du_dr = dff[2] - ds0;
+    *du_st = dff[3] - ds1;
+}
+
+/* clamp's derivative (its branches) */
+static double clamp_d(double x, double lim, double dx, double dlim) {
+    double y = x > -lim ? x : -lim, dy = x > -lim ? dx : -dlim;
+    return y < lim ? dy : dlim;
+}
+
+/* the derivatives of the N_DROWS unknowns (der(states), then DOUT_VR) along dv */
+static void tangent(Instance *in, const double *dv, double *out) {
+    const ModelCache *c = &in->cache;
+    double ws = V(speed_ref_omega), dws = D(speed_ref_omega), phi_t, v_t, dphi_t, dv_t;
+    double phi_r, v_r, dphi_r, dv_r, u_dr, u_st, du_dr, du_st, dd2;
+    set_references(in);
+    references_d(c, in->s.m.phi_target, in->s.m.v_target, D(phi_ref), D(speed_ref), &phi_t,
+                 &v_t, &dphi_t, &dv_t);
+    references_d(c, V(phi_f), V(v_f), D(phi_f), D(v_f), &phi_r, &v_r, &dphi_r, &dv_r);
+    out[ST_phi_f] = D(phi_dot_f);
+    out[ST_phi_dot_f] = D(phi_ddot_f);
+    phi_dddot_f_d(in, dv, &dd2);
+    out[ST_phi_ddot_f] = dd2;
+    out[ST_v_f] = D(v_dot_f);
+    out[ST_v_dot_f] = D(v_ddot_f);
+    out[ST_v_ddot_f] = 3.0 * ws * ws * dws * (v_t - V(v_f)) + ws * ws * ws * (dv_t - D(v_f))
+        - 6.0 * ws * dws * V(v_dot_f) - 3.0 * ws * ws * D(v_dot_f)
+        - 3.0 * dws * V(v_ddot_f) - 3.0 * ws * D(v_ddot_f);
+    raw_d(in, dv, &u_dr, &u_st, &du_dr, &du_st);
+    if (fabs(u_st) >= V(tau_steer_max) || fabs(u_dr) >= V(tau_drive_max)) {  /* saturated */
+        out[ST_z_phi] = out[ST_z_v] = 0.0;
+    } else {
+        out[ST_z_phi] = D(phi) - dphi_r;
+        out[ST_z_v] = D(speed) - dv_r;
+    }
+    out[N_STATES + 0] = clamp_d(u_st, V(tau_steer_max), du_st, D(tau_steer_max));
+    out[N_STATES + 1] = clamp_d(u_dr, V(tau_drive_max), du_dr, D(tau_drive_max));
+    out[N_STATES + 2] = dphi_r;
+    out[N_STATES + 3] = dv_r;
+}
+
+/* the value reference of column k */
+static unsigned column_vr(int k) {
+    if (k < N_STATES) return STATE_VR[k];
+    if (k < N_STATES + N_INPUTS) return DIN_VR[k - N_STATES];
+    return DPARAM_VR[k - N_STATES - N_INPUTS];
+}
+
+/* the column of a known: -1 not a known, -2 a wheel parameter (not provided) */
+static int dcolumn_of(unsigned vr) {
+    for (int k = 0; k < N_DCOLS; k++) if (column_vr(k) == vr) return k;
+    for (int k = 0; k < N_WHEEL; k++) if (WHEEL_VR[k] == vr) return -2;
+    return -1;
+}
+
+static int drow_of(unsigned vr) {
+    for (int i = 0; i < N_STATES; i++) if (DER_VR[i] == vr) return i;
+    for (int i = 0; i < 4; i++) if (DOUT_VR[i] == vr) return N_STATES + i;
+    return -1;
+}
+
+Status model_directional(Instance *in, const char *function, const unsigned unknowns[],
+                         size_t n_unknown, const unsigned knowns[], size_t n_known,
+                         const double seed[], double sensitivity[], int adjoint) {
+    if (!in) return S_ERROR;
+    if (layer_allowed(in, F_GET, function)) return S_ERROR;
+    if (in->s.phase & (P_INSTANTIATED | P_INIT)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: not before initialization mode is exited (the "
+                  "law's states are calculated there from the references; the derivatives "
+                  "are taken at the states, inputs and parameters after it)", function);
+        return S_ERROR;
+    }
+    size_t n_seed = adjoint ? n_unknown : n_known, n_sens = adjoint ? n_known : n_unknown;
+    if ((n_unknown && !unknowns) || (n_known && !knowns) || (n_seed && !seed)
+        || (n_sens && !sensitivity)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: a NULL array with a non-zero length",
+                  function);
+        return S_ERROR;
+    }
+    if (!in->cache.loaded) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: the gain schedule is not loaded (the "
+                  "initialization failed)", function);
+        return S_ERROR;
+    }
+    for (size_t i = 0; i < n_unknown; i++) {
+        if (drow_of(unknowns[i]) < 0) {
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: value reference %u is not an unknown "
+                      "with derivatives (a derivative or a Real output)", function,
+                      unknowns[i]);
+            return S_ERROR;
+        }
+    }
+    for (size_t j = 0; j < n_known; j++) {
+        int col = dcolumn_of(knowns[j]);
+        if (col == -2) {
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: the derivative with respect to the wheel "
+                      "parameter %s is not provided (it selects the gain schedule, designed "
+                      "for one wheel)", function, VARS[knowns[j]].name);
+            return S_ERROR;
+        }
+        if (col < 0) {
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: value reference %u is not a known (a "
+                      "state of the law, an input, tau_steer_max, tau_drive_max, "
+                      "roll_ref_omega or speed_ref_omega)", function, knowns[j]);
+            return S_ERROR;
+        }
+    }
+    /* the Jacobian, one tangent per column (O(1) work each), then times the seed */
+    double J[N_DCOLS][N_DROWS], dv[N_VARS];
+    for (int k = 0; k < N_DCOLS; k++) {
+        memset(dv, 0, sizeof dv);
+        dv[column_vr(k)] = 1.0;
+        tangent(in, dv, J[k]);
+    }
+    if (!adjoint) {
+        double w[N_DCOLS] = {0.0};
+        for (size_t j = 0; j < n_known; j++) w[dcolumn_of(knowns[j])] += seed[j];
+        for (size_t i = 0; i < n_unknown; i++) {
+            int r = drow_of(unknowns[i]);
+            double s = 0.0;
+            for (int k = 0; k < N_DCOLS; k++) s += J[k][r] * w[k];
+            sensitivity[i] = s;
+        }
+    } else {
+        double w[N_DROWS] = {0.0};
+        for (size_t i = 0; i < n_unknown; i++) w[drow_of(unknowns[i])] += seed[i];
+        for (size_t j = 0; j < n_known; j++) {
+            const double *col = J[dcolumn_of(knowns[j])];
+            double s = 0.0;
+            for (int i = 0; i < N_DROWS; i++) s += w[i] * col[i];
+            sensitivity[j] = s;
+        }
+    }
+    return S_OK;
+}

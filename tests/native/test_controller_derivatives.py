@@ -1,0 +1,298 @@
+"""The native SteeringController's directional derivatives against the Python law.
+
+The C derivatives (``SteeringController/model.c``: the tangent-linear code of the law)
+are checked against nine-point central differences of :mod:`torus_fmu.control_law` --
+``SteeringLaw.output`` (the torques), ``set_point`` (the filtered references), and the
+continuous-time law the FMU's Model Exchange integrates (the filters'
+``omega^3 / (s + omega)^3`` with the clamped references as targets, the integrators of
+the errors frozen while a torque saturates) -- over 10^3 random law states, inputs and
+parameters (torque limits, filter poles), away from the law's kinks (a stencil that
+crosses a grid line of the schedule, a clamp of the references or of the torques, or the
+saturation switch is redrawn).
+
+Why the tolerance is what it is: inside one cell of the schedule the law is a polynomial
+in each known, of degree <= 8 (the cubic Hermite equilibrium times the bilinear gains is
+of degree 4 in a filter state; 8 in v_f where the set point sits on the roll limit, which
+moves it along both axes of the cell at once; the filter equation is cubic in its pole),
+so the nine-point (eighth-order) central difference, exact for degree <= 8, has no
+truncation error: what remains is round-off, ~``eps |intermediate| / h``, the intermediate
+products (gains of ~10^3 N m times rates) ~10^3 larger than the rows. With
+``h = 1e-3 max(1, |z|)`` that is ~1e-13 of a row's size (measured: see the printed worst);
+the bound is 1e-9 relative (per row, to the row's largest entry and value), far below the
+central differences' 1e-3 on the filters' poles that this replaces in ``linearize``.
+Also: FMI 3.0's directional and adjoint derivatives agree with FMI 2.0's; the
+ModelStructure lists the derivatives' non-zeros (plus the saturation switch's
+dependencies of the integrators); bad calls are answered with an error and a message.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from torus_fmu.control_law import GainSchedule, SteeringLaw, _locate, packaged_schedule
+from torus_fmu.defaults import ROLL_OMEGA, SPEED_OMEGA, TAU_DRIVE_MAX, TAU_STEER_MAX
+from torus_fmu.linearize import FMULinearizer
+from torus_fmu.native.build import CONTROLLER_STATES, controller_dependencies
+
+STATES = CONTROLLER_STATES
+INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed", "phi_ref", "speed_ref")
+PARAMS = ("tau_steer_max", "tau_drive_max", "roll_ref_omega", "speed_ref_omega")
+KNOWNS = (*STATES, *INPUTS, *PARAMS)
+OUTPUTS = ("tau_steer", "tau_drive", "phi_ref_filtered", "speed_ref_filtered")
+ROWS = (*(f"der({s})" for s in STATES), *OUTPUTS)
+N_CASES = 1000
+N_GROUPS = 10  # parameter sets (an FMU instance each)
+TOL = 1e-9
+STEP = 1e-3  # (relative) of the central differences: see the module doc
+
+SCHEDULE = GainSchedule(packaged_schedule())
+
+
+def _law(z):
+    s = dict(zip(KNOWNS, z))
+    law = SteeringLaw(SCHEDULE, s["tau_steer_max"], s["tau_drive_max"], s["roll_ref_omega"],
+                      s["speed_ref_omega"])
+    law.set_state({**{n: s[n] for n in STATES}, "phi_target": s["phi_ref"],
+                   "v_target": s["speed_ref"]})
+    return s, law
+
+
+def _reference(z):
+    """The unknowns of ROWS from the Python law at the knowns z."""
+    s, law = _law(z)
+    meas = (s["phi"], s["phi_dot"], s["theta_dot"], s["psi_dot"])
+    tau_steer, tau_drive = law.output(*meas)
+    (phi_t, v_t), (phi_r, v_r) = law.targets, law.set_point
+    w, ws = law.roll_omega, law.speed_omega
+    frozen = law.saturated(*meas)
+    der = [s["phi_dot_f"], s["phi_ddot_f"],
+           w ** 3 * (phi_t - s["phi_f"]) - 3 * w * w * s["phi_dot_f"] - 3 * w * s["phi_ddot_f"],
+           s["v_dot_f"], s["v_ddot_f"],
+           ws ** 3 * (v_t - s["v_f"]) - 3 * ws * ws * s["v_dot_f"] - 3 * ws * s["v_ddot_f"],
+           0.0 if frozen else s["phi"] - phi_r, 0.0 if frozen else s["speed"] - v_r]
+    return np.array([*der, tau_steer, tau_drive, phi_r, v_r])
+
+
+def _branches(z):
+    """Which piece of the law z is on: the schedule's cells at the set point and at the
+    targets, the clamps of the references, the saturation of each torque."""
+    s, law = _law(z)
+    g = SCHEDULE
+    out = []
+    for phi, v in ((s["phi_f"], s["v_f"]), (s["phi_ref"], s["speed_ref"])):
+        lo, hi = g.speed_range()
+        vc = min(max(v, lo), hi)
+        i, _ = _locate(g.speed_grid, vc)
+        lim_raw = np.interp(vc, g.speed_grid, g.phi_max)
+        lim = g.roll_limit(vc)
+        out += [v <= lo, v >= hi, i, lim < lim_raw - 1e-15, phi <= -lim, phi >= lim]
+        pc = min(max(phi, -lim), lim)
+        out.append(_locate(g.phi_grid, pc)[0])
+    u_dr, u_st = law._raw_uncached(s["phi"], s["phi_dot"], s["theta_dot"], s["psi_dot"])
+    out += [u_st >= law.tau_steer_max, u_st <= -law.tau_steer_max,
+            u_dr >= law.tau_drive_max, u_dr <= -law.tau_drive_max]
+    return tuple(out)
+
+
+#: the nine-point (eighth-order) central difference: offsets 1..4 (times h), weights
+_STENCIL = ((1, 4 / 5), (2, -1 / 5), (3, 4 / 105), (4, -1 / 280))
+
+
+def _differences(z):
+    """Nine-point central differences of _reference, column by column; None where a
+    stencil point is on another piece of the law."""
+    base = _branches(z)
+    cols = []
+    for j in range(len(z)):
+        h = STEP * max(1.0, abs(z[j]))
+        col = 0.0
+        for k, weight in _STENCIL:
+            vals = []
+            for d in (k * h, -k * h):
+                zz = list(z)
+                zz[j] += d
+                if _branches(zz) != base:
+                    return None
+                vals.append(_reference(zz))
+            col = col + weight * (vals[0] - vals[1])
+        cols.append(col / h)
+    return np.array(cols).T
+
+
+def _random_params(rng):
+    return {"tau_steer_max": TAU_STEER_MAX * rng.uniform(0.3, 2.0),
+            "tau_drive_max": TAU_DRIVE_MAX * rng.uniform(0.3, 2.0),
+            "roll_ref_omega": ROLL_OMEGA * rng.uniform(0.3, 3.0),
+            "speed_ref_omega": SPEED_OMEGA * rng.uniform(0.3, 3.0)}
+
+
+def _random_point(rng, params):
+    """Law states and inputs: filter states over (and beyond) the scheduled region; near
+    the scheduled equilibrium (slow filters, measurements close to it: the torques mostly
+    unsaturated) or anywhere (mostly saturated)."""
+    near = rng.random() < 0.7
+    spread = 0.003 if near else 0.3
+    phi_f, v_f = rng.uniform(-0.6, 0.6), rng.uniform(0.0, 4.4)
+    x = [phi_f, *rng.normal(0.0, spread, 2), v_f, *rng.normal(0.0, spread, 2),
+         *rng.normal(0.0, 0.01, 2)]
+    phi_r, v_r = SteeringLaw(SCHEDULE, 1.0, 1.0).references(phi_f, v_f)
+    thd, psid, _, _ = SCHEDULE.lookup(phi_r, v_r)
+    refs = [phi_f + rng.normal(0.0, 0.002), v_f + rng.normal(0.0, 0.01)] if near else [
+        rng.uniform(-0.6, 0.6), rng.uniform(0.0, 4.4)]
+    u = [phi_r + rng.normal(0.0, spread), rng.normal(0.0, spread),
+         thd + rng.normal(0.0, spread), psid + rng.normal(0.0, spread),
+         v_r + rng.normal(0.0, spread), *refs]
+    return x, u, [*x, *u, *(params[n] for n in PARAMS)]
+
+
+def _jacobian(lin, x, u):
+    """The FMU's exact derivatives of ROWS with respect to KNOWNS at (x, u)."""
+    lin.evaluate(np.array(x), np.array(u))
+    unknowns = [lin.vars[n].valueReference for n in ROWS]
+    cols = []
+    for name in KNOWNS:
+        known = [lin.vars[name].valueReference]
+        if lin.version == 2:
+            cols.append(lin.f.getDirectionalDerivative(unknowns, known, [1.0]))
+        else:
+            cols.append(lin.f.getDirectionalDerivative(unknowns, known, [1.0],
+                                                       len(unknowns)))
+    return np.array(cols).T
+
+
+def test_directional_derivatives_match_the_python_law(native_fmu):
+    """10^3 random cases, FMI 2.0: the worst per-row relative error <= TOL."""
+    rng = np.random.default_rng(2024)
+    path = native_fmu("SteeringController", 2)
+    worst, n, saturated, clamped, skipped = 0.0, 0, 0, 0, 0
+    for _ in range(N_GROUPS):
+        params = _random_params(rng)
+        with FMULinearizer(path, parameters=params, outputs=OUTPUTS) as lin:
+            assert lin.states == STATES and lin.inputs == INPUTS
+            done = 0
+            while done < N_CASES // N_GROUPS:
+                x, u, z = _random_point(rng, params)
+                fd = _differences(z)
+                if fd is None:
+                    skipped += 1
+                    continue
+                jc = _jacobian(lin, x, u)
+                value = np.abs(_reference(z))
+                scale = np.maximum(np.abs(fd).max(axis=1), value)
+                err = np.abs(jc - fd).max(axis=1) / np.where(scale > 0, scale, 1.0)
+                worst = max(worst, float(err.max()))
+                assert err.max() <= TOL, (params, x, u, ROWS[int(err.argmax())], err.max())
+                b = _branches(z)
+                saturated += any(b[-4:])
+                clamped += any(b[3:6]) or any(b[10:13])
+                done += 1
+                n += 1
+    assert n == N_CASES
+    assert saturated > 50 and n - saturated > 500 and clamped > 50, (saturated, clamped)
+    print(f"{n} cases ({saturated} saturated, {clamped} with clamped references, {skipped} "
+          f"redrawn at a kink): worst per-row relative error {worst:.2e}")
+
+
+def test_fmi3_directional_and_adjoint_agree_with_fmi2(native_fmu):
+    rng = np.random.default_rng(7)
+    params = _random_params(rng)
+    with FMULinearizer(native_fmu("SteeringController", 2), parameters=params,
+                       outputs=OUTPUTS) as l2, \
+            FMULinearizer(native_fmu("SteeringController", 3), parameters=params,
+                          outputs=OUTPUTS) as l3:
+        unknowns = [l3.vars[n].valueReference for n in ROWS]
+        knowns = [l3.vars[n].valueReference for n in KNOWNS]
+        for _ in range(50):
+            x, u, _ = _random_point(rng, params)
+            j2, j3 = _jacobian(l2, x, u), _jacobian(l3, x, u)
+            assert np.array_equal(j2, j3)
+            for i in range(len(ROWS)):  # seed e_i over the unknowns: row i over the knowns
+                seed = [0.0] * len(ROWS)
+                seed[i] = 1.0
+                row = l3.f.getAdjointDerivative(unknowns, knowns, seed, len(knowns))
+                np.testing.assert_allclose(row, j3[i], rtol=1e-15, atol=0.0)
+            w = rng.normal(size=len(knowns))  # a combined seed is the matrix product
+            got = l3.f.getDirectionalDerivative(unknowns, knowns, list(w), len(unknowns))
+            np.testing.assert_allclose(got, j3 @ w, rtol=1e-12, atol=1e-12 * np.abs(j3).max())
+
+
+def _structure(path):
+    root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+    names = [sv.get("name") for sv in root.find("ModelVariables")]
+    out = {}
+    for group in ("Outputs", "Derivatives"):
+        for u in root.find(f"ModelStructure/{group}"):
+            deps = u.get("dependencies")
+            out[names[int(u.get("index")) - 1]] = {names[int(i) - 1] for i in deps.split()} \
+                if deps else set()
+    return root, out
+
+
+def test_model_structure_is_the_derivatives_sparsity(native_fmu):
+    """Every listed dependency is non-zero somewhere, every unlisted one zero everywhere
+    (states and inputs), but for the integrators' dependencies through the saturation
+    switch: their partial derivatives are zero (the switch jumps)."""
+    path = native_fmu("SteeringController", 2)
+    root, declared = _structure(path)
+    assert declared == {k: set(v) for k, v in controller_dependencies().items()}
+    for tag in ("ModelExchange", "CoSimulation"):
+        assert root.find(tag).get("providesDirectionalDerivative") == "true"
+    root3 = ET.fromstring(zipfile.ZipFile(native_fmu("SteeringController", 3))
+                          .read("modelDescription.xml"))
+    for tag in ("ModelExchange", "CoSimulation"):
+        el = root3.find(tag)
+        assert el.get("providesDirectionalDerivatives") == "true"
+        assert el.get("providesAdjointDerivatives") == "true"
+    rng = np.random.default_rng(11)
+    nonzero: dict[str, set] = {r: set() for r in ROWS}
+    params = {n: v for n, v in zip(PARAMS, (TAU_STEER_MAX, TAU_DRIVE_MAX, ROLL_OMEGA,
+                                            SPEED_OMEGA))}
+    with FMULinearizer(path, parameters=params, outputs=OUTPUTS) as lin:
+        for _ in range(300):
+            x, u, _ = _random_point(rng, params)
+            j = _jacobian(lin, x, u)
+            for i, r in enumerate(ROWS):
+                nonzero[r].update(k for k, v in zip(KNOWNS[:15], j[i, :15]) if v != 0.0)
+    switch = set(controller_dependencies()["tau_steer"]) - {"phi", "phi_f", "v_f"}
+    for unknown, deps in declared.items():
+        if unknown == "der(z_phi)":
+            assert nonzero[unknown] == {"phi", "phi_f", "v_f"} and switch <= deps
+        elif unknown == "der(z_v)":
+            assert nonzero[unknown] == {"speed", "v_f"} and switch <= deps
+        else:
+            assert nonzero[unknown] == deps, (unknown, nonzero[unknown], deps)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_bad_calls_are_answered(native_fmu, version):
+    from .helpers import ERROR, Native
+
+    path = native_fmu("SteeringController", version)
+    with Native(path, "ModelExchange") as me:
+        dd = "getDirectionalDerivative"
+
+        def args(known, unk=("tau_steer",)):
+            vrs = [me.vr[n] for n in unk]
+            return (vrs, [me.vr[known]], [1.0]) if version == 2 else (
+                vrs, [me.vr[known]], [1.0], len(vrs))
+
+        st, _ = me.call(dd, *args("phi"))
+        assert st == ERROR and "not before initialization mode" in me.messages[-1][2]
+        me.initialize()
+        st, col = me.call(dd, *args("phi"))
+        assert st != ERROR and math.isfinite(col[0])
+        st, _ = me.call(dd, *args("r"))
+        assert st == ERROR and "wheel parameter r" in me.messages[-1][2]
+        st, _ = me.call(dd, *args("phi", ("phi",)))
+        assert st == ERROR and "not an unknown" in me.messages[-1][2]
+        with pytest.raises(FMICallException):
+            if version == 2:
+                me.f.getDirectionalDerivative([me.vr["tau_steer"]], [9999], [1.0])
+            else:
+                me.f.getDirectionalDerivative([me.vr["tau_steer"]], [9999], [1.0], 1)
