@@ -68,16 +68,36 @@ def test_central_differences_agree_and_say_so(native_fmu):
         assert np.abs(e - f).max() <= 1e-6 * max(np.abs(e).max(), 1.0), m
 
 
-def test_an_fmu_without_directional_derivatives(native_fmu):
-    """The native SteeringController declares none: central differences, with names."""
-    path = native_fmu("SteeringController", 2)
+def test_an_fmu_without_directional_derivatives(native_fmu, tmp_path):
+    """An ME FMU that declares none (the benchmark's trivial native FMU, dx/dt = u - x,
+    y = x): central differences, with names, and the method and step said."""
+    from torus_fmu.native.build import build_native_fmu
+
+    native_fmu("RollingTorus", 2)  # (skips without a C compiler)
+    path = build_native_fmu("BenchTrivial", 2, tmp_path, windows=False)
     with pytest.raises(ValueError, match="does not provide"):
         linearize(path, method="directional")
-    res = linearize(path)
-    assert res.method == "central differences"
-    assert res.A.shape == (len(res.states), len(res.states))
-    assert res.D.shape == (len(res.outputs), len(res.inputs))
-    assert "tau_steer" in res.outputs and np.isfinite(res.D).all()
+    res = linearize(path, u={"u": 0.5})
+    assert res.method == "central differences" and res.step == 1e-6
+    assert res.states == ("x",) and res.inputs == ("u",) and res.outputs == ("x",)
+    for m, ref in (("A", -1.0), ("B", 1.0), ("C", 1.0), ("D", 0.0)):
+        assert getattr(res, m) == pytest.approx(np.array([[ref]]), abs=1e-9), m
+
+
+def test_the_controller_by_its_directional_derivatives(native_fmu):
+    """The native SteeringController provides them too: the same A, B, C, D as central
+    differences give, to their accuracy."""
+    path = native_fmu("SteeringController", 2)
+    meas = {"phi": 0.25, "phi_dot": 0.01, "theta_dot": -11.0, "psi_dot": 3.0, "speed": 2.4,
+            "phi_ref": 0.3, "speed_ref": 2.5}
+    exact = linearize(path, None, meas, parameters={"phi_ref": 0.3, "speed_ref": 2.5})
+    fd = linearize(path, None, meas, parameters={"phi_ref": 0.3, "speed_ref": 2.5},
+                   method="differences")
+    assert exact.method == "directional derivatives" and fd.method == "central differences"
+    assert exact.states == fd.states and "tau_steer" in exact.outputs
+    for m in "ABCD":
+        e, f = getattr(exact, m), getattr(fd, m)
+        assert np.abs(e - f).max() <= 1e-6 * max(np.abs(e).max(), 1.0), m
 
 
 def test_fig3_from_the_fmu_agrees_with_the_core(native_fmu, wheel):
@@ -135,10 +155,10 @@ def test_cli(native_fmu, tmp_path, capsys):
 
 def test_closed_loop_from_the_two_fmus_is_the_design(native_fmu, wheel):
     """torus + SteeringController at the flagship turn, each linearized through its FMU
-    (the torus by directional derivatives, the controller by central differences) and
-    connected by name: the loop's eigenvalues are the design's LQR poles (A_a - B_a K,
-    K the schedule's gains there), the reference filters' poles and four zeros (theta,
-    psi, x, y are not fed back)."""
+    (both by their exact directional derivatives) and connected by name: the loop's
+    eigenvalues are the design's LQR poles (A_a - B_a K, K the schedule's gains there),
+    the reference filters' triple poles and four zeros (theta, psi, x, y are not fed
+    back)."""
     from torus_fmu import control_design
     from torus_fmu.control_design import lqr_problem
     from torus_fmu.control_law import GainSchedule
@@ -154,6 +174,7 @@ def test_closed_loop_from_the_two_fmus_is_the_design(native_fmu, wheel):
     meas = {**x, "speed": op["speed"], **refs}
     ctrl = linearize(native_fmu("SteeringController", 2), None, meas, parameters=refs,
                      outputs=["tau_steer", "tau_drive"])
+    assert ctrl.method == "directional derivatives"
     assert np.abs(ctrl.dx).max() < 1e-12  # the controller is at rest at the turn
     loop = interconnect(plant, ctrl)
     assert loop.inputs == ("phi_ref", "speed_ref")
@@ -170,9 +191,22 @@ def test_closed_loop_from_the_two_fmus_is_the_design(native_fmu, wheel):
         ev.pop(j)
     ev = np.array(ev)
     assert np.sum(np.abs(ev) < 1e-9) == 4
-    rest = np.sort(ev[np.abs(ev) >= 1e-9].real)
-    # triple poles of the filters: central differences perturb them by ~(1e-9)^(1/3)
-    assert np.allclose(rest, sorted([-ROLL_OMEGA] * 3 + [-SPEED_OMEGA] * 3), rtol=1e-2)
+    # the reference filters: their states are driven by nothing else, and their block of
+    # the loop's A is the companion matrix of (s + omega)^3, exactly
+    f = [loop.states.index(n) for n in ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f",
+                                        "v_dot_f", "v_ddot_f")]
+    others = [k for k in range(len(loop.states)) if k not in f]
+    assert not loop.A[np.ix_(f, others)].any()
+    for block, w in ((f[:3], ROLL_OMEGA), (f[3:], SPEED_OMEGA)):
+        np.testing.assert_allclose(np.poly(loop.A[np.ix_(block, block)]),
+                                   [1.0, 3 * w, 3 * w * w, w ** 3], rtol=1e-14)
+        # a triple eigenvalue: the eigensolver's own round-off moves each of the three by
+        # ~(eps |A|)^(1/3) (~5e-5 for the 3x3 companion matrix alone), their mean by
+        # ~eps: the well-conditioned figure is the mean
+        triple = ev[np.abs(ev + w) < 0.1 * w]
+        assert len(triple) == 3
+        assert abs(triple.mean() + w) <= 1e-12 * w, triple
+        assert np.abs(triple + w).max() <= 1e-4 * w, triple
 
 
 def test_the_docs_example_runs(native_fmu, docs_block):
