@@ -9,8 +9,8 @@ taken through the FMU's own functions, as a toolchain sees it (fmpy's low-level 
 * from **directional derivatives** (``fmi2GetDirectionalDerivative`` /
   ``fmi3GetDirectionalDerivative``: one call per state and input, each giving a whole
   column) when the model description says the FMU provides them
-  (``providesDirectionalDerivative(s)``) -- our native RollingTorus gives them exact to
-  round-off;
+  (``providesDirectionalDerivative(s)``) -- our native RollingTorus and
+  SteeringController give them exact to round-off;
 * else from **central differences** of ``getDerivatives`` and the outputs, step
   ``h_j = step * max(1, |z_j|)`` per state or input ``z_j`` (error O(h^2)).
 

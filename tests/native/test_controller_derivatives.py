@@ -166,9 +166,8 @@ def _jacobian(lin, x, u):
     return np.array(cols).T
 
 
-def test_directional_derivatives_match_the_python_law(native_fmu):
+def test_directional_derivatives_match_the_python_law(native_fmu, rng):
     """10^3 random cases, FMI 2.0: the worst per-row relative error <= TOL."""
-    rng = np.random.default_rng(2024)
     path = native_fmu("SteeringController", 2)
     worst, n, saturated, clamped, skipped = 0.0, 0, 0, 0, 0
     for _ in range(N_GROUPS):
@@ -199,8 +198,7 @@ def test_directional_derivatives_match_the_python_law(native_fmu):
           f"redrawn at a kink): worst per-row relative error {worst:.2e}")
 
 
-def test_fmi3_directional_and_adjoint_agree_with_fmi2(native_fmu):
-    rng = np.random.default_rng(7)
+def test_fmi3_directional_and_adjoint_agree_with_fmi2(native_fmu, rng):
     params = _random_params(rng)
     with FMULinearizer(native_fmu("SteeringController", 2), parameters=params,
                        outputs=OUTPUTS) as l2, \
@@ -234,7 +232,7 @@ def _structure(path):
     return root, out
 
 
-def test_model_structure_is_the_derivatives_sparsity(native_fmu):
+def test_model_structure_is_the_derivatives_sparsity(native_fmu, rng):
     """Every listed dependency is non-zero somewhere, every unlisted one zero everywhere
     (states and inputs), but for the integrators' dependencies through the saturation
     switch: their partial derivatives are zero (the switch jumps)."""
@@ -249,7 +247,6 @@ def test_model_structure_is_the_derivatives_sparsity(native_fmu):
         el = root3.find(tag)
         assert el.get("providesDirectionalDerivatives") == "true"
         assert el.get("providesAdjointDerivatives") == "true"
-    rng = np.random.default_rng(11)
     nonzero: dict[str, set] = {r: set() for r in ROWS}
     params = {n: v for n, v in zip(PARAMS, (TAU_STEER_MAX, TAU_DRIVE_MAX, ROLL_OMEGA,
                                             SPEED_OMEGA))}
