@@ -20,7 +20,9 @@ products (gains of ~10^3 N m times rates) ~10^3 larger than the rows. With
 ``h = 1e-3 max(1, |z|)`` that is ~1e-13 of a row's size (measured: see the printed worst);
 the bound is 1e-9 relative (per row, to the row's largest entry and value), far below the
 central differences' 1e-3 on the filters' poles that this replaces in ``linearize``.
-Also: FMI 3.0's directional and adjoint derivatives agree with FMI 2.0's; the
+The same in Initialization Mode, where the law's states are initial unknowns (the law
+reset at the references). Also: FMI 3.0's directional and adjoint derivatives agree with
+FMI 2.0's; the
 ModelStructure lists the derivatives' non-zeros (plus the saturation switch's
 dependencies of the integrators); bad calls are answered with an error and a message.
 """
@@ -293,3 +295,74 @@ def test_bad_calls_are_answered(native_fmu, version):
                 me.f.getDirectionalDerivative([me.vr["tau_steer"]], [9999], [1.0])
             else:
                 me.f.getDirectionalDerivative([me.vr["tau_steer"]], [9999], [1.0], 1)
+
+
+def _initial(z0):
+    """The initial unknowns (ROWS, then the law's states) from the Python law reset at
+    the references, for the inputs and parameters z0 (KNOWNS without the states)."""
+    s = dict(zip(KNOWNS[8:], z0))
+    phi_r, v_r = SteeringLaw(SCHEDULE, 1.0, 1.0).references(s["phi_ref"], s["speed_ref"])
+    x = [phi_r, 0.0, 0.0, v_r, 0.0, 0.0, 0.0, 0.0]
+    return x, [*x, *z0]
+
+
+def test_initialization_mode(native_fmu, rng):
+    """In Initialization Mode the law's states are initial unknowns (the law reset at the
+    references): the derivatives of every initial unknown with respect to the inputs and
+    the parameters, against nine-point central differences of the Python law reset so;
+    the states are not knowns there."""
+    from fmpy import instantiate_fmu
+
+    from torus_fmu.fmi_driver import extracted
+
+    unzip, md = extracted(native_fmu("SteeringController", 2))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = instantiate_fmu(unzip, md, fmi_type="ModelExchange")
+    unknowns = [vr[n] for n in (*ROWS, *STATES)]
+    knowns = [vr[n] for n in KNOWNS[8:]]
+    try:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        worst, n = 0.0, 0
+        while n < 100:
+            params = _random_params(rng)
+            _, u, _ = _random_point(rng, params)
+            z0 = [*u, *(params[k] for k in PARAMS)]
+            x, z = _initial(z0)
+            base = _branches(z)
+            cols = []
+            for j in range(len(z0)):
+                h = STEP * max(1.0, abs(z0[j]))
+                col = 0.0
+                for k, weight in _STENCIL:
+                    vals = []
+                    for d in (k * h, -k * h):
+                        zz0 = list(z0)
+                        zz0[j] += d
+                        xx, zz = _initial(zz0)
+                        if _branches(zz) != base:
+                            break
+                        vals.append(np.concatenate([_reference(zz), xx]))
+                    if len(vals) < 2:
+                        break
+                    col = col + weight * (vals[0] - vals[1])
+                else:
+                    cols.append(col / h)
+                    continue
+                break
+            if len(cols) < len(z0):
+                continue  # a kink in a stencil: redrawn
+            fd = np.array(cols).T
+            f.setReal(knowns, z0)
+            jc = np.array([f.getDirectionalDerivative(unknowns, [k], [1.0]) for k in knowns]).T
+            value = np.abs(np.concatenate([_reference(z), x]))
+            scale = np.maximum(np.abs(fd).max(axis=1), value)
+            err = np.abs(jc - fd).max(axis=1) / np.where(scale > 0, scale, 1.0)
+            worst = max(worst, float(err.max()))
+            assert err.max() <= TOL, (z0, [*ROWS, *STATES][int(err.argmax())], err.max())
+            n += 1
+        with pytest.raises(FMICallException):  # the states are not knowns here
+            f.getDirectionalDerivative(unknowns, [vr["phi_f"]], [1.0])
+        print(f"{n} cases in Initialization Mode: worst per-row relative error {worst:.2e}")
+    finally:
+        f.freeInstance()

@@ -384,8 +384,11 @@ Status model_event(Instance *in, int *terminate) {
  * Knowns (columns): the 8 law states, the 7 inputs, and the parameters tau_steer_max,
  * tau_drive_max, roll_ref_omega, speed_ref_omega; the wheel parameters select the gain
  * schedule (a mismatch fails initialization) and are refused. Unknowns (rows): the 8
- * derivatives and the 4 Real outputs. tests/native/test_controller_derivatives.py ties
- * them to control_law.py by central differences. */
+ * derivatives and the 4 Real outputs (and the law's states: the identity). In
+ * Initialization Mode the law's states are initial unknowns, calculated from the
+ * references (reset_law), not knowns: their derivatives are those of the reset.
+ * tests/native/test_controller_derivatives.py ties them to control_law.py by central
+ * differences. */
 enum { N_DCOLS = N_STATES + N_INPUTS + 4, N_DROWS = N_STATES + 4 };
 static const unsigned DPARAM_VR[4] = {VR_tau_steer_max, VR_tau_drive_max, VR_roll_ref_omega,
                                       VR_speed_ref_omega};
@@ -557,16 +560,20 @@ static unsigned column_vr(int k) {
     return DPARAM_VR[k - N_STATES - N_INPUTS];
 }
 
-/* the column of a known: -1 not a known, -2 a wheel parameter (not provided) */
-static int dcolumn_of(unsigned vr) {
-    for (int k = 0; k < N_DCOLS; k++) if (column_vr(k) == vr) return k;
+/* the column of a known: -1 not a known, -2 a wheel parameter (not provided); in
+ * Initialization Mode the law's states are not knowns (they are calculated there) */
+static int dcolumn_of(unsigned vr, int init) {
+    for (int k = init ? N_STATES : 0; k < N_DCOLS; k++) if (column_vr(k) == vr) return k;
     for (int k = 0; k < N_WHEEL; k++) if (WHEEL_VR[k] == vr) return -2;
     return -1;
 }
 
+/* the row of an unknown: the derivatives, the outputs, then the law's states (the
+ * initial unknowns of Initialization Mode; the identity after it) */
 static int drow_of(unsigned vr) {
     for (int i = 0; i < N_STATES; i++) if (DER_VR[i] == vr) return i;
     for (int i = 0; i < 4; i++) if (DOUT_VR[i] == vr) return N_STATES + i;
+    for (int i = 0; i < N_STATES; i++) if (STATE_VR[i] == vr) return N_DROWS + i;
     return -1;
 }
 
@@ -575,12 +582,13 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
                          const double seed[], double sensitivity[], int adjoint) {
     if (!in) return S_ERROR;
     if (layer_allowed(in, F_GET, function)) return S_ERROR;
-    if (in->s.phase & (P_INSTANTIATED | P_INIT)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "%s: not before initialization mode is exited (the "
-                  "law's states are calculated there from the references; the derivatives "
-                  "are taken at the states, inputs and parameters after it)", function);
+    if (in->s.phase & P_INSTANTIATED) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: not before initialization mode (the "
+                  "derivatives are taken at the values of initialization mode or later)",
+                  function);
         return S_ERROR;
     }
+    int init = (in->s.phase & P_INIT) != 0;
     size_t n_seed = adjoint ? n_unknown : n_known, n_sens = adjoint ? n_known : n_unknown;
     if ((n_unknown && !unknowns) || (n_known && !knowns) || (n_seed && !seed)
         || (n_sens && !sensitivity)) {
@@ -588,7 +596,16 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
                   function);
         return S_ERROR;
     }
-    if (!in->cache.loaded) {
+    if (init) {
+        /* the initial unknowns: the law reset at the references, as the getters give */
+        if (!law_ready(in, 1)) {
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: the gain schedule does not fit the "
+                      "parameters: %s", function, in->cache.msg[0] ? in->cache.msg
+                      : "the wheel parameters differ from the schedule's");
+            return S_ERROR;
+        }
+        reset_law(in);
+    } else if (!in->cache.loaded) {
         layer_log(in, S_ERROR, LOG_ERROR, "%s: the gain schedule is not loaded (the "
                   "initialization failed)", function);
         return S_ERROR;
@@ -602,7 +619,7 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
         }
     }
     for (size_t j = 0; j < n_known; j++) {
-        int col = dcolumn_of(knowns[j]);
+        int col = dcolumn_of(knowns[j], init);
         if (col == -2) {
             layer_log(in, S_ERROR, LOG_ERROR, "%s: the derivative with respect to the wheel "
                       "parameter %s is not provided (it selects the gain schedule, designed "
@@ -610,22 +627,30 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
             return S_ERROR;
         }
         if (col < 0) {
-            layer_log(in, S_ERROR, LOG_ERROR, "%s: value reference %u is not a known (a "
-                      "state of the law, an input, tau_steer_max, tau_drive_max, "
-                      "roll_ref_omega or speed_ref_omega)", function, knowns[j]);
+            layer_log(in, S_ERROR, LOG_ERROR, "%s: value reference %u is not a known (%s"
+                      "an input, tau_steer_max, tau_drive_max, roll_ref_omega or "
+                      "speed_ref_omega)", function, knowns[j], init ? "in initialization "
+                      "mode, where the law's states are calculated: " : "a state of the law, ");
             return S_ERROR;
         }
     }
     /* the Jacobian, one tangent per column (O(1) work each), then times the seed */
-    double J[N_DCOLS][N_DROWS], dv[N_VARS];
+    double J[N_DCOLS][N_DROWS + N_STATES], dv[N_VARS];
     for (int k = 0; k < N_DCOLS; k++) {
         memset(dv, 0, sizeof dv);
         dv[column_vr(k)] = 1.0;
+        if (init) {  /* reset_law: the filters at rest at the clamped references */
+            double phi, v;
+            for (int i = 0; i < N_STATES; i++) dv[STATE_VR[i]] = 0.0;
+            references_d(&in->cache, V(phi_ref), V(speed_ref), D(phi_ref), D(speed_ref),
+                         &phi, &v, &D(phi_f), &D(v_f));
+        }
         tangent(in, dv, J[k]);
+        for (int i = 0; i < N_STATES; i++) J[k][N_DROWS + i] = dv[STATE_VR[i]];
     }
     if (!adjoint) {
         double w[N_DCOLS] = {0.0};
-        for (size_t j = 0; j < n_known; j++) w[dcolumn_of(knowns[j])] += seed[j];
+        for (size_t j = 0; j < n_known; j++) w[dcolumn_of(knowns[j], init)] += seed[j];
         for (size_t i = 0; i < n_unknown; i++) {
             int r = drow_of(unknowns[i]);
             double s = 0.0;
@@ -633,12 +658,12 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
             sensitivity[i] = s;
         }
     } else {
-        double w[N_DROWS] = {0.0};
+        double w[N_DROWS + N_STATES] = {0.0};
         for (size_t i = 0; i < n_unknown; i++) w[drow_of(unknowns[i])] += seed[i];
         for (size_t j = 0; j < n_known; j++) {
-            const double *col = J[dcolumn_of(knowns[j])];
+            const double *col = J[dcolumn_of(knowns[j], init)];
             double s = 0.0;
-            for (int i = 0; i < N_DROWS; i++) s += w[i] * col[i];
+            for (int i = 0; i < N_DROWS + N_STATES; i++) s += w[i] * col[i];
             sensitivity[j] = s;
         }
     }
