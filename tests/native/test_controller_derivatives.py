@@ -366,3 +366,52 @@ def test_initialization_mode(native_fmu, rng):
         print(f"{n} cases in Initialization Mode: worst per-row relative error {worst:.2e}")
     finally:
         f.freeInstance()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_co_simulation_gives_the_same_derivatives(native_fmu, rng, version):
+    """A Co-Simulation instance after steps: the derivatives of its outputs (what a
+    master needs, d outputs / d inputs) and of the rest at its law's state are those of
+    Model Exchange at that state, bit for bit."""
+    from fmpy import instantiate_fmu
+
+    from torus_fmu.fmi_driver import extracted
+
+    path = native_fmu("SteeringController", version)
+    unzip, md = extracted(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    cs = instantiate_fmu(unzip, md, fmi_type="CoSimulation")
+    get, put = (cs.getReal, cs.setReal) if version == 2 else (cs.getFloat64, cs.setFloat64)
+    unknowns = [vr[n] for n in ROWS]
+
+    def column(f, known):
+        if version == 2:
+            return f.getDirectionalDerivative(unknowns, [vr[known]], [1.0])
+        return f.getDirectionalDerivative(unknowns, [vr[known]], [1.0], len(unknowns))
+
+    params = _random_params(rng)
+    try:
+        put([vr[n] for n in PARAMS], [params[n] for n in PARAMS])
+        if version == 2:
+            cs.setupExperiment(startTime=0.0)
+            cs.enterInitializationMode()
+        else:
+            cs.enterInitializationMode(startTime=0.0)
+        cs.exitInitializationMode()
+        with FMULinearizer(path, parameters=params, outputs=OUTPUTS) as me:
+            t = 0.0
+            for _ in range(20):
+                _, u, _ = _random_point(rng, params)
+                put([vr[n] for n in INPUTS], u)
+                if version == 2:
+                    cs.doStep(t, 0.01)
+                else:
+                    cs.doStep(t, 0.01, True)
+                t += 0.01
+                x = get([vr[n] for n in STATES])
+                me.evaluate(np.array(x), np.array(u))
+                for known in KNOWNS:
+                    assert list(column(cs, known)) == list(column(me.f, known)), known
+    finally:
+        cs.terminate()
+        cs.freeInstance()
