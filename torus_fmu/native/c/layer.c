@@ -860,3 +860,52 @@ Status layer_get_count(Instance *in, const char *function, size_t *out, size_t v
     *out = value;
     return S_OK;
 }
+
+/* ---------------------------------------------------------------- directional derivatives */
+int layer_directional_refused(Instance *in, const char *function, const unsigned unknowns[],
+                              size_t n_unknown, const unsigned knowns[], size_t n_known,
+                              const double seed[], const double sensitivity[], int adjoint) {
+    if (!in) return 1;
+    if (layer_allowed(in, F_GET, function)) return 1;
+    if (in->s.phase & P_INSTANTIATED) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: not before initialization mode (the "
+                  "derivatives are taken at the values of initialization mode or later)",
+                  function);
+        return 1;
+    }
+    size_t n_seed = adjoint ? n_unknown : n_known, n_sens = adjoint ? n_known : n_unknown;
+    if ((n_unknown && !unknowns) || (n_known && !knowns) || (n_seed && !seed)
+        || (n_sens && !sensitivity)) {
+        layer_log(in, S_ERROR, LOG_ERROR, "%s: a NULL array with a non-zero length",
+                  function);
+        return 1;
+    }
+    return 0;
+}
+
+void layer_directional_product(Instance *in, const double *J, int n_rows, int n_cols,
+                               int row_stride, int col_stride,
+                               int (*row)(Instance *, unsigned), int (*col)(Instance *, unsigned),
+                               const unsigned unknowns[], size_t n_unknown,
+                               const unsigned knowns[], size_t n_known, const double seed[],
+                               double sensitivity[], int adjoint) {
+    double w[LAYER_MAX_JACOBIAN] = {0.0};  /* the seed gathered (seed and sensitivity may
+                                            * be one array) */
+    if (!adjoint) {
+        for (size_t j = 0; j < n_known; j++) w[col(in, knowns[j])] += seed[j];
+        for (size_t i = 0; i < n_unknown; i++) {
+            const double *r = J + (ptrdiff_t)row(in, unknowns[i]) * row_stride;
+            double s = 0.0;
+            for (int k = 0; k < n_cols; k++) s += r[(ptrdiff_t)k * col_stride] * w[k];
+            sensitivity[i] = s;
+        }
+    } else {
+        for (size_t i = 0; i < n_unknown; i++) w[row(in, unknowns[i])] += seed[i];
+        for (size_t j = 0; j < n_known; j++) {
+            const double *c = J + (ptrdiff_t)col(in, knowns[j]) * col_stride;
+            double s = 0.0;
+            for (int i = 0; i < n_rows; i++) s += w[i] * c[(ptrdiff_t)i * row_stride];
+            sensitivity[j] = s;
+        }
+    }
+}

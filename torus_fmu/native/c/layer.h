@@ -156,6 +156,23 @@ Status layer_event_update(Instance *in, const char *function, int *terminate);
 int layer_null(Instance *in, const void *p, const char *function, const char *what);
 Status layer_no_variables(Instance *in, size_t n, const char *function);
 Status layer_unsupported(Instance *in, const char *function, const char *why);
+/* Get{Directional,Adjoint}Derivative's checks the models share (the state machine, not
+ * before Initialization Mode, no NULL array with a non-zero length): 1 when refused
+ * (logged) */
+int layer_directional_refused(Instance *in, const char *function, const unsigned unknowns[],
+                              size_t n_unknown, const unsigned knowns[], size_t n_known,
+                              const double seed[], const double sensitivity[], int adjoint);
+/* sensitivity = J seed, or (adjoint) J^T seed, for the unknowns' rows and the knowns'
+ * columns of a model's Jacobian, J(i, k) = J[i * row_stride + k * col_stride] with
+ * n_rows x n_cols <= LAYER_MAX_JACOBIAN entries; row(in, vr) and col(in, vr) give the
+ * indices (every one already checked valid) */
+#define LAYER_MAX_JACOBIAN 64
+void layer_directional_product(Instance *in, const double *J, int n_rows, int n_cols,
+                               int row_stride, int col_stride,
+                               int (*row)(Instance *, unsigned), int (*col)(Instance *, unsigned),
+                               const unsigned unknowns[], size_t n_unknown,
+                               const unsigned knowns[], size_t n_known, const double seed[],
+                               double sensitivity[], int adjoint);
 Status layer_enter_phase(Instance *in, FmiFunction f, const char *function, unsigned phase);
 Status layer_reset_call(Instance *in, const char *function);
 /* CompletedIntegratorStep: its two out-flags (`width` bytes each: the FMI Boolean) */

@@ -30,6 +30,8 @@
 enum { COL_R = JAC_ARG_RHO, COL_RHO = JAC_ARG_C2, COL_ZERO = JAC_ARG_C3, N_COLS = JAC_ARGS };
 /* extended rows: the generated rows, then the 8 state outputs (identity) */
 #define N_ROWS (JAC_ROWS + 8)
+typedef char jacobian_fits_the_layer[N_ROWS <= LAYER_MAX_JACOBIAN
+                                     && N_COLS <= LAYER_MAX_JACOBIAN ? 1 : -1];
 
 static const unsigned STATE_VR[8] = {VR_phi, VR_theta, VR_psi, VR_x, VR_y,
                                      VR_phi_dot, VR_theta_dot, VR_psi_dot};
@@ -131,24 +133,17 @@ static int column_of(Instance *in, const Torus *t, unsigned vr) {
     return -1;
 }
 
+static int row_in(Instance *in, unsigned vr) { (void)in; return row_of(vr); }
+static int column_in(Instance *in, unsigned vr) {
+    return column_of(in, &in->cache.torus, vr);
+}
+
 Status model_directional(Instance *in, const char *function, const unsigned unknowns[],
                          size_t n_unknown, const unsigned knowns[], size_t n_known,
                          const double seed[], double sensitivity[], int adjoint) {
-    if (!in) return S_ERROR;
-    if (layer_allowed(in, F_GET, function)) return S_ERROR;
-    if (in->s.phase & P_INSTANTIATED) {
-        layer_log(in, S_ERROR, LOG_ERROR, "%s: not before initialization mode (the "
-                  "derivatives are taken at the values of initialization mode or later)",
-                  function);
+    if (layer_directional_refused(in, function, unknowns, n_unknown, knowns, n_known, seed,
+                                  sensitivity, adjoint))
         return S_ERROR;
-    }
-    size_t n_seed = adjoint ? n_unknown : n_known, n_sens = adjoint ? n_known : n_unknown;
-    if ((n_unknown && !unknowns) || (n_known && !knowns) || (n_seed && !seed)
-        || (n_sens && !sensitivity)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "%s: a NULL array with a non-zero length",
-                  function);
-        return S_ERROR;
-    }
     double f[8], y[8];
     model_derivatives(in, f);  /* refreshes the parameters' cache */
     if (!in->cache.valid) {
@@ -185,24 +180,7 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
     }
     double Jl[N_ROWS * N_COLS];
     jacobian(in, t, y, f, Jl);
-    if (!adjoint) {
-        double dv[N_COLS] = {0.0};
-        for (size_t j = 0; j < n_known; j++) dv[column_of(in, t, knowns[j])] += seed[j];
-        for (size_t i = 0; i < n_unknown; i++) {
-            const double *row = Jl + row_of(unknowns[i]) * N_COLS;
-            double s = 0.0;
-            for (int k = 0; k < N_COLS; k++) s += row[k] * dv[k];
-            sensitivity[i] = s;
-        }
-    } else {
-        double w[N_ROWS] = {0.0};
-        for (size_t i = 0; i < n_unknown; i++) w[row_of(unknowns[i])] += seed[i];
-        for (size_t j = 0; j < n_known; j++) {
-            int col = column_of(in, t, knowns[j]);
-            double s = 0.0;
-            for (int i = 0; i < N_ROWS; i++) s += w[i] * Jl[i * N_COLS + col];
-            sensitivity[j] = s;
-        }
-    }
+    layer_directional_product(in, Jl, N_ROWS, N_COLS, N_COLS, 1, row_in, column_in, unknowns,
+                              n_unknown, knowns, n_known, seed, sensitivity, adjoint);
     return S_OK;
 }

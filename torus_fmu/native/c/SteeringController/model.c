@@ -390,6 +390,8 @@ Status model_event(Instance *in, int *terminate) {
  * tests/native/test_controller_derivatives.py ties them to control_law.py by central
  * differences. */
 enum { N_DCOLS = N_STATES + N_INPUTS + 4, N_DROWS = N_STATES + 4 };
+typedef char jacobian_fits_the_layer[N_DROWS + N_STATES <= LAYER_MAX_JACOBIAN
+                                     && N_DCOLS <= LAYER_MAX_JACOBIAN ? 1 : -1];
 static const unsigned DPARAM_VR[4] = {VR_tau_steer_max, VR_tau_drive_max, VR_roll_ref_omega,
                                       VR_speed_ref_omega};
 static const unsigned DOUT_VR[4] = {VR_tau_steer, VR_tau_drive, VR_phi_ref_filtered,
@@ -577,25 +579,18 @@ static int drow_of(unsigned vr) {
     return -1;
 }
 
+static int drow_in(Instance *in, unsigned vr) { (void)in; return drow_of(vr); }
+static int dcolumn_in(Instance *in, unsigned vr) {
+    return dcolumn_of(vr, (in->s.phase & P_INIT) != 0);
+}
+
 Status model_directional(Instance *in, const char *function, const unsigned unknowns[],
                          size_t n_unknown, const unsigned knowns[], size_t n_known,
                          const double seed[], double sensitivity[], int adjoint) {
-    if (!in) return S_ERROR;
-    if (layer_allowed(in, F_GET, function)) return S_ERROR;
-    if (in->s.phase & P_INSTANTIATED) {
-        layer_log(in, S_ERROR, LOG_ERROR, "%s: not before initialization mode (the "
-                  "derivatives are taken at the values of initialization mode or later)",
-                  function);
+    if (layer_directional_refused(in, function, unknowns, n_unknown, knowns, n_known, seed,
+                                  sensitivity, adjoint))
         return S_ERROR;
-    }
     int init = (in->s.phase & P_INIT) != 0;
-    size_t n_seed = adjoint ? n_unknown : n_known, n_sens = adjoint ? n_known : n_unknown;
-    if ((n_unknown && !unknowns) || (n_known && !knowns) || (n_seed && !seed)
-        || (n_sens && !sensitivity)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "%s: a NULL array with a non-zero length",
-                  function);
-        return S_ERROR;
-    }
     if (init) {
         /* the initial unknowns: the law reset at the references, as the getters give */
         if (!law_ready(in, 1)) {
@@ -613,8 +608,8 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
     for (size_t i = 0; i < n_unknown; i++) {
         if (drow_of(unknowns[i]) < 0) {
             layer_log(in, S_ERROR, LOG_ERROR, "%s: value reference %u is not an unknown "
-                      "with derivatives (a derivative or a Real output)", function,
-                      unknowns[i]);
+                      "with derivatives (a derivative, a Real output or a state of the law)",
+                      function, unknowns[i]);
             return S_ERROR;
         }
     }
@@ -648,24 +643,8 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
         tangent(in, dv, J[k]);
         for (int i = 0; i < N_STATES; i++) J[k][N_DROWS + i] = dv[STATE_VR[i]];
     }
-    if (!adjoint) {
-        double w[N_DCOLS] = {0.0};
-        for (size_t j = 0; j < n_known; j++) w[dcolumn_of(knowns[j], init)] += seed[j];
-        for (size_t i = 0; i < n_unknown; i++) {
-            int r = drow_of(unknowns[i]);
-            double s = 0.0;
-            for (int k = 0; k < N_DCOLS; k++) s += J[k][r] * w[k];
-            sensitivity[i] = s;
-        }
-    } else {
-        double w[N_DROWS + N_STATES] = {0.0};
-        for (size_t i = 0; i < n_unknown; i++) w[drow_of(unknowns[i])] += seed[i];
-        for (size_t j = 0; j < n_known; j++) {
-            const double *col = J[dcolumn_of(knowns[j], init)];
-            double s = 0.0;
-            for (int i = 0; i < N_DROWS + N_STATES; i++) s += w[i] * col[i];
-            sensitivity[j] = s;
-        }
-    }
+    layer_directional_product(in, &J[0][0], N_DROWS + N_STATES, N_DCOLS, 1,
+                              N_DROWS + N_STATES, drow_in, dcolumn_in, unknowns, n_unknown,
+                              knowns, n_known, seed, sensitivity, adjoint);
     return S_OK;
 }
