@@ -157,3 +157,20 @@ class Native:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def model_structure(path):
+    """The FMI 2.0 model description's root and its ModelStructure: the name of each
+    output and derivative -> the names of what it depends on."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+    names = [sv.get("name") for sv in root.find("ModelVariables")]
+    out = {}
+    for group in ("Outputs", "Derivatives"):
+        for u in root.find(f"ModelStructure/{group}"):
+            deps = u.get("dependencies")
+            out[names[int(u.get("index")) - 1]] = {names[int(i) - 1] for i in deps.split()} \
+                if deps else set()
+    return root, out

@@ -106,10 +106,12 @@ def _branches(z):
 _STENCIL = ((1, 4 / 5), (2, -1 / 5), (3, 4 / 105), (4, -1 / 280))
 
 
-def _differences(z):
-    """Nine-point central differences of _reference, column by column; None where a
-    stencil point is on another piece of the law."""
-    base = _branches(z)
+def _differences(z, evaluate=None, branches=None):
+    """Nine-point central differences of ``evaluate`` (default _reference) at z, column
+    by column; None where a stencil point is on another piece of the law (``branches``,
+    default _branches)."""
+    evaluate, branches = evaluate or _reference, branches or _branches
+    base = branches(z)
     cols = []
     for j in range(len(z)):
         h = STEP * max(1.0, abs(z[j]))
@@ -119,9 +121,9 @@ def _differences(z):
             for d in (k * h, -k * h):
                 zz = list(z)
                 zz[j] += d
-                if _branches(zz) != base:
+                if branches(zz) != base:
                     return None
-                vals.append(_reference(zz))
+                vals.append(evaluate(zz))
             col = col + weight * (vals[0] - vals[1])
         cols.append(col / h)
     return np.array(cols).T
@@ -222,24 +224,14 @@ def test_fmi3_directional_and_adjoint_agree_with_fmi2(native_fmu, rng):
             np.testing.assert_allclose(got, j3 @ w, rtol=1e-12, atol=1e-12 * np.abs(j3).max())
 
 
-def _structure(path):
-    root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
-    names = [sv.get("name") for sv in root.find("ModelVariables")]
-    out = {}
-    for group in ("Outputs", "Derivatives"):
-        for u in root.find(f"ModelStructure/{group}"):
-            deps = u.get("dependencies")
-            out[names[int(u.get("index")) - 1]] = {names[int(i) - 1] for i in deps.split()} \
-                if deps else set()
-    return root, out
-
-
 def test_model_structure_is_the_derivatives_sparsity(native_fmu, rng):
     """Every listed dependency is non-zero somewhere, every unlisted one zero everywhere
     (states and inputs), but for the integrators' dependencies through the saturation
     switch: their partial derivatives are zero (the switch jumps)."""
+    from .helpers import model_structure
+
     path = native_fmu("SteeringController", 2)
-    root, declared = _structure(path)
+    root, declared = model_structure(path)
     assert declared == {k: set(v) for k, v in controller_dependencies().items()}
     for tag in ("ModelExchange", "CoSimulation"):
         assert root.find(tag).get("providesDirectionalDerivative") == "true"
@@ -329,30 +321,11 @@ def test_initialization_mode(native_fmu, rng):
             _, u, _ = _random_point(rng, params)
             z0 = [*u, *(params[k] for k in PARAMS)]
             x, z = _initial(z0)
-            base = _branches(z)
-            cols = []
-            for j in range(len(z0)):
-                h = STEP * max(1.0, abs(z0[j]))
-                col = 0.0
-                for k, weight in _STENCIL:
-                    vals = []
-                    for d in (k * h, -k * h):
-                        zz0 = list(z0)
-                        zz0[j] += d
-                        xx, zz = _initial(zz0)
-                        if _branches(zz) != base:
-                            break
-                        vals.append(np.concatenate([_reference(zz), xx]))
-                    if len(vals) < 2:
-                        break
-                    col = col + weight * (vals[0] - vals[1])
-                else:
-                    cols.append(col / h)
-                    continue
-                break
-            if len(cols) < len(z0):
+            fd = _differences(z0, lambda zz0: np.concatenate([_reference(_initial(zz0)[1]),
+                                                              _initial(zz0)[0]]),
+                              lambda zz0: _branches(_initial(zz0)[1]))
+            if fd is None:
                 continue  # a kink in a stencil: redrawn
-            fd = np.array(cols).T
             f.setReal(knowns, z0)
             jc = np.array([f.getDirectionalDerivative(unknowns, [k], [1.0]) for k in knowns]).T
             value = np.abs(np.concatenate([_reference(z), x]))

@@ -239,26 +239,16 @@ def test_parameter_derivatives(native_fmu):
         fmu.close()
 
 
-def _structure(path):
-    root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
-    names = [sv.get("name") for sv in root.find("ModelVariables")]
-    out = {}
-    for group in ("Outputs", "Derivatives"):
-        for u in root.find(f"ModelStructure/{group}"):
-            deps = u.get("dependencies")
-            out[names[int(u.get("index")) - 1]] = {names[int(i) - 1] for i in deps.split()} \
-                if deps else set()
-    return root, out
-
-
 def test_model_structure_is_the_derivatives_sparsity(native_fmu):
     """Every listed dependency is non-zero somewhere, every unlisted one zero everywhere
     (after initialization: the knowns are the states and the inputs); fmpy's validation
     of the structure is clean."""
     from torus_fmu.linearize import FMULinearizer
 
+    from .helpers import model_structure
+
     path = native_fmu("RollingTorus", 2)
-    root, declared = _structure(path)
+    root, declared = model_structure(path)
     me = root.find("ModelExchange")
     assert me.get("providesDirectionalDerivative") == "true"
     assert root.find("CoSimulation").get("providesDirectionalDerivative") == "true"
