@@ -11,7 +11,10 @@
  * z_v: Co-Simulation advances it exactly over each communication step as the Python law
  * does (filters: exact solution; integrators: Euler, frozen while saturated); Model
  * Exchange exposes it as 8 continuous states with the same equations in continuous
- * time. */
+ * time.
+ *
+ * Exact directional and adjoint derivatives: the tangent-linear twin of the law, at the
+ * end of this file (model_directional). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
