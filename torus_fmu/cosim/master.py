@@ -72,7 +72,7 @@ from ..messages import MessageLog, RunEnd, run_end
 
 __all__ = ["CoSimResult", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
            "UnconnectedInputWarning", "connect_by_name", "describe_inputs", "find_fmu",
-           "run_metadata", "split_name"]
+           "run_metadata", "run_steps", "split_name"]
 
 #: the supported step orderings of :class:`Master`
 ORDERINGS = ("gauss-seidel", "jacobi")
@@ -417,6 +417,22 @@ class _Recorder:
         return out
 
 
+def run_steps(step_size: float, start_time: float, stop_time: float,
+              record_interval: int = 1) -> int:
+    """The number of communication steps of a run from ``start_time`` to ``stop_time``
+    (``ValueError`` unless it is a positive whole number of ``step_size``, and unless
+    ``record_interval`` >= 1): the grid check of :meth:`Master.simulate` and of the C loop
+    (:class:`torus_fmu.native.runner.LoopMaster`)."""
+    span = float(stop_time) - float(start_time)
+    n_steps = int(round(span / step_size))
+    if n_steps < 1 or abs(n_steps * step_size - span) > 1e-9 * max(1.0, abs(stop_time)):
+        raise ValueError(f"stop_time - start_time = {span!r} s must be a positive whole "
+                         f"number of steps of {step_size!r} s")
+    if record_interval < 1:
+        raise ValueError("record_interval must be >= 1")
+    return n_steps
+
+
 class Master:
     """Fixed-step co-simulation master over fmpy's ``FMU2Slave`` (see the module docstring).
 
@@ -576,13 +592,7 @@ class Master:
         from fmpy.fmi1 import FMICallException
 
         h, t0 = self.step_size, float(start_time)
-        span = float(stop_time) - t0
-        n_steps = int(round(span / h))
-        if n_steps < 1 or abs(n_steps * h - span) > 1e-9 * max(1.0, abs(stop_time)):
-            raise ValueError(f"stop_time - start_time = {span!r} s must be a positive whole "
-                             f"number of steps of {h!r} s")
-        if record_interval < 1:
-            raise ValueError("record_interval must be >= 1")
+        n_steps = run_steps(h, t0, stop_time, record_interval)
         inputs = dict(inputs or {})
         start_values = {k: dict(v) for k, v in (start_values or {}).items()}
         unknown = set(start_values) - {u.name for u in self.units}

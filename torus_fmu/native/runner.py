@@ -48,6 +48,7 @@ from ..cosim.master import (
     FMUNotFoundError,
     Unit,
     connect_by_name,
+    run_steps,
     split_name,
 )
 from ..messages import MessageLog
@@ -258,13 +259,7 @@ class LoopMaster:
         if inputs:
             raise ValueError("the C loop takes no input signals: use torus_fmu.cosim.Master")
         h, t0 = self.step_size, float(start_time)
-        span = float(stop_time) - t0
-        n_steps = int(round(span / h))
-        if n_steps < 1 or abs(n_steps * h - span) > 1e-9 * max(1.0, abs(stop_time)):
-            raise ValueError(f"stop_time - start_time = {span!r} s must be a positive whole "
-                             f"number of steps of {h!r} s")
-        if record_interval < 1:
-            raise ValueError("record_interval must be >= 1")
+        n_steps = run_steps(h, t0, stop_time, record_interval)
         names = tuple(self.default_record() if record is None else record)
         if names != self._wired:
             self._wire(names)
