@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from .cases import Case, case_key, normalize
-from .runtime import FMUSet, Scenario, run_batch, run_case
+from .runtime import FMUSet, Packed, Scenario, run_batch, run_case
 from .store import ResultStore
 
 __all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "native_fmu_dir", "run_sweep"]
@@ -144,10 +144,10 @@ def _connect(scheduler: str | None, workers: int | None,
 
     n = workers or os.cpu_count() or 1
     dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
-    with dask.config.set(CLUSTER_CONFIG):
+    with dask.config.set(CLUSTER_CONFIG):  # the client's own event loop too
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=dashboard, silence_logs=logging.ERROR)
-    return Client(cluster), cluster
+        return Client(cluster), cluster
 
 
 def _failure(index: int, key: str, inputs: Case, message: str) -> dict[str, Any]:
@@ -189,9 +189,20 @@ SINGLE_ATTEMPTS = 2
 IN_FLIGHT_PER_WORKER = 1
 #: the embedded cluster's settings: a task whose worker dies is reported to the client at
 #: once (KilledWorker), which reruns a batch case by case (_run_batches); no statistical
-#: profiler sampling the workers' threads 100 times a second while they run cases
+#: profiler sampling the workers' threads 100 times a second while they run cases; and
+#: less of dask's own periodic work, which at its defaults costs more CPU than a native
+#: case's recording (measured idle, 1 worker: 81 ms of CPU per second over the client,
+#: scheduler and worker; 14 ms/s with these): the event loops' tick that watches for a
+#: blocked loop every 20 ms (a blocked loop is still reported after 3 s), the system
+#: monitor's samples for the dashboard every 0.5 s, the memory monitor that pauses or
+#: restarts a worker near its memory limit every 0.1 s, and work stealing, which has
+#: nothing to move when each worker holds the one batch it runs
 CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
-                  "distributed.worker.profile.enabled": False}
+                  "distributed.worker.profile.enabled": False,
+                  "distributed.admin.tick.interval": "1s",
+                  "distributed.admin.system-monitor.interval": "5s",
+                  "distributed.worker.memory.monitor-interval": "1s",
+                  "distributed.scheduler.work-stealing": False}
 #: how long a sweep waits for a worker when every worker has died (s)
 WORKER_WAIT_S = 300.0
 #: the largest batch, whatever the case time
@@ -292,7 +303,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
             batch = batches.next()
             serial += 1
             f = client.submit(run_batch, sweep.scenario, shared[0],
-                              [(i, keys[i], cases[i]) for i in batch],
+                              Packed([(i, keys[i], cases[i]) for i in batch]),
                               key=f"{sweep.name}-{serial}-{keys[batch[0]]}", pure=False)
             which[f.key] = batch
             futures.add(f)
@@ -303,7 +314,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
         batch = which.pop(f.key)
         futures.discard(f)
         try:
-            rows = f.result()
+            rows = f.result().items
         except Exception as err:  # noqa: BLE001 - KilledWorker, a lost connection, ...
             rows = []
             if shared[0].status != "finished":  # the workers that held the FMUs died
@@ -318,8 +329,9 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
         f.release()
         for row in rows:
             batches.observe(row)
+        submit()  # the worker's next batch first: recording (a Parquet part) waits, not it
+        for row in rows:
             record(row)
-        submit()
 
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,

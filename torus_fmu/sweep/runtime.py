@@ -10,12 +10,14 @@ share its modules, so a worker process runs one case at a time (one thread per w
 
 :func:`run_case` runs the scenario function on one case: its metrics or -- when it
 raises -- the exception as a recorded failure. :func:`run_batch` is the task a worker
-runs: a batch of cases one after the other, their rows.
+runs: a batch of cases one after the other, their rows (a batch's cases and its rows
+travel as one :class:`Packed` object each).
 """
 
 from __future__ import annotations
 
 import atexit
+import functools
 import hashlib
 import os
 import shutil
@@ -28,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CaseEnv", "FMUSet", "run_batch", "run_case"]
+__all__ = ["CaseEnv", "FMUSet", "Packed", "run_batch", "run_case"]
 
 #: the signature of a scenario function: one case in, a flat record of metrics out
 Scenario = Callable[[Mapping[str, Any], "CaseEnv"], Mapping[str, Any]]
@@ -62,9 +64,10 @@ class FMUSet:
             files[n] = (hashlib.sha256(data).hexdigest(), data)
         return cls(files, str(fmu_dir))
 
-    @property
+    @functools.cached_property
     def digest(self) -> str:
-        """One hash of every file (names and contents)."""
+        """One hash of every file (names and contents); computed once (every case looks
+        up its process's :class:`CaseEnv` by it)."""
         h = hashlib.sha256()
         for n in sorted(self.files):
             h.update(n.encode() + b"\0" + self.files[n][0].encode())
@@ -187,6 +190,32 @@ def env_for(fmus: FMUSet) -> CaseEnv:
     return env
 
 
+@functools.cache
+def _worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+class Packed:
+    """A batch's cases or rows as one object on the way between client and worker.
+
+    dask serializes a list or tuple item by item, and each dict inside value by value:
+    for a batch of 500 rows of a sweep that was 26 ms on each side (more than the batch's
+    recording), against 1.9 ms for one object pickled whole (measured with
+    ``distributed.protocol.dumps``). ``items``: the list.
+    """
+
+    __slots__ = ("items",)
+
+    def __init__(self, items: Sequence[Any]) -> None:
+        self.items = list(items)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return Packed, (self.items,)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+
 def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
              inputs: Mapping[str, Any]) -> dict[str, Any]:
     """Run one case: ``{case, case_key, **inputs, **metrics, status, message, wall_s, cpu_s,
@@ -199,8 +228,9 @@ def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
     t0, c0 = time.perf_counter(), time.thread_time()
     status, message, metrics = "ok", "", {}
     try:
-        metrics = dict(scenario(dict(inputs), env_for(fmus)))
-        env_for(fmus).cases_run += 1
+        env = env_for(fmus)
+        metrics = dict(scenario(dict(inputs), env))
+        env.cases_run += 1
     except Exception as err:  # noqa: BLE001 - an exception is a recorded failure
         status = "failed"
         where = traceback.extract_tb(err.__traceback__)[-1:]
@@ -213,11 +243,12 @@ def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
         message = f"the scenario's metrics reuse the column names {sorted(clash)}"
     return {"case": int(index), "case_key": key, **inputs, **metrics, "status": status,
             "message": message, "wall_s": time.perf_counter() - t0,
-            "cpu_s": time.thread_time() - c0, "worker": f"{socket.gethostname()}:{os.getpid()}"}
+            "cpu_s": time.thread_time() - c0, "worker": _worker_name()}
 
 
 def run_batch(scenario: Scenario, fmus: FMUSet,
-              batch: Sequence[tuple[int, str, Mapping[str, Any]]]) -> list[dict[str, Any]]:
-    """Run the cases ``[(index, key, inputs), ...]`` one after the other
-    (:func:`run_case` each); their rows in that order."""
-    return [run_case(scenario, fmus, i, key, inputs) for i, key, inputs in batch]
+              batch: Packed | Sequence[tuple[int, str, Mapping[str, Any]]]) -> Packed:
+    """Run the cases ``[(index, key, inputs), ...]`` (a list, or :class:`Packed`) one
+    after the other (:func:`run_case` each); their rows in that order, :class:`Packed`."""
+    cases = batch.items if isinstance(batch, Packed) else batch
+    return Packed([run_case(scenario, fmus, i, key, inputs) for i, key, inputs in cases])

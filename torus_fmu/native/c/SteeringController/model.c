@@ -144,26 +144,56 @@ static void lookup(const ModelCache *c, double phi_r, double v_r, double *thd, d
             + w11 * c->F[16 * e + k];
 }
 
-static double phi_dddot_f(Instance *in) {
-    double w = V(roll_ref_omega), phi_t, v_t;
-    references(&in->cache, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
-    return w * w * w * (phi_t - V(phi_f)) - 3.0 * w * w * V(phi_dot_f)
+/* The references one evaluation of the law needs, each looked up once per evaluation
+ * (each is a binary search of the speed grid, the largest cost of a step): the clamped
+ * targets the filters run towards (phi_t, v_t) and the clamped filtered references the
+ * schedule is read at (phi_r, v_r). Every function below takes them from here, so a step
+ * and an evaluation of the outputs each look them up once, not at every use; the values
+ * and their order of operations are those of SteeringLaw. */
+typedef struct {
+    double phi_t, v_t, phi_r, v_r;
+} Refs;
+
+static void law_refs(Instance *in, Refs *r) {
+    references(&in->cache, in->s.m.phi_target, in->s.m.v_target, &r->phi_t, &r->v_t);
+    references(&in->cache, V(phi_f), V(v_f), &r->phi_r, &r->v_r);
+}
+
+static double phi_dddot_f(Instance *in, const Refs *r) {
+    double w = V(roll_ref_omega);
+    return w * w * w * (r->phi_t - V(phi_f)) - 3.0 * w * w * V(phi_dot_f)
         - 3.0 * w * V(phi_ddot_f);
 }
 
-/* SteeringLaw._raw_uncached: unsaturated (tau_drive, tau_steer) */
-static void raw(Instance *in, double *u_dr, double *u_st) {
-    const ModelCache *c = &in->cache;
-    double phi_r, v_r, thd_eq, psid_eq, K[12], F[16];
-    references(c, V(phi_f), V(v_f), &phi_r, &v_r);
-    lookup(c, phi_r, v_r, &thd_eq, &psid_eq, K, F);
-    double d[4] = {V(phi_dot_f), V(phi_ddot_f), phi_dddot_f(in), V(v_dot_f)}, ff[4];
-    for (int r = 0; r < 4; r++) {
-        double s = 0.0;
-        for (int k = 0; k < 4; k++) s += F[4 * r + k] * d[k];
-        ff[r] = s;
+/* lookup at (phi_r, v_r), or the last lookup's results when it was at the same point,
+ * bit for bit (so -0.0 is not 0.0): the same numbers, lookup depending on nothing else and
+ * the tables never changing once loaded */
+static void lookup_memo(ModelCache *c, double phi_r, double v_r, double *thd, double *psid,
+                        double K[12], double F[16]) {
+    if (!(c->memo_valid && memcmp(&phi_r, &c->memo_phi_r, sizeof phi_r) == 0
+          && memcmp(&v_r, &c->memo_v_r, sizeof v_r) == 0)) {
+        lookup(c, phi_r, v_r, &c->memo_thd, &c->memo_psid, c->memo_K, c->memo_F);
+        c->memo_phi_r = phi_r;
+        c->memo_v_r = v_r;
+        c->memo_valid = 1;
     }
-    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), V(theta_dot) - thd_eq - ff[0],
+    *thd = c->memo_thd;
+    *psid = c->memo_psid;
+    memcpy(K, c->memo_K, sizeof c->memo_K);
+    memcpy(F, c->memo_F, sizeof c->memo_F);
+}
+
+/* SteeringLaw._raw_uncached: unsaturated (tau_drive, tau_steer) */
+static void raw(Instance *in, const Refs *r, double *u_dr, double *u_st) {
+    double thd_eq, psid_eq, K[12], F[16];
+    lookup_memo(&in->cache, r->phi_r, r->v_r, &thd_eq, &psid_eq, K, F);
+    double d[4] = {V(phi_dot_f), V(phi_ddot_f), phi_dddot_f(in, r), V(v_dot_f)}, ff[4];
+    for (int i = 0; i < 4; i++) {
+        double s = 0.0;
+        for (int k = 0; k < 4; k++) s += F[4 * i + k] * d[k];
+        ff[i] = s;
+    }
+    double e[6] = {V(phi) - r->phi_r, V(phi_dot) - V(phi_dot_f), V(theta_dot) - thd_eq - ff[0],
                    V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
     double s0 = 0.0, s1 = 0.0;
     for (int k = 0; k < 6; k++) s0 += K[k] * e[k];
@@ -177,9 +207,8 @@ static double clamp(double x, double lim) {
     return y < lim ? y : lim;
 }
 
-static int saturated(Instance *in) {
-    double u_dr, u_st;
-    raw(in, &u_dr, &u_st);
+/* the unsaturated torques reach a limit: the integrators are frozen */
+static int saturated(Instance *in, double u_dr, double u_st) {
     return fabs(u_st) >= V(tau_steer_max) || fabs(u_dr) >= V(tau_drive_max);
 }
 
@@ -257,26 +286,33 @@ Status model_initialize(Instance *in) {
     return st;
 }
 
-/* continuous-time right-hand side of the law's state (Model Exchange) */
-static void law_derivatives(Instance *in, double dx[N_STATES]) {
-    const ModelCache *c = &in->cache;
-    double phi_t, v_t, phi_r, v_r, ws = V(speed_ref_omega);
-    set_references(in);
-    references(c, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
+/* continuous-time right-hand side of the law's state (Model Exchange), from the
+ * references and unsaturated torques of this state */
+static void law_derivatives_at(Instance *in, const Refs *r, double u_dr, double u_st,
+                               double dx[N_STATES]) {
+    double ws = V(speed_ref_omega);
     dx[ST_phi_f] = V(phi_dot_f);
     dx[ST_phi_dot_f] = V(phi_ddot_f);
-    dx[ST_phi_ddot_f] = phi_dddot_f(in);
+    dx[ST_phi_ddot_f] = phi_dddot_f(in, r);
     dx[ST_v_f] = V(v_dot_f);
     dx[ST_v_dot_f] = V(v_ddot_f);
-    dx[ST_v_ddot_f] = ws * ws * ws * (v_t - V(v_f)) - 3.0 * ws * ws * V(v_dot_f)
+    dx[ST_v_ddot_f] = ws * ws * ws * (r->v_t - V(v_f)) - 3.0 * ws * ws * V(v_dot_f)
         - 3.0 * ws * V(v_ddot_f);
-    if (saturated(in)) {
+    if (saturated(in, u_dr, u_st)) {
         dx[ST_z_phi] = dx[ST_z_v] = 0.0;
     } else {
-        references(c, V(phi_f), V(v_f), &phi_r, &v_r);
-        dx[ST_z_phi] = V(phi) - phi_r;
-        dx[ST_z_v] = V(speed) - v_r;
+        dx[ST_z_phi] = V(phi) - r->phi_r;
+        dx[ST_z_v] = V(speed) - r->v_r;
     }
+}
+
+static void law_derivatives(Instance *in, double dx[N_STATES]) {
+    Refs r;
+    double u_dr, u_st;
+    set_references(in);
+    law_refs(in, &r);
+    raw(in, &r, &u_dr, &u_st);
+    law_derivatives_at(in, &r, u_dr, u_st, dx);
 }
 
 void model_outputs(Instance *in) {
@@ -289,41 +325,40 @@ void model_outputs(Instance *in) {
     }
     if (!in->cache.loaded) return;
     set_references(in);
-    double u_dr, u_st, phi_r, v_r, dx[N_STATES];
-    raw(in, &u_dr, &u_st);
+    Refs r;
+    double u_dr, u_st, dx[N_STATES];
+    law_refs(in, &r);
+    raw(in, &r, &u_dr, &u_st);
     V(tau_steer) = clamp(u_st, V(tau_steer_max));
     V(tau_drive) = clamp(u_dr, V(tau_drive_max));
-    references(&in->cache, V(phi_f), V(v_f), &phi_r, &v_r);
-    V(phi_ref_filtered) = phi_r;
-    V(speed_ref_filtered) = v_r;
-    law_derivatives(in, dx);
+    V(phi_ref_filtered) = r.phi_r;
+    V(speed_ref_filtered) = r.v_r;
+    law_derivatives_at(in, &r, u_dr, u_st, dx);
     for (int i = 0; i < N_STATES; i++) in->s.v[DER_VR[i]] = dx[i];
 }
 
 Status model_do_step(Instance *in, double t0, double t1) {
-    const ModelCache *c = &in->cache;
-    double phi_r, v_r, dt = t1 - t0;
+    double dt = t1 - t0, u_dr, u_st;
     set_references(in);
-    references(c, V(phi_ref), V(speed_ref), &phi_r, &v_r);
-    int clamped = phi_r != V(phi_ref) || v_r != V(speed_ref);
+    Refs r;
+    law_refs(in, &r);  /* the targets are the references now: phi_t = clamped phi_ref */
+    int clamped = r.phi_t != V(phi_ref) || r.v_t != V(speed_ref);
     Status st = S_OK;
     if (clamped && !in->s.m.clamped) {
         layer_log(in, S_WARNING, LOG_WARNING, "t = %.17g s: references outside the scheduled "
                   "region, clamped (phi_ref %.17g -> %.17g rad, speed_ref %.17g -> %.17g m/s)",
-                  t0, V(phi_ref), phi_r, V(speed_ref), v_r);
+                  t0, V(phi_ref), r.phi_t, V(speed_ref), r.v_t);
         st = S_WARNING;
     }
     in->s.m.clamped = clamped;
     /* SteeringLaw.advance */
-    if (!saturated(in)) {
-        references(c, V(phi_f), V(v_f), &phi_r, &v_r);
-        V(z_phi) += dt * (V(phi) - phi_r);
-        V(z_v) += dt * (V(speed) - v_r);
+    raw(in, &r, &u_dr, &u_st);
+    if (!saturated(in, u_dr, u_st)) {
+        V(z_phi) += dt * (V(phi) - r.phi_r);
+        V(z_v) += dt * (V(speed) - r.v_r);
     }
-    double phi_t, v_t;
-    references(c, in->s.m.phi_target, in->s.m.v_target, &phi_t, &v_t);
-    filter3(&V(phi_f), &V(phi_dot_f), &V(phi_ddot_f), phi_t, V(roll_ref_omega), dt);
-    filter3(&V(v_f), &V(v_dot_f), &V(v_ddot_f), v_t, V(speed_ref_omega), dt);
+    filter3(&V(phi_f), &V(phi_dot_f), &V(phi_ddot_f), r.phi_t, V(roll_ref_omega), dt);
+    filter3(&V(v_f), &V(v_dot_f), &V(v_ddot_f), r.v_t, V(speed_ref_omega), dt);
     return st;
 }
 

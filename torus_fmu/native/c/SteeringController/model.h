@@ -22,6 +22,11 @@ typedef struct {
     double *dphi_thd, *dv_thd, *dphi_psid, *dv_psid;
     double *block;                /* one allocation holding the arrays */
     char msg[1024];
+    /* the last lookup (model.c: a pure function of the tables and of (phi_r, v_r), kept
+     * with its arguments): a step reads the schedule where the outputs of the last
+     * communication point did, the filters not having moved in between */
+    int memo_valid;
+    double memo_phi_r, memo_v_r, memo_thd, memo_psid, memo_K[12], memo_F[16];
 } ModelCache;
 
 #endif

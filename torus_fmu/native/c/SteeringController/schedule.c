@@ -105,6 +105,7 @@ int schedule_parse(ModelCache *c, const char *text, size_t size, const char *nam
     free(c->block);
     c->block = block;
     c->loaded = 0;
+    c->memo_valid = 0;
     c->phi_grid = c->block;
     c->speed_grid = c->phi_grid + n_phi;
     c->phi_max = c->speed_grid + n_v;
