@@ -18,28 +18,32 @@ from torus_fmu.sweep.runner import _Batches
 from torus_fmu.sweep.stats import binned_probability, sensitivity, wilson_interval
 from torus_fmu.sweep.studies import LARGE_PLANT_BOUNDS, LARGE_PLANTS, make_sweep
 
-POISON = 23
-
-
 def poisoned(case, env):
-    """A 40 ms case; case POISON kills its worker process outright (as a segfault would)."""
-    if case["i"] == POISON:
+    """A 40 ms case; case ``poison`` kills its worker process outright (as a segfault
+    would)."""
+    if case["i"] == case["poison"]:
         os._exit(3)
     time.sleep(0.04)
     return {"twice": 2 * case["i"]}
 
 
-def test_a_case_that_kills_its_worker_is_recorded_failed_and_the_rest_run(fmu_dir, tmp_path):
-    run = run_sweep(Sweep("poison", grid(i=list(range(40))), poisoned), tmp_path, workers=2,
-                    fmu_dir=fmu_dir, progress=False, plot=False, report=lambda m: None)
+@pytest.mark.parametrize("poison", [0, 23])
+def test_a_case_that_kills_its_worker_is_recorded_failed_and_the_rest_run(fmu_dir, tmp_path,
+                                                                          poison):
+    """Case 23 kills a batch (its company is rerun case by case); case 0 is one of the
+    first tasks, a case each: the tasks beside it on its worker (the next one, queued
+    there) die with it, and none of them is blamed."""
+    run = run_sweep(Sweep("poison", grid(i=list(range(40)), poison=[poison]), poisoned),
+                    tmp_path, workers=2, fmu_dir=fmu_dir, progress=False, plot=False,
+                    report=lambda m: None)
     t = run.table.set_index("case")
     assert run.complete and run.n_failed == 1
-    assert t.loc[POISON, "status"] == "failed"
-    assert "died running it alone 2 times" in t.loc[POISON, "message"]
-    rest = t.drop(index=POISON)
+    assert t.loc[poison, "status"] == "failed"
+    assert "died running it alone 2 times" in t.loc[poison, "message"]
+    rest = t.drop(index=poison)
     assert (rest["status"] == "ok").all() and (rest["twice"] == 2 * rest.index).all()
-    # the poisoned case had company: its batch was rerun case by case
-    assert "rerun one by one after a worker died" in run.notes[0], run.notes
+    if poison == 23:  # the poisoned case had company: its batch was rerun case by case
+        assert "rerun one by one after a worker died" in run.notes[0], run.notes
 
 
 def test_batches_grow_to_about_a_second_and_even_out_at_the_end():

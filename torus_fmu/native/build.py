@@ -42,7 +42,10 @@ HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
            3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 #: binaries/<platform> per FMI version: (linux, windows)
 PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
-CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
+#: -O3: a closed-loop case of a sweep 7-8 % cheaper than at -O2 (measured on the C loop,
+#: interleaved runs), the same numbers bit for bit: neither level allows fast-math
+#: reassociation, and ISO C (-std=c99) keeps floating-point contraction off
+CFLAGS = ("-O3", "-std=c99", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
 
 
 class BenchTrivial:

@@ -57,7 +57,7 @@ from .build import compiler, fmi_headers, native_dir
 __all__ = ["LOOP_SOURCE", "LoopMaster", "build_library", "library_name", "load_library"]
 
 LOOP_SOURCE = Path(__file__).resolve().parent / "host" / "cosim_loop.c"
-_CFLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-fPIC", "-shared")
+_CFLAGS = ("-O3", "-std=c99", "-Wall", "-Wextra", "-fPIC", "-shared")
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _MSG = 8192
 
@@ -283,7 +283,10 @@ class LoopMaster:
                 vals.append(float(value))
             counts.append(len(given))
         n_rows = n_steps // record_interval + 1
-        rec = np.empty((n_rows, len(names) + 1))
+        # the C loop writes rows of 1 + len(names) doubles: exactly the memory of a
+        # structured array of float64 fields, which it fills in place (no copy)
+        dtype = [("time", np.float64)] + [(n, np.float64) for n in names]
+        data = np.empty(n_rows, dtype=dtype)
         rows, steps = ctypes.c_long(), ctypes.c_long()
         fail_unit, fail_status = ctypes.c_int(), ctypes.c_int()
         msg = ctypes.create_string_buffer(_MSG)
@@ -292,7 +295,7 @@ class LoopMaster:
                               int(self.ordering == "gauss-seidel"), record_interval,
                               _array(ctypes.c_int, counts), _array(ctypes.c_uint, vrs),
                               _array(ctypes.c_double, vals),
-                              rec.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                              data.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
                               ctypes.byref(rows), ctypes.byref(steps), ctypes.byref(fail_unit),
                               ctypes.byref(fail_status), msg, _MSG)
         wall = _time.perf_counter() - wall0
@@ -307,11 +310,8 @@ class LoopMaster:
                        f"{_STATUS[min(fail_status.value, 5)]}; run ended with {steps.value} "
                        f"of {n_steps} steps ({t0 + steps.value * h:.6g} s) completed"
                        + (f". {text}" if text else ""))
-        dtype = [("time", np.float64)] + [(n, np.float64) for n in names]
-        data = np.empty(rows.value, dtype=dtype)
-        for j, (n, _) in enumerate(dtype):
-            data[n] = rec[:rows.value, j]
-        return CoSimResult(data=data, status=status, message=message, steps=steps.value,
+        return CoSimResult(data=data[:rows.value].copy() if rows.value < n_rows else data,
+                           status=status, message=message, steps=steps.value,
                            step_size=h, ordering=self.ordering, wall_time=wall,
                            engine="c-loop", messages=MessageLog(), stop_time=float(stop_time))
 

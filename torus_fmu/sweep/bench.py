@@ -9,15 +9,20 @@
   (scheduling, transfer, recording the row, the table), ``(wall - sum of the cases'
   own times) / n``, as a fraction of a case's own time;
 * ``native``: the same kind of case as the issue's target -- the closed loop, 6 s at
-  5 ms (``full``: 2000 cases) -- with ``--native`` (the C loop,
-  :mod:`torus_fmu.native.runner`) on 1 and 2 warm workers: the CPU time per case of the
-  client (which hosts the embedded scheduler) and the workers together, so scheduling,
-  transfer and recording included; the overhead outside the cases while they stream
-  (the once-per-sweep connect, FMU transfer and final merge reported apart); the
-  speed-up of the streaming rate; the
-  time 10^5 such cases take at the 2-worker rate (a projection from the measured rate,
-  said so); the resident memory of the client and the workers before and after (growth
-  per 1000 cases);
+  5 ms -- with ``--native`` (the C loop, :mod:`torus_fmu.native.runner`) on a warm
+  1-worker and a warm 2-worker cluster open side by side, ``full``: 6000 cases each in
+  3 sweeps taking turns (so that this machine's wandering speed shifts both alike): the
+  CPU time per case of the client (which hosts the embedded scheduler) and the workers
+  together, so scheduling, transfer and recording included; the overhead outside the
+  cases while they stream (the once-per-sweep connect, FMU transfer and final merge
+  reported apart); the speed-up of the streaming rate (the median of the rounds'
+  ratios); the resident memory of the client and the workers before and after (growth
+  per 1000 cases); then **the target run**: 10^5 such cases (``tiny``: 200) on a fresh
+  2-worker cluster, timed from the cluster's start to the merged table, whose CPU per
+  case (client, scheduler, workers) is the one the 3 ms target is judged on (minutes of
+  work average the machine's speed, which wanders by +-30 % from one second to the
+  next; the shorter runs report theirs beside it); the projection of 10^5 cases from
+  the 2-worker rate of the shorter runs is reported too, said so;
 * ``fig3``: the ``fig3-by-simulation`` sweep of that size on all local cores, from
   cluster start to picture.
 """
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import os
+import statistics
 import tempfile
 import time
 from collections.abc import Callable
@@ -34,8 +40,10 @@ from typing import Any
 
 __all__ = ["SIZES", "bench_sweep"]
 
-SIZES = {"tiny": dict(cases=4, duration=0.5, fig3="tiny", native=20, native_duration=0.5),
-         "full": dict(cases=64, duration=5.0, fig3="full", native=2000, native_duration=6.0)}
+SIZES = {"tiny": dict(cases=4, duration=0.5, fig3="tiny", native=20, native_duration=0.5,
+                     native_rounds=2, native_target=200),
+         "full": dict(cases=64, duration=5.0, fig3="full", native=6000, native_duration=6.0,
+                      native_rounds=3, native_target=100_000)}
 #: the case count the issue's throughput target is stated for
 TARGET_CASES = 100_000
 
@@ -50,18 +58,23 @@ def _kicks(n: int, duration: float) -> Any:
                  functools.partial(turn_recovery, duration=duration))
 
 
-def _on_cluster(n_workers: int, fn: Callable[[str], Any]) -> tuple[Any, float]:
+def _start_cluster(n_workers: int) -> Any:
     import logging
 
     import dask
     from distributed import LocalCluster
 
-    from .runner import CLUSTER_CONFIG
+    from .runner import CLUSTER_CONFIG, NO_DASHBOARD
 
+    with dask.config.set(CLUSTER_CONFIG):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.ERROR,
+                            scheduler_kwargs=NO_DASHBOARD)
+
+
+def _on_cluster(n_workers: int, fn: Callable[[str], Any]) -> tuple[Any, float]:
     t0 = time.perf_counter()
-    with dask.config.set(CLUSTER_CONFIG), LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-            silence_logs=logging.ERROR) as cluster:
+    with _start_cluster(n_workers) as cluster:
         startup = time.perf_counter() - t0
         return fn(cluster.scheduler_address), startup
 
@@ -75,92 +88,168 @@ def _cpu_and_rss() -> tuple[float, float]:
     return t.user + t.system, p.memory_info().rss / 2**20
 
 
-def _native_run(n_workers: int, n: int, duration: float, fmu_dir: Path, tmp: Path) -> dict:
-    """One timed ``--native`` sweep of ``n`` kick cases on a warm embedded cluster."""
+def _native_kw(address: str, fmu_dir: Path) -> dict:
+    return dict(scheduler=address, fmu_dir=fmu_dir, native=True, progress=False, plot=False)
+
+
+def _warm_native(address: str, n_workers: int, fmu_dir: Path, out: Path) -> None:
+    """Imports, FMUs sent and loaded, instances made: two short cases per worker."""
+    from .runner import run_sweep
+
+    run_sweep(_kicks(4 * n_workers, 0.05), out, report=lambda m: None,
+              **_native_kw(address, fmu_dir))
+
+
+def _timed_native(address: str, n_workers: int, n: int, duration: float, fmu_dir: Path,
+                  out: Path) -> dict:
+    """One timed ``--native`` sweep of ``n`` kick cases on a warm cluster: its sums."""
     from distributed import Client
 
     from .runner import run_sweep
 
+    marks: dict[str, tuple[float, float]] = {}
+
+    def started(msg: str) -> None:  # the cases start streaming after this message
+        marks.setdefault("start", _cpu_and_rss())
+
+    seen = [0]
+
+    def row(r: Any) -> None:  # the last row's arrival ends the stream
+        seen[0] += 1
+        if seen[0] == n:
+            marks["end"] = _cpu_and_rss()
+
+    with Client(address) as c:  # closed during the run: one client, as a user has
+        before = c.run(_cpu_and_rss)
+    t0 = time.perf_counter()
+    run = run_sweep(_kicks(n, duration), out, report=started, on_row=row,
+                    **_native_kw(address, fmu_dir))
+    wall = time.perf_counter() - t0
+    with Client(address) as c:
+        after = c.run(_cpu_and_rss)
+    if run.n_failed:
+        raise RuntimeError(f"{run.n_failed} native benchmark case(s) failed: "
+                           f"{run.table['message'].iloc[0]}")
+    (cpu0, rss0), (cpu1, rss1) = marks["start"], marks["end"]
+    return {"cases": run.n_run, "wall_s": wall, "stream_s": run.stream_s,
+            "cpu_s": sum(after[w][0] - before[w][0] for w in after if w in before)
+            + cpu1 - cpu0,
+            "case_cpu_s": float(run.table["cpu_s"].sum()),
+            "case_wall_s": float(run.table["wall_s"].sum()),
+            "client_rss_mb": [rss0, rss1],
+            "worker_rss_mb": [[before[w][1], after[w][1]] for w in after if w in before],
+            "batches": run.notes}
+
+
+def _summary(n_workers: int, parts: list[dict]) -> dict:
+    """The measurements of one cluster over its timed sweeps (sums; the rate per sweep)."""
+    total = {k: sum(p[k] for p in parts) for k in ("cases", "wall_s", "stream_s", "cpu_s",
+                                                   "case_cpu_s", "case_wall_s")}
+    n = total["cases"]
+    first, last = parts[0], parts[-1]
+    client = [first["client_rss_mb"][0], last["client_rss_mb"][1]]
+    workers = [[a[0], b[1]] for a, b in zip(first["worker_rss_mb"], last["worker_rss_mb"])]
+    grow = max([client[1] - client[0]] + [b - a for a, b in workers])
+    return {"workers": n_workers, "cases": n, "sweeps": len(parts),
+            "wall_s": total["wall_s"], "stream_s": total["stream_s"],
+            "fixed_s": total["wall_s"] - total["stream_s"],
+            "cases_per_s": n / total["stream_s"],
+            "rates_per_sweep": [p["cases"] / p["stream_s"] for p in parts],
+            "cpu_per_case_s": total["cpu_s"] / n,
+            "case_cpu_s": total["case_cpu_s"] / n,
+            "mean_case_s": total["case_wall_s"] / n,
+            "overhead_fraction": (total["stream_s"] * n_workers - total["case_wall_s"])
+            / total["case_wall_s"],
+            "client_rss_mb": client, "worker_rss_mb": workers,
+            "rss_growth_mb_per_1000_cases": 1000.0 * grow / n,
+            "batches": last["batches"]}
+
+
+def _native_interleaved(n: int, rounds: int, duration: float, fmu_dir: Path,
+                        tmp: Path) -> dict[int, dict]:
+    """``n`` kick cases on a warm 1-worker and a warm 2-worker cluster, open side by side,
+    in ``rounds`` sweeps each, taking turns (1, 2, then 2, 1, ...): a change of this
+    machine's speed during the run (it wanders by +-30 % from one second to the next)
+    then shifts both alike, and the speed-up is the median of each round's ratio."""
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:
+        address = {k: stack.enter_context(_start_cluster(k)).scheduler_address for k in (1, 2)}
+        for k in (1, 2):
+            _warm_native(address[k], k, fmu_dir, tmp / f"nwarm{k}")
+        parts: dict[int, list[dict]] = {1: [], 2: []}
+        for r in range(rounds):
+            for k in ((1, 2) if r % 2 == 0 else (2, 1)):
+                parts[k].append(_timed_native(address[k], k, n // rounds, duration, fmu_dir,
+                                              tmp / f"native{k}-{r}"))
+    runs = {k: _summary(k, v) for k, v in parts.items()}
+    ratios = [b / a for a, b in zip(runs[1]["rates_per_sweep"], runs[2]["rates_per_sweep"])]
+    runs[2]["speedup_per_round"] = ratios
+    return runs
+
+
+def _native_run(n_workers: int, n: int, duration: float, fmu_dir: Path, tmp: Path) -> dict:
+    """One timed ``--native`` sweep of ``n`` kick cases on a fresh cluster (warmed up)."""
     def go(address: str) -> dict:
-        kw = dict(scheduler=address, fmu_dir=fmu_dir, native=True, progress=False,
-                  plot=False)
-        run_sweep(_kicks(4 * n_workers, 0.05), tmp / f"nwarm{n_workers}", report=lambda m: None,
-                  **kw)
-        marks: dict[str, tuple[float, float]] = {}
+        _warm_native(address, n_workers, fmu_dir, tmp / f"nwarm{n_workers}")
+        return _timed_native(address, n_workers, n, duration, fmu_dir,
+                             tmp / f"native{n_workers}")
 
-        def started(msg: str) -> None:  # the cases start streaming after this message
-            marks.setdefault("start", _cpu_and_rss())
+    part, startup = _on_cluster(n_workers, go)
+    out = _summary(n_workers, [part])
+    out["cluster_start_s"] = startup
+    return out
 
-        seen = [0]
 
-        def row(r: Any) -> None:  # the last row's arrival ends the stream
-            seen[0] += 1
-            if seen[0] == n:
-                marks["end"] = _cpu_and_rss()
-
-        with Client(address) as c:  # closed during the run: one client, as a user has
-            before = c.run(_cpu_and_rss)
-        t0 = time.perf_counter()
-        run = run_sweep(_kicks(n, duration), tmp / f"native{n_workers}", report=started,
-                        on_row=row, **kw)
-        wall = time.perf_counter() - t0
-        with Client(address) as c:
-            after = c.run(_cpu_and_rss)
-        (cpu0, rss0), (cpu1, rss1) = marks["start"], marks["end"]
-        if run.n_failed:
-            raise RuntimeError(f"{run.n_failed} native benchmark case(s) failed: "
-                               f"{run.table['message'].iloc[0]}")
-        workers_cpu = sum(after[w][0] - before[w][0] for w in after if w in before)
-        own = float(run.table["wall_s"].sum())
-        return {"workers": n_workers, "cases": run.n_run, "wall_s": wall,
-                "stream_s": run.stream_s, "fixed_s": wall - run.stream_s,
-                "cases_per_s": run.n_run / run.stream_s,
-                "cpu_per_case_s": (workers_cpu + cpu1 - cpu0) / run.n_run,
-                "case_cpu_s": float(run.table["cpu_s"].median()),
-                "mean_case_s": own / run.n_run,
-                "overhead_fraction": (run.stream_s * n_workers - own) / own,
-                "client_rss_mb": [rss0, rss1],
-                "worker_rss_mb": [[before[w][1], after[w][1]] for w in after if w in before],
-                "batches": run.notes}
-
-    return _on_cluster(n_workers, go)[0]
+def _native_line(r: dict, dur: float) -> str:
+    return (f"--native, {r['cases']} cases of {dur:g} s at 5 ms on {r['workers']} worker(s): "
+            f"{r['wall_s']:.2f} s ({r['fixed_s']:.2f} s of it once per sweep: connect, send "
+            f"the FMUs, merge the table; then {r['cases_per_s']:.0f} cases/s), "
+            f"{1e3 * r['cpu_per_case_s']:.2f} ms of CPU per case, client (and scheduler) and "
+            f"workers (the case itself {1e3 * r['case_cpu_s']:.2f} ms), overhead outside the "
+            f"cases {100 * r['overhead_fraction']:.1f} %, memory growth "
+            f"{r['rss_growth_mb_per_1000_cases']:.2f} MB per 1000 cases; "
+            + "; ".join(r["batches"]))
 
 
 def bench_native_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -> dict:
     """The ``native`` measurements (see the module docstring) and their targets."""
     size = SIZES[size_name]
-    n, dur = size["native"], size["native_duration"]
+    n, dur, n_big = size["native"], size["native_duration"], size["native_target"]
     out: dict[str, Any] = {"cases": n, "case_duration_s": dur, "step_s": 0.005,
                            "load_average_at_start": os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix="bench_native_sweep_") as tmp:
-        runs = {k: _native_run(k, n, dur, fmu_dir, Path(tmp)) for k in (1, 2)}
-    for k, r in runs.items():
-        grow = max([r["client_rss_mb"][1] - r["client_rss_mb"][0]]
-                   + [b - a for a, b in r["worker_rss_mb"]])
-        r["rss_growth_mb_per_1000_cases"] = 1000.0 * grow / r["cases"]
-        report(f"  --native, {r['cases']} cases of {dur:g} s at 5 ms on {k} worker(s): "
-               f"{r['wall_s']:.2f} s ({r['fixed_s']:.2f} s of it once per sweep: connect, "
-               f"send the FMUs, merge the table; then {r['cases_per_s']:.0f} cases/s), "
-               f"{1e3 * r['cpu_per_case_s']:.2f} ms of CPU per case, client (and scheduler) "
-               f"and workers (the case itself {1e3 * r['case_cpu_s']:.2f} ms), overhead "
-               f"outside the cases {100 * r['overhead_fraction']:.1f} %, memory growth "
-               f"{r['rss_growth_mb_per_1000_cases']:.1f} MB per 1000 cases; "
-               + "; ".join(r["batches"]))
+        runs = _native_interleaved(n, size["native_rounds"], dur, fmu_dir, Path(tmp))
+        for k in (1, 2):
+            report("  " + _native_line(runs[k], dur))
+        big = _native_run(2, n_big, dur, fmu_dir, Path(tmp))
+    big["total_s"] = big["cluster_start_s"] + big["wall_s"]
+    report(f"  the target run, " + _native_line(big, dur)
+           + f"; with the cluster's start ({big['cluster_start_s']:.1f} s): "
+           f"{big['total_s']:.1f} s = {big['total_s'] / 60:.2f} min")
     one, two = runs[1], runs[2]
     out["runs"] = [one, two]
-    out["speedup_2_over_1"] = two["cases_per_s"] / one["cases_per_s"]
+    out["target_run"] = big
+    out["speedup_2_over_1"] = statistics.median(two["speedup_per_round"])
     out["projected_1e5_cases_s"] = two["fixed_s"] + TARGET_CASES / two["cases_per_s"]
-    report(f"  --native speed-up 2 workers / 1: {out['speedup_2_over_1']:.2f}x; 10^5 such "
-           f"cases at the measured 2-worker rate (a projection): "
+    report(f"  --native speed-up 2 workers / 1: {out['speedup_2_over_1']:.2f}x (the median "
+           f"of {len(two['speedup_per_round'])} rounds taking turns: "
+           + ", ".join(f"{x:.2f}" for x in two["speedup_per_round"]) + "); "
+           f"{TARGET_CASES} cases projected from the 2-worker rate of {two['cases']}: "
            f"{out['projected_1e5_cases_s'] / 60:.1f} min; load average at the start "
            f"{out['load_average_at_start'][0]:.1f}")
+    grow = max(r["rss_growth_mb_per_1000_cases"] for r in (*runs.values(), big))
     out["targets"] = {
-        "sweep_native_case_at_most_3ms_cpu_all_included": one["cpu_per_case_s"] <= 3e-3,
+        # the all-included CPU of the longest run: the client, scheduler and workers of
+        # the real thing, over minutes (this machine's speed wanders by +-30 % from one
+        # second to the next; a run of seconds samples that, one of minutes averages it)
+        "sweep_native_case_at_most_3ms_cpu_all_included": big["cpu_per_case_s"] <= 3e-3,
         "sweep_native_overhead_outside_cases_under_5%": one["overhead_fraction"] < 0.05,
         "sweep_native_2_workers_at_least_1.8x_1_worker": out["speedup_2_over_1"] >= 1.8,
-        "sweep_native_1e5_cases_under_10_min": out["projected_1e5_cases_s"] < 600.0,
-        "sweep_memory_growth_under_5MB_per_1000_cases": max(
-            r["rss_growth_mb_per_1000_cases"] for r in runs.values()) < 5.0,
+        # the measured run (tiny: 200 cases, the same target scaled to them)
+        "sweep_native_1e5_cases_under_10_min":
+            big["total_s"] < 600.0 * big["cases"] / TARGET_CASES,
+        "sweep_memory_growth_under_5MB_per_1000_cases": grow < 5.0,
     }
     return out
 

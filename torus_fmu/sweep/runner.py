@@ -20,14 +20,16 @@ Which cluster:
 the first tasks hold one case each, then a batch holds as many cases as take about
 ``batch_seconds`` (1 s) at the median time of the cases recorded so far, so scheduling
 costs a few milliseconds per second of work whatever a case costs (a native case takes
-~2 ms, a pythonfmu one ~0.1 s). One task per worker is in flight (the client's memory
-and the scheduler's queue do not grow with the number of cases), and the rows of each
-finished batch are recorded as it returns.
+~2 ms, a pythonfmu one ~0.1 s). Two tasks per worker are in flight, the one it runs and
+the next (so it never waits for a round trip; the client's memory and the scheduler's
+queue do not grow with the number of cases), and the rows of each finished batch are
+recorded as it returns.
 
-A worker that dies takes its running batch with it. On an embedded cluster the
+A worker that dies takes its batches with it. On an embedded cluster the
 scheduler reports that at once (``allowed-failures = 0``; an existing scheduler retries
-by its own setting first) and the client reruns the batch's cases one per task; a case
-alone in its task has two attempts, so a case that kills every worker it meets is
+by its own setting first) and the client reruns the batches' cases one per task, each
+alone on the cluster (a death is then that case's own); a case alone in its task has two
+attempts, so a case that kills every worker it meets is
 recorded as failed and every other case still runs. An interrupt (Ctrl-C) cancels
 what is in flight and keeps every finished row; ``resume=True`` runs only the missing
 cases.
@@ -146,7 +148,8 @@ def _connect(scheduler: str | None, workers: int | None,
     dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
     with dask.config.set(CLUSTER_CONFIG):  # the client's own event loop too
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard, silence_logs=logging.ERROR)
+                               dashboard_address=dashboard, silence_logs=logging.ERROR,
+                               scheduler_kwargs=None if dashboard else NO_DASHBOARD)
         return Client(cluster), cluster
 
 
@@ -183,10 +186,13 @@ class _Progress:
 ALLOWED_FAILURES = 0
 #: how many times a case alone in its task may lose its worker before it is recorded failed
 SINGLE_ATTEMPTS = 2
-#: tasks kept in flight per worker: one -- a worker that dies then takes only the batch it
-#: was running with it (dask fails every task assigned to a dead worker, queued or not);
-#: the next batch's round trip (milliseconds) is small beside a batch of ~1 s
-IN_FLIGHT_PER_WORKER = 1
+#: tasks kept in flight per worker: two -- the batch it runs and the next, already on the
+#: worker, so that it starts at once: with one, the worker waited for every batch's round
+#: trip (its result to the client, the next task back through the scheduler), measured
+#: 12-24 ms between batches of ~0.75 s, 2-3 % of a native sweep. A worker that dies takes
+#: both with it (dask fails every task assigned to a dead worker, queued or not): both are
+#: rerun case by case
+IN_FLIGHT_PER_WORKER = 2
 #: the embedded cluster's settings: a task whose worker dies is reported to the client at
 #: once (KilledWorker), which reruns a batch case by case (_run_batches); no statistical
 #: profiler sampling the workers' threads 100 times a second while they run cases; and
@@ -203,6 +209,9 @@ CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
                   "distributed.admin.system-monitor.interval": "5s",
                   "distributed.worker.memory.monitor-interval": "1s",
                   "distributed.scheduler.work-stealing": False}
+#: the embedded scheduler's options without a dashboard: its HTTP server (health,
+#: metrics) on a free port, not on the dashboard's 8787 (which a second cluster finds taken)
+NO_DASHBOARD = {"dashboard_address": ":0"}
 #: how long a sweep waits for a worker when every worker has died (s)
 WORKER_WAIT_S = 300.0
 #: the largest batch, whatever the case time
@@ -216,9 +225,9 @@ class _Batches:
     many cases as take ``target_s`` at the median time of the cases recorded so far,
     never more than leaves each worker two batches of what remains (an even finish) but
     not under a quarter of that, at most :data:`MAX_BATCH`. Cases of a batch whose
-    worker died come back one per task (:meth:`split`); a case alone in its task gets
-    :data:`SINGLE_ATTEMPTS`, so a case that kills its worker is recorded as failed alone
-    and the others still run.
+    worker died come back one per task (:meth:`split`), each run alone on the cluster
+    (``_run_batches``); a case alone in its task gets :data:`SINGLE_ATTEMPTS`, so a case
+    that kills its worker is recorded as failed alone and the others still run.
     """
 
     def __init__(self, todo: Sequence[int], n_workers: int, target_s: float) -> None:
@@ -284,22 +293,32 @@ class _Batches:
                    if self.retried else ""))
 
 
-def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
-                 cases: Sequence[Case], batches: _Batches, futures: set[Any],
-                 record: Callable[[Mapping[str, Any]], None]) -> None:
+def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, shared: list[Any],
+                 keys: Sequence[str], cases: Sequence[Case], batches: _Batches,
+                 futures: set[Any], record: Callable[[Mapping[str, Any]], None]) -> None:
     """Keep :data:`IN_FLIGHT_PER_WORKER` batch tasks per worker in flight; record every
-    row as its batch returns; rerun a failed batch case by case (see :class:`_Batches`)."""
+    row as its batch returns; rerun a failed batch case by case (see :class:`_Batches`).
+    ``shared``: ``[the FMUs scattered to every worker]``, sent again (in place) when the
+    workers that held them died."""
     from distributed import as_completed
 
-    shared = [client.scatter(fmus, broadcast=True, hash=False)]
-    limit = IN_FLIGHT_PER_WORKER * batches.n_workers
     which: dict[str, list[int]] = {}
     done = as_completed()
     serial = 0
 
+    alone: set[str] = set()  # the keys of reruns in flight
+
     def submit() -> None:
         nonlocal serial
-        while batches and len(futures) < limit:
+        while batches:
+            # a case rerun after its batch's worker died runs alone on the cluster, so that
+            # a death is that case's own: queued behind (or beside) another task on a worker
+            # that task kills, an innocent case would be blamed with it
+            rerun = bool(batches.singles)
+            if alone & set(which) or (rerun and futures):
+                return
+            if len(futures) >= IN_FLIGHT_PER_WORKER * batches.n_workers:
+                return
             batch = batches.next()
             serial += 1
             f = client.submit(run_batch, sweep.scenario, shared[0],
@@ -308,10 +327,13 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, keys: Sequence[str],
             which[f.key] = batch
             futures.add(f)
             done.add(f)
+            if rerun:
+                alone.add(f.key)
 
     submit()
     for f in done:
         batch = which.pop(f.key)
+        alone.discard(f.key)
         futures.discard(f)
         try:
             rows = f.result().items
@@ -409,8 +431,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    + (f"; dashboard {dashboard}" if dashboard else ""))
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
             batches = _Batches(todo, n_workers, batch_seconds)
+            shared = [client.scatter(fmus, broadcast=True, hash=False)]  # once per sweep
             t_stream = time.perf_counter()
-            _run_batches(client, sweep, fmus, keys, cases, batches, futures, record)
+            _run_batches(client, sweep, fmus, shared, keys, cases, batches, futures, record)
             stream_s = time.perf_counter() - t_stream
             notes.append(batches.describe())
     except KeyboardInterrupt:
