@@ -18,6 +18,7 @@ from torus_fmu.sweep.runner import _Batches
 from torus_fmu.sweep.stats import binned_probability, sensitivity, wilson_interval
 from torus_fmu.sweep.studies import LARGE_PLANT_BOUNDS, LARGE_PLANTS, make_sweep
 
+
 def poisoned(case, env):
     """A 40 ms case; case ``poison`` kills its worker process outright (as a segfault
     would)."""

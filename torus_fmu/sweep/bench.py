@@ -224,7 +224,7 @@ def bench_native_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], No
             report("  " + _native_line(runs[k], dur))
         big = _native_run(2, n_big, dur, fmu_dir, Path(tmp))
     big["total_s"] = big["cluster_start_s"] + big["wall_s"]
-    report(f"  the target run, " + _native_line(big, dur)
+    report("  the target run, " + _native_line(big, dur)
            + f"; with the cluster's start ({big['cluster_start_s']:.1f} s): "
            f"{big['total_s']:.1f} s = {big['total_s'] / 60:.2f} min")
     one, two = runs[1], runs[2]
