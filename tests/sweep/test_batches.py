@@ -60,7 +60,7 @@ def test_batches_grow_to_about_a_second_and_even_out_at_the_end():
     sizes = []
     while b.queue:
         sizes.append(len(b.next()))
-    assert sizes[-2] == 125 and min(sizes[:-1]) == 125  # ... of at least 1/4 s
+    assert sizes[-2] == 50 and min(sizes[:-1]) == 50    # ... of at least 1/10 s
     b.split([7, 8])
     assert b.next() == [7] and b.next() == [8]
     assert b.split([7]) and not b.split([7])            # a single case: two attempts

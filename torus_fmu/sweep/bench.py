@@ -10,19 +10,20 @@
   own times) / n``, as a fraction of a case's own time;
 * ``native``: the same kind of case as the issue's target -- the closed loop, 6 s at
   5 ms -- with ``--native`` (the C loop, :mod:`torus_fmu.native.runner`) on a warm
-  1-worker and a warm 2-worker cluster open side by side, ``full``: 6000 cases each in
-  3 sweeps taking turns (so that this machine's wandering speed shifts both alike): the
-  CPU time per case of the client (which hosts the embedded scheduler) and the workers
-  together, so scheduling, transfer and recording included; the overhead outside the
-  cases while they stream (the once-per-sweep connect, FMU transfer and final merge
-  reported apart); the speed-up of the streaming rate (the median of the rounds'
-  ratios); the resident memory of the client and the workers before and after (growth
-  per 1000 cases); then **the target run**: 10^5 such cases (``tiny``: 200) on a fresh
-  2-worker cluster, timed from the cluster's start to the merged table, whose CPU per
-  case (client, scheduler, workers) is the one the 3 ms target is judged on (minutes of
-  work average the machine's speed, which wanders by +-30 % from one second to the
-  next; the shorter runs report theirs beside it); the projection of 10^5 cases from
-  the 2-worker rate of the shorter runs is reported too, said so;
+  1-worker and a warm 2-worker cluster open side by side, in 4 rounds taking turns of
+  5000 cases per worker each (so that this machine's wandering speed shifts both
+  alike): the CPU time per case of the client (which hosts the embedded scheduler) and
+  the workers together, so scheduling, transfer and recording included; the overhead
+  outside the cases while they stream (the once-per-sweep connect, FMU transfer and
+  final merge reported apart); the speed-up of the streaming rate over all the rounds
+  (each round's beside it); the resident memory of the client and the workers before
+  and after (growth per 1000 cases); then **the target run**: 10^5 such cases
+  (``tiny``: 200) on a fresh 2-worker cluster, timed from the cluster's start to the
+  merged table, whose CPU per case (client, scheduler, workers) is the one the 3 ms
+  target is judged on (minutes of work average the machine's speed, which wanders by
+  +-30 % from one second to the next; the shorter runs report theirs beside it); the
+  projection of 10^5 cases from the 2-worker rate of the rounds is reported too, said
+  so;
 * ``fig3``: the ``fig3-by-simulation`` sweep of that size on all local cores, from
   cluster start to picture.
 """
@@ -31,7 +32,6 @@ from __future__ import annotations
 
 import functools
 import os
-import statistics
 import tempfile
 import time
 from collections.abc import Callable
@@ -40,10 +40,11 @@ from typing import Any
 
 __all__ = ["SIZES", "bench_sweep"]
 
-SIZES = {"tiny": dict(cases=4, duration=0.5, fig3="tiny", native=20, native_duration=0.5,
+#: ``native``: cases per worker in each round of the 1- and 2-worker runs (``native_rounds``)
+SIZES = {"tiny": dict(cases=4, duration=0.5, fig3="tiny", native=10, native_duration=0.5,
                      native_rounds=2, native_target=200),
-         "full": dict(cases=64, duration=5.0, fig3="full", native=6000, native_duration=6.0,
-                      native_rounds=3, native_target=100_000)}
+         "full": dict(cases=64, duration=5.0, fig3="full", native=5000, native_duration=6.0,
+                      native_rounds=4, native_target=100_000)}
 #: the case count the issue's throughput target is stated for
 TARGET_CASES = 100_000
 
@@ -165,12 +166,12 @@ def _summary(n_workers: int, parts: list[dict]) -> dict:
             "batches": last["batches"]}
 
 
-def _native_interleaved(n: int, rounds: int, duration: float, fmu_dir: Path,
+def _native_interleaved(per_round: int, rounds: int, duration: float, fmu_dir: Path,
                         tmp: Path) -> dict[int, dict]:
-    """``n`` kick cases on a warm 1-worker and a warm 2-worker cluster, open side by side,
-    in ``rounds`` sweeps each, taking turns (1, 2, then 2, 1, ...): a change of this
-    machine's speed during the run (it wanders by +-30 % from one second to the next)
-    then shifts both alike, and the speed-up is the median of each round's ratio."""
+    """Kick cases on a warm 1-worker and a warm 2-worker cluster, open side by side, in
+    ``rounds`` sweeps each taking turns (1, 2, then 2, 1, ...), ``per_round`` cases per
+    worker in each (so the two take about as long): a change of this machine's speed
+    (it wanders by +-30 % over seconds and minutes) then shifts both alike."""
     from contextlib import ExitStack
 
     with ExitStack() as stack:
@@ -180,11 +181,11 @@ def _native_interleaved(n: int, rounds: int, duration: float, fmu_dir: Path,
         parts: dict[int, list[dict]] = {1: [], 2: []}
         for r in range(rounds):
             for k in ((1, 2) if r % 2 == 0 else (2, 1)):
-                parts[k].append(_timed_native(address[k], k, n // rounds, duration, fmu_dir,
-                                              tmp / f"native{k}-{r}"))
+                parts[k].append(_timed_native(address[k], k, k * per_round, duration,
+                                              fmu_dir, tmp / f"native{k}-{r}"))
     runs = {k: _summary(k, v) for k, v in parts.items()}
-    ratios = [b / a for a, b in zip(runs[1]["rates_per_sweep"], runs[2]["rates_per_sweep"])]
-    runs[2]["speedup_per_round"] = ratios
+    runs[2]["speedup_per_round"] = [
+        b / a for a, b in zip(runs[1]["rates_per_sweep"], runs[2]["rates_per_sweep"])]
     return runs
 
 
@@ -230,12 +231,15 @@ def bench_native_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], No
     one, two = runs[1], runs[2]
     out["runs"] = [one, two]
     out["target_run"] = big
-    out["speedup_2_over_1"] = statistics.median(two["speedup_per_round"])
-    out["projected_1e5_cases_s"] = two["fixed_s"] + TARGET_CASES / two["cases_per_s"]
-    report(f"  --native speed-up 2 workers / 1: {out['speedup_2_over_1']:.2f}x (the median "
-           f"of {len(two['speedup_per_round'])} rounds taking turns: "
+    # the rates over all the rounds (each cluster's cases / its streaming time): the
+    # rounds take turns, so the two totals cover the same stretch of the machine's speed
+    out["speedup_2_over_1"] = two["cases_per_s"] / one["cases_per_s"]
+    out["projected_1e5_cases_s"] = two["fixed_s"] / two["sweeps"] \
+        + TARGET_CASES / two["cases_per_s"]
+    report(f"  --native speed-up 2 workers / 1: {out['speedup_2_over_1']:.2f}x over "
+           f"{two['sweeps']} rounds taking turns (each round's: "
            + ", ".join(f"{x:.2f}" for x in two["speedup_per_round"]) + "); "
-           f"{TARGET_CASES} cases projected from the 2-worker rate of {two['cases']}: "
+           f"{TARGET_CASES} cases projected from the 2-worker rate over {two['cases']}: "
            f"{out['projected_1e5_cases_s'] / 60:.1f} min; load average at the start "
            f"{out['load_average_at_start'][0]:.1f}")
     grow = max(r["rss_growth_mb_per_1000_cases"] for r in (*runs.values(), big))

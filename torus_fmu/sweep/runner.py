@@ -224,7 +224,7 @@ class _Batches:
     The first tasks hold one case each (a timed sample); from then on a batch holds as
     many cases as take ``target_s`` at the median time of the cases recorded so far,
     never more than leaves each worker two batches of what remains (an even finish) but
-    not under a quarter of that, at most :data:`MAX_BATCH`. Cases of a batch whose
+    not under a tenth of that, at most :data:`MAX_BATCH`. Cases of a batch whose
     worker died come back one per task (:meth:`split`), each run alone on the cluster
     (``_run_batches``); a case alone in its task gets :data:`SINGLE_ATTEMPTS`, so a case
     that kills its worker is recorded as failed alone and the others still run.
@@ -251,9 +251,10 @@ class _Batches:
             return 1
         t = sorted(self.times)[len(self.times) // 2]
         n = int(self.target_s / max(t, 1e-6))
-        # near the end: two batches per worker of what remains, but none under a quarter
-        # of the target (each task costs a round trip)
-        tail = max(math.ceil(len(self.queue) / (2 * self.n_workers)), n // 4)
+        # near the end: two batches per worker of what remains, but none under a tenth of
+        # the target (the workers then finish within ~0.1 s of each other; a task costs
+        # ~2 ms with the next one already on the worker)
+        tail = max(math.ceil(len(self.queue) / (2 * self.n_workers)), n // 10)
         return max(1, min(n, tail, MAX_BATCH))
 
     def next(self) -> list[int]:
