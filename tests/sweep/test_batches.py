@@ -124,3 +124,21 @@ def test_sensitivity_ranks_the_input_that_decides_first(tmp_path):
     assert "what matters (KS distance" in text and text.index("r ") < text.index("castor")
     [png] = plot_robustness_large(t, tmp_path, "robustness")
     assert png.stat().st_size > 20_000
+
+
+def test_a_batch_travels_as_one_pickle_whatever_its_size():
+    """The rows (and cases) of a batch cross dask as one object: a list of dicts is split
+    item by item into frames (its cost grew with the rows: 26 ms per 500), Packed is not."""
+    import pickle
+
+    from distributed.protocol import Serialize, dumps
+
+    from torus_fmu.sweep.runtime import Packed
+
+    rows = [{"case": i, "x": 0.5 * i, "status": "ok"} for i in range(500)]
+    frames = [len(dumps({"k": Serialize(Packed(rows[:n]))})) for n in (1, 50, 500)]
+    assert frames[0] == frames[1] == frames[2]
+    listed = [len(dumps({"k": Serialize(rows[:n])})) for n in (1, 50)]
+    assert listed[1] > listed[0]  # what Packed is for (if dask stops splitting lists,
+    #                               this fails: Packed is then no longer needed)
+    assert pickle.loads(pickle.dumps(Packed(rows))).items == rows

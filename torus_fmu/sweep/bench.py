@@ -68,8 +68,10 @@ def _start_cluster(n_workers: int) -> Any:
     from .runner import CLUSTER_CONFIG, NO_DASHBOARD
 
     with dask.config.set(CLUSTER_CONFIG):
+        # (CRITICAL: a worker's heartbeat racing its scheduler's close logs an ERROR with
+        # a traceback; a failure that matters fails the cases, which raises here)
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.ERROR,
+                            dashboard_address=None, silence_logs=logging.CRITICAL,
                             scheduler_kwargs=NO_DASHBOARD)
 
 
