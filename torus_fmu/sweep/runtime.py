@@ -191,8 +191,8 @@ def env_for(fmus: FMUSet) -> CaseEnv:
 
 
 @functools.cache
-def _worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
+def _hostname() -> str:
+    return socket.gethostname()
 
 
 class Packed:
@@ -243,7 +243,7 @@ def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
         message = f"the scenario's metrics reuse the column names {sorted(clash)}"
     return {"case": int(index), "case_key": key, **inputs, **metrics, "status": status,
             "message": message, "wall_s": time.perf_counter() - t0,
-            "cpu_s": time.thread_time() - c0, "worker": _worker_name()}
+            "cpu_s": time.thread_time() - c0, "worker": f"{_hostname()}:{os.getpid()}"}
 
 
 def run_batch(scenario: Scenario, fmus: FMUSet,
