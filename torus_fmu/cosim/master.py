@@ -63,14 +63,14 @@ import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
 from .. import results
 from ..messages import MessageLog, RunEnd, run_end
 
-__all__ = ["CoSimResult", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
+__all__ = ["CoSimResult", "ClosedOnExit", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
            "UnconnectedInputWarning", "connect_by_name", "describe_inputs", "find_fmu",
            "run_metadata", "run_steps", "split_name"]
 
@@ -433,7 +433,28 @@ def run_steps(step_size: float, start_time: float, stop_time: float,
     return n_steps
 
 
-class Master:
+class ClosedOnExit:
+    """``with`` closes it, and so does the garbage collector (best effort): the masters'
+    (this module's and :class:`torus_fmu.native.runner.LoopMaster`) instances and
+    extracted FMUs are freed by their ``close``."""
+
+    def close(self) -> None:  # pragma: no cover - every subclass has its own
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class Master(ClosedOnExit):
     """Fixed-step co-simulation master over fmpy's ``FMU2Slave`` (see the module docstring).
 
     Parameters
@@ -544,18 +565,6 @@ class Master:
         for d in self._extracted.values():
             shutil.rmtree(d, ignore_errors=True)
         self._extracted.clear()
-
-    def __enter__(self) -> Master:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def default_record(self) -> list[str]:
         """Every Real output and input of every unit, as ``"<unit>.<variable>"``."""

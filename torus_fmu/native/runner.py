@@ -44,6 +44,7 @@ import numpy as np
 
 from ..cosim.master import (
     ORDERINGS,
+    ClosedOnExit,
     CoSimResult,
     FMUNotFoundError,
     Unit,
@@ -128,7 +129,7 @@ def _array(ctype: Any, values: Sequence[Any]) -> Any:
     return (ctype * max(1, len(values)))(*values)
 
 
-class LoopMaster:
+class LoopMaster(ClosedOnExit):
     """A :class:`~torus_fmu.cosim.Master` whose runs are one call into the C loop.
 
     ``units``, ``connections`` (pairs or ``"by_name"``), ``step_size`` and ``ordering`` as
@@ -323,15 +324,3 @@ class LoopMaster:
         for d in self._dirs:
             shutil.rmtree(d, ignore_errors=True)
         self._dirs.clear()
-
-    def __enter__(self) -> LoopMaster:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass

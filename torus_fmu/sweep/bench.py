@@ -62,17 +62,11 @@ def _kicks(n: int, duration: float) -> Any:
 def _start_cluster(n_workers: int) -> Any:
     import logging
 
-    import dask
-    from distributed import LocalCluster
+    from .runner import local_cluster
 
-    from .runner import CLUSTER_CONFIG, NO_DASHBOARD
-
-    with dask.config.set(CLUSTER_CONFIG):
-        # (CRITICAL: a worker's heartbeat racing its scheduler's close logs an ERROR with
-        # a traceback; a failure that matters fails the cases, which raises here)
-        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.CRITICAL,
-                            scheduler_kwargs=NO_DASHBOARD)
+    # (CRITICAL: a worker's heartbeat racing its scheduler's close logs an ERROR with a
+    # traceback; a failure that matters fails the cases, which raises here)
+    return local_cluster(n_workers, silence_logs=logging.CRITICAL)
 
 
 def _on_cluster(n_workers: int, fn: Callable[[str], Any]) -> tuple[Any, float]:

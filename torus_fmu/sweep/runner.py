@@ -38,6 +38,7 @@ cases.
 from __future__ import annotations
 
 import importlib.util
+import logging
 import math
 import os
 import sys
@@ -51,7 +52,8 @@ from .cases import Case, case_key, normalize
 from .runtime import FMUSet, Packed, Scenario, run_batch, run_case
 from .store import ResultStore
 
-__all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "native_fmu_dir", "run_sweep"]
+__all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "local_cluster", "native_fmu_dir",
+           "run_sweep"]
 
 
 
@@ -128,12 +130,25 @@ def _fmu_set(sweep: Sweep, fmu_dir: str | os.PathLike, native: bool,
     return FMUSet.from_dir(fmu_dir, sweep.fmus)
 
 
+def local_cluster(n_workers: int, dashboard: str | None = None,
+                  silence_logs: int = logging.ERROR) -> Any:
+    """The embedded :class:`distributed.LocalCluster` of a sweep: ``n_workers`` processes
+    of one thread each, with :data:`CLUSTER_CONFIG`; ``dashboard``: its address (None: no
+    dashboard, the scheduler's HTTP server on a free port)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(CLUSTER_CONFIG):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                            dashboard_address=dashboard, silence_logs=silence_logs,
+                            scheduler_kwargs=None if dashboard else NO_DASHBOARD)
+
+
 def _connect(scheduler: str | None, workers: int | None,
              report: Callable[[str], None]) -> tuple[Any, Any]:
     """``(client, cluster)``; cluster is None for an existing scheduler."""
-    import logging
-
-    from distributed import Client, LocalCluster
+    import dask
+    from distributed import Client
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
     if address:
@@ -142,14 +157,9 @@ def _connect(scheduler: str | None, workers: int | None,
             report(f"waiting for {workers} worker(s) at {address} ...")
             client.wait_for_workers(workers, timeout=300)
         return client, None
-    import dask
-
-    n = workers or os.cpu_count() or 1
     dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
+    cluster = local_cluster(workers or os.cpu_count() or 1, dashboard)
     with dask.config.set(CLUSTER_CONFIG):  # the client's own event loop too
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard, silence_logs=logging.ERROR,
-                               scheduler_kwargs=None if dashboard else NO_DASHBOARD)
         return Client(cluster), cluster
 
 
@@ -307,7 +317,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, shared: list[Any],
     done = as_completed()
     serial = 0
 
-    alone: set[str] = set()  # the keys of reruns in flight
+    alone: set[str] = set()  # the key of the rerun in flight
 
     def submit() -> None:
         nonlocal serial
@@ -316,7 +326,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, shared: list[Any],
             # a death is that case's own: queued behind (or beside) another task on a worker
             # that task kills, an innocent case would be blamed with it
             rerun = bool(batches.singles)
-            if alone & set(which) or (rerun and futures):
+            if alone or (rerun and futures):
                 return
             if len(futures) >= IN_FLIGHT_PER_WORKER * batches.n_workers:
                 return

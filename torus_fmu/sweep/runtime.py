@@ -209,12 +209,6 @@ class Packed:
     def __init__(self, items: Sequence[Any]) -> None:
         self.items = list(items)
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return Packed, (self.items,)
-
-    def __len__(self) -> int:
-        return len(self.items)
-
 
 def run_case(scenario: Scenario, fmus: FMUSet, index: int, key: str,
              inputs: Mapping[str, Any]) -> dict[str, Any]:

@@ -184,9 +184,6 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
 #if PROVIDES_DIRECTIONAL_DERIVATIVES
-    /* the model's exact derivatives (RollingTorus/jacobian.c) */
-    Status model_directional(Instance *, const char *, const unsigned[], size_t,
-                             const unsigned[], size_t, const double[], double[], int);
     return (fmi2Status)model_directional(IN, "fmi2GetDirectionalDerivative", vUnknown,
                                          nUnknown, vKnown, nKnown, dvKnown, dvUnknown, 0);
 #else

@@ -260,50 +260,45 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
     return ST(layer_deserialize(IN, (const char *)serializedState, size, FMUState));
 }
 
+/* fmi3GetDirectionalDerivative (adjoint = 0: seed over the knowns, sensitivity over the
+ * unknowns) and fmi3GetAdjointDerivative (adjoint = 1: the other way round) */
+static fmi3Status derivative(fmi3Instance instance, const char *function, int adjoint,
+                             const fmi3ValueReference unknowns[], size_t nUnknowns,
+                             const fmi3ValueReference knowns[], size_t nKnowns,
+                             const fmi3Float64 seed[], size_t nSeed,
+                             fmi3Float64 sensitivity[], size_t nSensitivity) {
+#if PROVIDES_DIRECTIONAL_DERIVATIVES
+    size_t n_seed = adjoint ? nUnknowns : nKnowns, n_sens = adjoint ? nKnowns : nUnknowns;
+    if (instance && (nSeed != n_seed || nSensitivity != n_sens)) {
+        layer_log(IN, S_ERROR, LOG_ERROR, "%s: nSeed = %zu and nSensitivity = %zu must be "
+                  "%s = %zu and %s = %zu", function, nSeed, nSensitivity,
+                  adjoint ? "nUnknowns" : "nKnowns", n_seed, adjoint ? "nKnowns" : "nUnknowns",
+                  n_sens);
+        return fmi3Error;
+    }
+    return (fmi3Status)model_directional(IN, function, unknowns, nUnknowns, knowns, nKnowns,
+                                         seed, sensitivity, adjoint);
+#else
+    (void)adjoint; (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed;
+    (void)nSeed; (void)sensitivity; (void)nSensitivity;
+    return unsupported(instance, function);
+#endif
+}
+
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
-#if PROVIDES_DIRECTIONAL_DERIVATIVES
-    /* the model's exact derivatives (RollingTorus/jacobian.c) */
-    Status model_directional(Instance *, const char *, const unsigned[], size_t,
-                             const unsigned[], size_t, const double[], double[], int);
-    if (instance && (nSeed != nKnowns || nSensitivity != nUnknowns)) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetDirectionalDerivative: nSeed = %zu and "
-                  "nSensitivity = %zu must be nKnowns = %zu and nUnknowns = %zu", nSeed,
-                  nSensitivity, nKnowns, nUnknowns);
-        return fmi3Error;
-    }
-    return (fmi3Status)model_directional(IN, "fmi3GetDirectionalDerivative", unknowns, nUnknowns,
-                                         knowns, nKnowns, seed, sensitivity, 0);
-#else
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative");
-#endif
+    return derivative(instance, "fmi3GetDirectionalDerivative", 0, unknowns, nUnknowns, knowns,
+                      nKnowns, seed, nSeed, sensitivity, nSensitivity);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
                                     size_t nUnknowns, const fmi3ValueReference knowns[],
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity) {
-#if PROVIDES_DIRECTIONAL_DERIVATIVES
-    /* the model's exact derivatives (RollingTorus/jacobian.c) */
-    Status model_directional(Instance *, const char *, const unsigned[], size_t,
-                             const unsigned[], size_t, const double[], double[], int);
-    if (instance && (nSeed != nUnknowns || nSensitivity != nKnowns)) {
-        layer_log(IN, S_ERROR, LOG_ERROR, "fmi3GetAdjointDerivative: nSeed = %zu and "
-                  "nSensitivity = %zu must be nUnknowns = %zu and nKnowns = %zu", nSeed,
-                  nSensitivity, nUnknowns, nKnowns);
-        return fmi3Error;
-    }
-    return (fmi3Status)model_directional(IN, "fmi3GetAdjointDerivative", unknowns, nUnknowns,
-                                         knowns, nKnowns, seed, sensitivity, 1);
-#else
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetAdjointDerivative");
-#endif
+    return derivative(instance, "fmi3GetAdjointDerivative", 1, unknowns, nUnknowns, knowns,
+                      nKnowns, seed, nSeed, sensitivity, nSensitivity);
 }
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {

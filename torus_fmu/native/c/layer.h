@@ -209,5 +209,12 @@ void model_indicators(Instance *in, double z[]);
 /* ME event (NewDiscreteStates): *terminate = 1 when the simulation must terminate (a
  * terminal event); returns the call's status (S_WARNING when a warning was logged) */
 Status model_event(Instance *in, int *terminate);
+/* exact directional (adjoint = 0) or adjoint (adjoint = 1) derivatives of the unknowns
+ * with respect to the knowns, times seed (models with PROVIDES_DIRECTIONAL_DERIVATIVES:
+ * RollingTorus/jacobian.c, SteeringController/model.c); function names the FMI call in
+ * messages */
+Status model_directional(Instance *in, const char *function, const unsigned unknowns[],
+                         size_t n_unknown, const unsigned knowns[], size_t n_known,
+                         const double seed[], double sensitivity[], int adjoint);
 
 #endif

@@ -120,6 +120,16 @@ static double smooth(const ModelCache *c, const double *tab, const double *dp, c
         + a[3] * (cc[0] * dv[hi + j] + cc[1] * dv[hi + j + 1]);
 }
 
+/* out = w00 tab[a] + w01 tab[b] + w10 tab[d] + w11 tab[e], each a block of n numbers of a
+ * gain table (node i of the grid at tab + n i): the bilinear weights of lookup, or their
+ * derivatives (lookup_d) */
+static void blend(const double *tab, int n, int a, int b, int d, int e, double w00,
+                  double w01, double w10, double w11, double *out) {
+    for (int k = 0; k < n; k++)
+        out[k] = w00 * tab[n * a + k] + w01 * tab[n * b + k] + w10 * tab[n * d + k]
+            + w11 * tab[n * e + k];
+}
+
 /* GainSchedule.lookup: theta_dot*, psi_dot* (cubic Hermite), K (2x6), F (4x4) bilinear */
 static void lookup(const ModelCache *c, double phi_r, double v_r, double *thd, double *psid,
                    double K[12], double F[16]) {
@@ -136,12 +146,8 @@ static void lookup(const ModelCache *c, double phi_r, double v_r, double *thd, d
     hermite(wp, c->phi_grid[j + 1] - c->phi_grid[j], hp);
     *thd = smooth(c, c->theta_dot, c->dphi_thd, c->dv_thd, i, j, hv, hp);
     *psid = smooth(c, c->psi_dot, c->dphi_psid, c->dv_psid, i, j, hv, hp);
-    for (int k = 0; k < 12; k++)
-        K[k] = w00 * c->K[12 * a + k] + w01 * c->K[12 * b + k] + w10 * c->K[12 * d + k]
-            + w11 * c->K[12 * e + k];
-    for (int k = 0; k < 16; k++)
-        F[k] = w00 * c->F[16 * a + k] + w01 * c->F[16 * b + k] + w10 * c->F[16 * d + k]
-            + w11 * c->F[16 * e + k];
+    blend(c->K, 12, a, b, d, e, w00, w01, w10, w11, K);
+    blend(c->F, 16, a, b, d, e, w00, w01, w10, w11, F);
 }
 
 /* The references one evaluation of the law needs, each looked up once per evaluation
@@ -498,12 +504,8 @@ static void lookup_d(const ModelCache *c, double phi_r, double v_r, double dphi_
         + smooth(c, c->theta_dot, c->dphi_thd, c->dv_thd, i, j, hv, dhp);
     *dpsid = smooth(c, c->psi_dot, c->dphi_psid, c->dv_psid, i, j, dhv, hp)
         + smooth(c, c->psi_dot, c->dphi_psid, c->dv_psid, i, j, hv, dhp);
-    for (int k = 0; k < 12; k++)
-        dK[k] = d00 * c->K[12 * a + k] + d01 * c->K[12 * b + k] + d10 * c->K[12 * d + k]
-            + d11 * c->K[12 * e + k];
-    for (int k = 0; k < 16; k++)
-        dF[k] = d00 * c->F[16 * a + k] + d01 * c->F[16 * b + k] + d10 * c->F[16 * d + k]
-            + d11 * c->F[16 * e + k];
+    blend(c->K, 12, a, b, d, e, d00, d01, d10, d11, dK);
+    blend(c->F, 16, a, b, d, e, d00, d01, d10, d11, dF);
 }
 
 /* phi_dddot_f and its derivative */
