@@ -2,7 +2,7 @@
 
 import sys
 
-from torus_fmu.bench import main
+from torus_fmu.apps.bench.suite import main
 
 if __name__ == "__main__":
     sys.exit(main())

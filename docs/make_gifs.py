@@ -17,8 +17,8 @@ from pathlib import Path
 
 from scenarios import _common as C
 from scenarios import stabilized_turn as S
-from torus_fmu.viewer.data import load_run
-from torus_fmu.viewer.video import Options, render_video
+from torus_fmu.apps.viewer.data import load_run
+from torus_fmu.apps.viewer.video import Options, render_video
 
 SIZE = (400, 300)
 

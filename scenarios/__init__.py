@@ -2,7 +2,7 @@
 returning a summary dict and ``main(argv)`` for ``python -m scenarios.<name>`` (and for
 ``torus-fmu scenario NAME ...``), which returns the exit status.
 
-Importing this package registers every scenario in :mod:`torus_fmu.scenario_registry`
+Importing this package registers every scenario in :mod:`torus_fmu.apps.scenario_registry`
 (the project's ``pyproject.toml`` points the entry-point group ``torus_fmu.scenarios``
 here, which is how the command line finds them without importing this package by name).
 ``SCENARIOS`` maps each name to its ``run`` function; :func:`module` returns a scenario's
@@ -17,7 +17,7 @@ from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
-from torus_fmu import scenario_registry
+from torus_fmu.apps import scenario_registry
 
 __all__ = ["DESCRIPTIONS", "FLAGSHIP", "NAMES", "SCENARIOS", "module"]
 

@@ -15,13 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import plotting
-from torus_fmu.arguments import ArgumentParser, CLIError, positive
-from torus_fmu.arguments import finite as number
+from torus_fmu.analysis import plotting
+from torus_fmu.apps.cli.animate_command import add_view_options, require_views, views_for
+from torus_fmu.apps.cli.arguments import ArgumentParser, CLIError, positive
+from torus_fmu.apps.cli.arguments import finite as number
+from torus_fmu.apps.scenario_registry import written_paths
 from torus_fmu.cosim import CoSimResult, FMUNotFoundError, Unit
-from torus_fmu.messages import EXIT_STATUS
-from torus_fmu.scenario_registry import written_paths
-from torus_fmu.systems import (
+from torus_fmu.cosim.messages import EXIT_STATUS
+from torus_fmu.cosim.systems import (
     CONTROLLER,
     TORUS,
     closed_loop,
@@ -29,7 +30,6 @@ from torus_fmu.systems import (
     run,
     torus_unit,
 )
-from torus_fmu.viewer.command import add_view_options, require_views, views_for
 
 __all__ = [
     "CONTROLLER",
@@ -81,7 +81,7 @@ def arg_parser(doc: str | None, duration: float, step: float,
                    help=f"simulated time in s ({duration:g})")
     p.add_argument("--step", dest="step_size", type=positive, default=step,
                    help=f"communication step in s ({step:g})")
-    add_view_options(p)  # --animate, --html (torus_fmu.viewer)
+    add_view_options(p)  # --animate, --html (torus_fmu.apps.viewer)
     return p
 
 
@@ -141,7 +141,7 @@ def execute(parser: argparse.ArgumentParser, run_fn: Any, args: Any = None,
     """Run a scenario for its command line: a missing FMU or a bad value is one line on
     stderr and exit status 2; then the views ``args`` asks for (``--animate``, ``--html``);
     otherwise the exit status from the summary (see
-    :data:`torus_fmu.messages.EXIT_STATUS`: 3 when a run the scenario needs ended early)."""
+    :data:`torus_fmu.cosim.messages.EXIT_STATUS`: 3 when a run the scenario needs ended early)."""
     import sys
 
     try:
@@ -160,7 +160,7 @@ def execute(parser: argparse.ArgumentParser, run_fn: Any, args: Any = None,
 
 
 def figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Any, Any]:
-    """A matplotlib figure in the project's style (:func:`torus_fmu.plotting.figure`)."""
+    """A matplotlib figure in the project's style (:func:`torus_fmu.analysis.plotting.figure`)."""
     return plotting.figure(nrows, ncols, **kw)
 
 

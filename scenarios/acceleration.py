@@ -1,7 +1,7 @@
 """Scenario 5 -- accelerating through the unstable speed window at a constant roll reference.
 
 At ``phi = 18 deg`` the green-branch steady turns are unstable for pitch rates between
-about 118 and 152 deg/s (:func:`torus_fmu.analysis.stability_boundaries`). Closed loop
+about 118 and 152 deg/s (:func:`torus_fmu.analysis.stability.stability_boundaries`). Closed loop
 (RollingTorus + SteeringController, Gauss-Seidel, 5 ms): start in the steady turn at
 ``thd_start`` (default 110 deg/s, stable), hold ``phi_ref = 18 deg`` and ramp
 ``speed_ref`` (an input signal) from that turn's speed to the speed of the turn at
@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel, steady
+from torus_fmu import paper_wheel
+from torus_fmu.analysis import stability as analysis
+from torus_fmu.core import steady
 
 from . import _common as C
 

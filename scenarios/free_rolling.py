@@ -6,7 +6,7 @@ integrable undriven case: the roll angle oscillates periodically, the yaw rate f
 the roll (``w(phi)``, section "Integrability"), the wheel traces a wavy path, and the
 energy stays constant (u = 0). Measured from the FMU run: the roll range, the roll
 period (mean time between roll maxima) beside the period from the energy integral
-(:func:`torus_fmu.analysis.period_by_energy`), the mean yaw rate and the energy drift.
+(:func:`torus_fmu.analysis.stability.period_by_energy`), the mean yaw rate and the energy drift.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel
+from torus_fmu import paper_wheel
+from torus_fmu.analysis import stability as analysis
 from torus_fmu.cosim import CoSimResult
 
 from . import _common as C

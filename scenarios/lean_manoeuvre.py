@@ -6,7 +6,7 @@ co-simulation (``controller.phi_ref``), the speed reference a constant start val
 
 * ``pattern="steps"`` (default): 0 -> 15 -> -15 -> 0 deg at t = 1, 6, 11 s (issue 5's
   manoeuvre); per step the settling time into a band of 2 % of the step, the overshoot
-  (:func:`torus_fmu.control.step_metrics`), and the largest speed error;
+  (:func:`torus_fmu.analysis.controller_check.step_metrics`), and the largest speed error;
 * ``pattern="slalom"``: ``phi_ref = 15 deg sin(2 pi t / period)`` after 1 s; the roll
   tracking error (largest, and RMS after the first period) and the speed error.
 
@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import control, paper_wheel, steady
+from torus_fmu import paper_wheel
+from torus_fmu.analysis import controller_check as control
+from torus_fmu.core import steady
 
 from . import _common as C
 

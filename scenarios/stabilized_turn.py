@@ -31,9 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import systems
-from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, write_ssp
-from torus_fmu.systems import FLAGSHIP_KICK_DEG, FLAGSHIP_TURN, green_turn
+from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, systems, write_ssp
+from torus_fmu.cosim.systems import FLAGSHIP_KICK_DEG, FLAGSHIP_TURN, green_turn
 
 from . import _common as C
 

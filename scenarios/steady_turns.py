@@ -2,8 +2,8 @@
 
 At roll ``phi = 18 deg`` and pitch rates ``|theta_dot| = 112, 135, 200 deg/s`` (forward
 running: ``theta_dot < 0``) the green-branch yaw rate solves (10)
-(:func:`torus_fmu.steady.steady_yaw_rates`). The linearization of (6) there
-(:func:`torus_fmu.analysis.equilibrium_eigenvalues`) has two zero eigenvalues and a
+(:func:`torus_fmu.core.steady.steady_yaw_rates`). The linearization of (6) there
+(:func:`torus_fmu.analysis.stability.equilibrium_eigenvalues`) has two zero eigenvalues and a
 pair ``+-i omega`` (stable: 112 and 200 deg/s) or ``+-lambda`` (unstable: 135 deg/s).
 
 Each turn is simulated undriven from the steady state with a tiny roll perturbation
@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu import analysis, paper_wheel, steady
+from torus_fmu import paper_wheel
+from torus_fmu.analysis import stability as analysis
+from torus_fmu.core import steady
 
 from . import _common as C
 
@@ -99,7 +101,7 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         for n in r.names:
             if n != "time":
                 data[tag + n[5:]][: len(r.data)] = r[n]
-    from torus_fmu import results
+    from torus_fmu.cosim import results
 
     units: dict[str, str] = {}
     params: dict[str, Any] = {}

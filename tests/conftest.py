@@ -98,10 +98,10 @@ def docs_block():
 
 @pytest.fixture(scope="session", autouse=True)
 def _remove_extracted_fmus():
-    """torus_fmu.fmi_driver extracts each FMU once per process: remove the folders at the
+    """torus_fmu.cosim.fmi_driver extracts each FMU once per process: remove the folders at the
     end of the session."""
     yield
-    from torus_fmu.fmi_driver import cleanup_extracted
+    from torus_fmu.cosim.fmi_driver import cleanup_extracted
 
     cleanup_extracted()
 

@@ -8,7 +8,7 @@ read back here and compared with the code.
   (Real, default 1.0)", "`phi_max`, 1.2 rad by default", "the default tolerance (1e-8)",
   "`SPEED_START` = 3 m/s" -- the
   value of that FMU variable's start (``RollingTorus``/``SteeringController``
-  ``VARIABLES``) or of that ``torus_fmu.defaults`` constant. A default stated without a
+  ``VARIABLES``) or of that ``torus_fmu.core.defaults`` constant. A default stated without a
   name this test can attribute fails too (say which variable it is).
 * **Lists**: a list of RollingTorus's derived outputs (five or more of their names in a
   row) or of its state outputs (six or more) is the whole list, in the table's order
@@ -29,10 +29,10 @@ from pathlib import Path
 import pytest
 from by_name import assert_same_names
 
-from torus_fmu import defaults
+from torus_fmu.core import defaults
 from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, LOW_LOAD, STATE_OUTPUTS, RollingTorus
 from torus_fmu.fmu.steering_controller import SteeringController
-from torus_fmu.native.build import models
+from torus_fmu.native.make import models
 
 ROOT = Path(__file__).resolve().parent.parent
 #: dated records, not statements about the current code (see the module doc)
@@ -61,7 +61,7 @@ def _where(path: Path, text: str, pos: int) -> str:
 
 def _known_defaults() -> dict[str, list[float]]:
     """name -> the values it has in the code: each FMU variable's start, each constant of
-    torus_fmu.defaults (by its name, and lower-cased: ``tolerance`` is ``TOLERANCE``)."""
+    torus_fmu.core.defaults (by its name, and lower-cased: ``tolerance`` is ``TOLERANCE``)."""
     out: dict[str, list[float]] = {}
     for cls in (RollingTorus, SteeringController):
         for v in cls.VARIABLES:
@@ -87,7 +87,7 @@ DEFAULT_FORMS = (
     re.compile(rf"`(?P<name>\w+)`[^.;`]{{0,40}}?(?P<value>{NUM})(?: [\w/.]+)? by default"),
     # the default tolerance (1e-8)
     re.compile(rf"\bdefault (?P<name>[a-z_]\w*) \((?P<value>{NUM})\)"),
-    # `SPEED_START` = 3 m/s (a constant of torus_fmu.defaults)
+    # `SPEED_START` = 3 m/s (a constant of torus_fmu.core.defaults)
     re.compile(rf"`(?P<name>[A-Z][A-Z0-9_]+)` = (?P<value>{NUM})\b"),
 )
 #: any statement of a default value (each must be one of DEFAULT_FORMS)
@@ -117,7 +117,7 @@ def default_problems(where: str, text: str, known: dict[str, list[float]]
             found += 1
             if name not in known:
                 problems.append(f"{at(m.start())}: {name} is not a constant of "
-                                "torus_fmu.defaults")
+                                "torus_fmu.core.defaults")
             elif not any(value == pytest.approx(v, rel=1e-12) for v in known[name]):
                 problems.append(f"{at(m.start())}: says {name} defaults to "
                                 f"{m.group('value')}; the code's is "

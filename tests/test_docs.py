@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from torus_fmu.docsite import missing_packages
+from torus_fmu.apps.docsite import missing_packages
 from torus_fmu.fmu.rolling_torus import RollingTorus
 from torus_fmu.fmu.steering_controller import SteeringController
 
@@ -29,7 +29,7 @@ pytestmark = pytest.mark.skipif(bool(missing_packages()),
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("site") / "html"
-    res = subprocess.run([sys.executable, "-m", "torus_fmu.cli", "docs", "--out", str(out)],
+    res = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "docs", "--out", str(out)],
                          cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, f"docs build failed:\n{res.stdout[-3000:]}\n{res.stderr[-6000:]}"
     assert res.stdout.strip().endswith("index.html")
@@ -68,9 +68,9 @@ def test_interface_tables_list_every_variable_with_its_unit(site, cls):
 
 
 def test_defaults_in_the_prose_are_substituted_from_the_code(site):
-    """``{{ MU_ROAD }}`` in a page is torus_fmu.defaults.MU_ROAD in the site (docs/conf.py);
+    """``{{ MU_ROAD }}`` in a page is torus_fmu.core.defaults.MU_ROAD in the site (docs/conf.py);
     tests/test_doc_facts.py checks the defaults written out."""
-    from torus_fmu.defaults import MU_ROAD, PHI_MAX
+    from torus_fmu.core.defaults import MU_ROAD, PHI_MAX
 
     for page in site.rglob("*.html"):
         # (outside code: conventions.md shows the syntax)
@@ -121,7 +121,7 @@ def test_no_execute_builds_without_running_the_notebooks(monkeypatch, tmp_path):
     (checked on the arguments, so that the suite still builds the site only once)."""
     import sphinx.cmd.build
 
-    from torus_fmu.docsite import build_docs
+    from torus_fmu.apps.docsite import build_docs
 
     calls: list[list[str]] = []
     monkeypatch.setattr(sphinx.cmd.build, "build_main", lambda args: calls.append(args) or 0)

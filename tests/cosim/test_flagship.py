@@ -32,7 +32,7 @@ from torus_fmu.cosim import (
     validate_ssp,
     write_ssp,
 )
-from torus_fmu.results import read_result
+from torus_fmu.cosim.results import read_result
 
 pytest.importorskip("libcosimpy")
 

@@ -6,7 +6,7 @@ from fmpy.util import read_csv
 
 from torus_fmu.cosim import write_ssp
 from torus_fmu.cosim.__main__ import main
-from torus_fmu.results import read_result
+from torus_fmu.cosim.results import read_result
 
 from .loop import H, loop
 

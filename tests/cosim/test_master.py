@@ -122,7 +122,7 @@ def test_torus_fall_ends_the_run_with_the_fmu_reason(built_fmus):
     assert abs(res["torus.phi"][-1]) < 1.2 < abs(res["torus.phi"][-1]) + 0.2
     # an invalid parameter: refused at initialization, quoted when the first step is refused
     assert bad.status == "discard" and bad.steps == 0 and "phi_max" in bad.message
-    # how the runs ended, in words, from the FMU's own messages (torus_fmu.messages)
+    # how the runs ended, in words, from the FMU's own messages (torus_fmu.cosim.messages)
     t_fall = res.end.end_time
     assert res.end.status == "ended_early" and res.end.exit_status == 3
     assert "the wheel fell over" in res.end.cause and res.end.cause.startswith("torus")
@@ -135,9 +135,9 @@ def test_torus_fall_ends_the_run_with_the_fmu_reason(built_fmus):
 def test_messages_are_captured_echoed_and_written_with_the_result(built_fmus, tmp_path):
     """A MessageLog given to the master sees the FMU's warnings as they come (the validity
     monitor here), the result keeps them, and write() puts how the run ended and each
-    unit's parameters into the sidecar that torus_fmu.results reads back."""
-    from torus_fmu.messages import MessageLog
-    from torus_fmu.results import read_result
+    unit's parameters into the sidecar that torus_fmu.cosim.results reads back."""
+    from torus_fmu.cosim.messages import MessageLog
+    from torus_fmu.cosim.results import read_result
 
     seen: list[str] = []
     torus = Unit("torus", built_fmus["RollingTorus"].fmu,

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from torus_fmu import paper_wheel
-from torus_fmu.fmi_driver import STATE_NAMES, Slave
-from torus_fmu.reference import simulate
+from torus_fmu.analysis.reference import simulate
+from torus_fmu.cosim.fmi_driver import STATE_NAMES, Slave
 
 #: inputs change every SEGMENT seconds (a multiple of every communication step tested)
 SEGMENT = 0.1
@@ -27,7 +27,7 @@ def manoeuvre_inputs(t: float) -> tuple[float, float]:
 
 def reference_states(times, rtol: float = 1e-12, atol: float = 1e-14, y0=None,
                      inputs=manoeuvre_inputs) -> np.ndarray:
-    """States at ``times`` (sorted, from 0): :func:`torus_fmu.reference.simulate` (scipy
+    """States at ``times`` (sorted, from 0): :func:`torus_fmu.analysis.reference.simulate` (scipy
     DOP853, restarted at each input change) with the manoeuvre's piecewise-constant inputs."""
     times = np.asarray(times, dtype=float)
     y = [(y0 or Y0).get(n, 0.0) for n in STATE_NAMES]

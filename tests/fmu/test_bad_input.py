@@ -13,8 +13,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Discard, fmi2Error
 
-from torus_fmu.defaults import PAPER_WHEEL
-from torus_fmu.fmi_driver import Slave
+from torus_fmu.core.defaults import PAPER_WHEEL
+from torus_fmu.cosim.fmi_driver import Slave
 
 from .reference import run_steps as _run
 

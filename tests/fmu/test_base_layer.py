@@ -8,7 +8,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
 
-from torus_fmu.fmi_driver import Slave
+from torus_fmu.cosim.fmi_driver import Slave
 from torus_fmu.fmu.build import FmuSpec, build_fmu
 
 TINY = '''

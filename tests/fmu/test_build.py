@@ -186,10 +186,10 @@ def test_build_all_skips_missing_slaves_and_refuses_unvendored_imports(tmp_path,
     assert build_all(tmp_path) == []
     bad_src = tmp_path / "bad_slave.py"
     bad_src.write_text((ROOT / "torus_fmu/fmu/rolling_torus.py").read_text().replace(
-        "from torus_fmu.profiles import profile_from_parameters",
-        "from torus_fmu.profiles import profile_from_parameters\n"
-        "from torus_fmu.analysis import linearize  # noqa: F401"))
-    with pytest.raises(ValueError, match="torus_fmu.analysis"):
+        "from torus_fmu.core.profiles import profile_from_parameters",
+        "from torus_fmu.core.profiles import profile_from_parameters\n"
+        "from torus_fmu.analysis.stability import linearize  # noqa: F401"))
+    with pytest.raises(ValueError, match="torus_fmu.analysis.stability"):
         build_fmu(FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", source=bad_src),
                   tmp_path, cross_check=False)
     assert not (tmp_path / "RollingTorus.fmu").exists()

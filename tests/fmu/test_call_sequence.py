@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 
-from torus_fmu.fmi_driver import DISCARD, ERROR, FATAL, OK, Slave
+from torus_fmu.cosim.fmi_driver import DISCARD, ERROR, FATAL, OK, Slave
 
 MODELS = ["RollingTorus", "SteeringController"]
 # a fixed parameter and an input of each FMU (name, a valid new value)

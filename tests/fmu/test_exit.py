@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 from external_tools import FMU_CHECK_MISSING, fmu_check
 
-from torus_fmu.fmi_driver import Slave
+from torus_fmu.cosim.fmi_driver import Slave
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -180,11 +180,11 @@ def _unzip(fmu: Path, dest: Path, instances: int) -> list[str]:
 
 
 @pytest.mark.slow  # ~40 s under valgrind; the default run checks that the floor registers
-# the fix (tests/test_bench.py), the same code path the C-host test above checks
+# the fix (tests/apps/test_bench.py), the same code path the C-host test above checks
 def test_the_benchmark_floor_in_a_c_host_has_no_invalid_access(c_host, tmp_path):
     """torus-fmu bench's empty slave is pythonfmu's binary too: built on CompatSlave, it
     carries the exit-time fix (before: the invalid read in finalizePythonInterpreter)."""
-    from torus_fmu.bench import build_empty_slave
+    from torus_fmu.apps.bench.suite import build_empty_slave
 
     args = _unzip(build_empty_slave(tmp_path / "fmu"), tmp_path / "unzipped", 2)
     code, out, err = _valgrind([str(c_host), "5", *args], env=_foreign_env())

@@ -28,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from torus_fmu.fmi_driver import DISCARD, ERROR, FATAL, OK, WARNING, Slave
+from torus_fmu.cosim.fmi_driver import DISCARD, ERROR, FATAL, OK, WARNING, Slave
 
 HOSTILE = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, -5e-324, 1e-300, 1e300,
            -1e300, 1.7976931348623157e308, -1.0]
@@ -301,7 +301,7 @@ test_fuzz_steering_controller_wide = pytest.mark.slow(
 # ---------------------------------------------------------------------- found by fuzzing
 HOSTILE_SCRIPT = r"""
 import json, math, sys, time
-from torus_fmu.fmi_driver import Slave
+from torus_fmu.cosim.fmi_driver import Slave
 out = {{}}
 def case(name, fmu, start, steps, inputs=None, t_start=0.0):
     s = Slave(fmu, name)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torus_fmu.fmi_driver import STATE_NAMES, Slave
+from torus_fmu.cosim.fmi_driver import STATE_NAMES, Slave
 from torus_fmu.fmu.build import FmuSpec, build_fmu
 
 from .reference import run_steps as _run
@@ -20,9 +20,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 FAKE_FILES = {
     "__init__.py": "FAKE = True\n",
-    "dynamics.py": "raise ImportError('the fake torus_fmu.dynamics was imported')\n",
-    "integrator.py": "raise ImportError('the fake torus_fmu.integrator was imported')\n",
-    "profiles.py": "raise ImportError('the fake torus_fmu.profiles was imported')\n",
+    "dynamics.py": "raise ImportError('the fake torus_fmu.core.dynamics was imported')\n",
+    "integrator.py": "raise ImportError('the fake torus_fmu.core.integrator was imported')\n",
+    "profiles.py": "raise ImportError('the fake torus_fmu.core.profiles was imported')\n",
     "fmu/__init__.py": "",
     "fmu/base.py": "raise ImportError('the fake torus_fmu.fmu.base was imported')\n",
 }

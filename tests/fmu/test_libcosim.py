@@ -16,7 +16,7 @@ from libcosimpy.CosimManipulator import CosimManipulator  # noqa: E402
 from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 
-from torus_fmu.fmi_driver import STATE_NAMES  # noqa: E402
+from torus_fmu.cosim.fmi_driver import STATE_NAMES  # noqa: E402
 
 STEP = 0.01
 DURATION = 2.0

@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torus_fmu import paper_wheel
-from torus_fmu.defaults import PAPER_WHEEL, THETA_DOT_START
-from torus_fmu.fmi_driver import STATE_NAMES, Slave
+from torus_fmu.core.defaults import PAPER_WHEEL, THETA_DOT_START
+from torus_fmu.cosim.fmi_driver import STATE_NAMES, Slave
 
 
 def _signal(rows):

@@ -2,7 +2,7 @@
 
 The long parts (10^6 steps, 200 lifecycles) are marked ``slow`` (``pytest -m slow``) and
 also run by ``python bench/stress.py``; a reduced version of each runs by default. The
-measuring code is :mod:`torus_fmu.stress` (one implementation for the script and the tests).
+measuring code is :mod:`torus_fmu.apps.bench.stress` (one implementation for the script and the tests).
 
 Memory bounds (measured numbers in the issue report): a long run must not grow the
 Python heap (tracemalloc, after a warm-up) by more than 1 MB per 10^6 steps; a lifecycle
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import pytest
 
-from torus_fmu import stress
-from torus_fmu.fmi_driver import DISCARD, ERROR, OK, Slave, extracted
+from torus_fmu.apps.bench import stress
+from torus_fmu.cosim.fmi_driver import DISCARD, ERROR, OK, Slave, extracted
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ["RollingTorus", "SteeringController"]

@@ -14,7 +14,7 @@ import math
 
 import pytest
 
-from torus_fmu.fmi_driver import DISCARD, ERROR, OK, Slave
+from torus_fmu.cosim.fmi_driver import DISCARD, ERROR, OK, Slave
 
 H = 0.01
 

@@ -6,7 +6,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Terminated
 
-from torus_fmu.fmi_driver import Slave
+from torus_fmu.cosim.fmi_driver import Slave
 
 from .reference import run_steps as _run
 

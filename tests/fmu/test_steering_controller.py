@@ -7,7 +7,7 @@ then doStep both over [t_k, t_k + h]. Both FMUs are initialized with consistent 
 (the controller's measured inputs are the torus's initial outputs).
 
 The numbers checked are the controller's requirements on the paper's wheel (see
-tests/test_control.py for the same manoeuvres on the physics core).
+tests/core/test_control.py for the same manoeuvres on the physics core).
 """
 
 from __future__ import annotations
@@ -27,9 +27,12 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Discard, fmi2Error
 from fmpy.validation import validate_fmu
 
-from torus_fmu import analysis, control, control_design, paper_wheel, steady
-from torus_fmu.control_law import packaged_schedule
-from torus_fmu.fmi_driver import STATE_NAMES, Slave
+from torus_fmu import paper_wheel
+from torus_fmu.analysis import controller_check as control
+from torus_fmu.analysis import stability as analysis
+from torus_fmu.core import control_design, steady
+from torus_fmu.core.control_law import packaged_schedule
+from torus_fmu.cosim.fmi_driver import STATE_NAMES, Slave
 
 DEG = math.pi / 180.0
 PHI18 = 18.0 * DEG
@@ -357,7 +360,7 @@ def test_another_wheel_is_redesigned_at_initialization_and_controlled(torus_path
     model = paper_wheel(**wheel)
     thd = -140.0 * DEG
     psid = steady.steady_yaw_rates(model, PHI18, thd)[0]
-    ev = np.linalg.eigvals(analysis.linearize(model, (PHI18, 0.0, thd, psid))[0])
+    ev = np.linalg.eigvals(analysis.jacobians(model, (PHI18, 0.0, thd, psid))[0])
     assert np.max(ev.real) > 0.5  # unstable open loop for this wheel too
     v = model.speed(PHI18, thd, psid)
     y0 = [PHI18 + 1.0 * DEG, 0.0, 0.0, 0.0, 0.0, 0.0, thd, psid]

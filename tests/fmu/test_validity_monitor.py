@@ -1,7 +1,7 @@
 """RollingTorus's validity monitor: the no-slip assumption checked against mu_road.
 
 Requirements: a friction-coefficient parameter ``mu_road`` (default
-``torus_fmu.defaults.MU_ROAD``: the tests read it there) against which mu_required is
+``torus_fmu.core.defaults.MU_ROAD``: the tests read it there) against which mu_required is
 checked; where the required friction exceeds it, or the normal load gets close to zero,
 a warning with the time, once per episode; ``slip_ends_run`` chooses whether that ends
 the run (fmi2Discard, like a fall) or only warns (default); the output ``no_slip`` says
@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from torus_fmu import defaults, paper_wheel
-from torus_fmu.fmi_driver import DISCARD, OK, WARNING, Slave
+from torus_fmu import paper_wheel
+from torus_fmu.analysis.reference import simulate
+from torus_fmu.core import defaults
+from torus_fmu.cosim.fmi_driver import DISCARD, OK, WARNING, Slave
 from torus_fmu.fmu.rolling_torus import LOW_LOAD
-from torus_fmu.reference import simulate
 
 H = 0.01
 #: leaned, rolling and turning: the lateral force swings with the roll oscillation

@@ -19,8 +19,8 @@ from torus_fmu.fmu.base import FmuSlaveBase
 from torus_fmu.fmu.rolling_torus import RollingTorus
 from torus_fmu.fmu.steering_controller import SteeringController
 from torus_fmu.fmu.variables import Var, next_free_vr, value_references
-from torus_fmu.native.build import compiler, models
 from torus_fmu.native.generate import native_variables, time_vr
+from torus_fmu.native.make import compiler, models
 
 LOCK = Path(__file__).with_name("value_references.json")
 CLASSES = {"RollingTorus": RollingTorus, "SteeringController": SteeringController}
@@ -123,7 +123,7 @@ def test_a_variable_without_its_number_is_a_build_error():
                                          rf"\(the next free is {free}\)"):
         native_variables(dataclasses.replace(native, cls=taken))
     # the pythonfmu side alone says where the number is found
-    with pytest.raises(ValueError, match="next free in both is torus_fmu.native.build"):
+    with pytest.raises(ValueError, match="next free in both is torus_fmu.native.make"):
         value_references(taken.VARIABLES)
     clash = _with(RollingTorus, Var("probe_27", "output", "J", "A variable added",
                                      vr=native.local_vrs["der(phi)"]), 5)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from torus_fmu.native.build import compiler
+from torus_fmu.native.make import compiler
 
 
 @pytest.fixture(scope="session")

@@ -39,7 +39,7 @@ static const char *lib_error(void) { return dlerror(); }
 
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
-#include "../../torus_fmu/native/host/host_xml.h"  /* read_file, attribute: the model description */
+#include "../../torus_fmu/cosim/c_loop/host_xml.h"  /* read_file, attribute: the model description */
 
 typedef struct {
     int version;

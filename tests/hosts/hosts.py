@@ -2,7 +2,7 @@
 
 Each runner drives one host the way its users do (a command line with an empty
 environment, or the host's Python API) and returns what it recorded; the reference for
-every figure is the physics core (:func:`torus_fmu.reference.simulate`, DOP853 at 1e-12).
+every figure is the physics core (:func:`torus_fmu.analysis.reference.simulate`, DOP853 at 1e-12).
 The same runners serve the focused tests and the compatibility matrix
 (:mod:`tests.hosts.matrix`).
 
@@ -99,7 +99,7 @@ def fmpy_run(fmu: Path, kind: str, start: dict[str, float], stop: float, **kw) -
 
 
 def _initial_state(start: dict[str, float]) -> list[float]:
-    from torus_fmu.fmi_driver import STATE_NAMES
+    from torus_fmu.cosim.fmi_driver import STATE_NAMES
     from torus_fmu.fmu.rolling_torus import RollingTorus
 
     defaults = {v.name: v.start for v in RollingTorus.VARIABLES}
@@ -109,7 +109,7 @@ def _initial_state(start: dict[str, float]) -> list[float]:
 @lru_cache(maxsize=32)
 def _core(start: tuple, times: tuple):
     from torus_fmu import paper_wheel
-    from torus_fmu.reference import simulate
+    from torus_fmu.analysis.reference import simulate
 
     t = np.asarray(times)
     return simulate(paper_wheel(), _initial_state(dict(start)), (0.0, float(t[-1])),
@@ -133,8 +133,8 @@ def core_error(run: Run, start: dict[str, float], stop: float) -> float:
 def core_fall_time() -> float:
     """When |phi| reaches phi_max in the Python core (the FMUs' terminal event), FALL."""
     from torus_fmu import paper_wheel
+    from torus_fmu.analysis.reference import simulate
     from torus_fmu.fmu.rolling_torus import RollingTorus
-    from torus_fmu.reference import simulate
 
     phi_max = next(v.start for v in RollingTorus.VARIABLES if v.name == "phi_max")
 

@@ -93,7 +93,7 @@ class Context:
         def make():
             import libcosimpy
 
-            from torus_fmu.native.build import compiler
+            from torus_fmu.native.make import compiler
 
             if compiler() is None:
                 return None

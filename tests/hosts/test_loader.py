@@ -15,7 +15,7 @@ import zipfile
 import pytest
 
 from torus_fmu.fmu.loader import REAL_BINARY, install_loader, python_install
-from torus_fmu.native.build import compiler
+from torus_fmu.native.make import compiler
 
 from .hosts import TURN, core_error, fmu_check, fmusim, tool, why_no_tool
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torus_fmu.native.build import compiler, fmi_headers, mingw_compiler
+from torus_fmu.native.make import compiler, fmi_headers, mingw_compiler
 
 SOURCE = Path(__file__).resolve().with_name("cs_host.c")
 #: the flagship turn (18 deg, 135 deg/s, +1 deg kick) for the closed loop

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from torus_fmu.native.build import compiler
+from torus_fmu.native.make import compiler
 
 
 @pytest.fixture(scope="session")

@@ -24,7 +24,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 from fmpy.logging import addLoggerProxy
 
-from torus_fmu.fmi_driver import extracted  # once per process, removed at the end
+from torus_fmu.cosim.fmi_driver import extracted  # once per process, removed at the end
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torus_fmu.native.build import build_host
+from torus_fmu.cosim.native_loop import build_host
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +74,7 @@ def test_flagship_ssp_with_native_fmus_in_libcosim_c_library(native_fmu, built_f
     from scenarios.stabilized_turn import write_flagship_ssp
     from tests.cosim.test_flagship import BAND_DEG, STOP, roll_error_after_5s_deg
     from torus_fmu.cosim import run_ssp_master
-    from torus_fmu.native.build import compiler
+    from torus_fmu.native.make import compiler
 
     libdir = Path(libcosimpy.__file__).parent / "libcosimc"
     exe = tmp_path / "ssp_host"

@@ -74,7 +74,7 @@ def test_wheel_mismatch_error_says_how_to_build(native_fmu):
 
 def test_schedule_for_another_wheel(tmp_path):
     """build_native(wheel=...) designs the schedule for that wheel at build time."""
-    from torus_fmu.native.build import build_native_fmu
+    from torus_fmu.native.make import build_native_fmu
 
     fmu = build_native_fmu("SteeringController", 2, tmp_path, wheel={"m": 12.0})
     with Native(fmu) as f:

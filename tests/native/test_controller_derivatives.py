@@ -1,7 +1,7 @@
 """The native SteeringController's directional derivatives against the Python law.
 
 The C derivatives (``SteeringController/model.c``: the tangent-linear code of the law)
-are checked against nine-point central differences of :mod:`torus_fmu.control_law` --
+are checked against nine-point central differences of :mod:`torus_fmu.core.control_law` --
 ``SteeringLaw.output`` (the torques), ``set_point`` (the filtered references), and the
 continuous-time law the FMU's Model Exchange integrates (the filters'
 ``omega^3 / (s + omega)^3`` with the clamped references as targets, the integrators of
@@ -37,10 +37,10 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from torus_fmu.control_law import GainSchedule, SteeringLaw, _locate, packaged_schedule
-from torus_fmu.defaults import ROLL_OMEGA, SPEED_OMEGA, TAU_DRIVE_MAX, TAU_STEER_MAX
-from torus_fmu.linearize import FMULinearizer
-from torus_fmu.native.build import CONTROLLER_STATES, controller_dependencies
+from torus_fmu.core.control_law import GainSchedule, SteeringLaw, _locate, packaged_schedule
+from torus_fmu.core.defaults import ROLL_OMEGA, SPEED_OMEGA, TAU_DRIVE_MAX, TAU_STEER_MAX
+from torus_fmu.cosim.linearization import FMULinearizer
+from torus_fmu.native.make import CONTROLLER_STATES, controller_dependencies
 
 STATES = CONTROLLER_STATES
 INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed", "phi_ref", "speed_ref")
@@ -305,7 +305,7 @@ def test_initialization_mode(native_fmu, rng):
     the states are not knowns there."""
     from fmpy import instantiate_fmu
 
-    from torus_fmu.fmi_driver import extracted
+    from torus_fmu.cosim.fmi_driver import extracted
 
     unzip, md = extracted(native_fmu("SteeringController", 2))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -348,7 +348,7 @@ def test_co_simulation_gives_the_same_derivatives(native_fmu, rng, version):
     Model Exchange at that state, bit for bit."""
     from fmpy import instantiate_fmu
 
-    from torus_fmu.fmi_driver import extracted
+    from torus_fmu.cosim.fmi_driver import extracted
 
     path = native_fmu("SteeringController", version)
     unzip, md = extracted(path)

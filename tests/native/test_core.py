@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from by_name import assert_close_by_name
 
-from torus_fmu.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.profiles import profile_from_parameters
 from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, START_PARAMETERS, STATE_OUTPUTS
-from torus_fmu.profiles import profile_from_parameters
 
 from .helpers import OK, Native
 

@@ -26,12 +26,12 @@ import pytest
 from fmpy import instantiate_fmu
 from fmpy.fmi1 import FMICallException
 
-from torus_fmu import dynamics, profiles
-from torus_fmu.dynamics import TorusModel, TorusParameters
-from torus_fmu.fmi_driver import extracted
+from torus_fmu.core import dynamics, profiles
+from torus_fmu.core.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.profiles import ProfileError, profile_from_parameters
+from torus_fmu.cosim.fmi_driver import extracted
 from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, STATE_OUTPUTS
-from torus_fmu.native.derivatives import ROWS
-from torus_fmu.profiles import ProfileError, profile_from_parameters
+from torus_fmu.native.exact_derivatives import ROWS
 
 KNOWNS = (*STATE_OUTPUTS, "tau_drive", "tau_steer")
 N_CASES = 10_000
@@ -243,7 +243,7 @@ def test_model_structure_is_the_derivatives_sparsity(native_fmu):
     """Every listed dependency is non-zero somewhere, every unlisted one zero everywhere
     (after initialization: the knowns are the states and the inputs); fmpy's validation
     of the structure is clean."""
-    from torus_fmu.linearize import FMULinearizer
+    from torus_fmu.cosim.linearization import FMULinearizer
 
     from .helpers import model_structure
 

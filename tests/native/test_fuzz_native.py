@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from torus_fmu.native.build import compiler
 from torus_fmu.native.fuzz import TARGETS, build_targets, clang, run_target
+from torus_fmu.native.make import compiler
 
 CORPUS = Path(__file__).resolve().parent / "fuzz_corpus"
 #: seconds per target: default run (7 targets: about a minute with the builds) and -m slow

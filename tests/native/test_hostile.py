@@ -18,7 +18,7 @@ from ctypes import byref, c_size_t, c_uint8
 import pytest
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 
-from torus_fmu.fmi_driver import extracted
+from torus_fmu.cosim.fmi_driver import extracted
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
 
 from .helpers import ERROR, OK, Native

@@ -9,8 +9,8 @@ from __future__ import annotations
 import pytest
 from fmpy import read_model_description
 
-from torus_fmu.native.build import NATIVE_MODELS, VERSIONS, models
 from torus_fmu.native.generate import native_variables
+from torus_fmu.native.make import NATIVE_MODELS, VERSIONS, models
 
 FIELDS = ("valueReference", "causality", "variability", "initial", "unit", "displayUnit",
           "description", "min", "max")
@@ -83,8 +83,8 @@ def test_c_model_implements_every_var(name):
     fails here by name instead of becoming a silently ignored native variable."""
     import re
 
-    from torus_fmu.native.build import C_DIR
     from torus_fmu.native.generate import c_name, native_variables, tables
+    from torus_fmu.native.make import C_DIR
 
     model = models()[name]
     text = "".join(p.read_text() for p in (C_DIR / name).glob("*.c"))

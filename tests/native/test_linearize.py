@@ -1,4 +1,4 @@
-"""torus_fmu.linearize and ``torus-fmu linearize`` on the native FMUs: A, B, C, D from the
+"""torus_fmu.cosim.linearization and ``torus-fmu linearize`` on the native FMUs: A, B, C, D from the
 FMU's directional derivatives against the physics core, the central-difference path,
 the steady-turn trim, Fig. 3 from the FMU's Jacobian against ``analysis``'s chart (the
 eigenvalues, the stability class, the paper's critical speeds at 18 deg), the CLI."""
@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torus_fmu import analysis, steady
-from torus_fmu.cli import main
-from torus_fmu.dynamics import paper_wheel
-from torus_fmu.linearize import (
+from torus_fmu.analysis import stability as analysis
+from torus_fmu.apps.cli.main import main
+from torus_fmu.core import steady
+from torus_fmu.core.dynamics import paper_wheel
+from torus_fmu.cosim.linearization import (
     REDUCED,
     FMULinearizer,
     critical_speeds,
@@ -45,7 +46,7 @@ def test_flagship_turn_matches_the_core(native_fmu, wheel, version):
                                                                         "tau_steer")
     assert np.abs(res.dx[[0, 5, 6, 7]]).max() < 1e-12  # an equilibrium of (6)
     red = res.select(states=REDUCED)
-    a, b = analysis.linearize(wheel, (PHI, 0.0, THD, turn["psi_dot"]))
+    a, b = analysis.jacobians(wheel, (PHI, 0.0, THD, turn["psi_dot"]))
     assert np.abs(red.A - a).max() <= 1e-9 * np.abs(a).max()
     assert np.abs(red.B - b).max() <= 1e-9 * np.abs(b).max()
     lam = max(red.eigenvalues(), key=lambda v: v.real)
@@ -71,7 +72,7 @@ def test_central_differences_agree_and_say_so(native_fmu):
 def test_an_fmu_without_directional_derivatives(native_fmu, tmp_path):
     """An ME FMU that declares none (the benchmark's trivial native FMU, dx/dt = u - x,
     y = x): central differences, with names, and the method and step said."""
-    from torus_fmu.native.build import build_native_fmu
+    from torus_fmu.native.make import build_native_fmu
 
     native_fmu("RollingTorus", 2)  # (skips without a C compiler)
     path = build_native_fmu("BenchTrivial", 2, tmp_path, windows=False)
@@ -159,12 +160,12 @@ def test_closed_loop_from_the_two_fmus_is_the_design(native_fmu, wheel):
     eigenvalues are the design's LQR poles (A_a - B_a K, K the schedule's gains there),
     the reference filters' triple poles and four zeros (theta, psi, x, y are not fed
     back)."""
-    from torus_fmu import control_design
-    from torus_fmu.control_design import lqr_problem
-    from torus_fmu.control_law import GainSchedule
-    from torus_fmu.defaults import ROLL_OMEGA, SPEED_OMEGA
-    from torus_fmu.linearize import interconnect
-    from torus_fmu.systems import FLAGSHIP_TURN, green_turn
+    from torus_fmu.core import control_design
+    from torus_fmu.core.control_design import lqr_problem
+    from torus_fmu.core.control_law import GainSchedule
+    from torus_fmu.core.defaults import ROLL_OMEGA, SPEED_OMEGA
+    from torus_fmu.cosim.linearization import interconnect
+    from torus_fmu.cosim.systems import FLAGSHIP_TURN, green_turn
 
     phi, thd = FLAGSHIP_TURN
     op = green_turn(phi, thd)

@@ -3,7 +3,7 @@ parameters (``mu_road``, ``slip_ends_run``), Boolean output (``no_slip``), warni
 times and Discard as the pythonfmu FMU, in Co-Simulation and Model Exchange.
 
 The monitor's definition lives once on the Python side -- ``mu_required`` in the physics
-core (``torus_fmu.dynamics``), the episode functions ``RollingTorus._monitor`` built from
+core (``torus_fmu.core.dynamics``), the episode functions ``RollingTorus._monitor`` built from
 ``TorusModel.contact_force_of`` -- and its C port is tied to it over random states,
 torques and roads (like tests/native/test_core.py)."""
 
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from by_name import assert_close_by_name
 
-from torus_fmu.defaults import MU_ROAD
+from torus_fmu.core.defaults import MU_ROAD
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native

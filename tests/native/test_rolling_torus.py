@@ -16,10 +16,10 @@ from external_tools import FMU_CHECK_MISSING, fmu_check
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from torus_fmu.defaults import PHI_MAX
+from torus_fmu.core.defaults import PHI_MAX
 from torus_fmu.fmu.build import _rolling_torus_manoeuvre
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
-from torus_fmu.native.build import VERSIONS
+from torus_fmu.native.make import VERSIONS
 
 from .helpers import DISCARD, ERROR, OK, WARNING, Native
 

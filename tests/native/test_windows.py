@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from torus_fmu.native.build import NATIVE_MODELS, PLATFORMS, VERSIONS, fmi_headers
+from torus_fmu.native.make import NATIVE_MODELS, PLATFORMS, VERSIONS, fmi_headers
 
 OBJDUMP = shutil.which("x86_64-w64-mingw32-objdump")
 #: what a DLL built by the project may import (Windows system DLLs only)

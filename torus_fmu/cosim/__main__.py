@@ -9,7 +9,7 @@ run ended) and a comparison plot ``OUT/<ssp>_engines_compared.png`` (OUT: the SS
 time of an early end), then, for every engine against the first, the largest difference,
 where and when it occurs, how it evolves, and why the engines differ.
 
-Exit status (:data:`torus_fmu.messages.EXIT_STATUS`): 0 every engine reached the stop
+Exit status (:data:`torus_fmu.cosim.messages.EXIT_STATUS`): 0 every engine reached the stop
 time, 2 a bad argument, an unreadable SSP or a failed run, 3 a run ended early by an event
 (the wheel fell over, ...).
 """
@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from ..messages import EXIT_STATUS
 from .engines import ENGINES, common_rows, compare_engines
 from .master import CoSimResult
+from .messages import EXIT_STATUS
 
 #: why two engines differ, by engine (against the Jacobi master or libcosim)
 _CAUSES = {

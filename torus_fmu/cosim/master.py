@@ -37,11 +37,11 @@ unit, at what time, with the FMU's own log messages. Every instance is terminate
 freed in all cases.
 
 **Messages.** The FMUs are instantiated with logging on and their messages go to a
-:class:`torus_fmu.messages.MessageLog` (``CoSimResult.messages``; pass
+:class:`torus_fmu.cosim.messages.MessageLog` (``CoSimResult.messages``; pass
 ``messages=MessageLog(echo=print)`` to see warnings and terminal events as they come).
 ``CoSimResult.end`` says how the run ended in words (completed / ended early by an
 event, with its cause and time / failed), and :meth:`CoSimResult.write` writes the
-trajectory with its sidecar (:mod:`torus_fmu.results`: units, each unit's parameters and
+trajectory with its sidecar (:mod:`torus_fmu.cosim.results`: units, each unit's parameters and
 start values, how the run ended).
 
 **Hot path.** Value references and the source buffer of every connected input are
@@ -67,8 +67,8 @@ from typing import Any, Self
 
 import numpy as np
 
-from .. import results
-from ..messages import MessageLog, RunEnd, run_end
+from . import results
+from .messages import MessageLog, RunEnd, run_end
 
 __all__ = ["CoSimResult", "ClosedOnExit", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
            "UnconnectedInputWarning", "connect_by_name", "describe_inputs", "find_fmu",
@@ -116,7 +116,7 @@ class CoSimResult:
     float column per recorded variable named ``"<unit>.<variable>"``. ``status`` is
     ``"ok"`` (reached the stop time), ``"discard"`` or ``"error"`` (stopped early; ``data``
     holds the rows up to the last completed communication point). ``messages``: the
-    FMUs' log messages (:class:`~torus_fmu.messages.MessageLog`); ``stop_time`` and
+    FMUs' log messages (:class:`~torus_fmu.cosim.messages.MessageLog`); ``stop_time`` and
     ``meta`` (:func:`run_metadata`: column units, each unit's parameters and start values):
     what was run, for :attr:`end` and :meth:`write`.
     """
@@ -140,7 +140,7 @@ class CoSimResult:
 
     @property
     def end(self) -> RunEnd:
-        """How the run ended, in words (:func:`torus_fmu.messages.run_end`): from the FMUs'
+        """How the run ended, in words (:func:`torus_fmu.cosim.messages.run_end`): from the FMUs'
         messages, the last recorded time and the stop time (the last row's time when
         unknown); a stop the master saw without a message counts too."""
         t_last = float(self.time[-1]) if len(self.data) else 0.0
@@ -181,7 +181,7 @@ class CoSimResult:
     def write(self, path: str | os.PathLike, model: str = "",
               inputs: Mapping[str, Any] | None = None) -> Path:
         """Write ``data`` as ``path`` (a CSV in fmpy's layout) with its sidecar
-        ``NAME.meta.json`` (:func:`torus_fmu.results.write_result`): the unit of every
+        ``NAME.meta.json`` (:func:`torus_fmu.cosim.results.write_result`): the unit of every
         column, each unit's parameters, start values and inputs (:attr:`meta`; ``inputs``
         given here describe them instead), and how the run ended (:attr:`end`)."""
         meta, end = self.meta, self.end
@@ -422,7 +422,7 @@ def run_steps(step_size: float, start_time: float, stop_time: float,
     """The number of communication steps of a run from ``start_time`` to ``stop_time``
     (``ValueError`` unless it is a positive whole number of ``step_size``, and unless
     ``record_interval`` >= 1): the grid check of :meth:`Master.simulate` and of the C loop
-    (:class:`torus_fmu.native.runner.LoopMaster`)."""
+    (:class:`torus_fmu.cosim.native_loop.LoopMaster`)."""
     span = float(stop_time) - float(start_time)
     n_steps = int(round(span / step_size))
     if n_steps < 1 or abs(n_steps * step_size - span) > 1e-9 * max(1.0, abs(stop_time)):
@@ -435,7 +435,7 @@ def run_steps(step_size: float, start_time: float, stop_time: float,
 
 class ClosedOnExit:
     """``with`` closes it, and so does the garbage collector (best effort): the masters'
-    (this module's and :class:`torus_fmu.native.runner.LoopMaster`) instances and
+    (this module's and :class:`torus_fmu.cosim.native_loop.LoopMaster`) instances and
     extracted FMUs are freed by their ``close``."""
 
     def close(self) -> None:  # pragma: no cover - every subclass has its own
@@ -472,7 +472,7 @@ class Master(ClosedOnExit):
         instantiate with ``loggingOn``; the FMUs' log messages are collected in
         ``CoSimResult.messages`` (and quoted in the message of a Discard).
     messages:
-        the :class:`~torus_fmu.messages.MessageLog` each run logs into (cleared at the
+        the :class:`~torus_fmu.cosim.messages.MessageLog` each run logs into (cleared at the
         start of a run), e.g. ``MessageLog(echo=print)`` to print the FMUs' warnings,
         errors and terminal events as they come; default: a silent one per run.
     strict:

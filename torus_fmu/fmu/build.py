@@ -123,8 +123,9 @@ class FmuSpec:
 
     @property
     def core_modules(self) -> tuple[str, ...]:
-        """The physics-core modules the FMU carries (``torus_fmu/<name>.py``)."""
-        return tuple(m for m in self.vendored_modules if "." not in m)
+        """The physics-core modules the FMU carries (``torus_fmu/core/<name>.py``, as
+        ``"core.<name>"``)."""
+        return tuple(m for m in self.vendored_modules if m.startswith("core."))
 
 
 @dataclass(frozen=True)
@@ -154,7 +155,7 @@ def _rolling_torus_manoeuvre() -> CrossCheck:
 REGISTRY: list[FmuSpec] = [
     FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", _rolling_torus_manoeuvre()),
     FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller", None,
-            data_files=("gain_schedule.json",)),
+            data_files=("core/gain_schedule.json",)),
 ]
 
 
@@ -269,7 +270,7 @@ def _documentation(cls, spec: FmuSpec, package: str) -> str:
         unit = v.unit if v.type == "Real" else ""
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in (
             v.name, v.causality, v.fmi_variability, unit, start, v.description)) + "</tr>")
-    from .. import __version__
+    from torus_fmu import __version__
 
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{spec.model_name}</title>
@@ -355,7 +356,8 @@ def _rewrite_zip(src: Path, dst: Path, fix_xml: Callable[[bytes], bytes],
                  model_identifier: str, say: Callable[[str], None]) -> None:
     """Copy pythonfmu's archive with the completed modelDescription.xml and our loader in
     front of its Linux binary (:mod:`torus_fmu.fmu.loader`: C hosts load the FMU)."""
-    from ..native.build import compiler
+    from torus_fmu.native.make import compiler
+
     from .loader import install_loader
 
     with zipfile.ZipFile(src) as zin:
@@ -386,7 +388,7 @@ def build_all(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
             continue
         results.append(build_fmu(spec, dest, cross_check=cross_check, log=log))
     # the native C FMUs beside them (dest/native/fmi2, fmi3), when a C compiler is found
-    from ..native import build_native
+    from torus_fmu.native import build_native
 
     build_native(dest, names=[r.spec.model_name for r in results], log=log)
     return results

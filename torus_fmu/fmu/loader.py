@@ -80,7 +80,7 @@ def _config_header(py: PythonInstall) -> bytes:
 
 def loader_binary(cc: str, py: PythonInstall) -> bytes:
     """The loader compiled for ``py`` (once per process and configuration)."""
-    from ..native.build import fmi_headers
+    from torus_fmu.native.make import fmi_headers
 
     header = _config_header(py)
     src = LOADER_SOURCE.read_bytes()

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-from torus_fmu.defaults import (
+from torus_fmu.core.defaults import (
     K2,
     K4,
     MAX_RHS_PER_DOSTEP,
@@ -43,7 +43,9 @@ from torus_fmu.defaults import (
     THETA_DOT_START,
     TOLERANCE,
 )
-from torus_fmu.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.integrator import DormandPrince45, Event, Extrapolation, Stepper
+from torus_fmu.core.profiles import profile_from_parameters
 from torus_fmu.fmu.base import (
     INITIALIZATION,
     INSTANTIATED,
@@ -53,8 +55,6 @@ from torus_fmu.fmu.base import (
     non_negative,
     positive,
 )
-from torus_fmu.integrator import DormandPrince45, Event, Extrapolation, Stepper
-from torus_fmu.profiles import profile_from_parameters
 
 __all__ = ["RollingTorus", "DERIVED_OUTPUTS", "LOW_LOAD", "MONITOR_HYSTERESIS",
            "PARAMETER_NAMES", "START_PARAMETERS", "STATE_OUTPUTS", "slip_margin"]
@@ -104,7 +104,7 @@ def _tolerance(value: float) -> str | None:
     return None if 1e-14 <= value < 1.0 else "must be in [1e-14, 1)"
 
 
-#: order of the integrator state (= torus_fmu.dynamics.STATE_NAMES)
+#: order of the integrator state (= torus_fmu.core.dynamics.STATE_NAMES)
 STATE_OUTPUTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
 #: the initial-state parameters, in the same order (Modelica's ``<state>_start``)
 START_PARAMETERS = tuple(n + "_start" for n in STATE_OUTPUTS)

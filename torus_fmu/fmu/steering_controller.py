@@ -1,13 +1,13 @@
 """SteeringController: scheduled LQR roll/speed controller of the rolling torus, FMI 2.0 CS.
 
-The control law is :class:`torus_fmu.control_law.SteeringLaw` on the packaged gain
+The control law is :class:`torus_fmu.core.control_law.SteeringLaw` on the packaged gain
 schedule (the data file ``gain_schedule.json`` beside the FMU's copy of ``control_law``,
-designed by :mod:`torus_fmu.control_design`: LQR on the linearization of the paper's
+designed by :mod:`torus_fmu.core.control_design`: LQR on the linearization of the paper's
 reduced dynamics (6) at the green-branch steady turns (10) with the reference roll angle
 and speed, augmented with roll and speed error integrators, plus a linear feedforward
 along the filtered reference path). When the wheel parameters differ from those of the
 packaged schedule, initialization redesigns it with
-:func:`torus_fmu.control_design.design_schedule` (the same design, plain floats).
+:func:`torus_fmu.core.control_design.design_schedule` (the same design, plain floats).
 
 Inputs are the measured RollingTorus outputs it needs, named as those outputs
 (``phi``, ``phi_dot``, ``theta_dot``, ``psi_dot``, ``speed``), and the references
@@ -25,9 +25,9 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-from torus_fmu.control_design import design_schedule
-from torus_fmu.control_law import GainSchedule, ScheduleError, SteeringLaw, packaged_schedule
-from torus_fmu.defaults import (
+from torus_fmu.core.control_design import design_schedule
+from torus_fmu.core.control_law import GainSchedule, ScheduleError, SteeringLaw, packaged_schedule
+from torus_fmu.core.defaults import (
     PAPER_WHEEL,
     ROLL_OMEGA,
     SPEED_OMEGA,
@@ -36,9 +36,9 @@ from torus_fmu.defaults import (
     TAU_STEER_MAX,
     THETA_DOT_START,
 )
-from torus_fmu.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.profiles import StandardTorus
 from torus_fmu.fmu.base import INITIALIZATION, FmuSlaveBase, Var, non_negative, positive
-from torus_fmu.profiles import StandardTorus
 
 __all__ = ["SteeringController", "WHEEL_PARAMETERS"]
 
@@ -140,7 +140,7 @@ class SteeringController(FmuSlaveBase):
 
     DOC_NOTES: ClassVar[str] = f"""
 <h2>Control law</h2>
-<p>Design (<code>torus_fmu.control_design</code>): for a roll reference phi_ref and a speed
+<p>Design (<code>torus_fmu.core.control_design</code>): for a roll reference phi_ref and a speed
 reference v_ref the operating point is the steady turn of the paper's equation (10) on
 the usual ("green") branch whose forward speed <code>v = psi_dot c2 - theta_dot c4</code>
 (7) is v_ref. The reduced dynamics (6) are linearized there, augmented with the
@@ -152,7 +152,7 @@ phi_ref (-30..30 deg, 2 deg) x v_ref (0.2..4 m/s, 17 values) and interpolated at
 time (the operating point by cubic Hermite polynomials, so that the torques are smooth in
 the reference; the gains bilinearly); references outside the grid (or rolls with no
 steady turn that slow) are clamped.</p>
-<p>Run time (<code>torus_fmu.control_law</code>, standard library only): the references
+<p>Run time (<code>torus_fmu.core.control_law</code>, standard library only): the references
 pass through third-order filters; <code>(tau_drive, tau_steer) = sat(u_ff - K e)</code>,
 <code>e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot - theta_dot*, psi_dot - psi_dot*,
 int(phi - phi_f), int(speed - v_f))</code>; the integrators are frozen while a torque

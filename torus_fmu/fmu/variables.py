@@ -114,7 +114,7 @@ class Var:
 
 #: the native FMUs number their own variables (der(...), event indicators) too
 _NATIVE_HINT = (" in this table; with a native twin, the next free in both is "
-                "torus_fmu.native.build.next_vr(<model>)")
+                "torus_fmu.native.make.next_vr(<model>)")
 
 
 def value_references(variables: Sequence[Var], reserved: Iterable[int] | None = None

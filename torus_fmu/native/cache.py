@@ -1,6 +1,6 @@
 """The native build's content-addressed cache (compiled objects, generated sources):
-one per user, like ccache, shared by the build (:mod:`torus_fmu.native.build`) and the
-derivative generator (:mod:`torus_fmu.native.derivatives`)."""
+one per user, like ccache, shared by the build (:mod:`torus_fmu.native.make`) and the
+derivative generator (:mod:`torus_fmu.native.exact_derivatives`)."""
 
 from __future__ import annotations
 

@@ -28,10 +28,10 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ..fmu.base import LOG_CATEGORIES, Var
-from ..fmu.model_description import fmt as _fmt
-from ..fmu.model_description import real_attributes, unit_definitions
-from ..fmu.variables import next_free_vr, value_references
+from torus_fmu.fmu.base import LOG_CATEGORIES, Var
+from torus_fmu.fmu.model_description import fmt as _fmt
+from torus_fmu.fmu.model_description import real_attributes, unit_definitions
+from torus_fmu.fmu.variables import next_free_vr, value_references
 
 __all__ = ["CHECKS", "CTable", "NativeModel", "NVar", "config_h", "next_vr", "tables",
            "model_description_fmi2", "model_description_fmi3", "native_variables"]
@@ -236,7 +236,7 @@ def native_variables(model: NativeModel) -> list[NVar]:
 def next_vr(model: NativeModel) -> int:
     """The value reference a new variable of ``model`` takes: one past every number its
     Var table and its native-only variables use (by the model's name:
-    :func:`torus_fmu.native.build.next_vr`)."""
+    :func:`torus_fmu.native.make.next_vr`)."""
     return next_free_vr(model.cls.VARIABLES, model.local_vrs.values())
 
 
@@ -371,7 +371,7 @@ def _units(root: ET.Element, nvars: list[NVar], fmi3: bool) -> None:
 
 
 def _header(model: NativeModel, fmi3: bool, token: str) -> ET.Element:
-    from .. import __version__
+    from torus_fmu import __version__
 
     attrs = {"fmiVersion": "3.0" if fmi3 else "2.0", "modelName": model.name}
     attrs["instantiationToken" if fmi3 else "guid"] = token

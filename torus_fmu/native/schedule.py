@@ -1,8 +1,8 @@
 """The SteeringController's gain schedule as data for the native FMU's resources.
 
 The schedule is designed in Python at build time (the packaged one,
-:func:`torus_fmu.control_law.packaged_schedule`, for the paper's wheel, or
-:func:`torus_fmu.control_design.design_schedule` with the packaged grids and weights for
+:func:`torus_fmu.core.control_law.packaged_schedule`, for the paper's wheel, or
+:func:`torus_fmu.core.control_design.design_schedule` with the packaged grids and weights for
 another wheel) and written as plain text that the C
 run-time law (``c/SteeringController/model.c``) reads at initialization: one line per
 array, ``<label> <count> <values...>``, every value with 17 significant digits (read back
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from ..control_law import GainSchedule
+from torus_fmu.core.control_law import GainSchedule
 
 __all__ = ["WHEEL_ORDER", "schedule_data", "schedule_resource"]
 
@@ -23,7 +23,7 @@ WHEEL_ORDER = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle")
 
 def schedule_data(wheel: Mapping[str, float] | None = None) -> dict:
     """The schedule dict for ``wheel`` (None or the packaged wheel: the packaged one)."""
-    from ..control_law import packaged_schedule
+    from torus_fmu.core.control_law import packaged_schedule
 
     data = packaged_schedule()
     if not wheel:
@@ -35,9 +35,9 @@ def schedule_data(wheel: Mapping[str, float] | None = None) -> dict:
     packaged = GainSchedule(data)
     if packaged.mismatch(params) == []:
         return data
-    from ..control_design import design_schedule
-    from ..dynamics import TorusModel, TorusParameters
-    from ..profiles import StandardTorus
+    from torus_fmu.core.control_design import design_schedule
+    from torus_fmu.core.dynamics import TorusModel, TorusParameters
+    from torus_fmu.core.profiles import StandardTorus
 
     model = TorusModel(TorusParameters(
         m=params["m"], Ix=params["Ix"], Iy=params["Iy"], g=params["g"],

@@ -1,7 +1,7 @@
 """libFuzzer targets over the native FMUs (sources in this folder; see docs/robustness.md).
 
 :func:`build_target` compiles one target with clang ``-fsanitize=fuzzer,address,undefined``
-against the FMU's own C sources (staged as :func:`torus_fmu.native.build.build_native_fmu`
+against the FMU's own C sources (staged as :func:`torus_fmu.native.make.build_native_fmu`
 stages them, with the generated ``config.h``); :func:`run_target` runs it for a bounded
 time on a seed corpus and returns libFuzzer's statistics.
 """
@@ -15,8 +15,8 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import build as nb
 from .. import generate as gen
+from .. import make as nb
 
 __all__ = ["FUZZ_DIR", "TARGETS", "FuzzRun", "build_target", "build_targets", "clang",
            "run_target"]

@@ -3,7 +3,7 @@
  * fmi3GetAdjointDerivative).
  *
  * The partial derivatives come from torus_jacobian.h, generated at build time by
- * torus_fmu.native.derivatives from the Python core itself (sympy traces
+ * torus_fmu.native.exact_derivatives from the Python core itself (sympy traces
  * TorusModel.make_rhs and TorusModel.outputs and differentiates them): exact to
  * round-off, no finite differences. This file adds what the trace leaves to C:
  *   - the profile's derivatives (rho', c2', c3') at phi, from the same pieces torus.c

@@ -1,5 +1,5 @@
 /* Time stepping: see stepper.h. Every function mirrors its namesake in
- * torus_fmu/integrator.py; comments name the Python method. */
+ * torus_fmu/core/integrator.py; comments name the Python method. */
 #include <math.h>
 #include <setjmp.h>
 #include <string.h>

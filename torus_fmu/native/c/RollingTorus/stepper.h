@@ -1,4 +1,4 @@
-/* Time stepping for co-simulation: a C port of torus_fmu/integrator.py (DormandPrince45
+/* Time stepping for co-simulation: a C port of torus_fmu/core/integrator.py (DormandPrince45
  * with Shampine's dense output, Gragg-Bulirsch-Stoer Extrapolation for long
  * communication intervals, and the Stepper with look-ahead and terminal events located
  * by bisection on the dense output). Same step-size control and the same order of

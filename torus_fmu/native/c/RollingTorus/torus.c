@@ -1,5 +1,5 @@
-/* Physics of the driven rolling torus: see torus.h. Port of torus_fmu/profiles.py
- * (StandardTorus, PolynomialProfile on CurvatureProfile) and torus_fmu/dynamics.py
+/* Physics of the driven rolling torus: see torus.h. Port of torus_fmu/core/profiles.py
+ * (StandardTorus, PolynomialProfile on CurvatureProfile) and torus_fmu/core/dynamics.py
  * (the closed-form solve of (6), kinematics (7), contact force, energy, power). */
 #include <math.h>
 #include <stdio.h>

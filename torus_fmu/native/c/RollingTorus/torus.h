@@ -1,5 +1,5 @@
 /* Physics of the driven rolling torus (Hauser & Saccon, IFAC 2007): a C port of
- * torus_fmu/profiles.py and torus_fmu/dynamics.py (same formulas, same order of
+ * torus_fmu/core/profiles.py and torus_fmu/core/dynamics.py (same formulas, same order of
  * operations, so that the results agree with the Python core to rounding; the
  * project's tests compare them over random states).
  *

@@ -1,5 +1,5 @@
 /* SteeringController: the scheduled LQR roll/speed law of the rolling torus as a native
- * FMU -- a C port of torus_fmu/control_law.py (GainSchedule lookup, SteeringLaw) and of
+ * FMU -- a C port of torus_fmu/core/control_law.py (GainSchedule lookup, SteeringLaw) and of
  * the FMU logic of torus_fmu/fmu/steering_controller.py.
  *
  * The gain schedule is data: resources/gain_schedule.txt, designed in Python when the FMU
