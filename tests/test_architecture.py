@@ -127,3 +127,52 @@ def test_the_physics_core_imports_only_the_standard_library():
             assert top in sys.stdlib_module_names or top == "__future__" or (
                 top == "torus_fmu" and _layer_of(_own(name) or "", layers) == 0), (
                 f"{module} (vendored into the FMUs) imports {name}")
+
+
+def test_the_layers_are_folders():
+    """Every layer of the table is whole folders (``name`` and ``name.*``), and every
+    subpackage at the package's top is a folder of exactly one layer."""
+    layers = _layers()
+    folders = []
+    for name, pats in layers:
+        for pat in pats:
+            base = pat.removesuffix(".*")
+            assert "." not in base, f"{name}: {pat!r} is not a folder at the package's top"
+            assert (PACKAGE / base / "__init__.py").is_file(), f"{name}: no folder {base}/"
+            folders.append(base)
+    tops = sorted(p.name for p in PACKAGE.iterdir()
+                  if (p / "__init__.py").is_file())
+    assert sorted(set(folders)) == tops, (sorted(set(folders)), tops)
+
+
+def test_the_top_level_is_the_layers_and_at_most_8_modules():
+    modules = sorted(p.name for p in PACKAGE.glob("*.py"))
+    assert len(modules) <= 8, modules
+
+
+def test_no_two_modules_share_a_file_name():
+    """A name says one thing: ``build.py`` or ``runner.py`` twice is a reader's trap (a
+    package's ``__init__`` counts as its folder's name)."""
+    seen: dict[str, list[str]] = {}
+    for module in MODULES:
+        if module != "torus_fmu":
+            seen.setdefault(module.rpartition(".")[2], []).append(module)
+    twice = {k: v for k, v in seen.items() if len(v) > 1}
+    assert not twice, twice
+
+
+def test_the_old_module_names_still_import_with_a_warning():
+    """The flat names of before 0.2 are deprecated aliases of the same module objects."""
+    import importlib
+    import warnings
+
+    import torus_fmu
+
+    for old, new in torus_fmu.MOVED_MODULES.items():
+        assert new in MODULES, f"{old} -> {new}: no such module"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        old = importlib.import_module("torus_fmu.dynamics")
+    assert old is importlib.import_module("torus_fmu.core.dynamics")
+    assert any(issubclass(w.category, DeprecationWarning)
+               and torus_fmu.REMOVED_IN in str(w.message) for w in caught)

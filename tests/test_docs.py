@@ -29,7 +29,8 @@ pytestmark = pytest.mark.skipif(bool(missing_packages()),
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("site") / "html"
-    res = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "docs", "--out", str(out)],
+    res = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "docs", "--out",
+                          str(out)],
                          cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, f"docs build failed:\n{res.stdout[-3000:]}\n{res.stderr[-6000:]}"
     assert res.stdout.strip().endswith("index.html")

@@ -1,4 +1,5 @@
-"""torus_fmu.apps.bench.suite's reference slaves (the floors the speed ratios are measured against)."""
+"""torus_fmu.apps.bench.suite's reference slaves (the floors the speed ratios are measured
+against)."""
 
 from __future__ import annotations
 

@@ -226,7 +226,7 @@ def test_control_law_and_design_import_only_the_standard_library():
     from torus_fmu.fmu.build import spec_by_name
 
     carried = set(spec_by_name("SteeringController").core_modules)
-    pkg = Path(torus_fmu.__file__).parent
+    pkg = Path(torus_fmu.__file__).parent / "core"
     todo, seen = ["control_law", "control_design"], set()
     while todo:
         name = todo.pop()
@@ -238,7 +238,7 @@ def test_control_law_and_design_import_only_the_standard_library():
                 mods = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
-                    assert node.level == 1 and node.module in carried, (name, node.module)
+                    assert node.level == 1 and f"core.{node.module}" in carried, (name, node.module)
                     if node.module not in seen:
                         todo.append(node.module)
                     continue

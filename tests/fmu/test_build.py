@@ -132,12 +132,13 @@ def test_the_fmu_carries_its_own_hashed_core_and_no_torus_fmu_import(torus_build
     assert module == torus_build.module and module.startswith("rolling_torus_")
     assert torus_build.package.startswith("_tfcore_")
     layer = ("base", "lifecycle", "pythonfmu_compat", "variables")
-    assert {f"resources/{torus_build.package}/{m}.py" for m in
+    assert {f"resources/{torus_build.package}/core/{m}.py" for m in
             ("defaults", "profiles", "dynamics", "integrator")} | {
         f"resources/{torus_build.package}/fmu/{m}.py" for m in layer} <= set(sources)
     # the build derives the list from the slave's import closure: exactly these
     assert torus_build.spec.vendored_modules == (
-        "defaults", "dynamics", *(f"fmu.{m}" for m in layer), "integrator", "profiles")
+        "core.defaults", "core.dynamics", "core.integrator", "core.profiles",
+        *(f"fmu.{m}" for m in layer))
     for src in [slave_src, *sources.values()]:
         for node in ast.walk(ast.parse(src)):
             if isinstance(node, ast.ImportFrom) and node.module:
@@ -146,8 +147,8 @@ def test_the_fmu_carries_its_own_hashed_core_and_no_torus_fmu_import(torus_build
                 assert not any(a.name.startswith("torus_fmu") for a in node.names)
     # the vendored core is the repository's core, byte for byte
     for m in ("profiles", "dynamics", "integrator"):
-        assert sources[f"resources/{torus_build.package}/{m}.py"] == (
-            ROOT / "torus_fmu" / f"{m}.py").read_text()
+        assert sources[f"resources/{torus_build.package}/core/{m}.py"] == (
+            ROOT / "torus_fmu" / "core" / f"{m}.py").read_text()
 
 
 def test_cross_check_files_reproduce_with_their_inputs(torus_build):
@@ -188,7 +189,7 @@ def test_build_all_skips_missing_slaves_and_refuses_unvendored_imports(tmp_path,
     bad_src.write_text((ROOT / "torus_fmu/fmu/rolling_torus.py").read_text().replace(
         "from torus_fmu.core.profiles import profile_from_parameters",
         "from torus_fmu.core.profiles import profile_from_parameters\n"
-        "from torus_fmu.analysis.stability import linearize  # noqa: F401"))
+        "from torus_fmu.analysis.stability import jacobians  # noqa: F401"))
     with pytest.raises(ValueError, match="torus_fmu.analysis.stability"):
         build_fmu(FmuSpec("RollingTorus", "torus_fmu.fmu.rolling_torus", source=bad_src),
                   tmp_path, cross_check=False)

@@ -20,9 +20,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 FAKE_FILES = {
     "__init__.py": "FAKE = True\n",
-    "dynamics.py": "raise ImportError('the fake torus_fmu.core.dynamics was imported')\n",
-    "integrator.py": "raise ImportError('the fake torus_fmu.core.integrator was imported')\n",
-    "profiles.py": "raise ImportError('the fake torus_fmu.core.profiles was imported')\n",
+    "core/__init__.py": "",
+    "core/dynamics.py": "raise ImportError('the fake torus_fmu.core.dynamics was imported')\n",
+    "core/integrator.py": "raise ImportError('the fake torus_fmu.core.integrator was imported')\n",
+    "core/profiles.py": "raise ImportError('the fake torus_fmu.core.profiles was imported')\n",
     "fmu/__init__.py": "",
     "fmu/base.py": "raise ImportError('the fake torus_fmu.fmu.base was imported')\n",
 }
@@ -57,8 +58,9 @@ def test_a_different_torus_fmu_in_the_host_changes_nothing(torus_build, tmp_path
     assert got["host"].startswith(str(fake))
     assert got["core"] == [torus_build.package] + [
         f"{torus_build.package}.{m}"
-        for m in ("defaults", "dynamics", "fmu", "fmu.base", "fmu.lifecycle",
-                  "fmu.pythonfmu_compat", "fmu.variables", "integrator", "profiles")]
+        for m in ("core", "core.defaults", "core.dynamics", "core.integrator",
+                  "core.profiles", "fmu", "fmu.base", "fmu.lifecycle",
+                  "fmu.pythonfmu_compat", "fmu.variables")]
     import fmpy
 
     res = fmpy.simulate_fmu(str(torus_build.fmu), stop_time=1.0, output_interval=0.01,

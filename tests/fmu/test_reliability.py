@@ -2,7 +2,8 @@
 
 The long parts (10^6 steps, 200 lifecycles) are marked ``slow`` (``pytest -m slow``) and
 also run by ``python bench/stress.py``; a reduced version of each runs by default. The
-measuring code is :mod:`torus_fmu.apps.bench.stress` (one implementation for the script and the tests).
+measuring code is :mod:`torus_fmu.apps.bench.stress` (one implementation for the script and
+the tests).
 
 Memory bounds (measured numbers in the issue report): a long run must not grow the
 Python heap (tracemalloc, after a warm-up) by more than 1 MB per 10^6 steps; a lifecycle
@@ -185,9 +186,12 @@ def test_two_instances_of_one_fmu_stay_independent(fmus, model):
 FAKE = {
     "__init__.py": "FAKE = True\n",
     "fmu/__init__.py": "",
-    **{f"{m}.py": f"raise ImportError('the fake torus_fmu.{m} was imported')\n"
+    "core/__init__.py": "",
+    "analysis/__init__.py": "raise ImportError('the fake torus_fmu.analysis was imported')\n",
+    "cosim/__init__.py": "raise ImportError('the fake torus_fmu.cosim was imported')\n",
+    **{f"core/{m}.py": f"raise ImportError('the fake torus_fmu.core.{m} was imported')\n"
        for m in ("defaults", "dynamics", "integrator", "profiles", "control_law",
-                 "control_design", "control", "analysis", "cosim")},
+                 "control_design", "steady")},
     "fmu/base.py": "raise ImportError('the fake torus_fmu.fmu.base was imported')\n",
     "fmu/rolling_torus.py": "raise ImportError('fake')\n",
     "fmu/steering_controller.py": "raise ImportError('fake')\n",

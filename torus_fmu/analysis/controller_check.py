@@ -9,7 +9,8 @@ the run-time law is :mod:`torus_fmu.core.control_law`.
   (the PBH test at every unstable or marginal mode, scipy's ``solve_continuous_are``, and a
   stable closed loop), a drop-in ``riccati=`` of the design. The packaged schedule is
   designed with it; tests/core/test_control.py checks that the stdlib design gives the same one.
-* :func:`write_schedule_file` -- ``python -m torus_fmu.analysis.controller_check`` regenerates the data file
+* :func:`write_schedule_file` -- ``python -m torus_fmu.analysis.controller_check`` regenerates
+  the data file
   :data:`torus_fmu.core.control_law.SCHEDULE_FILE` (``torus_fmu/core/gain_schedule.json``), one
   innermost row per line so that a regeneration diffs line by line.
 * :func:`make_law`, :func:`simulate_closed_loop`, :func:`step_metrics` -- the run-time law
@@ -186,7 +187,8 @@ def step_metrics(t: np.ndarray, y: np.ndarray, t0: float, t1: float, y_from: flo
 
 
 def main() -> None:
-    """``python -m torus_fmu.analysis.controller_check``: regenerate the packaged gain schedule file."""
+    """``python -m torus_fmu.analysis.controller_check``: regenerate the packaged gain schedule
+    file."""
     path = write_schedule_file()
     sch = GainSchedule(packaged_schedule())
     print(f"wrote {path} ({len(sch.phi_grid)} roll x {len(sch.speed_grid)} speed points)")

@@ -22,9 +22,11 @@ Gains. Continuous LQR on ``(A_a, B_a)`` (:func:`lqr_problem`) with Bryson-style 
 (:class:`DesignWeights`): ``Q = diag(1/e_max^2)`` on roll, roll rate, the two integrals,
 plus ``C_v^T C_v / v_err_max^2`` for the speed error and a small weight on the yaw rate;
 ``R = diag(1/tau_max^2)``. The Riccati equation is solved by :func:`care` (matrix sign
-function); :func:`torus_fmu.analysis.controller_check.scipy_riccati` is its numpy/scipy cross-check (PBH
+function); :func:`torus_fmu.analysis.controller_check.scipy_riccati` is its numpy/scipy
+cross-check (PBH
 test, scipy's solver, closed loop eigenvalues), pluggable as ``riccati=``. That one lives
-in :mod:`torus_fmu.analysis.controller_check` because this module is carried by the SteeringController FMU,
+in :mod:`torus_fmu.analysis.controller_check` because this module is carried by the
+SteeringController FMU,
 whose core must import only the standard library (the build checks every import).
 
 Feedforward. Along a smooth reference path (the run-time law filters ``phi_ref`` and
@@ -38,7 +40,8 @@ Schedule. :func:`design_schedule` repeats this on a grid of ``(v_ref, phi_ref)``
 returns a JSON-safe table (equilibria, gains, feedforward maps, per-speed roll limit) that
 :class:`torus_fmu.core.control_law.GainSchedule` interpolates at run time. The packaged
 schedule (:func:`default_schedule`: the paper's wheel on :func:`default_grids`) is the data
-file ``torus_fmu/core/gain_schedule.json`` (``python -m torus_fmu.analysis.controller_check`` regenerates it);
+file ``torus_fmu/core/gain_schedule.json`` (``python -m torus_fmu.analysis.controller_check``
+regenerates it);
 for other wheel parameters the FMU runs :func:`design_schedule` at initialization.
 """
 
@@ -259,7 +262,8 @@ def feedforward(model: Any, phi: float, v: float, Aa: Matrix, Ba: Matrix) -> Mat
     return F
 
 
-Riccati = Any  # (A, B, Q, R) -> X, lists of lists: care or torus_fmu.analysis.controller_check.scipy_riccati
+# (A, B, Q, R) -> X, lists of lists: care or torus_fmu.analysis.controller_check.scipy_riccati
+Riccati = Any
 
 
 def design_point(model: TorusModel, phi: float, v: float, weights: dict[str, float],

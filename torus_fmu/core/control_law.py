@@ -100,7 +100,8 @@ def _hermite(t: float, h: float) -> tuple[float, float, float, float]:
 
 
 class GainSchedule:
-    """Interpolation of the LQR gain schedule of :func:`torus_fmu.core.control_design.design_schedule`.
+    """Interpolation of the LQR gain schedule of
+    :func:`torus_fmu.core.control_design.design_schedule`.
 
     ``data``: ``phi_grid`` (rad, increasing), ``speed_grid`` (m/s, increasing), and per
     speed row ``theta_dot``, ``psi_dot`` (rad/s, one per roll grid value), ``K`` (2x6 per

@@ -2,7 +2,8 @@
 
 The physics core (:mod:`torus_fmu.core.dynamics`), both FMUs' variable tables
 (:mod:`torus_fmu.fmu.rolling_torus`, :mod:`torus_fmu.fmu.steering_controller`), the run-time
-control law (:mod:`torus_fmu.core.control_law`) and its design (:mod:`torus_fmu.core.control_design`)
+control law (:mod:`torus_fmu.core.control_law`) and its design
+(:mod:`torus_fmu.core.control_design`)
 read their defaults from here; nothing else types these numbers. SI units.
 """
 
@@ -62,7 +63,7 @@ PHI_GRID_DEG = tuple(2.0 * k for k in range(-15, 16))
 SPEED_GRID_RANGE = (0.2, 4.0)
 SPEED_GRID_POINTS = 17
 
-# ----------------------------------------------------- linearization (torus_fmu.cosim.linearization)
+# ------------------------------------------ linearization (torus_fmu.cosim.linearization)
 #: relative step of the central differences where an FMU gives no directional
 #: derivatives: h = LINEARIZE_STEP max(1, |z|)
 LINEARIZE_STEP = 1e-6

@@ -92,7 +92,8 @@ class TorusParameters:
 
 
 def paper_wheel(**overrides: float) -> TorusModel:
-    """The paper's motorcycle wheel (:data:`torus_fmu.core.defaults.PAPER_WHEEL`), with overrides."""
+    """The paper's motorcycle wheel (:data:`torus_fmu.core.defaults.PAPER_WHEEL`), with
+    overrides."""
     r = overrides.pop("r", PAPER_WHEEL["r"])
     rho = overrides.pop("rho", PAPER_WHEEL["rho"])
     return TorusModel(TorusParameters(profile=StandardTorus(r, rho), **overrides))

@@ -1,7 +1,8 @@
 """Steady turns (10) and the linearization of (6), in plain floats.
 
 Standard library only: the analysis (:mod:`torus_fmu.analysis.stability`), the controller design
-(:mod:`torus_fmu.analysis.controller_check`) and the SteeringController FMU's initialization-time redesign
+(:mod:`torus_fmu.analysis.controller_check`) and the SteeringController FMU's
+initialization-time redesign
 (:mod:`torus_fmu.core.control_law`) all use these functions, so each formula and each
 numerical recipe here exists once.
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from torus_fmu.core.defaults import LINEARIZE_STEP
 
-from .fmi_driver import extracted
+from .fmi_driver import extracted  # once per process, removed at the end
 
 __all__ = ["FMULinearizer", "Linearization", "critical_speeds", "interconnect", "linearize",
            "modes", "roll_lambda_squared", "stability_chart"]
@@ -506,7 +506,8 @@ def stability_chart(fmu: str | Path | FMULinearizer, phis_deg=range(0, 41, 2),
     ``linspace(0, theta_dot_max_deg, n_speeds)`` (deg/s), both steady turns trimmed
     through the FMU (:meth:`FMULinearizer.steady_turn`) and the signed natural frequency
     (rad/s) of the FMU's Jacobian there (:func:`roll_lambda_squared`). Returns an
-    :class:`torus_fmu.analysis.stability.StabilityChart` (``critical``: from :func:`critical_speeds`),
+    :class:`torus_fmu.analysis.stability.StabilityChart` (``critical``: from
+    :func:`critical_speeds`),
     to compare with :func:`torus_fmu.analysis.stability.stability_chart`."""
     from torus_fmu.analysis.stability import StabilityChart, signed_frequency
 

@@ -67,7 +67,8 @@ def test_batches_grow_to_about_a_second_and_even_out_at_the_end():
 
 
 def test_dry_run_estimates_without_recording(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "sweep", "basin", "--size",
+    proc = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "sweep", "basin",
+                           "--size",
                            "tiny", "--native", "--dry-run", "--workers", "2", "--dist",
                            str(fmu_dir), "--out", str(tmp_path)], capture_output=True,
                           text=True, timeout=300)

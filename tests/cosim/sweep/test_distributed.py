@@ -98,7 +98,7 @@ def test_interrupted_sweep_resumes(dask_cluster, fmu_dir, tmp_path, how):
         "import signal\n"
         "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "import sys\n"
-        "from tests.sweep.test_distributed import _kick_sweep\n"
+        "from tests.cosim.sweep.test_distributed import _kick_sweep\n"
         "from torus_fmu.cosim.sweep import run_sweep\n"
         f"run = run_sweep(_kick_sweep('kicks', {n}, 2.0), sys.argv[1], "
         "scheduler=sys.argv[2], fmu_dir=sys.argv[3], progress=False, plot=False, "

@@ -73,7 +73,8 @@ def test_fig3_tiny_measures_the_linearized_frequencies(fmu_dir, tmp_path):
 
 
 def test_cli_native_without_native_fmus_is_a_clear_error(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "sweep", "basin", "--size",
+    proc = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "sweep", "basin",
+                           "--size",
                            "tiny", "--native", "--dist", str(tmp_path), "--out",
                            str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2

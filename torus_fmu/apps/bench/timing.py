@@ -1,4 +1,5 @@
-"""What the benchmark sections share (:mod:`torus_fmu.apps.bench.suite`, :mod:`torus_fmu.apps.bench.native_speed`,
+"""What the benchmark sections share (:mod:`torus_fmu.apps.bench.suite`,
+:mod:`torus_fmu.apps.bench.native_speed`,
 the viewer's and the sweeps' sections): the representative motion and the timing of cases
 in interleaved rounds. Imports nothing of the project, so every section can import it.
 """

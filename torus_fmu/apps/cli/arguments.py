@@ -2,7 +2,8 @@
 scenarios): one-line errors, argument types, ``NAME=VALUE`` assignments checked against an
 FMU's variables, and the optional extras named with the line that installs them.
 
-Kept free of heavy imports (``torus-fmu --help`` imports this module). :mod:`torus_fmu.apps.cli.main`
+Kept free of heavy imports (``torus-fmu --help`` imports this module).
+:mod:`torus_fmu.apps.cli.main`
 and :mod:`torus_fmu.apps.cli.animate_command` both import from here; neither imports the other.
 """
 

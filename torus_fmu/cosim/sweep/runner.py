@@ -106,7 +106,7 @@ class SweepRun:
 
 def native_fmu_dir(fmu_dir: str | os.PathLike = "dist") -> Path:
     """``<fmu_dir>/native/fmi2``: the folder of the native FMI 2.0 FMUs."""
-    from torus_fmu.native.make import native_dir
+    from torus_fmu.native.make import native_dir  # not at import: workers need no FMU build layer
 
     return native_dir(fmu_dir, 2)
 

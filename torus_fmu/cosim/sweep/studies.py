@@ -39,7 +39,7 @@ __all__ = ["SIZES", "SWEEPS", "FlagshipTurn", "flagship_turn", "make_sweep", "st
 
 SIZES = ("tiny", "full", "large")
 
-from .measure import BAND_DEG, HOLD_FROM_S
+from .measure import BAND_DEG, HOLD_FROM_S  # noqa: E402 - the recovery criterion
 
 #: the wheel parameters the robustness sweep scales in the plant
 PLANT = ("m", "Ix", "Iy", "rho")
