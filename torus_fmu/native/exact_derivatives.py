@@ -23,7 +23,8 @@ force rows.
 
 :func:`sparsity` gives which states and inputs each derivative and output depends on
 (the structural non-zeros of the same expressions): the model description's
-``ModelStructure`` lists exactly those.
+``ModelStructure`` lists exactly those; :func:`parameter_sparsity` which parameters, for
+its ``InitialUnknowns`` (where the parameters are knowns too).
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from importlib import metadata
 from pathlib import Path
 from unittest import mock
 
-__all__ = ["ARGUMENTS", "ROWS", "generated_sources", "jacobian_c", "sparsity"]
+__all__ = ["ARGUMENTS", "ROWS", "generated_sources", "jacobian_c", "parameter_sparsity",
+           "sparsity"]
 
 #: the arguments of the generated function, in the order of its ``a[]`` array: the full
 #: state, the inputs, the inertial parameters, then the geometry values at phi
@@ -98,6 +100,29 @@ def _sparsity() -> dict[str, tuple[str, ...]]:
         if nz & geometry:
             nz.add(0)
         out[row] = tuple(ARGUMENTS[j] for j in sorted(nz) if j < 10)
+    return out
+
+
+def _parameter_sparsity() -> dict[str, tuple[str, ...]]:
+    """Which parameters each row of :data:`ROWS` depends on (structurally): the inertial
+    arguments by name, and the profile's parameters (those of
+    :func:`torus_fmu.core.profiles.profile_from_parameters`) where a geometry value enters."""
+    import inspect
+
+    from torus_fmu.core.profiles import profile_from_parameters
+
+    jac, _ = _jacobian()
+    profile = tuple(inspect.signature(profile_from_parameters).parameters)
+    inertial = range(ARGUMENTS.index("tau_steer") + 1, ARGUMENTS.index("RHO"))
+    geometry = {ARGUMENTS.index(n) for n in ("RHO", "C2", "C3")}
+    out = {}
+    for i, row in enumerate(ROWS):
+        rows = [i]
+        if row == "mu_required":  # jacobian.c: from the three force rows
+            rows = [ROWS.index(k) for k in ("F_long", "F_lat", "F_normal")]
+        nz = {j for r in rows for j in range(len(ARGUMENTS)) if jac[r, j] != 0}
+        names = [ARGUMENTS[j] for j in inertial if j in nz]
+        out[row] = tuple(names) + (profile if nz & geometry else ())
     return out
 
 
@@ -174,7 +199,8 @@ def _products() -> dict:
             return json.loads(cached)
         except ValueError:
             pass
-    out = {"header": _jacobian_c(), "sparsity": _sparsity()}
+    out = {"header": _jacobian_c(), "sparsity": _sparsity(),
+           "parameters": _parameter_sparsity()}
     store_object(key, json.dumps(out).encode())
     return out
 
@@ -188,6 +214,12 @@ def jacobian_c() -> str:
 def sparsity() -> dict[str, tuple[str, ...]]:
     """Which states and inputs each row of :data:`ROWS` depends on (structurally)."""
     return {k: tuple(v) for k, v in _products()["sparsity"].items()}
+
+
+def parameter_sparsity() -> dict[str, tuple[str, ...]]:
+    """Which parameters each row of :data:`ROWS` depends on (structurally): the model
+    description's ``InitialUnknowns`` list them beside the start values and inputs."""
+    return {k: tuple(v) for k, v in _products()["parameters"].items()}
 
 
 def generated_sources() -> dict[str, bytes]:

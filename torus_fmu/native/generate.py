@@ -129,6 +129,13 @@ class NativeModel:
     #: states and inputs``, for the ModelStructure (default: every state, and the inputs
     #: with feedthrough); a callable, evaluated when a description is written
     dependencies: Callable[[], dict[str, Sequence[str]]] | None = None
+    #: the parameters each derivative and output depends on (``name -> parameter names``),
+    #: for the InitialUnknowns' dependencies (default: every parameter); a callable
+    parameter_dependencies: Callable[[], dict[str, Sequence[str]]] | None = None
+    #: what each calculated continuous state is initialized from (``state -> names of the
+    #: inputs and parameters``; default: its ``<state>_start`` parameter when there is one,
+    #: else every input and parameter); a callable
+    initial_states: Callable[[], dict[str, Sequence[str]]] | None = None
     #: C files generated at build time, ``() -> {file name: content}``
     generated_sources: Callable[[], dict[str, bytes]] | None = None
 
@@ -430,11 +437,35 @@ def _initial_unknowns(model: NativeModel, nvars: list[NVar]) -> list[NVar]:
             or v.derivative_of or v.name in internal]
 
 
-def _initial_dependencies(model: NativeModel, nvars: list[NVar], v: NVar) -> list[NVar] | None:
-    """What an initial unknown depends on: a calculated state output on its ``<name>_start``
-    parameter only; anything else on every known (None)."""
-    start = {x.name: x for x in nvars}.get(v.name + "_start")
-    return [start] if v.name in model.states and start is not None else None
+def _initial_dependencies(model: NativeModel, nvars: list[NVar], v: NVar) -> list[NVar]:
+    """What an initial unknown depends on, always listed (CasADi, for one, reads no
+    default): the knowns of Initialization Mode (the inputs and the parameters, the start
+    values among them) the continuous-time structure of :func:`_dependencies` leads to --
+    each state replaced by what it is initialized from (a calculated state output by its
+    ``<name>_start`` parameter, see :attr:`NativeModel.initial_states`), each input kept --
+    and the parameters the unknown depends on itself
+    (:attr:`NativeModel.parameter_dependencies`; every parameter by default)."""
+    by_name = {x.name: x for x in nvars}
+    inputs = [x for x in nvars if x.causality == "input"]
+    parameters = [x for x in nvars if x.causality == "parameter"]
+    initial = model.initial_states() if model.initial_states else {}
+
+    def of_state(name: str) -> list[NVar]:
+        if name in initial:
+            return [by_name[n] for n in initial[name]]
+        start = by_name.get(name + "_start")
+        return [start] if start is not None else inputs + parameters
+
+    if v.name in model.states:
+        deps = of_state(v.name)
+    else:
+        declared = model.parameter_dependencies() if model.parameter_dependencies else {}
+        deps = ([by_name[n] for n in declared[v.name]] if v.name in declared
+                else list(parameters))
+        for d in _dependencies(model, nvars, v):
+            deps += of_state(d.name) if d.name in model.states else [d]
+    unique = {d.name: d for d in deps}
+    return sorted(unique.values(), key=lambda x: x.vr)
 
 
 def model_description_fmi2(model: NativeModel, nvars: list[NVar], token: str,
@@ -560,7 +591,7 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
     for v in _initial_unknowns(model, nvars):
         unknown("InitialUnknown", v, _initial_dependencies(model, nvars, v))
     for name, _, _ in model.indicators:
-        unknown("EventIndicator", by_name[name], None)
+        unknown("EventIndicator", by_name[name], _dependencies(model, nvars, by_name[name]))
     return _finish(root)
 
 

@@ -33,8 +33,8 @@ from . import generate as gen
 from .cache import cached_object, store_object
 
 __all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler",
-           "controller_dependencies", "fmi_headers",
-           "mingw_compiler", "native_dir", "next_vr"]
+           "controller_dependencies", "controller_initial_states", "fmi_headers",
+           "mingw_compiler", "native_dir", "next_vr", "torus_dependencies"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -103,6 +103,32 @@ def controller_dependencies() -> dict[str, tuple[str, ...]]:
     }
 
 
+def controller_initial_states() -> dict[str, tuple[str, ...]]:
+    """What the native SteeringController's continuous states are initialized from (its
+    ``InitialUnknowns``), as ``SteeringLaw.reset`` (``reset_law`` in
+    ``SteeringController/model.c``) sets them: the filters' positions at the references
+    clamped to the scheduled region (the roll limit depends on the speed), every rate and
+    both integrators at zero (on nothing)."""
+    return {"phi_f": ("phi_ref", "speed_ref"), "v_f": ("speed_ref",),
+            **{n: () for n in CONTROLLER_STATES if n not in ("phi_f", "v_f")}}
+
+
+def torus_dependencies() -> dict[str, tuple[str, ...]]:
+    """The structural dependencies of the native RollingTorus's derivatives, outputs and
+    event indicators on its states and inputs: the exact derivatives' sparsity
+    (:func:`torus_fmu.native.exact_derivatives.sparsity`), and for the indicators of
+    ``model_indicators`` (``RollingTorus/model.c``) what they are computed from:
+    ``phi_margin = phi_max - |phi|``, ``slip_margin`` from the contact force
+    ``(F_long, F_lat, F_normal)``."""
+    from . import exact_derivatives as derivatives
+
+    deps = derivatives.sparsity()
+    force = {n for k in ("F_long", "F_lat", "F_normal") for n in deps[k]}
+    order = derivatives.ARGUMENTS
+    return {**deps, "phi_margin": ("phi",),
+            "slip_margin": tuple(sorted(force, key=order.index))}
+
+
 def _models() -> dict[str, gen.NativeModel]:
     from torus_fmu.fmu import rolling_torus as rt
     from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
@@ -125,7 +151,8 @@ def _models() -> dict[str, gen.NativeModel]:
                          "episode starts or ends where it reaches zero)")),
             sources=("model.c", "torus.c", "stepper.c", "jacobian.c"),
             headers=("model.h", "torus.h", "stepper.h"),
-            directional_derivatives=True, dependencies=derivatives.sparsity,
+            directional_derivatives=True, dependencies=torus_dependencies,
+            parameter_dependencies=derivatives.parameter_sparsity,
             generated_sources=derivatives.generated_sources,
             constants={"LOW_LOAD": rt.LOW_LOAD, "MONITOR_HYSTERESIS": rt.MONITOR_HYSTERESIS,
                        "MAX_STEPS_PER_DOSTEP": rt.MAX_STEPS_PER_DOSTEP,
@@ -154,6 +181,7 @@ def _models() -> dict[str, gen.NativeModel]:
                 ("z_v", "m", "Integral of the speed error (m)")),
             sources=("model.c", "schedule.c"), headers=("model.h", "schedule.h"),
             directional_derivatives=True, dependencies=controller_dependencies,
+            initial_states=controller_initial_states,
             local_vrs={**{n: 22 + i for i, n in enumerate(CONTROLLER_STATES)},
                        **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)},
                        "time": 38},

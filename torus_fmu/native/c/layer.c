@@ -252,6 +252,48 @@ Status layer_get(Instance *in, int type, const char *function, const unsigned vr
     return S_OK;
 }
 
+/* ---- the continuous states through the setters (Model Exchange) */
+#if N_STATES > 0
+static const unsigned LAYER_STATE_VR[N_STATES] = STATE_VRS;
+#ifdef START_VRS
+static const unsigned LAYER_START_VR[N_STATES] = START_VRS;
+#endif
+#endif
+
+/* the index of variable vr in the continuous-state vector, or -1 */
+static int state_index(unsigned vr) {
+#if N_STATES > 0
+    for (int i = 0; i < N_STATES; i++)
+        if (LAYER_STATE_VR[i] == vr) return i;
+#endif
+    (void)vr;
+    return -1;
+}
+
+/* the state whose start value the parameter vr is (<state>_start), or -1 */
+static int start_of(unsigned vr) {
+#if N_STATES > 0 && defined(START_VRS)
+    for (int i = 0; i < N_STATES; i++)
+        if (LAYER_START_VR[i] == vr) return i;
+#endif
+    (void)vr;
+    return -1;
+}
+
+/* Model Exchange in Event Mode and Continuous-Time Mode: a continuous state takes a value
+ * through the setters as through SetContinuousStates (FMI 3.0.2 allows fmi3Set{Type} on
+ * continuous-time states there; for FMI 2.0, which names only inputs, a documented lenient
+ * extension: optimal-control tools such as CasADi drive Model Exchange FMUs this way) */
+static int state_settable(const Instance *in) {
+    return in->model_exchange && (in->s.phase & (P_EVENT | P_CONT)) != 0;
+}
+
+/* the check every value of a continuous state passes, whichever call sets it
+ * (SetContinuousStates, or the setters on a state): NULL, or why not */
+static const char *state_value_problem(double x) {
+    return isfinite(x) ? NULL : "a continuous state must be finite";
+}
+
 /* NULL when `x` may be given to variable `vr` now, else why not (written to buf); *pending:
  * the refusal blocks initialization / the next step until a valid value is set */
 static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_t len,
@@ -259,20 +301,36 @@ static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_
     const VarInfo *v = &VARS[vr];
     unsigned p = in->s.phase;
     int before_init_end = (p & (P_INSTANTIATED | P_INIT)) != 0;
+    int state = state_index(vr) >= 0, start = start_of(vr);
     *pending = 0;
+    if (state && state_settable(in)) {
+        const char *why = state_value_problem(x);
+        if (!why) return NULL;
+        snprintf(buf, len, "%s = %.17g refused: %s", v->name, x, why);
+        return buf;
+    }
+    /* what works instead where a state stays refused: before initialization ends its start
+     * value; after it, Co-Simulation steps (in Model Exchange it is settable: above) */
+    static const char CS_STATE_HINT[] = " (after initialization a Co-Simulation FMU's state "
+        "changes only by DoStep, or SetFMUState restores a saved one)";
     switch (v->kind) {
     case KIND_PARAMETER:
         if (!before_init_end) {
+            char hint[256] = "";
+            if (start >= 0 && in->model_exchange)
+                snprintf(hint, sizeof hint, " (the state %s itself can be set in Event Mode "
+                         "and Continuous-Time Mode)", VARS[LAYER_STATE_VR[start]].name);
+            else if (start >= 0)
+                snprintf(hint, sizeof hint, "%s", CS_STATE_HINT);
             snprintf(buf, len, "%s is a fixed parameter: it can be set only before "
-                     "initialization ends", v->name);
+                     "initialization ends%s", v->name, hint);
             return buf;
         }
         break;
     case KIND_STATE:
         if (!before_init_end) {
             snprintf(buf, len, "%s is the start value of a state: it can be set only before "
-                     "initialization ends%s", v->name, in->model_exchange
-                     ? " (use SetContinuousStates)" : "");
+                     "initialization ends%s", v->name, state ? CS_STATE_HINT : "");
             return buf;
         }
         break;
@@ -282,9 +340,17 @@ static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_
         /* a state output set before initialization ends is an old-style initial state: it
          * must not run silently from another one (check_message names its parameter) */
         *pending = before_init_end && *v->check_message;
-        snprintf(buf, len, "%s is a calculated %s: it cannot be set%s%s%s", v->name,
+        if (state && !before_init_end) {  /* Co-Simulation (check_message: the start value) */
+            snprintf(buf, len, "%s is a calculated %s: it cannot be set after initialization%s",
+                     v->name, v->kind == KIND_OUTPUT ? "output" : "variable", CS_STATE_HINT);
+            return buf;
+        }
+        snprintf(buf, len, "%s is a calculated %s: it cannot be set%s%s%s%s", v->name,
                  v->kind == KIND_OUTPUT ? "output" : "variable", *v->check_message ? " (" : "",
-                 v->check_message, *v->check_message ? ")" : "");
+                 v->check_message, *v->check_message ? ")" : "",
+                 state && in->model_exchange ? "; in Model Exchange the continuous state "
+                 "itself can be set after initialization, in Event Mode and Continuous-Time "
+                 "Mode" : "");
         return buf;
     }
     if (v->type != T_REAL) return NULL;
@@ -325,6 +391,18 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
             return S_ERROR;
         }
     }
+#if N_STATES > 0
+    /* continuous states (state_settable): set as by SetContinuousStates, the whole vector
+     * through the model */
+    double x[N_STATES];
+    int states = 0;
+    for (size_t i = 0; i < n; i++) {
+        int k = state_index(vr[i]);
+        if (k < 0 || !state_settable(in)) continue;
+        if (!states++) model_get_states(in, x);
+        x[k] = value[i];
+    }
+#endif
     for (size_t i = 0; i < n; i++) {
         in->s.v[vr[i]] = value[i];
         if (in->s.refused[vr[i]]) {
@@ -332,6 +410,9 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
             in->s.n_refused--;
         }
     }
+#if N_STATES > 0
+    if (states) model_set_states(in, x);
+#endif
     if (n) in->s.outputs_dirty = 1;
     return S_OK;
 }
@@ -757,9 +838,10 @@ Status layer_set_states(Instance *in, const double x[], size_t n) {
     if (layer_allowed(in, F_SET_STATES, "SetContinuousStates")) return S_ERROR;
     if (check_n(in, x, n, N_STATES, "SetContinuousStates")) return S_ERROR;
     for (size_t i = 0; i < n; i++) {
-        if (!isfinite(x[i])) {
-            layer_log(in, S_ERROR, LOG_ERROR, "SetContinuousStates: state %zu = %g is not "
-                      "finite; states not set", i, x[i]);
+        const char *why = state_value_problem(x[i]);
+        if (why) {
+            layer_log(in, S_ERROR, LOG_ERROR, "SetContinuousStates: state %zu = %g refused "
+                      "(%s); states not set", i, x[i], why);
             return S_ERROR;
         }
     }
