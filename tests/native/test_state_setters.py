@@ -21,8 +21,10 @@ import zipfile
 
 import numpy as np
 import pytest
+from fmpy import instantiate_fmu
 
 from torus_fmu import paper_wheel
+from torus_fmu.cosim.fmi_driver import extracted
 from torus_fmu.fmu.rolling_torus import START_PARAMETERS, STATE_OUTPUTS
 from torus_fmu.native.exact_derivatives import ROWS
 from torus_fmu.native.make import CONTROLLER_STATES
@@ -249,31 +251,25 @@ def test_controller_initial_states_start_where_listed(native_fmu):
     groups, _ = _structure(path)
     initial = {s: groups["InitialUnknowns"][s] for s in CONTROLLER_STATES}
     _, inputs = POINTS["SteeringController"]
-    fmu = InitFMU.__new__(InitFMU)
-    from fmpy import instantiate_fmu
-
-    from torus_fmu.cosim.fmi_driver import extracted
-
     unzip, md = extracted(path)
-    fmu.version = 2
-    fmu.vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu.f = instantiate_fmu(unzip, md, fmi_type="ModelExchange")
-    fmu.f.setupExperiment(startTime=0.0)
-    fmu.f.enterInitializationMode()
-    vrs = [fmu.vr[s] for s in CONTROLLER_STATES]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = instantiate_fmu(unzip, md, fmi_type="ModelExchange")
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    vrs = [vr[s] for s in CONTROLLER_STATES]
     changed: dict[str, set[str]] = {s: set() for s in CONTROLLER_STATES}
     try:
         # inside the roll limit; beyond it, at a speed where the limit depends on the speed
         for phi_ref, speed_ref in ((0.15, 3.0), (1.5, 0.5)):
             base = {**inputs, "phi_ref": phi_ref, "speed_ref": speed_ref}
             for known in inputs:
-                fmu.set(base)
-                a = fmu.f.getReal(vrs)
-                fmu.set({**base, known: base[known] * 1.01 + 0.01})
-                b = fmu.f.getReal(vrs)
+                f.setReal([vr[n] for n in base], list(base.values()))
+                a = f.getReal(vrs)
+                f.setReal([vr[known]], [base[known] * 1.01 + 0.01])
+                b = f.getReal(vrs)
                 for s, x, y in zip(CONTROLLER_STATES, a, b):
                     if x != y:
                         changed[s].add(known)
     finally:
-        fmu.close()
+        f.freeInstance()
     assert changed == initial
