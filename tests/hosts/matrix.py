@@ -21,13 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import casadi_host as CA
 from . import hosts as H
 from . import wine as W
 
 ROWS = ("pythonfmu FMI 2.0 CS", "native FMI 2.0 CS", "native FMI 2.0 ME",
         "native FMI 3.0 CS", "native FMI 3.0 ME", "flagship SSP")
 COLUMNS = ("fmpy", "fmusim", "FMU Compliance Checker", "libcosim C library", "libcosimpy",
-           "fmpy.ssp", "project master", "C host under wine")
+           "fmpy.ssp", "project master", "C host under wine", "CasADi")
 #: the rows' FMU: (session build kind, interface)
 KINDS = {"pythonfmu FMI 2.0 CS": ("pythonfmu", "cs"), "native FMI 2.0 CS": ("fmi2", "cs"),
          "native FMI 2.0 ME": ("fmi2", "me"), "native FMI 3.0 CS": ("fmi3", "cs"),
@@ -143,7 +144,30 @@ NOT_LIBCOSIM = "libcosim (libcosimpy 0.0.6) loads FMI 1.0/2.0 Co-Simulation only
 CS_ENGINE = "a Co-Simulation engine (the row is Model Exchange)"
 
 
+def casadi_cell(ctx: Context, row: str) -> Cell:
+    """CasADi's DaeBuilder on a Model Exchange row: f(x, u) and its Jacobian from the
+    FMU's directional derivatives against the core (tests/hosts/casadi_host.py)."""
+    if row == "flagship SSP":
+        return na("not an SSP engine (the FMU rows)")
+    kind, iface = KINDS[row]
+    if iface == "cs":
+        return na("CasADi imports Model Exchange FMUs (DaeBuilder)" + (
+            ": this FMU is Co-Simulation only" if kind == "pythonfmu" else
+            ": the same FMU's ME row"))
+    if CA.why_no_casadi():
+        return na(CA.why_no_casadi())
+    c = CA.check_me(ctx.fmus(kind), ctx.work)
+    ok = c.f_error <= 1e-12 and c.jac_core <= 1e-9 and c.jac_fd <= 1e-8 and c.inputs == [
+        "tau_drive", "tau_steer"] and len(c.states) == 8
+    return Cell("pass" if ok else "FAIL",
+                f"f(x, u): {H.magnitude(c.f_error)} vs core; its Jacobian (directional "
+                f"derivatives): {H.magnitude(c.jac_core)} vs the core's (6), "
+                f"{H.magnitude(c.jac_fd)} vs central differences ({c.n} random points)")
+
+
 def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
+    if col == "CasADi":
+        return casadi_cell(ctx, row)
     kind, iface = KINDS[row]
     fmu = ctx.fmus(kind)
     if col == "fmpy":
@@ -228,6 +252,9 @@ def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
 
 def ssp_cell(ctx: Context, col: str) -> Cell:
     from scenarios.stabilized_turn import PHI
+
+    if col == "CasADi":
+        return casadi_cell(ctx, "flagship SSP")
 
     def held(t, phi) -> Cell:
         sel = np.asarray(t) >= 5.0 - 1e-9

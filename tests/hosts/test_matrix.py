@@ -22,7 +22,9 @@ NOT_APPLICABLE = {
                                        "libcosimpy", "fmpy.ssp", "project master")} | {
     ("flagship SSP", c) for c in ("fmpy", "fmusim", "FMU Compliance Checker",
                                   "C host under wine")} | {
-    ("pythonfmu FMI 2.0 CS", "C host under wine")}
+    ("pythonfmu FMI 2.0 CS", "C host under wine")} | {
+    (r, "CasADi") for r in ("pythonfmu FMI 2.0 CS", "native FMI 2.0 CS", "native FMI 3.0 CS",
+                            "flagship SSP")}
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +34,8 @@ def cells(fmus, tmp_path_factory):
         pytest.skip(M.H.why_no_tool(missing[0]))
     if M.W.why_no_wine():
         pytest.skip(f"the matrix needs every host: {M.W.why_no_wine()}")
+    if M.CA.why_no_casadi():
+        pytest.skip(f"the matrix needs every host: {M.CA.why_no_casadi()}")
     from scenarios.stabilized_turn import write_flagship_ssp
 
     work = tmp_path_factory.mktemp("matrix")
