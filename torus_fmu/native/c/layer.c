@@ -270,6 +270,16 @@ static int state_index(unsigned vr) {
     return -1;
 }
 
+/* the name of continuous state i */
+static const char *state_name(int i) {
+#if N_STATES > 0
+    return VARS[LAYER_STATE_VR[i]].name;
+#else
+    (void)i;
+    return "";
+#endif
+}
+
 /* the state whose start value the parameter vr is (<state>_start), or -1 */
 static int start_of(unsigned vr) {
 #if N_STATES > 0 && defined(START_VRS)
@@ -319,7 +329,7 @@ static const char *refusal(Instance *in, unsigned vr, double x, char *buf, size_
             char hint[256] = "";
             if (start >= 0 && in->model_exchange)
                 snprintf(hint, sizeof hint, " (the state %s itself can be set in Event Mode "
-                         "and Continuous-Time Mode)", VARS[LAYER_STATE_VR[start]].name);
+                         "and Continuous-Time Mode)", state_name(start));
             else if (start >= 0)
                 snprintf(hint, sizeof hint, "%s", CS_STATE_HINT);
             snprintf(buf, len, "%s is a fixed parameter: it can be set only before "
