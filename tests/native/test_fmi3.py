@@ -105,3 +105,24 @@ def test_fmi3_sources_and_build_description(native_fmu):
     assert "sources/buildDescription.xml" in names
     assert {"sources/fmi3.c", "sources/layer.c", "sources/model.c", "sources/config.h",
             "sources/fmi3Functions.h", "binaries/x86_64-linux/RollingTorus.so"} <= names
+
+
+def test_fmi3_build_description_is_valid_and_libm_is_external(native_fmu):
+    """fmpy validates the build description against fmi3BuildDescription.xsd; libm is a
+    system library the importer provides (external="true"), not a file in the FMU."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from fmpy.model_description import read_build_description
+
+    fmu = native_fmu("RollingTorus", 3)
+    (config,) = read_build_description(str(fmu), validate=True)
+    assert config.modelIdentifier == "RollingTorus"
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("sources/buildDescription.xml"))
+        names = set(z.namelist())
+    libs = root.findall("BuildConfiguration/Library")
+    assert [(lib.get("name"), lib.get("external")) for lib in libs] == [("m", "true")]
+    assert not any("libm" in n for n in names)
+    assert sorted(config.sourceFileSets[0].sourceFiles) == sorted(
+        n.removeprefix("sources/") for n in names if n.endswith(".c"))

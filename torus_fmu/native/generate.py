@@ -565,11 +565,14 @@ def model_description_fmi3(model: NativeModel, nvars: list[NVar], token: str) ->
 
 
 def build_description(model: NativeModel, sources: Sequence[str]) -> bytes:
-    """FMI 3.0 ``sources/buildDescription.xml``."""
+    """FMI 3.0 ``sources/buildDescription.xml``. libm is a system library, not shipped in
+    the FMU: ``external="true"`` (fmi3BuildDescription.xsd: ``Library/@external``, default
+    false = contained in the FMU)."""
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
     bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model.name)
     fs = ET.SubElement(bc, "SourceFileSet", language="C99")
     for s in sources:
         ET.SubElement(fs, "SourceFile", name=s)
-    ET.SubElement(bc, "Library", name="m")
+    ET.SubElement(bc, "Library", name="m", external="true",
+                  description="the C math library (sin, cos, sqrt, ...): link with -lm")
     return _finish(root)
