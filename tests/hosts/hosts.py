@@ -74,13 +74,16 @@ def fmusim(fmu: Path, kind: str, start: dict[str, float], stop: float, out_dir: 
     return Run(res.returncode, read_csv(out), res.stdout + res.stderr)
 
 
-def fmu_check(fmu: Path, kind: str, stop: float, out_dir: Path, step: float = 1e-3) -> Run:
-    """The FMU Compliance Checker under ``env -i`` (it sets no start values: defaults)."""
+def fmu_check(fmu: Path, kind: str, stop: float, out_dir: Path, step: float = 1e-3,
+              preload: str | None = None) -> Run:
+    """The FMU Compliance Checker under ``env -i`` (it sets no start values: defaults);
+    ``preload``: a library put in LD_PRELOAD (the checker is not linked to libm)."""
     exe = tool("fmuCheck.linux64")
     assert exe is not None, why_no_tool("fmuCheck.linux64")
     out = out_dir / f"check_{fmu.parent.name}_{fmu.stem}_{kind}.csv"
     log = out_dir / f"check_{fmu.parent.name}_{fmu.stem}_{kind}.txt"
-    res = subprocess.run(["env", "-i", str(exe), "-k", kind, "-s", repr(stop), "-h",
+    env = [f"LD_PRELOAD={preload}"] if preload else []
+    res = subprocess.run(["env", "-i", *env, str(exe), "-k", kind, "-s", repr(stop), "-h",
                           repr(step), "-o", str(out), "-e", str(log), str(fmu)],
                          capture_output=True, text=True, timeout=300)
     return Run(res.returncode, read_csv(out), (log.read_text() if log.is_file() else "")

@@ -22,16 +22,30 @@ from pathlib import Path
 import numpy as np
 
 from . import hosts as H
+from . import rebuilt as R
 from . import wine as W
 
 ROWS = ("pythonfmu FMI 2.0 CS", "native FMI 2.0 CS", "native FMI 2.0 ME",
         "native FMI 3.0 CS", "native FMI 3.0 ME", "flagship SSP")
 COLUMNS = ("fmpy", "fmusim", "FMU Compliance Checker", "libcosim C library", "libcosimpy",
            "fmpy.ssp", "project master", "C host under wine")
+# ----- the rows of FMUs other tools make from ours, and fmu-manipulation-toolbox's checker
+#: the native FMUs' Linux binary compiled again from the sources they ship: (kind, tool)
+COMPILED = {"native FMI 2.0 CS, fmpy compile": ("fmi2", "fmpy"),
+            "native FMI 3.0 CS, fmpy compile": ("fmi3", "fmpy"),
+            "native FMI 2.0 CS, gcc from SourceFiles": ("fmi2", "gcc"),
+            "native FMI 3.0 CS, gcc from buildDescription": ("fmi3", "gcc")}
+#: the closed loop RollingTorus + SteeringController as one FMU (fmucontainer): its pair
+CONTAINERS = {"fmucontainer: native FMI 2.0 pair": "fmi2",
+              "fmucontainer: pythonfmu pair": "pythonfmu"}
+ROWS = ROWS[:-1] + tuple(COMPILED) + tuple(CONTAINERS) + ROWS[-1:]
+FMUTOOL = "fmutool -check"
+COLUMNS = COLUMNS + (FMUTOOL,)
 #: the rows' FMU: (session build kind, interface)
 KINDS = {"pythonfmu FMI 2.0 CS": ("pythonfmu", "cs"), "native FMI 2.0 CS": ("fmi2", "cs"),
          "native FMI 2.0 ME": ("fmi2", "me"), "native FMI 3.0 CS": ("fmi3", "cs"),
-         "native FMI 3.0 ME": ("fmi3", "me")}
+         "native FMI 3.0 ME": ("fmi3", "me"),
+         **{row: (kind, "cs") for row, (kind, _) in COMPILED.items()}}
 PAGE = H.ROOT / "docs" / "compatibility.md"
 BEGIN, END = "<!-- matrix: begin -->", "<!-- matrix: end -->"
 SSP_STOP, SSP_STEP = 6.0, 0.005
@@ -77,17 +91,46 @@ class Context:
             self._built[key] = make()
         return self._built[key]
 
-    def single_ssp(self, kind: str) -> Path:
-        """The wheel alone as an SSP (the turn's start values, 10 ms, TURN_STOP)."""
+    def row_fmu(self, row: str) -> Path:
+        """The FMU of an FMU row: the session build's, or compiled again from its sources
+        (:data:`COMPILED`), or the closed loop's container (:data:`CONTAINERS`)."""
+        if row in CONTAINERS:
+            kind = CONTAINERS[row]
+            return self.once(f"container_{kind}", lambda: R.make_container(
+                self.fmus(kind).parent, self.work / f"container_{kind}"))
+        if row in COMPILED:
+            kind, how = COMPILED[row]
+
+            def make():
+                from torus_fmu.native.make import compiler
+
+                if how == "fmpy":
+                    return R.compile_with_fmpy(self.fmus(kind), self.work)
+                return R.compile_with_gcc(self.fmus(kind), self.work, compiler())
+            return self.once(f"compiled_{row}", make)
+        return self.fmus(KINDS[row][0])
+
+    def single_ssp(self, row: str) -> Path:
+        """The row's FMU alone as an SSP: the wheel (the turn's start values, 10 ms,
+        TURN_STOP), or a container with the values it was built with (5 ms, LOOP_STOP)."""
         from torus_fmu.cosim import Unit, write_ssp
 
         def make():
-            return write_ssp(self.work / f"single_{kind}.ssp",
-                             [Unit("torus", self.fmus(kind), {**H.TURN, "tau_drive": 0.0,
-                                                               "tau_steer": 0.0})], [],
+            if row in CONTAINERS:
+                return write_ssp(self.work / f"single_{CONTAINERS[row]}_loop.ssp",
+                                 [Unit("loop", self.row_fmu(row), {})], [], R.LOOP_STEP,
+                                 stop_time=R.LOOP_STOP, system_name="ClosedLoop",
+                                 outputs=[f"loop.torus.{a}" for a in H.ANGLES])
+            return write_ssp(self.work / f"single_{ROWS.index(row)}.ssp",
+                             [Unit("torus", self.row_fmu(row), {**H.TURN, "tau_drive": 0.0,
+                                                                 "tau_steer": 0.0})], [],
                              H.INTERVAL, stop_time=H.TURN_STOP, system_name="Turn",
                              outputs=[f"torus.{a}" for a in H.ANGLES])
-        return self.once(f"ssp_{kind}", make)
+        return self.once(f"ssp_{row}", make)
+
+    def master_loop(self, kind: str):
+        """The container's closed loop through the project's Master (Jacobi, 5 ms)."""
+        return self.once(f"master_loop_{kind}", lambda: R.master_loop(self.fmus(kind).parent))
 
     def ssp_host(self) -> Path | None:
         def make():
@@ -145,7 +188,9 @@ CS_ENGINE = "a Co-Simulation engine (the row is Model Exchange)"
 
 def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
     kind, iface = KINDS[row]
-    fmu = ctx.fmus(kind)
+    fmu = ctx.row_fmu(row)
+    if row in COMPILED and col in ("fmpy", "FMU Compliance Checker", "C host under wine"):
+        return compiled_cell(ctx, row, col)
     if col == "fmpy":
         run = H.fmpy_run(fmu, iface, H.TURN, H.TURN_STOP)
         return error_cell(run, 1e-6)
@@ -182,26 +227,26 @@ def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
         if ctx.ssp_host() is None:
             return na("no C compiler")
         n = round(H.TURN_STOP / H.INTERVAL)
-        run = ctx.run_ssp_host(ctx.single_ssp(kind), n, [("torus", a) for a in H.ANGLES])
+        run = ctx.run_ssp_host(ctx.single_ssp(row), n, [("torus", a) for a in H.ANGLES])
         return error_cell(run, 1e-6, what="turn (SSP of the wheel, env -i)")
     if col == "libcosimpy":
         from torus_fmu.cosim import run_ssp_libcosim
 
-        res = run_ssp_libcosim(ctx.single_ssp(kind), record=[f"torus.{a}" for a in H.ANGLES])
+        res = run_ssp_libcosim(ctx.single_ssp(row), record=[f"torus.{a}" for a in H.ANGLES])
         return error_cell(_result(res), 1e-6, what="turn (SSP of the wheel)")
     if kind == "fmi3" and col == "fmpy.ssp":
         return na("fmpy.ssp instantiates FMI 1.0/2.0 only")
     if col == "fmpy.ssp":
         from torus_fmu.cosim import run_ssp_fmpy
 
-        res = run_ssp_fmpy(ctx.single_ssp(kind))
+        res = run_ssp_fmpy(ctx.single_ssp(row))
         return error_cell(_result(res), 1e-6, what="turn (SSP of the wheel)")
     if col == "project master":
         if kind == "fmi3":
             return na("the master runs FMI 2.0")
         from torus_fmu.cosim import run_ssp_master
 
-        res = run_ssp_master(ctx.single_ssp(kind), record=[f"torus.{a}" for a in H.ANGLES])
+        res = run_ssp_master(ctx.single_ssp(row), record=[f"torus.{a}" for a in H.ANGLES])
         return error_cell(_result(res), 1e-6, what="turn (SSP of the wheel)")
     if col == "C host under wine":
         if W.why_no_wine():
@@ -274,12 +319,126 @@ def ssp_cell(ctx: Context, col: str) -> Cell:
     raise KeyError(col)
 
 
+def compiled_cell(ctx: Context, row: str, col: str) -> Cell:
+    """A compiled row's own cells: fmpy's turn also against the shipped binary's (the
+    same to the last bit?), the Compliance Checker (not linked to libm: does the binary
+    load?), no Windows binary of its own."""
+    kind, how = COMPILED[row]
+    fmu = ctx.row_fmu(row)
+    if col == "fmpy":
+        run = H.fmpy_run(fmu, "cs", H.TURN, H.TURN_STOP)
+        cell = error_cell(run, 1e-6)
+        shipped = ctx.once(f"fmpy_turn_{kind}", lambda: H.fmpy_run(
+            ctx.fmus(kind), "cs", H.TURN, H.TURN_STOP))
+        diff = max(float(np.max(np.abs(run.data[a] - shipped.data[a]))) for a in H.ANGLES)
+        if diff > 1e-12:
+            cell.result = "FAIL"
+        libs = R.needed_libraries(fmu, ctx.work)
+        cell.figure += (f"; vs the shipped binary: {H.magnitude(diff)}"
+                        + (" rad" if diff else "") + "; the binary needs " + ", ".join(libs)
+                        + ("" if any(lib.startswith("libm.") for lib in libs) else
+                           " (not libm)"))
+        return cell
+    if col == "FMU Compliance Checker":
+        if kind == "fmi3":
+            return na(FMI3_NOT_IN_CHECKER)
+        run = H.fmu_check(fmu, "cs", 1.0, ctx.work)
+        note = ""
+        if run.returncode != 0 and "undefined symbol" in run.log:
+            symbol = run.log.split("undefined symbol:", 1)[1].split()[0]
+            note = (f" (it cannot load the binary: undefined symbol: {symbol}; with "
+                    "LD_PRELOAD=libm.so.6)")
+            run = H.fmu_check(fmu, "cs", 1.0, ctx.work, preload="libm.so.6")
+        clean = "0 Warning(s)" in run.log and "0 Error(s)" in run.log
+        cell = error_cell(run, 1e-6, start={}, stop=1.0,
+                          what="defaults, 0 warnings, 0 errors" if clean else "defaults")
+        if not clean:
+            cell.result = "FAIL"
+        cell.figure += note
+        return cell
+    if col == "C host under wine":
+        return na("the Windows binary is the shipped one (compiled here: the Linux binary)")
+    raise KeyError(col)
+
+
+def container_cell(ctx: Context, row: str, col: str) -> Cell:
+    """The closed loop as one FMU in each host, against the same loop in the project's
+    Master (Jacobi, 5 ms: the container's own schedule), torus.phi, theta, psi."""
+    from torus_fmu.cosim import run_ssp_fmpy, run_ssp_libcosim, run_ssp_master
+
+    kind = CONTAINERS[row]
+    fmu = ctx.row_fmu(row)
+    ref = ctx.master_loop(kind)
+    R.repoint_fmpy_logger()   # the container logs at instantiation (see rebuilt.py)
+    stop, what = R.LOOP_STOP, "closed loop"
+    names = [f"loop.torus.{a}" for a in H.ANGLES]
+
+    def verdict(run_ok: bool, time, columns, limit: float = 1e-9, stop=stop,
+                what=what) -> Cell:
+        err = R.loop_error(time, columns, ref, stop)
+        ok = run_ok and err <= limit
+        return Cell("pass" if ok else "FAIL", f"{what}: {H.magnitude(err)} rad vs master")
+
+    def unprefixed(res) -> dict:
+        return {n.removeprefix("loop."): res[n] for n in names}
+
+    if col == "fmpy":
+        import fmpy
+
+        res = fmpy.simulate_fmu(str(fmu), stop_time=stop, output_interval=R.LOOP_STEP)
+        return verdict(True, res["time"], {n: res[n] for n in res.dtype.names})
+    if col == "fmusim":
+        run = H.fmusim(fmu, "cs", {}, stop, ctx.work)
+        return verdict(run.returncode == 0, run.data.get("time", []), run.data)
+    if col == "FMU Compliance Checker":
+        run = H.fmu_check(fmu, "cs", 1.0, ctx.work, step=R.LOOP_STEP)
+        clean = "0 Warning(s)" in run.log and "0 Error(s)" in run.log
+        return verdict(run.returncode == 0 and clean, run.data.get("time", []), run.data,
+                       stop=1.0, what="1 s, 0 warnings, 0 errors" if clean else "1 s")
+    if col == "libcosim C library":
+        if ctx.ssp_host() is None:
+            return na("no C compiler")
+        run = ctx.run_ssp_host(ctx.single_ssp(row), round(stop / R.LOOP_STEP),
+                               [("loop", n.removeprefix("loop.")) for n in names])
+        return verdict(run.returncode == 0, run.data["time"], run.data,
+                       what="closed loop (SSP of the container, env -i)")
+    if col == "libcosimpy":
+        res = run_ssp_libcosim(ctx.single_ssp(row), record=names)
+        return verdict(True, res.time, unprefixed(res), what="closed loop (SSP of the container)")
+    if col == "fmpy.ssp":
+        res = run_ssp_fmpy(ctx.single_ssp(row))
+        return verdict(True, res.time, unprefixed(res), what="closed loop (SSP of the container)")
+    if col == "project master":
+        res = run_ssp_master(ctx.single_ssp(row), record=names)
+        return verdict(res.status == "ok", res.time, unprefixed(res),
+                       what="closed loop (SSP of the container)")
+    if col == "C host under wine":
+        return na("the tests' C host drives the RollingTorus's variables by name; the "
+                  "container's are torus.phi, ...")
+    raise KeyError(col)
+
+
+def fmutool_cell(ctx: Context, row: str) -> Cell:
+    """fmu-manipulation-toolbox's ``fmutool -check`` (schema and semantic checks) on the
+    row's FMU (an ME row: the same FMU as its CS row)."""
+    if row == "flagship SSP":
+        return na("it checks FMUs, not SSP files (the FMU rows)")
+    fmu = ctx.row_fmu(row)    # the CS and ME rows are one file: checked once
+    ok, verdict = ctx.once(f"fmutool_{fmu}", lambda: R.fmutool_check(fmu))
+    return Cell("pass" if ok else "FAIL", verdict)
+
+
 def compute(ctx: Context) -> dict[tuple[str, str], Cell]:
     cells = {}
     for row in ROWS:
         for col in COLUMNS:
-            cells[row, col] = ssp_cell(ctx, col) if row == "flagship SSP" \
-                else fmu_cell(ctx, row, col)
+            if col == FMUTOOL:
+                cells[row, col] = fmutool_cell(ctx, row)
+            elif row in CONTAINERS:
+                cells[row, col] = container_cell(ctx, row, col)
+            else:
+                cells[row, col] = ssp_cell(ctx, col) if row == "flagship SSP" \
+                    else fmu_cell(ctx, row, col)
     return cells
 
 

@@ -22,7 +22,13 @@ NOT_APPLICABLE = {
                                        "libcosimpy", "fmpy.ssp", "project master")} | {
     ("flagship SSP", c) for c in ("fmpy", "fmusim", "FMU Compliance Checker",
                                   "C host under wine")} | {
-    ("pythonfmu FMI 2.0 CS", "C host under wine")}
+    ("pythonfmu FMI 2.0 CS", "C host under wine")} | {
+    # rows of FMUs other tools make from ours (compiled from sources, containers)
+    *((row, "C host under wine") for row in (*M.COMPILED, *M.CONTAINERS)),
+    *((row, c) for row, (kind, _) in M.COMPILED.items() if kind == "fmi3"
+      for c in ("FMU Compliance Checker", "libcosim C library", "libcosimpy", "fmpy.ssp",
+                "project master")),
+    ("flagship SSP", M.FMUTOOL)}
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +38,9 @@ def cells(fmus, tmp_path_factory):
         pytest.skip(M.H.why_no_tool(missing[0]))
     if M.W.why_no_wine():
         pytest.skip(f"the matrix needs every host: {M.W.why_no_wine()}")
+    for why in (M.R.why_no_toolbox(), M.R.why_no_cmake()):
+        if why:
+            pytest.skip(f"the matrix needs every host: {why}")
     from scenarios.stabilized_turn import write_flagship_ssp
 
     work = tmp_path_factory.mktemp("matrix")
