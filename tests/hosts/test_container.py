@@ -1,0 +1,44 @@
+"""fmu-manipulation-toolbox's ``fmucontainer`` reading the flagship SSP: what it takes
+from the file and what it leaves out (docs/compatibility.md says so; the matrix builds its
+container rows from a JSON description instead, tests/hosts/rebuilt.py). When a release
+of the toolbox reads the parameter bindings, this test fails: update the page then."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from . import rebuilt as R
+
+
+@pytest.fixture(scope="module")
+def dumped(fmus, tmp_path_factory):
+    if R.why_no_toolbox():
+        pytest.skip(R.why_no_toolbox())
+    from scenarios.stabilized_turn import write_flagship_ssp
+
+    work = tmp_path_factory.mktemp("ssp_container")
+    ssp = write_flagship_ssp(work / "stabilized_turn.ssp", fmus("fmi2").parent, stop_time=2.0)
+    res = subprocess.run([str(R.script("fmucontainer")), "-container", ssp.name,
+                          "-fmu-directory", str(work), "-dump-json"], capture_output=True,
+                         text=True, timeout=600, cwd=work)
+    assert res.returncode == 0 and (work / "stabilized_turn.fmu").is_file(), res.stderr[-3000:]
+    return json.loads((work / "stabilized_turn-dump.json").read_text()), fmus("fmi2").parent
+
+
+def test_fmucontainer_takes_the_ssps_connections_but_not_its_parameter_bindings(dumped):
+    description, fmu_dir = dumped
+    units, connections = R.loop_units(fmu_dir)
+    # the SSP's connections, all of them: the closed loop's links
+    links = {(a.rsplit("/", 1)[-1], va, b.rsplit("/", 1)[-1], vb)
+             for a, va, b, vb in description["link"]}
+    files = {u.name: f"{u.fmu.name}" for u in units}
+    assert links == {(files[a.split(".")[0]], a.split(".", 1)[1],
+                      files[b.split(".")[0]], b.split(".", 1)[1]) for a, b in connections}
+    # the SSP binds the initial state and the references (5 values in its .ssv files) and
+    # gives a 5 ms step; the container has no start value and no step from the file
+    assert sum(len(u.start_values) for u in units) == 5
+    assert "start" not in description
+    assert "step_size" not in description
