@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from torus_fmu.analysis import plotting
 from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, systems, write_ssp
 from torus_fmu.cosim.systems import FLAGSHIP_KICK_DEG, FLAGSHIP_TURN, green_turn
 
@@ -39,6 +40,8 @@ from . import _common as C
 NAME = "stabilized_turn"
 PHI, THETA_DOT = FLAGSHIP_TURN
 BAND = math.radians(0.2)
+#: the torque panel's axis shows the torques after this time (s); the inset, before it
+T_TRANSIENT = 1.0
 
 
 def operating_point() -> dict[str, float]:
@@ -181,7 +184,16 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
                        fontsize=9)
     ax[1, 0].set_ylabel("torque (N m)")
     ax[1, 0].set_xlim(0.0, t_shown)
-    ax[1, 0].set_title(f"controller torques, first {t_shown:g} s", fontsize=9)
+    # the kick's transient (peaks of several N m in the first few tenths of a second)
+    # would flatten everything after it: the axis shows the range after T_TRANSIENT, the
+    # inset the transient itself
+    inset = plotting.clip_transient(ax[1, 0], T_TRANSIENT, bounds=(0.45, 0.06, 0.52, 0.34))
+    peak = max(summary[f"closed_loop_{k}"][f"peak_tau_{n}_Nm"] for k in ("plus", "minus")
+               for n in ("steer", "drive"))
+    ax[1, 0].set_title(f"controller torques, first {t_shown:g} s"
+                       + (f": axis cut to the range after {T_TRANSIENT:g} s; inset: the "
+                          f"first {T_TRANSIENT:g} s (peak {peak:.1f} N m)"
+                          if inset is not None else ""), fontsize=9)
     for a in (ax[0, 0], ax[0, 1], ax[1, 0]):
         a.set_xlabel("time (s)")
         a.grid(True)

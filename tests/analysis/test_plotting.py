@@ -37,3 +37,25 @@ def test_round_off_on_a_constant_is_not_magnified(tmp_path, rng):
     assert not plotting.flat_band(ax2, varying)
     plotting.save(fig, tmp_path / "b.png")
     plotting.save(fig2, tmp_path / "c.png")
+
+
+def test_a_spike_at_the_start_is_moved_to_an_inset(tmp_path):
+    fig, ax = plotting.figure()
+    t = np.linspace(0.0, 10.0, 2001)
+    spike = 15.0 * np.exp(-t / 0.05) + 0.004 * np.exp(-t / 3.0)   # N m: kick, then mN m
+    ax.plot(t, spike)
+    ax.plot(t, -0.5 * spike, ":")
+    inset = plotting.clip_transient(ax, 1.0)
+    lo, hi = ax.get_ylim()
+    later = spike[t >= 1.0]
+    assert lo < -0.5 * later.max() and hi > later.max()      # what follows is all shown
+    assert hi - lo < 0.01                                      # the spike is not
+    assert inset is not None and inset.get_ylim()[1] >= 15.0 and inset.get_xlim() == (0.0, 1.0)
+    assert len(inset.get_lines()) == 2
+    plotting.save(fig, tmp_path / "d.png")
+    # a panel without a dominating transient is left alone
+    fig2, ax2 = plotting.figure()
+    ax2.plot(t, np.sin(t))
+    before = ax2.get_ylim()
+    assert plotting.clip_transient(ax2, 1.0) is None and ax2.get_ylim() == before
+    plotting.save(fig2, tmp_path / "e.png")
