@@ -128,6 +128,12 @@ class Context:
                              outputs=[f"torus.{a}" for a in H.ANGLES])
         return self.once(f"ssp_{row}", make)
 
+    def fmutool(self, row: str):
+        """The row's ``fmutool -check``, started once per file (the CS and ME rows are one
+        FMU) and left running beside the row's other cells."""
+        fmu = self.row_fmu(row)
+        return self.once(f"fmutool_{fmu}", lambda: R.fmutool_start(fmu))
+
     def master_loop(self, kind: str):
         """The container's closed loop through the project's Master (Jacobi, 5 ms)."""
         return self.once(f"master_loop_{kind}", lambda: R.master_loop(self.fmus(kind).parent))
@@ -423,14 +429,16 @@ def fmutool_cell(ctx: Context, row: str) -> Cell:
     row's FMU (an ME row: the same FMU as its CS row)."""
     if row == "flagship SSP":
         return na("it checks FMUs, not SSP files (the FMU rows)")
-    fmu = ctx.row_fmu(row)    # the CS and ME rows are one file: checked once
-    ok, verdict = ctx.once(f"fmutool_{fmu}", lambda: R.fmutool_check(fmu))
+    ok, verdict = ctx.once(f"fmutool_verdict_{ctx.row_fmu(row)}",
+                           lambda: R.fmutool_verdict(ctx.fmutool(row)))
     return Cell("pass" if ok else "FAIL", verdict)
 
 
 def compute(ctx: Context) -> dict[tuple[str, str], Cell]:
     cells = {}
     for row in ROWS:
+        if row != "flagship SSP":
+            ctx.fmutool(row)   # runs while the row's other cells do
         for col in COLUMNS:
             if col == FMUTOOL:
                 cells[row, col] = fmutool_cell(ctx, row)

@@ -49,20 +49,32 @@ def why_no_cmake() -> str | None:
 
 
 # ----------------------------------------------------------------------------- fmutool
+def fmutool_start(fmu: Path) -> subprocess.Popen:
+    """Start ``fmutool -input FMU -check`` under an empty environment (it takes seconds:
+    the matrix runs it beside the row's other cells); :func:`fmutool_verdict` reads it."""
+    return subprocess.Popen(["env", "-i", str(script("fmutool")), "-input", str(fmu),
+                             "-check"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
 def fmutool_check(fmu: Path) -> tuple[bool, str]:
     """``fmutool -input FMU -check`` under an empty environment: (clean, its verdict)."""
-    res = subprocess.run(["env", "-i", str(script("fmutool")), "-input", str(fmu), "-check"],
-                         capture_output=True, text=True, timeout=300)
-    out = res.stdout + res.stderr
+    return fmutool_verdict(fmutool_start(fmu))
+
+
+def fmutool_verdict(proc: subprocess.Popen) -> tuple[bool, str]:
+    """(clean, its verdict) of a started check: clean when it exits 0, says the FMU is
+    compliant and finds no semantic error, and logs no warning or error."""
+    out, _ = proc.communicate(timeout=300)
     compliant = [ln.split("|", 1)[-1].strip() for ln in out.splitlines()
                  if "seems to be compliant" in ln]
     semantic = "No semantic error" in out
     bad = [ln.split("|", 1)[-1].strip() for ln in out.splitlines()
            if ln.startswith(("ERROR", "WARNING", "CRITICAL"))]
-    ok = res.returncode == 0 and bool(compliant) and semantic and not bad
+    ok = proc.returncode == 0 and bool(compliant) and semantic and not bad
     verdict = (compliant[0].removeprefix("This FMU seems to be ").rstrip(".")
                + ", no semantic error") if ok else \
-        "; ".join(bad or [f"exit {res.returncode}: {out.strip()[-200:]}"])
+        "; ".join(bad or [f"exit {proc.returncode}: {out.strip()[-200:]}"])
     return ok, verdict
 
 
@@ -92,7 +104,7 @@ def build_inputs(fmu_dir: Path) -> tuple[list[str], list[str]]:
     return [f.get("name") for f in cs.iter("File")], []
 
 
-def _repack(fmu_dir: Path, out: Path) -> Path:
+def repack(fmu_dir: Path, out: Path) -> Path:
     out.unlink(missing_ok=True)
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
         for p in sorted(fmu_dir.rglob("*")):
@@ -127,7 +139,7 @@ def compile_with_gcc(fmu: Path, work: Path, cc: str) -> Path:
            *[f"-l{lib}" for lib in libs]]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, f"{' '.join(cmd)}\n{res.stderr[-2000:]}"
-    return _repack(src, work / f"gcc_{fmu.parent.name}_{fmu.name}")
+    return repack(src, work / f"gcc_{fmu.parent.name}_{fmu.name}")
 
 
 def needed_libraries(fmu: Path, work: Path) -> list[str]:

@@ -1,16 +1,34 @@
-"""fmu-manipulation-toolbox's ``fmucontainer`` reading the flagship SSP: what it takes
-from the file and what it leaves out (docs/compatibility.md says so; the matrix builds its
-container rows from a JSON description instead, tests/hosts/rebuilt.py). When a release
-of the toolbox reads the parameter bindings, this test fails: update the page then."""
+"""fmu-manipulation-toolbox as the matrix reads it (tests/hosts/rebuilt.py): its checker's
+verdict fails on a broken model description; ``fmucontainer`` reading the flagship SSP
+takes the connections and leaves out the parameter bindings (docs/compatibility.md says
+so; the matrix builds its container rows from a JSON description instead). When a release
+of the toolbox reads the bindings, that test fails: update the page then."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 
 import pytest
 
 from . import rebuilt as R
+
+
+def test_the_fmutool_verdict_fails_on_a_broken_description(fmus, tmp_path):
+    if R.why_no_toolbox():
+        pytest.skip(R.why_no_toolbox())
+    good = fmus("fmi2")
+    assert R.fmutool_check(good) == (True, "compliant with FMI-2.0, no semantic error")
+    x = tmp_path / "x"
+    shutil.unpack_archive(str(good), x, "zip")
+    md = x / "modelDescription.xml"
+    text = md.read_text()
+    i = text.index('name="phi"')
+    md.write_text(text[:i] + text[i:].replace('causality="output"', 'causality="outptu"', 1))
+    ok, verdict = R.fmutool_check(R.repack(x, tmp_path / "broken.fmu"))
+    assert not ok
+    assert "Variable 'phi': unknown causality 'outptu'" in verdict
 
 
 @pytest.fixture(scope="module")
