@@ -33,6 +33,7 @@ COLUMNS = ("fmpy", "fmusim", "FMU Compliance Checker", "libcosim C library", "li
 #: the native FMUs' Linux binary compiled again from the sources they ship: (kind, tool)
 COMPILED = {"native FMI 2.0 CS, fmpy compile": ("fmi2", "fmpy"),
             "native FMI 3.0 CS, fmpy compile": ("fmi3", "fmpy"),
+            "native FMI 3.0 CS, fmi-bd2cmake + cmake": ("fmi3", "bd2cmake"),
             "native FMI 2.0 CS, gcc from SourceFiles": ("fmi2", "gcc"),
             "native FMI 3.0 CS, gcc from buildDescription": ("fmi3", "gcc")}
 #: the closed loop RollingTorus + SteeringController as one FMU (fmucontainer): its pair
@@ -106,6 +107,8 @@ class Context:
 
                 if how == "fmpy":
                     return R.compile_with_fmpy(self.fmus(kind), self.work)
+                if how == "bd2cmake":
+                    return R.compile_with_bd2cmake(self.fmus(kind), self.work)
                 return R.compile_with_gcc(self.fmus(kind), self.work, compiler())
             return self.once(f"compiled_{row}", make)
         return self.fmus(KINDS[row][0])

@@ -1,6 +1,7 @@
 """FMUs that other tools make from the project's FMUs, as their users make them: the native
-FMUs compiled again from the sources they ship (``fmpy compile``; plain gcc from the
-model description's ``SourceFiles`` or the FMI 3.0 ``sources/buildDescription.xml``), and
+FMUs compiled again from the sources they ship (``fmpy compile``; ``fmi-bd2cmake`` and
+cmake from the FMI 3.0 ``sources/buildDescription.xml``; plain gcc from the model
+description's ``SourceFiles`` or the build description), and
 the closed loop RollingTorus + SteeringController as one FMU (fmu-manipulation-toolbox's
 ``fmucontainer``); and that toolbox's checker (``fmutool -check``). The compatibility
 matrix (:mod:`tests.hosts.matrix`) runs them in its hosts.
@@ -41,6 +42,12 @@ def why_no_toolbox() -> str | None:
         return ("fmu-manipulation-toolbox is not installed: pip install "
                 "'fmu-manipulation-toolbox>=2.0' (the test extra has it)")
     return None
+
+
+def why_no_bd2cmake() -> str | None:
+    return None if script("fmi-bd2cmake") else (
+        "fmi-bd2cmake is not installed: pip install 'fmi-bd2cmake>=0.1' (the test extra "
+        "has it)")
 
 
 def why_no_cmake() -> str | None:
@@ -123,6 +130,26 @@ def compile_with_fmpy(fmu: Path, work: Path) -> Path:
                          text=True, env=env, timeout=600)
     assert res.returncode == 0, f"fmpy compile {out}:\n{res.stdout[-2000:]}{res.stderr[-2000:]}"
     return out
+
+
+def compile_with_bd2cmake(fmu: Path, work: Path) -> Path:
+    """A copy of the FMI 3.0 ``fmu`` whose Linux binary cmake built from the CMakeLists.txt
+    that ``fmi-bd2cmake`` (0.1) writes from ``sources/buildDescription.xml``: its
+    suggested workflow (configure with the FMU's own headers, build, install into
+    ``binaries/``)."""
+    src = work / f"bd2cmake_{fmu.stem}"
+    build = work / f"bd2cmake_{fmu.stem}_build"
+    for d in (src, build):
+        shutil.rmtree(d, ignore_errors=True)
+    shutil.unpack_archive(str(fmu), src, "zip")
+    env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}"}
+    for cmd in ([str(script("fmi-bd2cmake"))],
+                ["cmake", "-S", ".", "-B", str(build), f"-DFMI_HEADERS_DIR={src / 'sources'}"],
+                ["cmake", "--build", str(build)], ["cmake", "--install", str(build)]):
+        res = subprocess.run(cmd, cwd=src, env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert res.returncode == 0, f"{' '.join(cmd)}:\n{res.stdout[-2000:]}{res.stderr[-2000:]}"
+    return repack(src, work / f"bd2cmake_{fmu.name}")
 
 
 def compile_with_gcc(fmu: Path, work: Path, cc: str) -> Path:

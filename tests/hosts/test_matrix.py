@@ -38,7 +38,7 @@ def cells(fmus, tmp_path_factory):
         pytest.skip(M.H.why_no_tool(missing[0]))
     if M.W.why_no_wine():
         pytest.skip(f"the matrix needs every host: {M.W.why_no_wine()}")
-    for why in (M.R.why_no_toolbox(), M.R.why_no_cmake()):
+    for why in (M.R.why_no_toolbox(), M.R.why_no_cmake(), M.R.why_no_bd2cmake()):
         if why:
             pytest.skip(f"the matrix needs every host: {why}")
     from scenarios.stabilized_turn import write_flagship_ssp
