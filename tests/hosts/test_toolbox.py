@@ -43,11 +43,12 @@ def dumped(fmus, tmp_path_factory):
                           "-fmu-directory", str(work), "-dump-json"], capture_output=True,
                          text=True, timeout=600, cwd=work)
     assert res.returncode == 0 and (work / "stabilized_turn.fmu").is_file(), res.stderr[-3000:]
-    return json.loads((work / "stabilized_turn-dump.json").read_text()), fmus("fmi2").parent
+    return (json.loads((work / "stabilized_turn-dump.json").read_text()),
+            fmus("fmi2").parent, res.stdout + res.stderr)
 
 
 def test_fmucontainer_takes_the_ssps_connections_but_not_its_parameter_bindings(dumped):
-    description, fmu_dir = dumped
+    description, fmu_dir, log = dumped
     units, connections = R.loop_units(fmu_dir)
     # the SSP's connections, all of them: the closed loop's links
     links = {(a.rsplit("/", 1)[-1], va, b.rsplit("/", 1)[-1], vb)
@@ -60,3 +61,5 @@ def test_fmucontainer_takes_the_ssps_connections_but_not_its_parameter_bindings(
     assert sum(len(u.start_values) for u in units) == 5
     assert "start" not in description
     assert "step_size" not in description
+    # the step it takes instead: the largest default experiment step of the FMUs (10 ms)
+    assert "step_size=0.01" in log
