@@ -131,10 +131,10 @@ class Context:
                              outputs=[f"torus.{a}" for a in H.ANGLES])
         return self.once(f"ssp_{row}", make)
 
-    def fmutool(self, row: str):
-        """The row's ``fmutool -check``, started once per file (the CS and ME rows are one
-        FMU) and left running beside the row's other cells."""
-        fmu = self.row_fmu(row)
+    def fmutool(self, row: str, fmu: Path | None = None):
+        """``fmutool -check`` of the row's FMU (or ``fmu``), started once per file (the CS
+        and ME rows are one FMU) and left running beside the row's other cells."""
+        fmu = fmu or self.row_fmu(row)
         return self.once(f"fmutool_{fmu}", lambda: R.fmutool_start(fmu))
 
     def master_loop(self, kind: str):
@@ -429,12 +429,21 @@ def container_cell(ctx: Context, row: str, col: str) -> Cell:
 
 def fmutool_cell(ctx: Context, row: str) -> Cell:
     """fmu-manipulation-toolbox's ``fmutool -check`` (schema and semantic checks) on the
-    row's FMU (an ME row: the same FMU as its CS row)."""
+    row's FMU (an ME row: the same FMU as its CS row); the session build's rows also check
+    their kind's SteeringController, so every FMU the project ships is checked."""
     if row == "flagship SSP":
         return na("it checks FMUs, not SSP files (the FMU rows)")
     ok, verdict = ctx.once(f"fmutool_verdict_{ctx.row_fmu(row)}",
                            lambda: R.fmutool_verdict(ctx.fmutool(row)))
-    return Cell("pass" if ok else "FAIL", verdict)
+    if row in COMPILED or row in CONTAINERS:
+        return Cell("pass" if ok else "FAIL", verdict)
+    controller = ctx.fmus(KINDS[row][0], "SteeringController")
+    c_ok, c_verdict = ctx.once(f"fmutool_verdict_{controller}",
+                               lambda: R.fmutool_verdict(ctx.fmutool(row, controller)))
+    both = ok and c_ok and verdict == c_verdict
+    return Cell("pass" if both else "FAIL",
+                f"RollingTorus and SteeringController: {verdict}" if both else
+                f"RollingTorus: {verdict}; SteeringController: {c_verdict}")
 
 
 def compute(ctx: Context) -> dict[tuple[str, str], Cell]:
@@ -442,6 +451,8 @@ def compute(ctx: Context) -> dict[tuple[str, str], Cell]:
     for row in ROWS:
         if row != "flagship SSP":
             ctx.fmutool(row)   # runs while the row's other cells do
+        if row in KINDS and row not in COMPILED:
+            ctx.fmutool(row, ctx.fmus(KINDS[row][0], "SteeringController"))
         for col in COLUMNS:
             if col == FMUTOOL:
                 cells[row, col] = fmutool_cell(ctx, row)
