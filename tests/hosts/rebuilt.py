@@ -171,12 +171,14 @@ def compile_with_gcc(fmu: Path, work: Path, cc: str) -> Path:
 
 def needed_libraries(fmu: Path, work: Path) -> list[str]:
     """The shared libraries the FMU's Linux binary names (readelf -d: NEEDED)."""
-    x = work / f"needed_{fmu.stem}_{abs(hash(str(fmu)))}"
+    x = work / f"needed_{fmu.parent.name}_{fmu.stem}"
+    shutil.rmtree(x, ignore_errors=True)
     shutil.unpack_archive(str(fmu), x, "zip")
     version, ident = _model(x)
     res = subprocess.run(["readelf", "-d", str(x / "binaries" / _platform(version)
                                               / f"{ident}.so")], capture_output=True,
                          text=True)
+    assert res.returncode == 0, f"readelf (binutils, beside gcc): {res.stderr[-500:]}"
     return [ln.split("[", 1)[1].rstrip("]") for ln in res.stdout.splitlines()
             if "(NEEDED)" in ln]
 
