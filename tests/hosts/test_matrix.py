@@ -24,7 +24,13 @@ NOT_APPLICABLE = {
                                   "C host under wine")} | {
     ("pythonfmu FMI 2.0 CS", "C host under wine")} | {
     (r, "CasADi") for r in ("pythonfmu FMI 2.0 CS", "native FMI 2.0 CS", "native FMI 3.0 CS",
-                            "flagship SSP")}
+                            "flagship SSP", *M.COMPILED, *M.CONTAINERS)} | {
+    # rows of FMUs other tools make from ours (compiled from sources, containers)
+    *((row, "C host under wine") for row in (*M.COMPILED, *M.CONTAINERS)),
+    *((row, c) for row, (kind, _) in M.COMPILED.items() if kind == "fmi3"
+      for c in ("FMU Compliance Checker", "libcosim C library", "libcosimpy", "fmpy.ssp",
+                "project master")),
+    ("flagship SSP", M.FMUTOOL)}
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +40,10 @@ def cells(fmus, tmp_path_factory):
         pytest.skip(M.H.why_no_tool(missing[0]))
     if M.W.why_no_wine():
         pytest.skip(f"the matrix needs every host: {M.W.why_no_wine()}")
-    if M.CA.why_no_casadi():
-        pytest.skip(f"the matrix needs every host: {M.CA.why_no_casadi()}")
+    for why in (M.CA.why_no_casadi(), M.R.why_no_toolbox(), M.R.why_no_cmake(),
+                M.R.why_no_bd2cmake()):
+        if why:
+            pytest.skip(f"the matrix needs every host: {why}")
     from scenarios.stabilized_turn import write_flagship_ssp
 
     work = tmp_path_factory.mktemp("matrix")
