@@ -349,6 +349,12 @@ class FmuSlaveBase(CompatSlave):
             self.log_error(f"fmi2DoStep at t = {current_time!r}: the end time t + h = "
                            f"{t_end!r} is not finite; step refused, state kept")
             return False
+        if not t_end > t_last:  # h below the resolution of t: time would not advance
+            self.log_error(f"fmi2DoStep at t = {current_time!r}: step size {step_size!r} does "
+                           f"not advance the time (t + h = {t_end!r} s in floating point, not "
+                           f"after the last communication point {t_last!r} s); step refused, "
+                           "state kept")
+            return False
         try:
             problem = self.check_step(t_last, t_end)
         except Exception as exc:  # noqa: BLE001

@@ -30,7 +30,8 @@ STATUS_TABLE: tuple[tuple[str, str], ...] = (
      "fmi2ExitInitializationMode logs fmi2Error; every fmi2DoStep returns fmi2Discard, "
      "nothing is integrated"),
     ("fmi2DoStep with a step size <= 0 or not finite, from a time other than the last "
-     "communication point, or a step the model refuses up front (RollingTorus: one that "
+     "communication point, one that cannot advance the time (t + h == t in floating point, "
+     "e.g. h = 0.1 at t = 1e308), or a step the model refuses up front (RollingTorus: one that "
      "would need more than 2000 internal steps of max_step, i.e. more than its work budget "
      "of 10^5 right-hand sides)",
      "logged fmi2Error, fmi2Discard, state unchanged; a corrected call continues normally"),

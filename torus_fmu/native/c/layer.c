@@ -317,11 +317,16 @@ Status layer_set(Instance *in, int type, const char *function, const unsigned vr
                 in->s.refused[vr[i]] = 1;
                 in->s.n_refused++;
             }
+            char tail[96] = "";
+            if (pending && (in->s.phase & (P_INSTANTIATED | P_INIT)))
+                /* the Reset of the FMI version in use (messages name its own functions) */
+                snprintf(tail, sizeof tail, "; initialization fails until a valid value is set "
+                         "(or %s)", in->fmi_version == 3 ? "fmi3Reset" : "fmi2Reset");
+            else if (pending)
+                snprintf(tail, sizeof tail, "; the next step is refused until a valid value is "
+                         "set");
             layer_log(in, S_ERROR, LOG_ERROR, "%s at t = %.17g s: %s; no value of this call "
-                      "was set%s", function, in->s.time, why, pending ? (in->s.phase
-                      & (P_INSTANTIATED | P_INIT) ? "; initialization fails until a valid "
-                      "value is set (or fmi2Reset)" : "; the next step is refused until a "
-                      "valid value is set") : "");
+                      "was set%s", function, in->s.time, why, tail);
             return S_ERROR;
         }
     }
@@ -464,6 +469,13 @@ Status layer_do_step(Instance *in, double t, double h, int *terminal) {
                   "not finite; step refused, state kept", t, t_end);
         return S_ERROR;
     }
+    if (!(t_end > t_last)) {  /* h below the resolution of t: time would not advance */
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep at t = %.17g s: step size %g does not advance "
+                  "the time (t + h = %.17g s in floating point, not after the last "
+                  "communication point %.17g s); step refused, state kept", t, h, t_end,
+                  t_last);
+        return S_ERROR;
+    }
     Status st = model_do_step(in, t_last, t_end);
     in->s.outputs_dirty = 1;
     if (st == S_OK || st == S_WARNING) {
@@ -553,6 +565,10 @@ static const char *out_of_range(const VarInfo *v, double x) {
     int bad = (v->has_lo && (v->lo_open ? !(x > v->lo) : !(x >= v->lo)))
         || (v->has_hi && (v->hi_open ? !(x < v->hi) : !(x <= v->hi)));
     return bad ? v->check_message : NULL;
+}
+
+const char *layer_value_problem(unsigned vr, double x) {
+    return vr < N_VARS ? out_of_range(&VARS[vr], x) : "no such variable";
 }
 
 const char *layer_state_problem(const Instance *in, const FmuState *s, char *buf,

@@ -143,6 +143,8 @@ size_t layer_serialized_size(void);
 Status layer_serialized_size_of(Instance *in, const void *state, size_t *size);
 Status layer_serialize(Instance *in, const void *state, char *buf, size_t size);
 Status layer_deserialize(Instance *in, const char *buf, size_t size, void **state);
+/* NULL when variable vr may hold x (the range a set call checks), else why not */
+const char *layer_value_problem(unsigned vr, double x);
 /* NULL when s is a state this instance could have produced, else why not (in buf) */
 const char *layer_state_problem(const Instance *in, const FmuState *s, char *buf, size_t len);
 /* ME */

@@ -5,11 +5,24 @@
  * got, set, serialized, mutated (with and without a repaired checksum) and deserialized,
  * NULL pointers where the standard requires non-NULL, Booleans other than 0/1 and the
  * Model Exchange calls. With FUZZ_STATE the input is instead the bytes written over a
- * valid serialized state. Properties: no sanitizer report, no leak, no crash, and every
- * DoStep's work is bounded: one call that takes more than CALL_CPU_SECONDS of CPU time
- * (instrumented code: about 10 times the native FMU's) aborts with its arguments. */
+ * valid serialized state, or (bit 1 of the first byte) typed values -- a counter at LONG_MAX, a
+ * flag at INT_MIN, a double at NaN or 1e308 -- written over its aligned fields, the
+ * checksum recomputed (it is no defence: anyone can recompute it). Properties: no
+ * sanitizer report, no leak, no crash; every DoStep's work is bounded: one call that
+ * takes more than CALL_CPU_SECONDS of CPU time (instrumented code: about 10 times the
+ * native FMU's) aborts with its arguments; and the rollback holds: after a step that
+ * answered OK or Warning, the instance's own state (got, and serialized and deserialized)
+ * is accepted by SetFMUstate, whatever state it was restored from before.
+ *
+ * With FUZZ_FORGE (built without libFuzzer, with ASan and UBSan) it is instead a
+ * deterministic program: each counter and flag field of the state (offsetof, this
+ * build's layout) set to its type's extremes with a valid checksum, then deserialized,
+ * set and stepped; it prints one line per case and exits 1 on a broken property (see
+ * forge_main). */
+#include <limits.h>
 #include <math.h>
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -84,10 +97,17 @@ static void repair_checksum(char *buf, size_t size) {
     memcpy(buf + head - sizeof h, &h, sizeof h);
 }
 
+/* the last error message (FUZZ_FORGE prints it) */
+static char last_error[512];
+static void record(int status, const char *message) {
+    if (status >= 3 && message) snprintf(last_error, sizeof last_error, "%s", message);
+}
+
 #if FMI_VERSION == 2
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
-    (void)env; (void)name; (void)status; (void)category; (void)message;
+    (void)env; (void)name; (void)category;
+    record((int)status, message);
 }
 static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
 typedef fmi2Component Inst;
@@ -118,15 +138,17 @@ static void init(Inst c, double tol, double t0) {
     fmi2ExitInitializationMode(c);
 }
 static void set_real(Inst c, unsigned vr, double x) { fmi2SetReal(c, &vr, 1, &x); }
-static void step(Inst c, double t, double h) {
+static int do_step(Inst c, double t, double h) {
     call_begin();
-    fmi2DoStep(c, t, h, fmi2True);
+    int st = (int)fmi2DoStep(c, t, h, fmi2True);
     call_end("fmi2DoStep", t, h);
+    return st;
 }
 #else
 static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
                    fmi3String message) {
-    (void)env; (void)status; (void)category; (void)message;
+    (void)env; (void)category;
+    record((int)status, message);
 }
 typedef fmi3Instance Inst;
 typedef fmi3FMUState State;
@@ -158,14 +180,86 @@ static void init(Inst c, double tol, double t0) {
     fmi3ExitInitializationMode(c);
 }
 static void set_real(Inst c, unsigned vr, double x) { fmi3SetFloat64(c, &vr, 1, &x, 1); }
-static void step(Inst c, double t, double h) {
+static int do_step(Inst c, double t, double h) {
     bool a, b, e;
     double last;
     call_begin();
-    fmi3DoStep(c, t, h, true, &a, &b, &e, &last);
+    int st = (int)fmi3DoStep(c, t, h, true, &a, &b, &e, &last);
     call_end("fmi3DoStep", t, h);
+    return st;
 }
 #endif
+
+/* the rollback property: the instance's own state, as a handle and through its
+ * serialized bytes, is accepted back (0 when not, with the message in last_error) */
+static int own_state_restores(Inst c) {
+    State s = NULL, t = NULL;
+    size_t size = 0;
+    int ok = GETSTATE(c, &s) == 0 && SETSTATE(c, s) == 0 && SIZE(c, s, &size) == 0;
+    char *buf = ok ? malloc(size) : NULL;
+    ok = ok && buf && SER(c, s, buf, size) == 0 && DESER(c, buf, size, &t) == 0
+        && SETSTATE(c, t) == 0;
+    free(buf);
+    FREESTATE(c, &t);
+    FREESTATE(c, &s);
+    return ok;
+}
+
+/* a DoStep; after OK or Warning the rollback must hold (a finding: abort) */
+static int step(Inst c, double t, double h) {
+    int st = do_step(c, t, h);
+    if ((st == 0 || st == 1) && !own_state_restores(c)) {
+        fprintf(stderr, "broken rollback: DoStep(t = %.17g, h = %.17g) answered %d, then "
+                "the instance's own state was refused: %s\n", t, h, st, last_error);
+        abort();
+    }
+    return st;
+}
+
+/* typed extremes written over a state's fields (forge_fields, FUZZ_FORGE) */
+static const long LONGS[] = {LONG_MAX, LONG_MAX - 1, LONG_MAX - 6, LONG_MIN, -1, 0, 1};
+static const int INTS[] = {INT_MAX, INT_MIN, -1, 2, 0, 1, 3};
+static const double DOUBLES[] = {NAN, INFINITY, -INFINITY, 1e308, -1e308, 5e-324, -0.0,
+                                 1e15, 0.0};
+#define N_OF(a) (sizeof a / sizeof a[0])
+
+/* get and serialize a state, write k typed values (from the input) over aligned fields of
+ * its FmuState, recompute the checksum, deserialize and set it; 1 when it was accepted */
+static int forge_fields(Inst c, Bytes *b, int k) {
+    State s = NULL, t = NULL;
+    size_t size = 0;
+    int accepted = 0;
+    if (GETSTATE(c, &s) != 0 || SIZE(c, s, &size) != 0 || size < sizeof(FmuState)) {
+        FREESTATE(c, &s);
+        return 0;
+    }
+    char *buf = malloc(size), *fs = buf + size - sizeof(FmuState);
+    if (buf && SER(c, s, buf, size) == 0) {
+        for (int i = 0; i < k; i++) {
+            uint8_t kind = u8(b) % 3;
+            size_t at = ((size_t)u8(b) << 8 | u8(b)) % sizeof(FmuState);
+            if (kind == 0) {
+                long v = LONGS[u8(b) % N_OF(LONGS)];
+                at -= at % sizeof v;
+                if (at + sizeof v <= sizeof(FmuState)) memcpy(fs + at, &v, sizeof v);
+            } else if (kind == 1) {
+                int v = INTS[u8(b) % N_OF(INTS)];
+                at -= at % sizeof v;
+                memcpy(fs + at, &v, sizeof v);
+            } else {
+                double v = DOUBLES[u8(b) % N_OF(DOUBLES)];
+                at -= at % sizeof v;
+                if (at + sizeof v <= sizeof(FmuState)) memcpy(fs + at, &v, sizeof v);
+            }
+        }
+        repair_checksum(buf, size);
+        accepted = DESER(c, buf, size, &t) == 0 && SETSTATE(c, t) == 0;
+    }
+    free(buf);
+    FREESTATE(c, &t);
+    FREESTATE(c, &s);
+    return accepted;
+}
 
 /* get, serialize, mutate (k bytes from the input; the checksum repaired when asked),
  * deserialize and set a state */
@@ -191,16 +285,155 @@ static void state_round_trip(Inst c, Bytes *b, int mutations, int repair) {
     FREESTATE(c, &s);
 }
 
-#ifdef FUZZ_STATE
+#if defined(FUZZ_FORGE) || defined(FUZZ_LAYOUT)
+/* the fields of this build's FmuState a forged state may set (forge_main), each at its
+ * type's extremes; FUZZ_LAYOUT prints where they are (torus_fmu.native.fuzz.state_layout:
+ * the tests through fmpy forge the same fields in serialized bytes) */
+typedef struct {
+    const char *name;
+    size_t offset, size;
+    char type;    /* 'l' long, 'i' int or unsigned, 'b' byte, 'd' double */
+} Field;
+#define FIELD(f, type) {#f, offsetof(FmuState, f), sizeof(((FmuState *)0)->f), type}
+static const Field FIELDS[] = {
+    FIELD(phase, 'i'), FIELD(time, 'd'), FIELD(last_successful_time, 'd'),
+    FIELD(outputs_dirty, 'i'), FIELD(tolerance_defined, 'i'), FIELD(terminated, 'i'),
+    FIELD(n_refused, 'i'), FIELD(refused[0], 'b'), FIELD(m.ready, 'i'),
+#ifdef FUZZ_MODEL_RollingTorus
+    FIELD(m.st.sv.n_steps, 'l'), FIELD(m.st.sv.n_rejected, 'l'), FIELD(m.st.sv.n_evals, 'l'),
+    FIELD(m.st.ex.n_steps, 'l'), FIELD(m.st.ex.n_rejected, 'l'), FIELD(m.st.ex.n_evals, 'l'),
+    FIELD(m.st.work, 'l'), FIELD(m.st.budget, 'l'), FIELD(m.st.sv.has_K, 'i'),
+    FIELD(m.st.sv.has_Q, 'i'), FIELD(m.st.lookahead, 'i'), FIELD(m.st.inputs_changed, 'i'),
+    FIELD(m.st.pend, 'i'), FIELD(m.st.pend_i, 'i'), FIELD(m.check_all, 'i'),
+    FIELD(m.slipping, 'i'),
+#else
+    FIELD(m.clamped, 'i'), FIELD(m.phi_target, 'd'), FIELD(m.v_target, 'd'),
+#endif
+};
+#endif
+
+#if defined(FUZZ_LAYOUT)
+/* one line per field: name offset size type (offsets within the FmuState, which ends the
+ * serialized state), then the sizes of the FmuState and of the serialized state */
+int main(void) {
+    for (size_t i = 0; i < N_OF(FIELDS); i++)
+        printf("%s %zu %zu %c\n", FIELDS[i].name, FIELDS[i].offset, FIELDS[i].size,
+               FIELDS[i].type);
+    printf("sizeof(FmuState) %zu\nserialized %zu\n", sizeof(FmuState),
+           layer_serialized_size());
+    return 0;
+}
+#elif defined(FUZZ_FORGE)
+static const long FORGED_LONGS[] = {LONG_MAX, LONG_MAX - 1, LONG_MAX - 6, LONG_MIN, -1};
+static const int FORGED_INTS[] = {INT_MAX, INT_MIN, -1, 2};
+static const unsigned char FORGED_BYTES[] = {2, 255};
+static const double FORGED_DOUBLES[] = {NAN, INFINITY, -INFINITY, 1e308, -1e308};
+
+/* the base state: initialized, a Dormand-Prince step and a long (extrapolation) step */
+#define T_BASE 0.6
+static Inst base_instance(void) {
+    Inst c = instantiate(0, INSTANTIATION_TOKEN);
+    if (!c) return NULL;
+    init(c, 0.0, 0.0);
+    if (step(c, 0.0, 0.1) > 1 || step(c, 0.1, 0.5) > 1) {
+        fprintf(stderr, "the base run failed: %s\n", last_error);
+        exit(2);
+    }
+    return c;
+}
+
+/* one forged case: the field at offset `at` of the serialized FmuState set to the value's
+ * bytes; 0 when a property broke */
+static int forge_case(const Field *f, const void *value, const char *shown) {
+    Inst c = base_instance();
+    State s = NULL, t = NULL;
+    size_t size = 0;
+    int ok = 1;
+    if (!c || GETSTATE(c, &s) != 0 || SIZE(c, s, &size) != 0) {
+        fprintf(stderr, "no base state\n");
+        exit(2);
+    }
+    char *buf = malloc(size);
+    if (!buf || SER(c, s, buf, size) != 0) exit(2);
+    char *fs = buf + size - sizeof(FmuState);
+    memcpy(fs + f->offset, value, f->size);
+    repair_checksum(buf, size);
+    last_error[0] = 0;
+    if (DESER(c, buf, size, &t) != 0 || SETSTATE(c, t) != 0) {
+        ok = last_error[0] != 0;  /* refused: with a message */
+        printf("%s = %s: refused: %s\n", f->name, shown, ok ? last_error : "NO MESSAGE");
+    } else {
+        int a = step(c, T_BASE, 0.01), b = step(c, T_BASE + 0.01, 0.5);  /* (checks the
+                                                                           * rollback) */
+        int back = own_state_restores(c);
+        long after = 0;
+        State u = NULL;
+        if (f->type == 'l' && GETSTATE(c, &u) == 0 && SER(c, u, buf, size) == 0)
+            memcpy(&after, fs + f->offset, sizeof after);
+        FREESTATE(c, &u);
+        ok = back && after >= 0;
+        printf("%s = %s: accepted: DoStep answered %d and %d, rollback %s", f->name, shown, a,
+               b, back ? "ok" : "REFUSED");
+        if (f->type == 'l') printf(", after the steps %ld", after);
+        printf("\n");
+    }
+    free(buf);
+    FREESTATE(c, &t);
+    FREESTATE(c, &s);
+    F(FreeInstance)(c);
+    if (!ok) printf("FAIL %s = %s\n", f->name, shown);
+    return ok;
+}
+
+int main(void) {
+    int failed = 0, cases = 0;
+    char shown[64];
+    for (size_t i = 0; i < N_OF(FIELDS); i++) {
+        const Field *f = &FIELDS[i];
+        if (f->type == 'l') {
+            for (size_t k = 0; k < N_OF(FORGED_LONGS); k++, cases++) {
+                snprintf(shown, sizeof shown, "%ld", FORGED_LONGS[k]);
+                failed += !forge_case(f, &FORGED_LONGS[k], shown);
+            }
+        } else if (f->type == 'i') {
+            for (size_t k = 0; k < N_OF(FORGED_INTS); k++, cases++) {
+                snprintf(shown, sizeof shown, "%d", FORGED_INTS[k]);
+                failed += !forge_case(f, &FORGED_INTS[k], shown);
+            }
+        } else if (f->type == 'b') {
+            for (size_t k = 0; k < N_OF(FORGED_BYTES); k++, cases++) {
+                snprintf(shown, sizeof shown, "%u", FORGED_BYTES[k]);
+                failed += !forge_case(f, &FORGED_BYTES[k], shown);
+            }
+        } else {
+            for (size_t k = 0; k < N_OF(FORGED_DOUBLES); k++, cases++) {
+                snprintf(shown, sizeof shown, "%g", FORGED_DOUBLES[k]);
+                failed += !forge_case(f, &FORGED_DOUBLES[k], shown);
+            }
+        }
+    }
+    printf("%d cases, %d failed\n", cases, failed);
+    return failed ? 1 : 0;
+}
+#elif defined(FUZZ_STATE)
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     Bytes b = {data, size};
-    Inst c = instantiate(u8(&b) & 1, INSTANTIATION_TOKEN);
+    uint8_t mode = u8(&b);
+    Inst c = instantiate(mode & 1, INSTANTIATION_TOKEN);
     if (!c) return 0;
     init(c, 0.0, 0.0);
     step(c, 0.0, 0.01);
     int n = u8(&b) % 16 + 1;
-    state_round_trip(c, &b, n, u8(&b) & 1);
-    step(c, 0.01, 0.01);
+    if (mode & 2) {  /* typed fields, a valid checksum: then short and long steps */
+        if (forge_fields(c, &b, n)) {
+            step(c, 0.01, 0.01);
+            step(c, 0.02, 0.5);
+            step(c, 0.52, 0.001);
+        }
+    } else {
+        state_round_trip(c, &b, n, u8(&b) & 1);
+        step(c, 0.01, 0.01);
+    }
     F(FreeInstance)(c);
     return 0;
 }
@@ -302,6 +535,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             SETSTATE(c, (State)junk);
             break;
         }
+        case 18: forge_fields(c, &b, u8(&b) % 4 + 1); break;
         case 15: {
             const char *cats[2] = {"logAll", u8(&b) & 1 ? "nonsense" : NULL};
             F(SetDebugLogging)(c, (BoolT)u8(&b), u8(&b) % 3, cats);

@@ -322,7 +322,7 @@ Status model_do_step(Instance *in, double t0, double t1) {
 Status model_restored(Instance *in) {
     if (in->s.phase & (P_INSTANTIATED | P_INIT)) return S_OK;
     if (!torus(in)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUstate: the saved parameters are invalid: %s",
+        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUState: the saved parameters are invalid: %s",
                   in->cache.msg);
         return S_ERROR;
     }
@@ -342,7 +342,13 @@ const char *model_state_problem(const Instance *in, const FmuState *s, char *buf
     if (in->model_exchange ? m->ready : (running && !m->ready)
         || (m->ready && (s->phase & (P_INSTANTIATED | P_INIT))))
         return strcpy(buf, "the integrator's flag does not fit the phase");
-    if (!m->ready) return NULL;
+    if (!m->ready) {
+        /* no integrator yet (instantiated, reset, Model Exchange, failed initialization):
+         * its bytes are the zeros Instantiate and Reset left */
+        static const Stepper zero;
+        return memcmp(&m->st, &zero, sizeof zero) == 0 ? NULL
+            : strcpy(buf, "an integrator state without an initialized integrator");
+    }
     double rt = s->tolerance_defined ? s->tolerance : v[VR_tolerance];
     const char *why = stepper_problem(&m->st, rt, rt * 1e-2, v[VR_max_step], v[VR_phi_max],
                                       MAX_RHS);

@@ -72,10 +72,19 @@ static void ctx_init(Ctx *c, const Torus *t, Stepper *st, const Monitor *mon, in
 
 static double ulp(double x) { return nextafter(x, INFINITY) - x; }
 
+/* the run's counters (n_steps, n_rejected, n_evals) add up over every DoStep of a run, of
+ * which there is no limit: they saturate at STEPPER_COUNT_MAX instead of overflowing (a
+ * long run on a 32-bit long, or a forged state, may bring one there), so every value in
+ * [0, STEPPER_COUNT_MAX] is one a run can reach and no increment is undefined */
+static void count(long *c, long k) {
+    *c = *c > STEPPER_COUNT_MAX - k ? STEPPER_COUNT_MAX : *c + k;
+}
+
 /* every right-hand side of the model goes through here: it counts the work of one
  * advance (RollingTorus's counted rhs), event location and rejected steps included */
 static void fun(Ctx *c, const double *y, const double *args, double *f) {
-    if (++c->st->work > c->st->budget && c->budgeted) longjmp(c->jb, ST_FAIL_BUDGET);
+    count(&c->st->work, 1);
+    if (c->st->work > c->st->budget && c->budgeted) longjmp(c->jb, ST_FAIL_BUDGET);
     torus_rhs(c->t, y, args[0], args[1], f);
 }
 
@@ -139,7 +148,7 @@ static double initial_step(Ctx *c, Dopri *d) {
     double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
     if (d->h_max < h0) h0 = d->h_max;
     for (int i = 0; i < SN; i++) y1[i] = d->y[i] + h0 * d->f[i];
-    d->n_evals++;
+    count(&d->n_evals, 1);
     fun(c, y1, d->args, f1);
     for (int i = 0; i < SN; i++) df[i] = f1[i] - d->f[i];
     double d2 = rms_scaled(df, sc) / h0;
@@ -160,7 +169,7 @@ static void dp_restart(Ctx *c, Dopri *d, double t, const double *y, const double
     d->t = t;
     memmove(d->y, y, sizeof d->y);
     if (f) memmove(d->f, f, sizeof d->f);
-    else { d->n_evals++; fun(c, d->y, d->args, d->f); }
+    else { count(&d->n_evals, 1); fun(c, d->y, d->args, d->f); }
     d->t_old = d->t;
     memcpy(d->y_old, d->y, sizeof d->y);
     d->h_used = 0.0;
@@ -174,7 +183,7 @@ static int args_equal(const double *a, const double *b) { return a[0] == b[0] &&
 static void dp_set_args(Ctx *c, Dopri *d, const double *args) {
     if (!args_equal(args, d->args)) {
         d->args[0] = args[0]; d->args[1] = args[1];
-        d->n_evals++;
+        count(&d->n_evals, 1);
         fun(c, d->y, d->args, d->f);
         d->has_K = d->has_Q = 0;
     }
@@ -215,7 +224,7 @@ static void dp_step(Ctx *c, Dopri *d, double h_limit) {
         for (int i = 0; i < SN; i++)
             yn[i] = y[i] + b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i] + b6 * k6[i];
         fun(c, yn, args, k7);
-        d->n_evals += 6;
+        count(&d->n_evals, 6);
         double acc = 0.0;
         for (int i = 0; i < SN; i++) {
             double a = fabs(y[i]), b = fabs(yn[i]);
@@ -234,7 +243,7 @@ static void dp_step(Ctx *c, Dopri *d, double h_limit) {
             d->h = truncated ? (h_next > h_prop ? h_next : h_prop) : h_next;
             break;
         }
-        d->n_rejected++;
+        count(&d->n_rejected, 1);
         if (isnan(err_norm) || isinf(err_norm)) factor = MIN_FACTOR;
         else {
             factor = SAFETY * pow(err_norm, -0.2);
@@ -244,7 +253,7 @@ static void dp_step(Ctx *c, Dopri *d, double h_limit) {
         truncated = 0;
         h_prop = h;
     }
-    d->n_steps++;
+    count(&d->n_steps, 1);
     d->t_old = t;
     memcpy(d->y_old, y, sizeof d->y_old);
     d->h_used = h;
@@ -323,7 +332,7 @@ static int ex_step(Ctx *c, Extrap *ex, double t, const double *y, const double *
                 memcpy(z0, z1, sizeof z0);
                 memcpy(z1, tmp, sizeof z1);
             }
-            ex->n_evals += n - 1;
+            count(&ex->n_evals, n - 1);
             memcpy(table[j][0], z1, sizeof z1);
             for (int l = 0; l < j; l++) {
                 double ratio = (double)seq[j] / (double)seq[j - l - 1];
@@ -351,12 +360,12 @@ static int ex_step(Ctx *c, Extrap *ex, double t, const double *y, const double *
             }
             double h_next = H * factor;
             ex->h = truncated ? (h_next > h_prop ? h_next : h_prop) : h_next;
-            ex->n_steps++;
+            count(&ex->n_steps, 1);
             *t_new = t + H;
             memcpy(y_new, yn, sizeof(double) * SN);
             return flagged;
         }
-        ex->n_rejected++;
+        count(&ex->n_rejected, 1);
         if (isnan(err) || isinf(err)) factor = 0.25;
         else {
             factor = 0.94 * pow(0.65 / err, expo);
@@ -573,12 +582,16 @@ const char *stepper_problem(const Stepper *st, double rtol, double atol, double 
     if ((d->has_K != 0 && d->has_K != 1) || (d->has_Q != 0 && d->has_Q != 1)
         || (d->has_Q && !d->has_K) || (st->lookahead != 0 && st->lookahead != 1)
         || (st->inputs_changed != 0 && st->inputs_changed != 1)
-        || (st->pend != 0 && st->pend != 1) || (st->pend && (st->pend_i < 0
-                                                             || st->pend_i >= NEV)))
+        || (st->pend != 0 && st->pend != 1) || st->pend_i < 0 || st->pend_i >= NEV)
         return "a flag of the integrator's state is out of its set";
+    /* the run's counters: any value in [0, STEPPER_COUNT_MAX] is one a run can reach (they
+     * saturate there: count); the work of one DoStep: [0, budget] (reset to 0 at each
+     * DoStep; a DoStep that goes over the budget is undone, its stepper restored) */
     if (d->n_steps < 0 || d->n_rejected < 0 || d->n_evals < 0 || e->n_steps < 0
-        || e->n_rejected < 0 || e->n_evals < 0 || st->work < 0)
-        return "a counter of the integrator's state is negative";
+        || e->n_rejected < 0 || e->n_evals < 0)
+        return "a step counter of the integrator's state is negative";
+    if (st->work < 0 || st->work > budget)
+        return "the work counter of the integrator's state is out of [0, the work budget]";
     if (d->t_old > d->t || st->t_comm > d->t)
         return "the integrator's times are out of order";
     return NULL;

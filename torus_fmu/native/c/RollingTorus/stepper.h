@@ -7,11 +7,16 @@
 #ifndef STEPPER_H
 #define STEPPER_H
 
+#include <limits.h>
+
 #include "torus.h"
 
 #define SN TORUS_N
 #define EX_K 7   /* extrapolation rows: order 2k = 14 */
 #define NEV 3    /* events: fall, lift-off, validity monitor (RollingTorus._events) */
+/* the counters of a run (n_steps, n_rejected, n_evals: diagnostics, summed over all its
+ * DoSteps) saturate here rather than overflow (stepper.c count) */
+#define STEPPER_COUNT_MAX LONG_MAX
 
 /* the validity monitor (RollingTorus._monitor): its third event watches for the start of
  * an episode (g_slip) or, while one lasts (slipping), for its end (g_slip_end) */

@@ -371,7 +371,7 @@ Status model_do_step(Instance *in, double t0, double t1) {
 Status model_restored(Instance *in) {
     if (in->s.phase & (P_INSTANTIATED | P_INIT)) return S_OK;
     if (!law_ready(in, 1)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUstate: the saved parameters do not fit the "
+        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUState: the saved parameters do not fit the "
                   "gain schedule: %s", in->cache.msg[0] ? in->cache.msg : "wheel mismatch");
         return S_ERROR;
     }
@@ -380,12 +380,27 @@ Status model_restored(Instance *in) {
 
 const char *model_state_problem(const Instance *in, const FmuState *s, char *buf,
                                 size_t len) {
-    (void)in; (void)len;
+    (void)in;
     const ModelData *m = &s->m;
     if ((m->ready != 0 && m->ready != 1) || (m->clamped != 0 && m->clamped != 1))
         return strcpy(buf, "a flag of the model is neither 0 nor 1");
     if (!isfinite(m->phi_target) || !isfinite(m->v_target))
         return strcpy(buf, "a reference target is not finite");
+    /* the law is initialized by ExitInitializationMode (and only there), reset by Reset */
+    int running = (s->phase & (P_STEP | P_STEP_FAILED | P_EVENT | P_CONT)) != 0;
+    if ((running && !m->ready) || (m->ready && (s->phase & (P_INSTANTIATED | P_INIT))))
+        return strcpy(buf, "the law's flag does not fit the phase");
+    /* the clamp flag is set by the initialization and the steps only (the targets are
+     * copied from phi_ref and speed_ref whenever the law is evaluated, initialization mode
+     * included: values their set calls accepted, or the zeros Instantiate and Reset leave) */
+    if (!m->ready && m->clamped)
+        return strcpy(buf, "the law's clamp flag is set before it is initialized");
+    const char *why = NULL;
+    if ((why = layer_value_problem(VR_phi_ref, m->phi_target))
+        || (why = layer_value_problem(VR_speed_ref, m->v_target))) {
+        snprintf(buf, len, "a reference target is out of its reference's range (%s)", why);
+        return buf;
+    }
     for (int i = 0; i < 8; i++)
         if (!isfinite(s->v[STATE_VR[i]])) return strcpy(buf, "a state of the law is not finite");
     return NULL;
