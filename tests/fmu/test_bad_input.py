@@ -58,7 +58,8 @@ def test_non_finite_torque_is_refused_and_the_run_continues(torus_fmu, name, bad
 
 # (doStep arguments after 20 steps of 10 ms, i.e. at t = 0.2 s; word of the logged error)
 BAD_STEPS = [((0.2, h), "step size") for h in (0.0, -0.01, math.nan, math.inf)] + [
-    ((t, 0.01), "last communication point") for t in (0.1, 0.3, 0.2 + 1e-6)]
+    ((t, 0.01), "last communication point") for t in (0.1, 0.3, 0.2 + 1e-6)] + [
+    ((0.2, 1e-18), "does not advance the time")]  # 0.2 + 1e-18 == 0.2 (issue 32)
 
 
 @pytest.mark.parametrize("call,word", BAD_STEPS)

@@ -117,6 +117,21 @@ def test_a_step_to_an_infinite_time_is_refused():
     assert s.time == 1e308
 
 
+@pytest.mark.parametrize("model", ["RollingTorus", "SteeringController"])
+def test_a_step_that_cannot_advance_time_is_refused(model):
+    """Issue 32: DoStep(1e308, 0.1) answered OK though t + h == t in floating point (time
+    stood still). Refused with its reason, fmi2Discard (pythonfmu 0.7.0's wrapper maps a
+    False do_step to fmi2Discard and an exception to fmi2Fatal; it has no fmi2Error), the
+    time kept, as the native FMUs (which answer fmi2Error)."""
+    from torus_fmu.fmu.steering_controller import SteeringController
+
+    s, msgs = _started(RollingTorus if model == "RollingTorus" else SteeringController,
+                       1e308)
+    assert not s.do_step(1e308, 0.1)
+    assert "step size 0.1 does not advance the time (t + h = 1e+308 s" in msgs[-1]
+    assert s.time == 1e308
+
+
 def test_pythonfmu_counts_every_right_hand_side(monkeypatch):
     """The pythonfmu RollingTorus counts every right-hand side of a doStep (event location
     included) against the same budget as the native FMU, and fails with its message."""

@@ -21,7 +21,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from torus_fmu.cosim.fmi_driver import extracted
 from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS
 
-from .helpers import ERROR, OK, Native
+from .helpers import ERROR, OK, WARNING, Native
 
 #: layer.c's StateHeader: magic 8, version 4, size 4, token 64, fmi_version 4, ME 4,
 #: checksum 8 (the FmuState follows)
@@ -296,3 +296,177 @@ def test_controller_time_stays_finite(native_fmu):
         assert math.isfinite(f.f.getRealStatus(fmi2LastSuccessfulTime))
 
 
+
+
+# ------------------------------------------------------------------ 6. issue 32
+@pytest.fixture(scope="module")
+def state_layouts(native_fmu, tmp_path_factory):
+    """``layout(model, version)``: where the fields of a serialized state sit, printed by
+    the fuzz harness's FUZZ_LAYOUT program built with this machine's C compiler."""
+    from torus_fmu.native.fuzz import state_layout
+
+    native_fmu("RollingTorus")  # (skips without a C compiler)
+    dest, cache = tmp_path_factory.mktemp("layout"), {}
+
+    def layout(model: str, version: int):
+        if (model, version) not in cache:
+            cache[model, version] = state_layout(model, version, dest)
+        return cache[model, version]
+
+    return layout
+
+
+def _read(blob: bytes, layout, name: str) -> int:
+    at, size = layout.offset(name), layout.fields[name][1]
+    return int.from_bytes(blob[at:at + size], "little", signed=True)
+
+
+def _forged(blob: bytes, layout, name: str, value: int) -> bytes:
+    """``blob`` with the integer field ``name`` set to ``value``, its checksum recomputed."""
+    bad = bytearray(blob)
+    at, size = layout.offset(name), layout.fields[name][1]
+    bad[at:at + size] = value.to_bytes(size, "little", signed=True)
+    return _with_checksum(bad)
+
+
+def _own_state(f: Native) -> tuple[int, bytes | None]:
+    """Get the instance's state, set it back as a handle and through its serialized bytes:
+    (the worst status, the bytes)."""
+    get, set_, ser, deser = _state_calls(f)
+    st, state = f.call(get)
+    if st != OK:
+        return st, None
+    blob = f.call(ser, state)[1]
+    restored = f.call(deser, blob)[1] if blob is not None else None
+    return max(st, f.call(set_, state)[0],
+               f.call(set_, restored)[0] if restored is not None else ERROR), blob
+
+
+COUNTERS = [f"m.st.{s}.{c}" for s in ("sv", "ex") for c in ("n_steps", "n_rejected", "n_evals")]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_forged_step_counters_at_their_limit_never_overflow(native_fmu, state_layouts,
+                                                            version):
+    """Issue 32 (before, at 81f8422): the RollingTorus stepper's counters (n_steps,
+    n_rejected, n_evals of the Dormand-Prince stepper and of the extrapolation integrator)
+    were checked only for < 0, so a forged state with a valid checksum could set them to
+    LONG_MAX; the next DoStep overflowed them (undefined behaviour; in the shipped binary
+    they wrapped negative, DoStep said OK) and then SetFMUstate refused the instance's own
+    fresh state: no rollback. Now they saturate: every value in [0, LONG_MAX] is one a run
+    reaches; negative ones and a work counter beyond the work budget are refused."""
+    layout = state_layouts("RollingTorus", version)
+    with Native(native_fmu("RollingTorus", version)) as f:
+        get, set_, ser, deser = _state_calls(f)
+        assert f.initialize() == OK
+        assert _timed_step(f, 0.0, 0.1)[0] == OK
+        blob = f.call(ser, f.call(get)[1])[1]
+        assert len(blob) == layout.serialized
+        assert _read(blob, layout, "m.st.budget") > 0  # (the layout reads this state)
+        # the two steps each forged state takes: a short one (Dormand-Prince) and a long
+        # one (the extrapolation integrator: its counters move)
+        assert _timed_step(f, 0.1, 0.01)[0] == OK and _timed_step(f, 0.11, 0.5)[0] == OK
+        after = _own_state(f)[1]
+        assert all(_read(after, layout, c) > _read(blob, layout, c)
+                   for c in ("m.st.sv.n_steps", "m.st.sv.n_evals", "m.st.ex.n_steps",
+                             "m.st.ex.n_evals")), "the steps do not reach both integrators"
+        top = 2 ** (8 * layout.fields["m.st.sv.n_steps"][1] - 1) - 1  # LONG_MAX
+        for name in COUNTERS:
+            for value in (top, top - 1):
+                st, state = f.call(deser, _forged(blob, layout, name, value))
+                assert st == OK, (name, value, f.texts(ERROR)[-1:])
+                assert f.call(set_, state)[0] == OK
+                assert _timed_step(f, 0.1, 0.01)[0] == OK
+                assert _timed_step(f, 0.11, 0.5)[0] == OK
+                st, own = _own_state(f)
+                assert st == OK, (name, value, f.texts(ERROR)[-1:])  # the rollback holds
+                assert _read(own, layout, name) >= value  # saturated, not wrapped
+            st, _ = f.call(deser, _forged(blob, layout, name, -1))
+            assert st == ERROR
+            assert "a step counter of the integrator's state is negative" in f.texts(ERROR)[-1]
+        budget = _read(blob, layout, "m.st.budget")
+        for value in (budget + 1, top, -1):
+            assert f.call(deser, _forged(blob, layout, "m.st.work", value))[0] == ERROR
+            assert "the work counter of the integrator's state is out of" in f.texts(ERROR)[-1]
+        assert f.call(deser, _forged(blob, layout, "m.st.budget", top))[0] == ERROR
+        assert f.call(set_, f.call(deser, blob)[1])[0] == OK
+        assert _timed_step(f, 0.1, 0.1)[0] == OK  # goes on
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("model", ["RollingTorus", "SteeringController"])
+def test_a_step_that_cannot_advance_time_is_refused(native_fmu, model, version):
+    """Issue 32 (before, at 81f8422): DoStep(1e308, 0.1) answered OK though t + h == t in
+    floating point, so time did not advance (both models). Now refused with an error that
+    says why, the instance kept; at an ordinary time a step below the time's resolution is
+    refused the same and a corrected one goes on."""
+    with Native(native_fmu(model, version)) as f:
+        assert f.initialize(start_time=1e308) == OK
+        assert _timed_step(f, 1e308, 0.1)[0] == ERROR
+        assert ("step size 0.1 does not advance the time (t + h = 1e+308 s"
+                in f.texts(ERROR)[-1])
+        assert f.call("reset")[0] == OK
+        assert f.initialize(start_time=1.0) == OK
+        assert _timed_step(f, 1.0, 1e-17)[0] == ERROR
+        assert "does not advance the time" in f.texts(ERROR)[-1]
+        assert _timed_step(f, 1.0, 0.01)[0] == OK
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_messages_name_the_functions_of_their_fmi_version(native_fmu, state_layouts,
+                                                          version):
+    """Issue 32 (before, at 81f8422): an FMI 3.0 FMU's refused start value said
+    `fmi3SetFloat64 ... (or fmi2Reset)`. Every message of a session of mistakes names
+    only functions of the FMI version in use."""
+    other = "fmi3" if version == 2 else "fmi2"
+    layout = state_layouts("RollingTorus", version)
+    with Native(native_fmu("RollingTorus", version)) as f:
+        get, set_, ser, deser = _state_calls(f)
+        assert f.set(r=-0.2) == ERROR
+        assert f"initialization fails until a valid value is set (or fmi{version}Reset)" \
+            in f.texts(ERROR)[-1]
+        assert f.initialize() == ERROR
+        assert f.call("reset")[0] == OK
+        assert f.initialize() == OK
+        assert f.set(tau_steer=math.nan) == ERROR
+        assert _timed_step(f, 0.0, 0.1)[0] == ERROR  # the refused input blocks it
+        assert f.set(tau_steer=0.0) == OK
+        for t, h in ((0.0, 0.0), (0.5, 0.1), (0.0, math.inf)):
+            assert _timed_step(f, t, h)[0] == ERROR
+        blob = f.call(ser, f.call(get)[1])[1]
+        assert f.call(deser, _forged(blob, layout, "m.st.sv.n_steps", -1))[0] == ERROR
+        assert f.call(set_, None)[0] == ERROR
+        assert f.call("enterInitializationMode")[0] == ERROR
+        f.call("terminate")
+        assert _timed_step(f, 0.0, 0.1)[0] == ERROR
+        texts = [m for _, _, m in f.messages]
+        assert len(f.texts(ERROR)) >= 10
+        assert not [m for m in texts if other in m]
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("model", ["RollingTorus", "SteeringController"])
+def test_the_instances_own_state_is_accepted_in_every_phase(native_fmu, model, version, kind):
+    """The state checks refuse what no instance produces, never an instance's own state:
+    got and set back (as a handle and through its bytes) when instantiated, in
+    initialization mode after its outputs were read, running, and after a reset."""
+    with Native(native_fmu(model, version), kind=kind) as f:
+        phases = {"instantiated": _own_state(f)[0]}
+        if version == 2:
+            f.f.setupExperiment(startTime=0.0)
+            f.f.enterInitializationMode()
+        else:
+            f.f.enterInitializationMode(startTime=0.0)
+        f.get(*[v.name for v in f.md.modelVariables
+                if v.type in ("Real", "Float64") and v.name != "time"])
+        phases["initialization"] = _own_state(f)[0]
+        assert f.call("exitInitializationMode")[0] in (OK, WARNING)
+        if kind == "ModelExchange":
+            f.f.enterContinuousTimeMode()
+        else:
+            assert _timed_step(f, 0.0, 0.1)[0] == OK
+        phases["running"] = _own_state(f)[0]
+        assert f.call("reset")[0] == OK
+        phases["reset"] = _own_state(f)[0]
+        assert phases == dict.fromkeys(phases, OK), f.texts(ERROR)
