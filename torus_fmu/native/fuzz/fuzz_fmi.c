@@ -237,7 +237,8 @@ static int forge_fields(Inst c, Bytes *b, int k) {
     if (buf && SER(c, s, buf, size) == 0) {
         for (int i = 0; i < k; i++) {
             uint8_t kind = u8(b) % 3;
-            size_t at = ((size_t)u8(b) << 8 | u8(b)) % sizeof(FmuState);
+            size_t hi = u8(b);  /* (two statements: the order of the reads is defined) */
+            size_t at = (hi << 8 | u8(b)) % sizeof(FmuState);
             if (kind == 0) {
                 long v = LONGS[u8(b) % N_OF(LONGS)];
                 at -= at % sizeof v;
