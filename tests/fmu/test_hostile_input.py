@@ -132,6 +132,22 @@ def test_a_step_that_cannot_advance_time_is_refused(model):
     assert s.time == 1e308
 
 
+def test_a_step_that_takes_the_law_to_inf_is_undone():
+    """As the native FMU (issue 32; before: do_step answered True with z_v = inf): the
+    finite measurement speed = 1e308 over a 100 s step would take the integrator to inf;
+    the step fails (fmi2Discard, logged), the law's state is kept and its FMU state
+    round-trips."""
+    from torus_fmu.fmu.steering_controller import SteeringController
+
+    s, msgs = _started(SteeringController)
+    before = s.law.get_state()
+    s.speed = 1e308
+    assert not s.do_step(0.0, 100.0)
+    assert "the law's state is not finite: z_v" in msgs[-1]
+    assert s.law.get_state() == before
+    assert s._fmu_state_from_bytes(s._fmu_state_to_bytes(s._get_fmu_state()))
+
+
 def test_pythonfmu_counts_every_right_hand_side(monkeypatch):
     """The pythonfmu RollingTorus counts every right-hand side of a doStep (event location
     included) against the same budget as the native FMU, and fails with its message."""

@@ -470,3 +470,20 @@ def test_the_instances_own_state_is_accepted_in_every_phase(native_fmu, model, v
         assert f.call("reset")[0] == OK
         phases["reset"] = _own_state(f)[0]
         assert phases == dict.fromkeys(phases, OK), f.texts(ERROR)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_step_that_takes_the_law_to_inf_is_undone(native_fmu, version):
+    """Found by the fuzz targets' rollback check (issue 32; before, at 81f8422): the
+    SteeringController accepted the finite measurement speed = 1e308 and DoStep(0, 100)
+    answered OK with its integrator z_v = inf, so SetFMUstate then refused the
+    instance's own state (no rollback). Now the step fails with an error naming the
+    state, the law's state is kept at the last communication point and restores."""
+    with Native(native_fmu("SteeringController", version)) as f:
+        assert f.initialize() == OK
+        before = f.get("z_phi", "z_v", "v_f")
+        assert f.set(speed=1e308) == OK
+        assert _timed_step(f, 0.0, 100.0)[0] == ERROR
+        assert "failed: the law's state is not finite (z_v = inf" in f.texts(ERROR)[-1]
+        assert f.get("z_phi", "z_v", "v_f") == before
+        assert _own_state(f)[0] == OK

@@ -259,6 +259,12 @@ fails with a logged error and every step is discarded.</p>
         # (fmi2OK must never come with a NaN/inf output), undo the step if they are not finite
         saved = law.get_state()
         law.advance(dt, *meas)
+        # finite measurements far outside any motion (speed = 1e308) or a long step can take
+        # the law's integrators to inf: undo the step, as the native FMU
+        bad = [k for k, v in law.get_state().items() if not math.isfinite(v)]
+        if bad:
+            law.set_state(saved)
+            raise FloatingPointError("the law's state is not finite: " + ", ".join(bad))
         self.mark_outputs_dirty()
         bad = self.non_finite_outputs()
         if bad:

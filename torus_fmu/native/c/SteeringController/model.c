@@ -356,7 +356,10 @@ Status model_do_step(Instance *in, double t0, double t1) {
                   t0, V(phi_ref), r.phi_t, V(speed_ref), r.v_t);
         st = S_WARNING;
     }
+    int clamped0 = in->s.m.clamped;
     in->s.m.clamped = clamped;
+    double saved[N_STATES];
+    for (int i = 0; i < N_STATES; i++) saved[i] = in->s.v[STATE_VR[i]];
     /* SteeringLaw.advance */
     raw(in, &r, &u_dr, &u_st);
     if (!saturated(in, u_dr, u_st)) {
@@ -365,6 +368,20 @@ Status model_do_step(Instance *in, double t0, double t1) {
     }
     filter3(&V(phi_f), &V(phi_dot_f), &V(phi_ddot_f), r.phi_t, V(roll_ref_omega), dt);
     filter3(&V(v_f), &V(v_dot_f), &V(v_ddot_f), r.v_t, V(speed_ref_omega), dt);
+    /* finite measurements far outside any motion (speed = 1e308) or a long step can take
+     * the law's integrators to inf: undo the step (SteeringController.advance does the
+     * same), never answer OK with a state no FMU state may hold */
+    for (int i = 0; i < N_STATES; i++) {
+        double x = in->s.v[STATE_VR[i]];
+        if (isfinite(x)) continue;
+        for (int k = 0; k < N_STATES; k++) in->s.v[STATE_VR[k]] = saved[k];
+        in->s.m.clamped = clamped0;
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep from t = %.17g s to %.17g s failed: the law's "
+                  "state is not finite (%s = %g: the measurements or the step size are out of "
+                  "the law's range); its state kept at the last communication point (restore "
+                  "an FMU state or reset to continue)", t0, t1, VARS[STATE_VR[i]].name, x);
+        return S_ERROR;
+    }
     return st;
 }
 
