@@ -2,8 +2,8 @@
 
 Each target is built with clang ``-fsanitize=fuzzer,address,undefined`` and run on its
 committed seed corpus (``tests/native/fuzz_corpus/<target>``: small programs, among them
-one per finding of issue 23): the default run gives each target a few seconds, ``-m slow``
-five minutes. A run passes when libFuzzer ends without a finding -- no sanitizer report,
+one per finding of issues 23 and 32): the default run gives each target a few seconds,
+``-m slow`` five minutes. A run passes when libFuzzer ends without a finding -- no sanitizer report,
 no leak, no DoStep over 2 s of CPU (instrumented code; the harness aborts), no input
 slower than 30 s (``-timeout``: a hang), no allocation above 256 MB -- and it
 executed inputs and reached code (its statistics are printed). The forged-state checks
