@@ -356,7 +356,10 @@ Status model_do_step(Instance *in, double t0, double t1) {
                   t0, V(phi_ref), r.phi_t, V(speed_ref), r.v_t);
         st = S_WARNING;
     }
+    int clamped0 = in->s.m.clamped;
     in->s.m.clamped = clamped;
+    double saved[N_STATES];
+    for (int i = 0; i < N_STATES; i++) saved[i] = in->s.v[STATE_VR[i]];
     /* SteeringLaw.advance */
     raw(in, &r, &u_dr, &u_st);
     if (!saturated(in, u_dr, u_st)) {
@@ -365,13 +368,27 @@ Status model_do_step(Instance *in, double t0, double t1) {
     }
     filter3(&V(phi_f), &V(phi_dot_f), &V(phi_ddot_f), r.phi_t, V(roll_ref_omega), dt);
     filter3(&V(v_f), &V(v_dot_f), &V(v_ddot_f), r.v_t, V(speed_ref_omega), dt);
+    /* finite measurements far outside any motion (speed = 1e308) or a long step can take
+     * the law's integrators to inf: undo the step (SteeringController.advance does the
+     * same), never answer OK with a state no FMU state may hold */
+    for (int i = 0; i < N_STATES; i++) {
+        double x = in->s.v[STATE_VR[i]];
+        if (isfinite(x)) continue;
+        for (int k = 0; k < N_STATES; k++) in->s.v[STATE_VR[k]] = saved[k];
+        in->s.m.clamped = clamped0;
+        layer_log(in, S_ERROR, LOG_ERROR, "DoStep from t = %.17g s to %.17g s failed: the law's "
+                  "state is not finite (%s = %g: the measurements or the step size are out of "
+                  "the law's range); its state kept at the last communication point (restore "
+                  "an FMU state or reset to continue)", t0, t1, VARS[STATE_VR[i]].name, x);
+        return S_ERROR;
+    }
     return st;
 }
 
 Status model_restored(Instance *in) {
     if (in->s.phase & (P_INSTANTIATED | P_INIT)) return S_OK;
     if (!law_ready(in, 1)) {
-        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUstate: the saved parameters do not fit the "
+        layer_log(in, S_ERROR, LOG_ERROR, "SetFMUState: the saved parameters do not fit the "
                   "gain schedule: %s", in->cache.msg[0] ? in->cache.msg : "wheel mismatch");
         return S_ERROR;
     }
@@ -380,12 +397,27 @@ Status model_restored(Instance *in) {
 
 const char *model_state_problem(const Instance *in, const FmuState *s, char *buf,
                                 size_t len) {
-    (void)in; (void)len;
+    (void)in;
     const ModelData *m = &s->m;
     if ((m->ready != 0 && m->ready != 1) || (m->clamped != 0 && m->clamped != 1))
         return strcpy(buf, "a flag of the model is neither 0 nor 1");
     if (!isfinite(m->phi_target) || !isfinite(m->v_target))
         return strcpy(buf, "a reference target is not finite");
+    /* the law is initialized by ExitInitializationMode (and only there), reset by Reset */
+    int running = (s->phase & (P_STEP | P_STEP_FAILED | P_EVENT | P_CONT)) != 0;
+    if ((running && !m->ready) || (m->ready && (s->phase & (P_INSTANTIATED | P_INIT))))
+        return strcpy(buf, "the law's flag does not fit the phase");
+    /* the clamp flag is set by the initialization and the steps only (the targets are
+     * copied from phi_ref and speed_ref whenever the law is evaluated, initialization mode
+     * included: values their set calls accepted, or the zeros Instantiate and Reset leave) */
+    if (!m->ready && m->clamped)
+        return strcpy(buf, "the law's clamp flag is set before it is initialized");
+    const char *why = NULL;
+    if ((why = layer_value_problem(VR_phi_ref, m->phi_target))
+        || (why = layer_value_problem(VR_speed_ref, m->v_target))) {
+        snprintf(buf, len, "a reference target is out of its reference's range (%s)", why);
+        return buf;
+    }
     for (int i = 0; i < 8; i++)
         if (!isfinite(s->v[STATE_VR[i]])) return strcpy(buf, "a state of the law is not finite");
     return NULL;
