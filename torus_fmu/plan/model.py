@@ -1,0 +1,139 @@
+"""What a plan needs of a model, and the Model Exchange FMU as that model (CasADi DaeBuilder).
+
+:class:`PlanModel` holds two :class:`casadi.Function` of the full state ``x`` (the eight
+states in :data:`torus_fmu.core.dynamics.STATE_NAMES` order: roll, pitch, heading,
+position, the three rates) and the inputs ``u = (tau_drive, tau_steer)``: ``ode(x, u)``,
+the derivatives, and ``forces(x, u)``, the contact force ``(F_long, F_lat, F_normal)`` the
+path constraints read, and the wheel's parameters.
+
+:func:`fmu_model` builds it from a Model Exchange FMU (FMI 2.0 or 3.0) with
+``casadi.DaeBuilder``: CasADi evaluates the FMU's derivatives and outputs through the FMU
+(``fmi2SetReal`` / ``fmi3SetFloat64`` of the states, then the getters) and takes their first
+derivatives from the FMU's directional derivatives (exact for the native RollingTorus);
+the FMU gives no second derivatives, so a plan through it uses a limited-memory Hessian.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from torus_fmu.core.dynamics import STATE_NAMES, TorusModel
+
+__all__ = ["FORCES", "INPUTS", "PlanModel", "fmu_model"]
+
+#: the inputs of a plan, in the order of ``u``
+INPUTS = ("tau_drive", "tau_steer")
+#: the outputs the path constraints read, in the order of ``forces``
+FORCES = ("F_long", "F_lat", "F_normal")
+
+
+@dataclass
+class PlanModel:
+    """A model a plan is solved on (see the module docstring)."""
+
+    name: str
+    source: str
+    ode: Any
+    forces: Any
+    parameters: dict[str, float]
+    #: the physics core with the same parameters (plain floats: steady turns, checks)
+    core: TorusModel
+    #: which Hessians the model can give: "exact" (symbolic) or only first derivatives
+    second_derivatives: bool = True
+    #: keeps what the CasADi functions need alive (the DaeBuilder, the unzipped FMU)
+    keep: list = field(default_factory=list, repr=False)
+
+    @property
+    def states(self) -> tuple[str, ...]:
+        return STATE_NAMES
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        return INPUTS
+
+
+class _Unzipped:
+    """An FMU unzipped into a temporary folder, removed with this object."""
+
+    def __init__(self, fmu: Path):
+        self.path = Path(tempfile.mkdtemp(prefix="torus_plan_"))
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(self.path)
+
+    def __del__(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _parameter_values(md: Any) -> dict[str, float]:
+    out = {}
+    for v in md.modelVariables:
+        if v.causality == "parameter" and v.start is not None and v.type in ("Real", "Float64"):
+            out[v.name] = float(v.start)
+    return out
+
+
+def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None) -> PlanModel:
+    """The Model Exchange FMU ``fmu`` as a :class:`PlanModel` through ``casadi.DaeBuilder``.
+
+    ``parameters`` override the FMU's start values (set before initialization). Raises
+    ``ValueError`` (one line) when the FMU is not a Model Exchange FMU of the rolling torus
+    (states and inputs by the names of :data:`STATE_NAMES` and :data:`INPUTS`, outputs
+    :data:`FORCES`) or CasADi cannot load it.
+    """
+    import casadi as ca
+    from fmpy import read_model_description
+
+    from .symbolic import core_model, wheel_parameters
+
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        raise ValueError(f"{fmu} does not exist")
+    md = read_model_description(str(fmu))
+    if md.modelExchange is None:
+        raise ValueError(f"{fmu} is not a Model Exchange FMU: a plan evaluates the FMU's "
+                         "derivatives (give one with <ModelExchange>)")
+    names = {v.name for v in md.modelVariables}
+    missing = [n for n in (*STATE_NAMES, *INPUTS, *FORCES) if n not in names]
+    if missing:
+        raise ValueError(f"{fmu}: no variable {', '.join(missing)}: a plan needs the rolling "
+                         "torus's states, torques and contact force")
+    values = _parameter_values(md)
+    values.update(parameters or {})
+    unzipped = _Unzipped(fmu)
+    try:
+        dae = ca.DaeBuilder(md.modelName, str(unzipped.path))
+        for name, value in (parameters or {}).items():
+            dae.set(name, value)
+        x_names = list(dae.x())
+        u_names = list(dae.u())
+        if sorted(x_names) != sorted(STATE_NAMES) or sorted(u_names) != sorted(INPUTS):
+            raise ValueError(f"{fmu}: CasADi reads the states {x_names} and inputs {u_names}; "
+                             f"a plan needs {list(STATE_NAMES)} and {list(INPUTS)}")
+        f = dae.create("fmu_ode", ["x", "u"], ["ode"])
+        g = dae.create("fmu_forces", ["x", "u"], ["y"])
+    except RuntimeError as exc:
+        raise ValueError(f"{fmu}: CasADi cannot load it: {str(exc).splitlines()[-1]}") from exc
+    y_names = list(dae.y())
+    x = ca.MX.sym("x", len(STATE_NAMES))
+    u = ca.MX.sym("u", len(INPUTS))
+    # the FMU's order -> the plan's order
+    xf = ca.vertcat(*[x[STATE_NAMES.index(n)] for n in x_names])
+    uf = ca.vertcat(*[u[INPUTS.index(n)] for n in u_names])
+    ode_f = f(xf, uf)
+    ode = ca.vertcat(*[ode_f[x_names.index(n)] for n in STATE_NAMES])
+    y = g(xf, uf)
+    forces = ca.vertcat(*[y[y_names.index(n)] for n in FORCES])
+    p = wheel_parameters(values)
+    return PlanModel(
+        name=md.modelName, source=f"{fmu} (FMI {md.fmiVersion} Model Exchange, CasADi "
+        f"{ca.__version__} DaeBuilder)",
+        ode=ca.Function("ode", [x, u], [ode], ["x", "u"], ["ode"]),
+        forces=ca.Function("forces", [x, u], [forces], ["x", "u"], ["forces"]),
+        parameters=p, core=core_model(p), second_derivatives=False,
+        keep=[dae, f, g, unzipped])
