@@ -41,6 +41,7 @@ __all__ = [
     "end_row_at",
     "fmu_parameters",
     "fmu_units",
+    "jsonable",
     "read_result",
     "sidecar_path",
     "status_of",
@@ -130,6 +131,10 @@ def _jsonable(x: Any) -> Any:
     if x is None or isinstance(x, str):
         return x
     return str(x)
+
+
+#: plain JSON values of numpy scalars, arrays and non-finite floats (the sidecar's rule)
+jsonable = _jsonable
 
 
 def write_result(csv_path: str | os.PathLike, data: np.ndarray, *, model: str,

@@ -44,6 +44,8 @@ class PlanModel:
     parameters: dict[str, float]
     #: the physics core with the same parameters (plain floats: steady turns, checks)
     core: TorusModel
+    #: the unit of each variable by name (the FMU's, or the RollingTorus interface table's)
+    units: dict[str, str] = field(default_factory=dict)
     #: which Hessians the model can give: "exact" (symbolic) or only first derivatives
     second_derivatives: bool = True
     #: keeps what the CasADi functions need alive (the DaeBuilder, the unzipped FMU)
@@ -76,6 +78,28 @@ def _parameter_values(md: Any) -> dict[str, float]:
         if v.causality == "parameter" and v.start is not None and v.type in ("Real", "Float64"):
             out[v.name] = float(v.start)
     return out
+
+
+def _probe(fmu: Path, version: str, ode: Any, forces: Any, p: dict[str, float]) -> None:
+    """Evaluate the FMU once through CasADi (upright rolling), its Jacobian too: a FMU that
+    refuses the values CasADi sets fails here in one line, not inside IPOPT."""
+    import casadi as ca
+
+    x = [0.0] * len(STATE_NAMES)
+    x[STATE_NAMES.index("theta_dot")] = -1.0
+    setter = "fmi2SetReal" if version.startswith("2") else "fmi3SetFloat64"
+    try:
+        ode(x, [0.0, 0.0])
+        forces(x, [0.0, 0.0])
+        xs, us = ca.MX.sym("x", len(STATE_NAMES)), ca.MX.sym("u", len(INPUTS))
+        ca.Function("jac", [xs, us], [ca.jacobian(ode(xs, us), ca.vertcat(xs, us))])(
+            x, [0.0, 0.0])
+    except RuntimeError as exc:
+        raise ValueError(
+            f"{fmu}: CasADi cannot evaluate it: it sets the continuous states with "
+            f"{setter} after initialization, which this FMU refuses (see its log above); "
+            "a plan needs a Model Exchange FMU that accepts them (as FMI 3.0.2 allows "
+            "in Continuous-Time and Event Mode)") from exc
 
 
 def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None) -> PlanModel:
@@ -120,6 +144,10 @@ def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None
     except RuntimeError as exc:
         raise ValueError(f"{fmu}: CasADi cannot load it: {str(exc).splitlines()[-1]}") from exc
     y_names = list(dae.y())
+    missing = [n for n in FORCES if n not in y_names]
+    if missing:
+        raise ValueError(f"{fmu}: CasADi reads no output {', '.join(missing)} (its outputs: "
+                         f"{', '.join(y_names)})")
     x = ca.MX.sym("x", len(STATE_NAMES))
     u = ca.MX.sym("u", len(INPUTS))
     # the FMU's order -> the plan's order
@@ -130,10 +158,14 @@ def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None
     y = g(xf, uf)
     forces = ca.vertcat(*[y[y_names.index(n)] for n in FORCES])
     p = wheel_parameters(values)
+    ode_fn = ca.Function("ode", [x, u], [ode], ["x", "u"], ["ode"])
+    forces_fn = ca.Function("forces", [x, u], [forces], ["x", "u"], ["forces"])
+    _probe(fmu, md.fmiVersion, ode_fn, forces_fn, p)
+    from torus_fmu.cosim.results import fmu_units
+
     return PlanModel(
         name=md.modelName, source=f"{fmu} (FMI {md.fmiVersion} Model Exchange, CasADi "
         f"{ca.__version__} DaeBuilder)",
-        ode=ca.Function("ode", [x, u], [ode], ["x", "u"], ["ode"]),
-        forces=ca.Function("forces", [x, u], [forces], ["x", "u"], ["forces"]),
-        parameters=p, core=core_model(p), second_derivatives=False,
+        ode=ode_fn, forces=forces_fn, parameters=p, core=core_model(p),
+        units=fmu_units(md), second_derivatives=False,
         keep=[dae, f, g, unzipped])

@@ -129,7 +129,7 @@ def roll_in(core: TorusModel, phi: float = PHI_TURN, theta_dot: float | None = T
             speed: float | None = None, time: float = 2.0, **options: Any) -> Problem:
     """From upright straight rolling to the green steady turn at ``phi`` with the same
     theta_dot, in ``time``, least effort (the flagship turn: 18 deg at 135 deg/s, 2 s)."""
-    turn = steady_turn(core, phi, theta_dot, speed)
+    turn = steady_turn(core, phi, None if speed is not None else theta_dot, speed)
     return Problem(
         "roll-in", f"from upright straight rolling to the green steady turn at phi = "
         f"{math.degrees(phi):.4g} deg with the same theta_dot = "
@@ -143,7 +143,7 @@ def turn_reversal(core: TorusModel, phi: float = PHI_TURN,
                   theta_dot: float | None = THETA_DOT_TURN, speed: float | None = None,
                   time: float = 3.0, **options: Any) -> Problem:
     """From the green turn at ``phi`` to the mirrored one at ``-phi`` (same theta_dot)."""
-    turn = steady_turn(core, phi, theta_dot, speed)
+    turn = steady_turn(core, phi, None if speed is not None else theta_dot, speed)
     mirrored = {**turn, "phi": -turn["phi"], "psi_dot": -turn["psi_dot"]}
     return Problem(
         "turn-reversal", f"from the green steady turn at phi = {math.degrees(phi):.4g} deg to "
@@ -154,11 +154,16 @@ def turn_reversal(core: TorusModel, phi: float = PHI_TURN,
                   "time": time}, **options)
 
 
-def lane_change(core: TorusModel, speed: float = 3.0, offset: float = 2.0,
-                time: float = 4.0, **options: Any) -> Problem:
-    """From straight upright rolling at ``speed`` (m/s) to straight upright rolling
-    ``offset`` m to the side (east, y), the same heading and speed, in ``time``."""
-    thd = steady_turn(core, 0.0, speed=speed)["theta_dot"]
+def lane_change(core: TorusModel, speed: float | None = 3.0, offset: float = 2.0,
+                time: float = 4.0, theta_dot: float | None = None,
+                **options: Any) -> Problem:
+    """From straight upright rolling at ``speed`` (m/s; or at the pitch rate ``theta_dot``)
+    to straight upright rolling ``offset`` m to the side (east, y), the same heading and
+    speed, in ``time``."""
+    if theta_dot is not None:
+        thd, speed = -abs(theta_dot), core.speed(0.0, -abs(theta_dot), 0.0)
+    else:
+        thd = steady_turn(core, 0.0, speed=speed)["theta_dot"]
     final = {"phi": 0.0, "phi_dot": 0.0, "theta_dot": thd, "psi_dot": 0.0, "psi": 0.0,
              "y": offset}
     return Problem(

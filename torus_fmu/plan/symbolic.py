@@ -83,5 +83,8 @@ def symbolic_model(parameters: Mapping[str, float] | None = None) -> PlanModel:
     forces = ca.Function("forces", [x, u],
                          [ca.vertcat(out["F_long"], out["F_lat"], out["F_normal"])],
                          ["x", "u"], ["forces"])
+    from torus_fmu.fmu.rolling_torus import RollingTorus
+
+    units = {v.name: v.unit for v in RollingTorus.VARIABLES}
     return PlanModel(name="symbolic", source="the physics core traced with CasADi SX",
-                     ode=ode, forces=forces, parameters=p, core=core_model(p))
+                     ode=ode, forces=forces, parameters=p, core=core_model(p), units=units)

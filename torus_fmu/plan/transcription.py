@@ -60,6 +60,7 @@ class Plan:
     steps: int
     forces: np.ndarray         # (N + 1, 3) F_long, F_lat, F_normal at the grid points
     parameters: dict[str, float] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -245,4 +246,4 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
                 success=bool(stats.get("success")), iterations=int(stats.get("iter_count", -1)),
                 solve_time=float(stats.get("t_wall_total", wall)), build_time=build_time,
                 max_violation=violation, hessian=hessian, intervals=N, steps=steps,
-                forces=Fo, parameters=dict(p), timing=timing)
+                forces=Fo, parameters=dict(p), units=dict(model.units), timing=timing)

@@ -33,6 +33,7 @@ __all__ = [
     "positive",
     "progress",
     "require_extra",
+    "steady_turn_at",
     "value_for",
 ]
 
@@ -187,6 +188,25 @@ def value_for(what: str, a: Assignment, var: Any, md: Any) -> float | int | bool
                       " (give a plain number)"))
 
 
+def steady_turn_at(phi_text: str, speed_text: str) -> tuple[float, dict[str, float]]:
+    """``--phi`` and ``--speed`` of a steady turn (``torus-fmu linearize``, ``torus-fmu
+    plan``): the roll angle in rad (``18deg``; rad without a unit) and how the speed is
+    given, ``{"theta_dot": -|rate|}`` for ``135deg/s`` or ``2.4rad/s`` (the pitch rate's
+    magnitude; forward rolling has theta_dot < 0) or ``{"speed": v}`` for a plain number
+    or ``m/s`` (forward speed). Raises :class:`CLIError` (one line)."""
+    phi, unit = number_with_unit("--phi", Assignment("--phi", phi_text.strip(), phi_text))
+    if unit not in ("", "rad", "deg"):
+        raise CLIError(f"--phi '{phi_text}': give rad or deg")
+    phi = math.radians(phi) if unit == "deg" else phi
+    value, unit = number_with_unit("--speed", Assignment("--speed", speed_text.strip(),
+                                                         speed_text))
+    if unit in ("deg/s", "rad/s"):
+        return phi, {"theta_dot": -abs(math.radians(value) if unit == "deg/s" else value)}
+    if unit in ("", "m/s"):
+        return phi, {"speed": value}
+    raise CLIError(f"--speed '{speed_text}': m/s, deg/s or rad/s")
+
+
 # --------------------------------------------------------------------- the extras
 #: the optional extras of ``pyproject.toml`` by name: the modules (import names) each
 #: capability needs
@@ -194,6 +214,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "viewer": ("plotly", "imageio", "imageio_ffmpeg"),
     "sweep": ("distributed", "pandas", "pyarrow", "tqdm"),
     "docs": ("sphinx", "myst_nb", "furo", "ipykernel"),
+    "plan": ("casadi",),
 }
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from torus_fmu.core.defaults import LINEARIZE_STEP
 
-from .arguments import Assignment, CLIError, assignments, number_with_unit, positive, value_for
+from .arguments import CLIError, assignments, positive, steady_turn_at, value_for
 
 __all__ = ["add_linearize", "cmd_linearize"]
 
@@ -59,10 +59,6 @@ def add_linearize(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argum
     p.add_argument("--out", default=str(Path("results") / "linearize"),
                    help="output folder (results/linearize)")
     return p
-
-
-def _number(text: str, what: str) -> tuple[float, str]:
-    return number_with_unit(what, Assignment(what, text.strip(), text))
 
 
 def _values(lin, items, what: str) -> dict[str, float]:
@@ -106,19 +102,9 @@ def cmd_linearize(args: argparse.Namespace) -> int:
         x = _values(lin, args.state, "--state")
         u = _values(lin, args.input, "--input")
         if args.phi is not None:
-            phi, unit = _number(args.phi, "--phi")
-            if unit not in ("", "rad", "deg"):
-                raise CLIError(f"--phi '{args.phi}': give rad or deg")
-            phi = math.radians(phi) if unit == "deg" else phi
-            value, unit = _number(args.speed, "--speed")
+            phi, at = steady_turn_at(args.phi, args.speed)
             try:
-                if unit in ("deg/s", "rad/s"):
-                    thd = -abs(math.radians(value) if unit == "deg/s" else value)
-                    turn = lin.steady_turn(phi, theta_dot=thd, branch=args.branch)
-                elif unit in ("", "m/s"):
-                    turn = lin.steady_turn(phi, speed=value, branch=args.branch)
-                else:
-                    raise CLIError(f"--speed '{args.speed}': m/s, deg/s or rad/s")
+                turn = lin.steady_turn(phi, branch=args.branch, **at)
             except ValueError as exc:
                 raise CLIError(str(exc)) from exc
             print(f"steady turn ({args.branch}): phi = {math.degrees(turn['phi']):.6g} deg, "

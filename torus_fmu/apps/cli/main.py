@@ -632,6 +632,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .linearize_command import add_linearize
 
     add_linearize(add)
+
+    from .plan_command import add_plan
+
+    add_plan(add)
     return parser
 
 
