@@ -101,7 +101,7 @@ def energy_balance(plan: Plan, steps: int = 64) -> dict[str, Any]:
 
 def plan_core(plan: Plan):
     """The physics core with the plan's wheel parameters."""
-    from .symbolic import core_model
+    from .model import core_model
 
     return core_model(plan.parameters)
 

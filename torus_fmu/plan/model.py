@@ -19,18 +19,42 @@ import os
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from torus_fmu.core.dynamics import STATE_NAMES, TorusModel
+from torus_fmu.core import profiles
+from torus_fmu.core.defaults import MU_ROAD, PAPER_WHEEL, PHI_MAX
+from torus_fmu.core.dynamics import STATE_NAMES, TorusModel, TorusParameters
 
-__all__ = ["FORCES", "INPUTS", "PlanModel", "fmu_model"]
+__all__ = ["FORCES", "INPUTS", "WHEEL_DEFAULTS", "PlanModel", "core_model", "fmu_model",
+           "wheel_parameters"]
 
 #: the inputs of a plan, in the order of ``u``
 INPUTS = ("tau_drive", "tau_steer")
 #: the outputs the path constraints read, in the order of ``forces``
 FORCES = ("F_long", "F_lat", "F_normal")
+
+
+#: the parameters a plan reads from its model (the FMU's names), with their defaults
+WHEEL_DEFAULTS = {**PAPER_WHEEL, "k2": 0.0, "k4": 0.0, "phi_max": PHI_MAX, "mu_road": MU_ROAD}
+
+
+def wheel_parameters(values: Mapping[str, float] | None = None) -> dict[str, float]:
+    """The wheel's parameters: :data:`WHEEL_DEFAULTS` overridden by ``values``."""
+    out = dict(WHEEL_DEFAULTS)
+    out.update({k: float(v) for k, v in (values or {}).items() if k in WHEEL_DEFAULTS})
+    return out
+
+
+def core_model(parameters: Mapping[str, float]) -> TorusModel:
+    """The core's :class:`TorusModel` of these parameters (plain floats)."""
+    p = wheel_parameters(parameters)
+    profile = profiles.profile_from_parameters(p["r"], p["rho"], p["k2"], p["k4"])
+    return TorusModel(TorusParameters(m=p["m"], Ix=p["Ix"], Iy=p["Iy"], g=p["g"],
+                                      castor_angle=p["castor_angle"], profile=profile),
+                      phi_max=p["phi_max"])
 
 
 @dataclass
@@ -112,8 +136,6 @@ def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None
     """
     import casadi as ca
     from fmpy import read_model_description
-
-    from .symbolic import core_model, wheel_parameters
 
     fmu = Path(fmu)
     if not fmu.is_file():

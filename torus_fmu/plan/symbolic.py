@@ -22,32 +22,11 @@ from collections.abc import Mapping
 from unittest import mock
 
 from torus_fmu.core import dynamics, profiles
-from torus_fmu.core.defaults import MU_ROAD, PAPER_WHEEL, PHI_MAX
-from torus_fmu.core.dynamics import STATE_NAMES, TorusModel, TorusParameters
+from torus_fmu.core.dynamics import STATE_NAMES, TorusModel
 
-from .model import INPUTS, PlanModel
+from .model import INPUTS, PlanModel, core_model, wheel_parameters
 
-__all__ = ["symbolic_model", "wheel_parameters"]
-
-#: the parameters a plan reads from its model (the FMU's names), with their defaults
-WHEEL_DEFAULTS = {**PAPER_WHEEL, "k2": 0.0, "k4": 0.0, "phi_max": PHI_MAX, "mu_road": MU_ROAD}
-
-
-def wheel_parameters(values: Mapping[str, float] | None = None) -> dict[str, float]:
-    """The wheel's parameters: :data:`WHEEL_DEFAULTS` overridden by ``values``."""
-    out = dict(WHEEL_DEFAULTS)
-    out.update({k: float(v) for k, v in (values or {}).items() if k in WHEEL_DEFAULTS})
-    return out
-
-
-def core_model(parameters: Mapping[str, float]) -> TorusModel:
-    """The core's :class:`TorusModel` of these parameters (plain floats)."""
-    p = wheel_parameters(parameters)
-    profile = profiles.profile_from_parameters(p["r"], p["rho"], p["k2"], p["k4"])
-    return TorusModel(TorusParameters(m=p["m"], Ix=p["Ix"], Iy=p["Iy"], g=p["g"],
-                                      castor_angle=p["castor_angle"], profile=profile),
-                      phi_max=p["phi_max"])
-
+__all__ = ["symbolic_model"]
 
 def _traced_math(ca: types.ModuleType) -> types.SimpleNamespace:
     """The allowed functions of a core formula (those of the sympy trace), from CasADi."""

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 

@@ -212,14 +212,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
           f", largest constraint violation {plan.max_violation:.3g}")
     checks = None
     if args.checks:
-        replays = []
-        if fmu is not None:
-            from fmpy import read_model_description
+        from fmpy import read_model_description
 
-            if read_model_description(str(fmu)).coSimulation is not None:
-                replays.append(fmu)
-        default_dist = not args.fmu
-        py = _pythonfmu(dist, default_dist)
+        from torus_fmu.native.make import native_dir
+
+        # the FMU planned through when it is a Co-Simulation FMU too (else, with
+        # --symbolic, the native one of DIST when built), and the pythonfmu one
+        native = fmu if fmu is not None else native_dir(dist, args.fmi) / "RollingTorus.fmu"
+        replays = [native] if native.is_file() and read_model_description(
+            str(native)).coSimulation is not None else []
+        py = _pythonfmu(dist, default=not args.fmu)
         if py is not None:
             replays.append(py)
         checks = check_plan(plan, replays, symbolic=not args.symbolic)
