@@ -218,7 +218,10 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g)}
     opts = {"ipopt.hessian_approximation": hessian, "ipopt.tol": tol,
             "ipopt.max_iter": max_iter, "ipopt.print_level": 5 if verbose else 0,
-            "print_time": bool(verbose), "ipopt.sb": "yes"}
+            "print_time": bool(verbose), "ipopt.sb": "yes",
+            # IPOPT relaxes the bounds by 1e-8 inside; the answer is put back within them
+            # (a torque of 20.0000001 N m would exceed an FMU's limit)
+            "ipopt.honor_original_bounds": "yes"}
     solver = ca.nlpsol("plan", "ipopt", nlp, opts)
     lbx, ubx = np.concatenate([np.ravel(a) for a in lbx]), np.concatenate(
         [np.ravel(a) for a in ubx])
