@@ -116,14 +116,15 @@ def _probe(fmu: Path, version: str, ode: Any, forces: Any, p: dict[str, float]) 
         ode(x, [0.0, 0.0])
         forces(x, [0.0, 0.0])
         xs, us = ca.MX.sym("x", len(STATE_NAMES)), ca.MX.sym("u", len(INPUTS))
-        ca.Function("jac", [xs, us], [ca.jacobian(ode(xs, us), ca.vertcat(xs, us))])(
+        ca.Function("probe_jacobian", [xs, us], [ca.jacobian(ode(xs, us), ca.vertcat(xs, us))])(
             x, [0.0, 0.0])
     except RuntimeError as exc:
+        last = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
         raise ValueError(
-            f"{fmu}: CasADi cannot evaluate it: it sets the continuous states with "
-            f"{setter} after initialization, which this FMU refuses (see its log above); "
-            "a plan needs a Model Exchange FMU that accepts them (as FMI 3.0.2 allows "
-            "in Continuous-Time and Event Mode)") from exc
+            f"{fmu}: CasADi cannot evaluate it ({last}); CasADi sets the continuous states "
+            f"with {setter} after initialization, so a plan needs a Model Exchange FMU that "
+            "accepts them (as FMI 3.0.2 allows in Continuous-Time and Event Mode; the FMU's "
+            "log says what it refused)") from exc
 
 
 def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None) -> PlanModel:
@@ -162,14 +163,17 @@ def fmu_model(fmu: str | os.PathLike, parameters: dict[str, float] | None = None
             raise ValueError(f"{fmu}: CasADi reads the states {x_names} and inputs {u_names}; "
                              f"a plan needs {list(STATE_NAMES)} and {list(INPUTS)}")
         f = dae.create("fmu_ode", ["x", "u"], ["ode"])
+        # the outputs CasADi evaluates: the contact force only (not the Boolean no_slip,
+        # which CasADi would read as a Real)
+        missing = [n for n in FORCES if n not in list(dae.y())]
+        if missing:
+            raise ValueError(f"{fmu}: CasADi reads no output {', '.join(missing)} (its "
+                             f"outputs: {', '.join(dae.y())})")
+        dae.set_y(list(FORCES))
         g = dae.create("fmu_forces", ["x", "u"], ["y"])
     except RuntimeError as exc:
         raise ValueError(f"{fmu}: CasADi cannot load it: {str(exc).splitlines()[-1]}") from exc
     y_names = list(dae.y())
-    missing = [n for n in FORCES if n not in y_names]
-    if missing:
-        raise ValueError(f"{fmu}: CasADi reads no output {', '.join(missing)} (its outputs: "
-                         f"{', '.join(y_names)})")
     x = ca.MX.sym("x", len(STATE_NAMES))
     u = ca.MX.sym("u", len(INPUTS))
     # the FMU's order -> the plan's order

@@ -156,15 +156,23 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
     forces = model.forces
     if model.second_derivatives:  # all SX inside: one flat expression graph
         step = step.expand()
-    Xend = step.map(N)(X[:, :-1], U, ca.repmat(h, 1, N))
+
+    def each(f, n: int, *args):
+        """``f`` over the columns of ``args``: one mapped call (symbolic model) or one
+        call per column (an FMU: CasADi 3.8.2's Map of a DaeBuilder function gives a wrong
+        Jacobian, its columns mixed by ~1e-3; the calls one by one give the exact one)."""
+        if model.second_derivatives:
+            return f.map(n)(*args)
+        return ca.horzcat(*[f(*[a[:, k] for a in args]) for k in range(n)])
+
+    Xend = each(step, N, X[:, :-1], U, ca.repmat(h, 1, N))
     gaps = ca.vec(X[:, 1:] - Xend)
     g = [gaps]
     lbg = [np.zeros(nx * N)]
     ubg = [np.zeros(nx * N)]
     if problem.no_slip or problem.contact:
         # both ends of every interval, with its torque
-        fmap = forces.map(2 * N)
-        F = fmap(ca.horzcat(X[:, :-1], X[:, 1:]), ca.horzcat(U, U)) / mg
+        F = each(forces, 2 * N, ca.horzcat(X[:, :-1], X[:, 1:]), ca.horzcat(U, U)) / mg
         fl, ft, fn = F[0, :], F[1, :], F[2, :]
         if problem.no_slip:
             mu = p["mu_road"]
@@ -241,7 +249,7 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
     To = float(wopt[-1]) if free else float(problem.time)
     Fo = np.asarray(forces.map(N + 1)(Xo.T, np.vstack([Uo, Uo[-1:]]).T)).T
     timing = {k: float(v) for k, v in stats.items()
-              if k.startswith("t_wall_") and isinstance(v, (int, float))}
+              if k.startswith(("t_wall_", "t_proc_")) and isinstance(v, (int, float))}
     return Plan(problem=problem, model=model.name, source=model.source,
                 times=np.linspace(0.0, To, N + 1), states=Xo, torques=Uo,
                 cost=float(sol["f"]), status=str(stats.get("return_status")),
