@@ -69,7 +69,7 @@ def me_model(plan_fmu):
             try:
                 cache[version] = fmu_model(plan_fmu(version))
             except ValueError as exc:
-                if "refuses" in str(exc):
+                if "accepts them" in str(exc):
                     pytest.skip(f"the native FMI {version}.0 ME FMU refuses the states "
                                 f"CasADi sets: {exc}")
                 raise
