@@ -51,6 +51,7 @@ def test_the_json_record(written):
     assert rec["cost"] == plan.cost and rec["ipopt_status"] == "Solve_Succeeded"
     assert rec["iterations"] == plan.iterations > 0
     assert rec["solve_time"] == plan.solve_time > 0.0
+    assert rec["solve_cpu_time"] == plan.solve_cpu_time > 0.0
     assert rec["max_violation"] == plan.max_violation
     assert rec["hessian"] == "exact"
     assert rec["transcription"]["intervals"] == 100

@@ -133,7 +133,8 @@ def same_plan_symbolic(plan: Plan, hessian: str | None = None,
     return {"cost": other.cost, "plan_cost": plan.cost,
             "relative_difference": abs(other.cost - plan.cost) / max(abs(plan.cost), 1e-300),
             "hessian": other.hessian, "status": other.status, "iterations": other.iterations,
-            "solve_time": other.solve_time, "plan_solve_time": plan.solve_time,
+            "solve_time": other.solve_time, "solve_cpu_time": other.solve_cpu_time,
+            "plan_solve_time": plan.solve_time, "plan_solve_cpu_time": plan.solve_cpu_time,
             "max_state_difference": float(np.max(np.abs(other.states - plan.states)))}
 
 

@@ -9,7 +9,7 @@
   the model integrated with the held torque, not a straight line). The sidecar
   ``NAME.meta.json`` says so (``inputs``, ``torque_hold``, ``grid``).
 * ``NAME.json`` (:func:`plan_record`): the problem, the model, the cost, IPOPT's status,
-  iterations, solve time (IPOPT's wall clock, the solve itself) and where it went, the
+  iterations, solve time (the solve itself: wall clock and CPU time) and where it went, the
   largest constraint violation, the checks when they were run.
 * ``NAME.png`` (:func:`plot_plan`): roll, rates, torques (as held), ``mu_required``
   against ``mu_road``, ``F_normal``, the ground track.
@@ -81,6 +81,7 @@ def plan_record(plan: Plan, checks: Mapping[str, Any] | None = None) -> dict[str
         "success": plan.success,
         "iterations": plan.iterations,
         "solve_time": plan.solve_time,
+        "solve_cpu_time": plan.solve_cpu_time,
         "build_time": plan.build_time,
         "timing": plan.timing,
         "max_violation": plan.max_violation,

@@ -51,7 +51,8 @@ class Plan:
     status: str
     success: bool
     iterations: int
-    solve_time: float          # s, IPOPT's wall time (the solve itself)
+    solve_time: float          # s, the solve itself (wall clock)
+    solve_cpu_time: float      # s, the solve's CPU time (this process)
     build_time: float          # s, building the NLP
     max_violation: float       # the largest violation of a constraint or bound
     hessian: str
@@ -235,10 +236,10 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
         [np.ravel(a) for a in ubx])
     lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
     build_time = _time.perf_counter() - t_build
-    t0 = _time.perf_counter()
+    t0, c0 = _time.perf_counter(), _time.process_time()
     sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=lbx, ubx=ubx,
                  lbg=lbg, ubg=ubg)
-    wall = _time.perf_counter() - t0
+    wall, cpu = _time.perf_counter() - t0, _time.process_time() - c0
     stats = solver.stats()
     wopt = np.asarray(sol["x"]).ravel()
     gopt = np.asarray(sol["g"]).ravel()
@@ -250,10 +251,11 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
     Fo = np.asarray(forces.map(N + 1)(Xo.T, np.vstack([Uo, Uo[-1:]]).T)).T
     timing = {k: float(v) for k, v in stats.items()
               if k.startswith(("t_wall_", "t_proc_")) and isinstance(v, (int, float))}
+    timing.update(t_wall_total=wall, t_proc_total=cpu)
     return Plan(problem=problem, model=model.name, source=model.source,
                 times=np.linspace(0.0, To, N + 1), states=Xo, torques=Uo,
                 cost=float(sol["f"]), status=str(stats.get("return_status")),
                 success=bool(stats.get("success")), iterations=int(stats.get("iter_count", -1)),
-                solve_time=float(stats.get("t_wall_total", wall)), build_time=build_time,
+                solve_time=wall, solve_cpu_time=cpu, build_time=build_time,
                 max_violation=violation, hessian=hessian, intervals=N, steps=steps,
                 forces=Fo, parameters=dict(p), units=dict(model.units), timing=timing)

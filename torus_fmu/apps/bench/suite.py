@@ -416,6 +416,12 @@ def _sweep(ctx: dict) -> dict:
     return out
 
 
+def _plan(ctx: dict) -> dict:
+    from .plan_solve import bench_plan
+
+    return bench_plan(ctx["dist"], ctx["size_name"], ctx["report"])
+
+
 def _viewer(ctx: dict) -> dict:
     from .viewer_frames import bench_viewer
 
@@ -440,11 +446,12 @@ SECTIONS: dict[str, tuple[str, Callable[[dict], dict]]] = {
                         lambda c: bench_chart(c["size"], c["report"])),
     "sweep": ("cases on dask workers", _sweep),
     "viewer": ("the flagship as MP4 and as the HTML viewer", _viewer),
+    "plan": ("the roll-in planned through the FMU and the symbolic model", _plan),
 }
 
 
 #: the sections that need an optional extra of the project (the rest need none)
-EXTRA_OF = {"sweep": "sweep", "viewer": "viewer"}
+EXTRA_OF = {"sweep": "sweep", "viewer": "viewer", "plan": "plan"}
 
 
 def targets(results: dict, size_name: str) -> dict[str, bool]:
@@ -471,6 +478,7 @@ def targets(results: dict, size_name: str) -> dict[str, bool]:
     out = {name: fn(r(sec)) for name, (sec, fn) in checks.items() if r(sec) is not None}
     out.update((r("native") or {}).get("targets", {}))
     out.update((r("sweep") or {}).get("targets", {}))  # --native sweeps (sweep.bench)
+    out.update((r("plan") or {}).get("targets", {}))
     if size_name == "full" and r("viewer"):  # the 35 s flagship (tiny draws 1 s, no browser)
         out["viewer_mp4_of_35s_under_60s"] = r("viewer")["mp4"]["wall_s"] < 60.0
         out["viewer_html_opens_and_plays_under_5s"] = \

@@ -206,7 +206,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"{args.name}: {prob.description}")
     print(f"model: {model.source}")
     print(f"IPOPT: {plan.status} after {plan.iterations} iterations, solve {plan.solve_time:.3f} "
-          f"s (building the NLP {plan.build_time:.3f} s), {args.hessian} Hessian")
+          f"s (CPU {plan.solve_cpu_time:.3f} s; building the NLP {plan.build_time:.3f} s), "
+          f"{args.hessian} Hessian")
     print(f"cost: {plan.cost:.10g}" + (f" (T = {plan.horizon:.6g} s)" if prob.free_time
                                          else "") +
           f", largest constraint violation {plan.max_violation:.3g}")
@@ -242,7 +243,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if s is not None:
             print("symbolic model: " + (s["error"] if "error" in s else
                   f"cost {s['cost']:.10g}, relative difference {s['relative_difference']:.2g}"
-                  f" ({s['hessian']} Hessian, solve {s['solve_time']:.3f} s)"))
+                  f" ({s['hessian']} Hessian, solve {s['solve_time']:.3f} s, CPU "
+                  f"{s['solve_cpu_time']:.3f} s)"))
     paths = write_plan(plan, args.out, args.name, checks)
     print("wrote " + ", ".join(str(p) for k, p in paths.items() if k != "sidecar"))
     print(f"(torus-fmu animate {paths['csv']} draws it; the whole command took "
