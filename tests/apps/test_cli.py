@@ -18,7 +18,7 @@ import pytest
 from torus_fmu.core.defaults import PHI_MAX
 
 SUBCOMMANDS = ("build", "validate", "simulate", "scenario", "stability", "demo", "bench",
-               "sweep")
+               "sweep", "plan")
 
 
 def cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:

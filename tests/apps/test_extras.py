@@ -50,6 +50,7 @@ def test_the_blocker_hides_a_module(tmp_path):
     ("sweep", ("bench",), "the bench section(s) sweep need the sweep extra"),
     ("sweep", ("sweep", "basin", "--size", "tiny"), "sweeps need pandas, pyarrow, distributed"),
     ("docs", ("docs",), "the documentation build needs sphinx"),
+    ("plan", ("plan", "roll-in"), "planning needs casadi"),
 ])
 def test_a_missing_extra_is_one_line_naming_its_install(tmp_path, extra, args, what):
     res = run_without(EXTRAS[extra], *args, cwd=tmp_path)
