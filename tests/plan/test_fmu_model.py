@@ -6,6 +6,8 @@ first derivatives only); what cannot be planned through is refused in one line."
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,20 @@ def test_an_fmu_of_another_model_is_refused(built_fmus):
         "SteeringController.fmu"
     with pytest.raises(ValueError, match="a plan needs the rolling torus"):
         fmu_model(other)
+
+
+def test_the_docs_own_problem_runs_as_written(docs_block, plan_fmu, me_model, tmp_path,
+                                              monkeypatch, capsys):
+    """docs/plan.md's block of a user's own problem, verbatim, from a folder holding
+    dist/native/fmi2/RollingTorus.fmu."""
+    import shutil
+
+    me_model(2)  # skips while the FMU refuses the states CasADi sets
+    target = tmp_path / "dist" / "native" / "fmi2"
+    target.mkdir(parents=True)
+    shutil.copy(plan_fmu(2), target / "RollingTorus.fmu")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(docs_block("plan.md", "plan-own-problem"), "docs/plan.md", "exec"), {})
+    status, cost, phi_end = capsys.readouterr().out.split()
+    assert status == "Solve_Succeeded" and float(cost) > 0.0
+    assert float(phi_end) == pytest.approx(math.radians(10.0), abs=1e-9)
