@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 import pytest
+from by_name import assert_close_by_name
 
-from tests.by_name import assert_close_by_name
 from torus_fmu.core.dynamics import STATE_NAMES
 from torus_fmu.plan import FORCES, INPUTS, fmu_model, problem, solve
 

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from by_name import assert_close_by_name
 
-from tests.by_name import assert_close_by_name
 from torus_fmu.core.dynamics import STATE_NAMES
 from torus_fmu.plan import FORCES, symbolic_model
 from torus_fmu.plan.model import core_model
