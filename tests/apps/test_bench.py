@@ -82,3 +82,27 @@ def test_the_browser_skip_says_how_to_get_chromium_driver(monkeypatch, tmp_path)
     why = browser.missing()
     assert why is not None and "apt-get install chromium-driver" in why
     assert "TORUS_CHROMEDRIVER" in why
+
+
+def test_the_plan_section_times_both_models_on_the_same_nlp(built_fmus):
+    """`torus-fmu bench --only plan` (tiny: N = 20, one turn): both solves converge to the
+    same cost (the same NLP through the FMU and the symbolic model), the times and where
+    they go are reported, no target is judged at this size."""
+    pytest.importorskip("casadi", reason="the 'plan' extra: pip install -e '.[plan]'")
+    from torus_fmu.apps.bench import suite as bench
+    from torus_fmu.native.make import compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler found (set CC or install gcc): native FMUs not built")
+    dist = Path(built_fmus["RollingTorus"].fmu).parent
+    lines: list[str] = []
+    res = bench.run_benchmarks("tiny", dist, report=lines.append, only=["plan"])
+    p = res["plan"]
+    assert p["intervals"] == 20 and p["hessian"] == "limited-memory"
+    for side in ("fmu", "symbolic"):
+        assert p[side]["status"] == "Solve_Succeeded"
+        assert p[side]["cpu_s"] > 0.0 and p[side]["parts_s"]["nlp_jac_g"] > 0.0
+    assert p["cost_relative_difference"] < 1e-9
+    assert p["ratio_fmu_to_symbolic"] == p["fmu"]["wall_s"] / p["symbolic"]["wall_s"]
+    assert res["targets"] == {}
+    assert any("FMU / symbolic" in line for line in lines)
