@@ -33,6 +33,8 @@ def test_the_csv_holds_the_plan(written):
     assert data["tau_steer"][-1] == plan.torques[-1, 1]
     np.testing.assert_array_equal(data["mu_required"], plan.mu_required)
     assert meta["torque_hold"] == "zero-order hold"
+    assert meta["solve_time"] == plan.solve_time and meta["cost"] == plan.cost
+    assert meta["ipopt_status"] == plan.status and meta["plan"] == "roll-in.json"
     assert "piecewise constant" in meta["inputs"]["tau_drive"]
     assert meta["units"]["phi"] == "rad" and meta["units"]["tau_drive"] == "N.m"
     assert meta["status"] == "completed" and meta["parameters"]["r"] == plan.parameters["r"]

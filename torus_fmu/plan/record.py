@@ -7,7 +7,9 @@
   ``t_k`` holds from ``t_k`` to ``t_(k+1)``; the last row repeats the last interval's
   torque (it holds nothing). The states are the plan's at the grid points (between them:
   the model integrated with the held torque, not a straight line). The sidecar
-  ``NAME.meta.json`` says so (``inputs``, ``torque_hold``, ``grid``).
+  ``NAME.meta.json`` says so (``inputs``, ``torque_hold``, ``grid``) and carries the
+  solve's summary (``cost``, ``ipopt_status``, ``iterations``, ``solve_time`` and
+  ``solve_cpu_time`` in s, ``hessian``; the whole record is ``NAME.json``).
 * ``NAME.json`` (:func:`plan_record`): the problem, the model, the cost, IPOPT's status,
   iterations, solve time (the solve itself: wall clock and CPU time) and where it went, the
   largest constraint violation, the checks when they were run.
@@ -155,7 +157,9 @@ def write_plan(plan: Plan, out_dir: str | os.PathLike, name: str | None = None,
         message="" if plan.success else f"IPOPT: {plan.status}",
         torque_hold="zero-order hold", grid={"intervals": plan.intervals,
                                              "horizon": plan.horizon},
-        plan=f"{name}.json")
+        plan=f"{name}.json", cost=plan.cost, ipopt_status=plan.status,
+        iterations=plan.iterations, solve_time=plan.solve_time,
+        solve_cpu_time=plan.solve_cpu_time, hessian=plan.hessian)
     paths = {"csv": csv, "sidecar": csv.with_name(f"{name}.meta.json")}
     record = plan_record(plan, checks)
     js = out / f"{name}.json"
