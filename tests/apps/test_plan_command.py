@@ -133,3 +133,16 @@ def test_a_co_simulation_only_fmu_is_refused(dist, tmp_path, capsys):
     shutil.copy(dist / "RollingTorus.fmu", py)
     assert main(["plan", "roll-in", "--fmu", str(py), "--out", str(tmp_path)]) == 2
     assert "not a Model Exchange FMU" in capsys.readouterr().err
+
+
+def test_a_plan_ipopt_cannot_find_exits_3_with_its_record(tmp_path, capsys):
+    """Torques bounded at 1 mN m cannot lean the wheel 18 deg in 2 s: IPOPT reports the
+    problem infeasible; the files record the last iterate and say so."""
+    out = tmp_path / "out"
+    assert main(["plan", "roll-in", "--symbolic", "--tau-max", "0.001", "--intervals", "10",
+                 "--no-checks", "--out", str(out)]) == 3
+    assert "IPOPT did not converge" in capsys.readouterr().out
+    rec = json.loads((out / "roll-in.json").read_text())
+    assert rec["success"] is False and rec["ipopt_status"] != "Solve_Succeeded"
+    _, meta = read_result(out / "roll-in.csv")
+    assert meta["status"] == "failed" and rec["ipopt_status"] in meta["message"]

@@ -36,8 +36,9 @@ __all__ = ["CONSTRAINTS", "add_plan", "cmd_plan"]
 #: the path constraints, as ``--without`` names them -> the Problem's switch
 CONSTRAINTS = {"no-slip": "no_slip", "contact": "contact", "roll-limit": "roll_limit"}
 #: the options each built-in problem reads
-_READS = {"roll-in": ("phi", "speed", "time"), "turn-reversal": ("phi", "speed", "time"),
-          "lane-change": ("speed", "time", "offset"),
+_READS = {"roll-in": ("phi", "speed", "time", "tau_max"),
+          "turn-reversal": ("phi", "speed", "time", "tau_max"),
+          "lane-change": ("speed", "time", "offset", "tau_max"),
           "min-time-roll-in": ("phi", "speed", "time", "tau_max")}
 
 
