@@ -33,6 +33,8 @@ from .arguments import (
 
 __all__ = ["CONSTRAINTS", "add_plan", "cmd_plan"]
 
+#: the sweep of roll-ins (torus_fmu.plan.atlas), run by this command too
+ATLAS = "effort-atlas"
 #: the path constraints, as ``--without`` names them -> the Problem's switch
 CONSTRAINTS = {"no-slip": "no_slip", "contact": "contact", "roll-limit": "roll_limit"}
 #: the options each built-in problem reads
@@ -64,8 +66,9 @@ def add_plan(add: Callable[..., argparse.ArgumentParser]) -> argparse.ArgumentPa
     p.add_argument("--offset", type=float, help="lane-change: the lateral offset in m (2)")
     p.add_argument("--tau-max", type=positive, metavar="N_M",
                    help="bound of both torques in N m (20; min-time-roll-in 5)")
-    p.add_argument("--intervals", type=count(2), default=100,
-                   help="shooting intervals N, the torque held over each (100)")
+    p.add_argument("--intervals", type=count(2), default=None,
+                   help="shooting intervals N, the torque held over each (100; the atlas "
+                        "40)")
     p.add_argument("--steps", type=count(1), default=1,
                    help="RK4 steps per interval (1)")
     p.add_argument("--hessian", choices=("limited-memory", "exact"), default="limited-memory",
@@ -82,6 +85,14 @@ def add_plan(add: Callable[..., argparse.ArgumentParser]) -> argparse.ArgumentPa
                    help="skip the replays through the Co-Simulation FMUs and the symbolic "
                         "cross-check")
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    atlas = p.add_argument_group(f"{ATLAS} (a sweep of roll-ins on dask)")
+    atlas.add_argument("--size", choices=("tiny", "full"), default="full",
+                       help="full: every green turn of the fig3-by-simulation grid; tiny: 6")
+    atlas.add_argument("--workers", type=count(1), default=None, metavar="N",
+                       help="dask workers (default: one per CPU)")
+    atlas.add_argument("--serial", action="store_true", help="no dask: in this process")
+    atlas.add_argument("--resume", action="store_true",
+                       help="keep the turns already in OUT/effort-atlas.parquet")
     p.add_argument("--out", default=str(Path("results") / "plan"),
                    help="output folder (results/plan)")
     return p
@@ -169,12 +180,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.list or not args.name:
         for name, (_, line) in PROBLEMS.items():
             print(f"{name}: {line}")
+        print(f"{ATLAS}: the roll-in's cost into every green steady turn of the "
+              "fig3-by-simulation grid, a sweep on dask (--size, --workers, --resume)")
         if not args.list:
             print("(give a NAME: torus-fmu plan roll-in)")
         return 0
+    if args.name == ATLAS:
+        return _atlas(args)
+    if args.intervals is None:
+        args.intervals = 100
     if args.name not in PROBLEMS:
         raise CLIError(f"no problem {args.name!r}: the problems are {', '.join(PROBLEMS)} "
-                       "(torus-fmu plan --list)")
+                       f"and the sweep {ATLAS} (torus-fmu plan --list)")
     require_extra("plan", "planning")
     from torus_fmu.plan import fmu_model, problem, solve, symbolic_model
     from torus_fmu.plan.checks import check_plan
@@ -255,3 +272,34 @@ def cmd_plan(args: argparse.Namespace) -> int:
               "the last iterate", flush=True)
         return 3
     return 0
+
+
+def _atlas(args: argparse.Namespace) -> int:
+    """``torus-fmu plan effort-atlas``: the sweep of :mod:`torus_fmu.plan.atlas` through the
+    native FMI 2.0 FMU of DIST (built when absent)."""
+    require_extra("plan", "planning")
+    from .arguments import missing_modules
+
+    need = ["pandas", "pyarrow"] + ([] if args.serial else ["distributed"])
+    if missing_modules(need):
+        require_extra("sweep", "the effort atlas", need)
+    if args.fmu or args.symbolic or args.fmi != 2:
+        raise CLIError(f"{ATLAS} plans through DIST/native/fmi2/RollingTorus.fmu (no --fmu, "
+                       "--symbolic or --fmi)")
+    from torus_fmu.cosim.sweep.runner import run_sweep
+    from torus_fmu.plan.atlas import atlas_sweep
+
+    dist = Path(args.dist)
+    _default_fmu(dist, 2)
+    sweep = atlas_sweep(args.size, intervals=args.intervals or 40)
+    progress(f"{ATLAS}: {len(sweep.cases)} roll-ins at N = {args.intervals or 40} ...")
+    try:
+        run = run_sweep(sweep, args.out, workers=args.workers, serial=args.serial,
+                        resume=args.resume, native=True, fmu_dir=dist, csv=True,
+                        progress=False, report=progress)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from exc
+    print(sweep.summary(run.table))
+    print(f"wrote {run.path}" + (f", {run.csv}" if run.csv else "") +
+          "".join(f", {p}" for p in run.pictures) + f" in {run.wall_s:.1f} s")
+    return 0 if run.complete else 130
