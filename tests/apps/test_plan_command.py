@@ -38,7 +38,8 @@ def test_list_names_every_problem(tmp_path):
     res = cli("plan", "--list", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     names = [line.split(":")[0] for line in res.stdout.splitlines()]
-    assert names == ["roll-in", "turn-reversal", "lane-change", "min-time-roll-in"]
+    assert names == ["roll-in", "turn-reversal", "lane-change", "min-time-roll-in",
+                     "effort-atlas"]
 
 
 def test_roll_in_through_the_default_fmu_writes_and_checks_the_plan(dist, tmp_path):
@@ -121,6 +122,7 @@ def test_symbolic_with_the_exact_hessian(dist, tmp_path):
     (["roll-in", "--fmu", "missing.fmu"], "missing.fmu does not exist"),
     (["roll-in", "--param", "wheels=2"], "has no parameter 'wheels'"),
     (["roll-in", "--symbolic", "--fmu", "x.fmu"], "not both"),
+    (["effort-atlas", "--symbolic"], "plans through DIST/native/fmi2/RollingTorus.fmu"),
 ])
 def test_errors_are_one_line(dist, tmp_path, capsys, args, message):
     assert main(["plan", *args, "--dist", str(dist), "--out", str(tmp_path)]) == 2
