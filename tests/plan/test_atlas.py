@@ -56,19 +56,19 @@ def test_the_picture_marks_what_did_not_converge(tmp_path):
     pd = pytest.importorskip("pandas")
     table = pd.DataFrame([
         {"phi_deg": 18.0, "speed_deg_s": 135.0, "status": "ok", "converged": True,
-         "cost": 1.65, "warm_started": False},
+         "cost": 1.65, "warm_started": False, "ipopt_status": "Solve_Succeeded"},
         {"phi_deg": 20.0, "speed_deg_s": 135.0, "status": "ok", "converged": True,
-         "cost": 2.1, "warm_started": True},
+         "cost": 2.1, "warm_started": True, "ipopt_status": "Solved_To_Acceptable_Level"},
         {"phi_deg": 2.0, "speed_deg_s": 0.0, "status": "ok", "converged": False,
-         "cost": math.nan, "warm_started": False},
+         "cost": math.nan, "warm_started": False, "ipopt_status": "Infeasible_Problem_Detected"},
         {"phi_deg": 4.0, "speed_deg_s": 0.0, "status": "error", "converged": None,
-         "cost": math.nan, "warm_started": None},
+         "cost": math.nan, "warm_started": None, "ipopt_status": None},
     ])
     [png] = plot_atlas(table, tmp_path, "atlas")
     assert png.stat().st_size > 10_000
     text = summary_atlas(table)
     assert text.startswith("4 green turns: 2 roll-ins solved, 1 not converged, 1 failed")
-    assert "1 warm-started" in text
+    assert "1 warm-started" in text and "1 only to IPOPT's acceptable level" in text
 
 
 @pytest.mark.slow

@@ -173,6 +173,9 @@ def summary_atlas(table: Any) -> str:
         text += (f"; cost from {lo['cost']:.4g} ({lo['phi_deg']:g} deg, "
                  f"{lo['speed_deg_s']:.1f} deg/s) to {hi['cost']:.4g} ({hi['phi_deg']:g} deg, "
                  f"{hi['speed_deg_s']:.1f} deg/s); {int(ok['warm_started'].sum())} warm-started")
+        loose = int((ok["ipopt_status"] != "Solve_Succeeded").sum())
+        if loose:
+            text += f"; {loose} only to IPOPT's acceptable level (Solved_To_Acceptable_Level)"
     return text
 
 
