@@ -6,10 +6,12 @@ co-simulation master applies them at its communication points); the state at eve
 point is a variable; over each interval the model's derivatives are integrated by
 ``steps`` classical Runge-Kutta steps and the end must meet the next grid point (the
 shooting gaps, equality constraints). The model enters only through ``ode(x, u)`` and
-``forces(x, u)``, evaluated in bulk per RK4 stage (``Function.map``), and their first
-derivatives (from the FMU's directional derivatives, or CasADi's AD of the symbolic
-model). The path constraints hold at both ends of every interval with that interval's
-torque; the cost ``effort`` is exact for the held torques, ``h sum |u_k|^2``.
+``forces(x, u)`` and their first derivatives (from the FMU's directional derivatives,
+or CasADi's AD of the symbolic model): the symbolic model's intervals as one mapped call
+(``Function.map``), an FMU's one call per interval (CasADi 3.8.2's map of a DaeBuilder
+function gives a wrong Jacobian; see ``solve``). The path constraints hold at both ends
+of every interval with that interval's torque; the cost ``effort`` is exact for the held
+torques, ``h sum |u_k|^2``.
 
 IPOPT's Hessian: ``limited-memory`` (L-BFGS: what an FMU with first derivatives only
 allows; the default) or ``exact`` (CasADi's second derivatives: the symbolic model only).
