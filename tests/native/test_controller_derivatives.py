@@ -68,7 +68,7 @@ def _law(z):
 def _reference(z):
     """The unknowns of ROWS from the Python law at the knowns z."""
     s, law = _law(z)
-    meas = (s["phi"], s["phi_dot"], s["theta_dot"], s["psi_dot"])
+    meas = (s["phi"], s["phi_dot"], s["psi_dot"], s["speed"])
     tau_steer, tau_drive = law.output(*meas)
     (phi_t, v_t), (phi_r, v_r) = law.targets, law.set_point
     w, ws = law.roll_omega, law.speed_omega
@@ -96,7 +96,7 @@ def _branches(z):
         out += [v <= lo, v >= hi, i, lim < lim_raw - 1e-15, phi <= -lim, phi >= lim]
         pc = min(max(phi, -lim), lim)
         out.append(_locate(g.phi_grid, pc)[0])
-    u_dr, u_st = law._raw_uncached(s["phi"], s["phi_dot"], s["theta_dot"], s["psi_dot"])
+    u_dr, u_st = law._raw_uncached(s["phi"], s["phi_dot"], s["psi_dot"], s["speed"])
     out += [u_st >= law.tau_steer_max, u_st <= -law.tau_steer_max,
             u_dr >= law.tau_drive_max, u_dr <= -law.tau_drive_max]
     return tuple(out)

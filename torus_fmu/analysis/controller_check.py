@@ -145,14 +145,14 @@ def simulate_closed_loop(model: TorusModel, law: SteeringLaw | None, y0: Sequenc
             tau_st = tau_dr = 0.0
         else:
             law.set_references(phi_r, v_r)
-            tau_st, tau_dr = law.output(phi, phid, thd, psid)
+            tau_st, tau_dr = law.output(phi, phid, psid, v)
         for key, val in zip(keys, (t, phi, phid, thd, psid, v, y[3], y[4], tau_st, tau_dr,
                                    phi_r, v_r)):
             out[key].append(val)
         if k == n or abs(phi) > math.radians(80.0):
             break
         if law is not None:
-            law.advance(dt, phi, phid, thd, psid, v)
+            law.advance(dt, phi, phid, psid, v)
         stepper.advance((k + 1) * dt, (tau_dr, tau_st))
         y = list(stepper.y_comm)
     return {key: np.asarray(val) for key, val in out.items()}

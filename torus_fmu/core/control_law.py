@@ -9,19 +9,26 @@ The design (:mod:`torus_fmu.core.control_design`) linearizes the paper's reduced
 steady turn (10) that has the reference roll angle ``phi_ref`` and the reference forward
 speed ``v_ref = psi_dot c2 - theta_dot c4`` (7) on the usual ("green") branch, augments it
 with the integrals of the roll error and of the speed error, and solves an LQR problem
-there. It stores, on a grid of ``(v_ref, phi_ref)``, the equilibrium
-``(theta_dot*, psi_dot*)``, the 2x6 gain matrix ``K`` and the 4x4 feedforward map ``F``.
+there, the gains written for the speed error in place of the pitch rate error
+(:func:`torus_fmu.core.control_design.speed_coordinates`). It stores, on a grid of
+``(v_ref, phi_ref)``, the equilibrium ``(theta_dot*, psi_dot*)``, the 2x6 gain matrix
+``K`` and the 4x4 feedforward map ``F``.
 This module interpolates that table (:class:`GainSchedule`) and applies, with ``phi_f``,
 ``v_f`` the references after third-order filters (a roll step becomes a smooth path
 through steady turns) and ``d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f)``::
 
     (dthd, dpsid, tau_dr_ff, tau_st_ff) = F d
-    e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot - theta_dot* - dthd,
+    e = (phi - phi_f, phi_dot - phi_dot_f, speed - v_f,
          psi_dot - psi_dot* - dpsid, z_phi, z_v)
     (tau_drive, tau_steer) = sat((tau_dr_ff, tau_st_ff) - K e)
     dz_phi/dt = phi - phi_f,   dz_v/dt = speed - v_f   (frozen while saturated)
 
-with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``.
+with ``(psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``. The speed is measured (the
+plant's output ``v = psi_dot c2 - theta_dot c4`` (7)), so its error has the same target on
+every wheel; the pitch rate offset ``dthd`` of the feedforward changes no speed (``C_v
+(dthd, dpsid) = 0`` by construction) and the pitch rate is not needed. (Schedule format 1's
+law fed back ``theta_dot - theta_dot* - dthd``: the design wheel's pitch rate at ``v_ref``,
+another speed on a wheel of other radii, corrected only by the slow integrator.)
 
 At the equilibrium the control is zero, as it must be: a steady motion of (6) needs
 ``u = 0`` (with ``theta_st = 0``: rows 2-3 of (6) at ``phi_dot = 0``).
@@ -41,7 +48,9 @@ __all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "SCHEDULE
 
 #: size of the LQR state (4 rate states of (6) + two integrators)
 N_STATES = 6
-SCHEDULE_FORMAT = "torus_fmu.gain_schedule/1"
+#: version 2: the K columns are ``(phi, phi_dot, v, psi_dot, z_phi, z_v)`` errors (version 1
+#: had the pitch rate error in place of the speed error)
+SCHEDULE_FORMAT = "torus_fmu.gain_schedule/2"
 #: the packaged schedule (the paper's wheel), a data file beside this module; the FMU
 #: build copies it beside the FMU's copy of this module (in the FMU's resources)
 SCHEDULE_FILE = Path(__file__).with_name("gain_schedule.json")
@@ -325,8 +334,8 @@ class SteeringLaw:
         self.z_phi = self.z_v = 0.0
         self._raw_key = None
 
-    def _raw(self, phi: float, phi_dot: float, theta_dot: float,
-             psi_dot: float) -> tuple[float, float]:
+    def _raw(self, phi: float, phi_dot: float, psi_dot: float,
+             speed: float) -> tuple[float, float]:
         """Unsaturated ``(tau_drive, tau_steer)`` at the filtered references.
 
         A pure function of the measurements and the internal state: a co-simulation step
@@ -334,17 +343,17 @@ class SteeringLaw:
         set, then :meth:`advance`'s anti-windup test), so the last result is kept until the
         measurements or the state change (every method that changes the state clears it).
         """
-        key = (phi, phi_dot, theta_dot, psi_dot)
+        key = (phi, phi_dot, psi_dot, speed)
         if key == self._raw_key:
             return self._raw_val
-        self._raw_val = val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
+        self._raw_val = val = self._raw_uncached(phi, phi_dot, psi_dot, speed)
         self._raw_key = key
         return val
 
-    def _raw_uncached(self, phi: float, phi_dot: float, theta_dot: float,
-                      psi_dot: float) -> tuple[float, float]:
+    def _raw_uncached(self, phi: float, phi_dot: float, psi_dot: float,
+                      speed: float) -> tuple[float, float]:
         phi_r, v_r = self.set_point
-        thd_eq, psid_eq, K, F = self.schedule.lookup(phi_r, v_r)
+        psid_eq, K, F = self.schedule.lookup(phi_r, v_r)[1:]
         # d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f); the third derivative of the
         # filtered roll reference from the filter's own equation. The products are written
         # out (the same sums in the same order as sum(f * x for ...), bit for bit), with the
@@ -353,10 +362,10 @@ class SteeringLaw:
         d0, d1, d3 = self.phi_dot_f, self.phi_ddot_f, self.v_dot_f
         phi_t = self.targets[0]
         d2 = w * w * w * (phi_t - self.phi_f) - 3.0 * w * w * d0 - 3.0 * w * d1
-        f0, f1, f2, f3 = F
+        f1, f2, f3 = F[1:]
         e0 = phi - phi_r
         e1 = phi_dot - d0
-        e2 = theta_dot - thd_eq - (f0[0] * d0 + f0[1] * d1 + f0[2] * d2 + f0[3] * d3)
+        e2 = speed - v_r  # the rate offsets of F[0], F[1] change no speed (module doc)
         e3 = psi_dot - psid_eq - (f1[0] * d0 + f1[1] * d1 + f1[2] * d2 + f1[3] * d3)
         e4, e5 = self.z_phi, self.z_v
         k0, k1 = K
@@ -365,12 +374,13 @@ class SteeringLaw:
                 (f3[0] * d0 + f3[1] * d1 + f3[2] * d2 + f3[3] * d3)
                 - (k1[0] * e0 + k1[1] * e1 + k1[2] * e2 + k1[3] * e3 + k1[4] * e4 + k1[5] * e5))
 
-    def output(self, phi: float, phi_dot: float, theta_dot: float,
-               psi_dot: float) -> tuple[float, float]:
-        """``(tau_steer, tau_drive)`` (N m), each saturated at its limit."""
-        key = (phi, phi_dot, theta_dot, psi_dot)  # the cache of _raw, inline (one call less)
+    def output(self, phi: float, phi_dot: float, psi_dot: float,
+               speed: float) -> tuple[float, float]:
+        """``(tau_steer, tau_drive)`` (N m), each saturated at its limit, from the measured
+        roll angle, roll rate, yaw rate and forward speed."""
+        key = (phi, phi_dot, psi_dot, speed)  # the cache of _raw, inline (one call less)
         if key != self._raw_key:
-            self._raw_val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
+            self._raw_val = self._raw_uncached(phi, phi_dot, psi_dot, speed)
             self._raw_key = key
         u_dr, u_st = self._raw_val
         m_st, m_dr = self.tau_steer_max, self.tau_drive_max
@@ -381,12 +391,12 @@ class SteeringLaw:
                 u_dr if -m_dr <= u_dr <= m_dr else
                 (m_dr if u_dr > m_dr else -m_dr if u_dr < -m_dr else u_dr))
 
-    def saturated(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float) -> bool:
+    def saturated(self, phi: float, phi_dot: float, psi_dot: float, speed: float) -> bool:
         """True when either torque is at its limit."""
-        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)
+        u_dr, u_st = self._raw(phi, phi_dot, psi_dot, speed)
         return abs(u_st) >= self.tau_steer_max or abs(u_dr) >= self.tau_drive_max
 
-    def advance(self, dt: float, phi: float, phi_dot: float, theta_dot: float, psi_dot: float,
+    def advance(self, dt: float, phi: float, phi_dot: float, psi_dot: float,
                 speed: float) -> None:
         """Move the internal state over ``dt`` with the inputs (and references) held.
 
@@ -394,7 +404,7 @@ class SteeringLaw:
         frozen while a torque is saturated (conditional-integration anti-windup); the
         filters step exactly towards the clamped references.
         """
-        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)  # (see saturated)
+        u_dr, u_st = self._raw(phi, phi_dot, psi_dot, speed)  # (see saturated)
         if not (abs(u_st) >= self.tau_steer_max or abs(u_dr) >= self.tau_drive_max):
             phi_r, v_r = self.set_point
             self.z_phi += dt * (phi - phi_r)

@@ -78,7 +78,8 @@ def controller_dependencies() -> dict[str, tuple[str, ...]]:
       targets the references ``(phi_ref, speed_ref)`` clamped alike;
     - the torques: the set point, the feedforward of ``(phi_dot_f, phi_ddot_f,
       phi_dddot_f, v_dot_f)`` (``phi_dddot_f`` on the roll target), the errors of ``phi,
-      phi_dot, theta_dot, psi_dot`` and the integrators -- not ``speed`` or ``v_ddot_f``;
+      phi_dot, speed, psi_dot`` and the integrators -- not ``theta_dot`` (the law feeds back
+      the speed in its place) or ``v_ddot_f``;
     - the integrators' derivatives ``phi - phi_r`` and ``speed - v_r``, frozen while a
       torque saturates: that switch makes them depend on everything the torques do (a
       jump, where the partial derivatives are zero), listed so that no tool takes them for
@@ -86,7 +87,7 @@ def controller_dependencies() -> dict[str, tuple[str, ...]]:
     """
     ref = ("phi_ref", "speed_ref")
     torques = ("phi_f", "phi_dot_f", "phi_ddot_f", "v_f", "v_dot_f", "z_phi", "z_v",
-               "phi", "phi_dot", "theta_dot", "psi_dot", *ref)
+               "phi", "phi_dot", "speed", "psi_dot", *ref)
     return {
         "der(phi_f)": ("phi_dot_f",),
         "der(phi_dot_f)": ("phi_ddot_f",),
@@ -95,7 +96,7 @@ def controller_dependencies() -> dict[str, tuple[str, ...]]:
         "der(v_dot_f)": ("v_ddot_f",),
         "der(v_ddot_f)": ("v_f", "v_dot_f", "v_ddot_f", "speed_ref"),
         "der(z_phi)": torques,
-        "der(z_v)": (*torques, "speed"),
+        "der(z_v)": torques,
         "tau_steer": torques,
         "tau_drive": torques,
         "phi_ref_filtered": ("phi_f", "v_f"),

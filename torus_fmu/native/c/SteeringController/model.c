@@ -199,7 +199,10 @@ static void raw(Instance *in, const Refs *r, double *u_dr, double *u_st) {
         for (int k = 0; k < 4; k++) s += F[4 * i + k] * d[k];
         ff[i] = s;
     }
-    double e[6] = {V(phi) - r->phi_r, V(phi_dot) - V(phi_dot_f), V(theta_dot) - thd_eq - ff[0],
+    /* the speed error, not the pitch rate's: the gains are written for it (the rate offset
+     * ff[0] changes no speed), see control_law.py */
+    (void)thd_eq;
+    double e[6] = {V(phi) - r->phi_r, V(phi_dot) - V(phi_dot_f), V(speed) - r->v_r,
                    V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
     double s0 = 0.0, s1 = 0.0;
     for (int k = 0; k < 6; k++) s0 += K[k] * e[k];
@@ -541,9 +544,11 @@ static void raw_d(Instance *in, const double *dv, double *u_dr, double *u_st, do
         ff[r] = s;
         dff[r] = ds;
     }
-    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), V(theta_dot) - thd_eq - ff[0],
+    (void)thd_eq;
+    (void)dthd;
+    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), V(speed) - v_r,
                    V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
-    double de[6] = {D(phi) - dphi_r, D(phi_dot) - D(phi_dot_f), D(theta_dot) - dthd - dff[0],
+    double de[6] = {D(phi) - dphi_r, D(phi_dot) - D(phi_dot_f), D(speed) - dv_r,
                     D(psi_dot) - dpsid - dff[1], D(z_phi), D(z_v)};
     double s0 = 0.0, s1 = 0.0, ds0 = 0.0, ds1 = 0.0;
     for (int k = 0; k < 6; k++) {

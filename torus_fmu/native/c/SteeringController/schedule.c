@@ -90,6 +90,11 @@ static void equilibrium_slopes(ModelCache *c, const double *tab, double *d_phi, 
 }
 
 int schedule_parse(ModelCache *c, const char *text, size_t size, const char *name) {
+    size_t n_format = strlen(SCHEDULE_FORMAT);
+    if (size < n_format || strncmp(text, SCHEDULE_FORMAT, n_format) != 0
+        || (text[n_format] != ' ' && text[n_format] != '\n' && text[n_format] != '\r'))
+        return fail(c, "%s: not a " SCHEDULE_FORMAT " file (the first word is the format; a "
+                    "schedule of another version of torus_fmu: rebuild the FMU)%s", name, "");
     long n_phi = count_of(text, "\nphi_grid "), n_v = count_of(text, "\nspeed_grid ");
     if (n_phi < 2 || n_v < 2 || n_phi > 10000 || n_v > 10000)
         return fail(c, "%s: malformed (grids)%s", name, "");
