@@ -134,3 +134,15 @@ def test_closed_loop_matches_pythonfmu(native_fmu, built_fmus):
     for n in ("torus.phi", "torus.theta", "torus.psi"):
         assert np.max(np.abs(a[n] - b[n])) <= 1e-9, n
     assert np.degrees(np.max(np.abs(a["torus.phi"][a.time >= 5.0] - PHI))) < 0.2
+
+
+def test_the_c_schedule_format_is_the_python_one():
+    """The native reader refuses a schedule whose first word is not its SCHEDULE_FORMAT
+    (test_hostile.py): that word is the one the Python side writes."""
+    from torus_fmu.core.control_law import SCHEDULE_FORMAT
+    from torus_fmu.native.make import C_DIR
+    from torus_fmu.native.schedule import schedule_resource
+
+    header = (C_DIR / "SteeringController" / "schedule.h").read_text()
+    assert f'#define SCHEDULE_FORMAT "{SCHEDULE_FORMAT}"' in header
+    assert schedule_resource().split(" ", 1)[0] == SCHEDULE_FORMAT

@@ -28,7 +28,8 @@ rate error ``theta_dot - theta_dot*``. On the design's wheel this is the same li
 the pitch rate at which the *design's* wheel runs at ``v_ref`` (``v = -theta_dot (r + rho)``
 upright), so feeding back ``theta_dot - theta_dot*`` drove a wheel of other radii towards
 another speed, and only the slow speed integrator pulled it back (measured: 1.4 % off at
-6 s for rho x 0.7); the measured speed error has the same target on every wheel. The Riccati equation is solved by :func:`care` (matrix sign
+6 s for rho x 0.7); the measured speed error has the same target on every wheel. The
+Riccati equation is solved by :func:`care` (matrix sign
 function); :func:`torus_fmu.analysis.controller_check.scipy_riccati` is its numpy/scipy
 cross-check (PBH
 test, scipy's solver, closed loop eigenvalues), pluggable as ``riccati=``. That one lives
@@ -277,7 +278,8 @@ def design_point(model: TorusModel, phi: float, v: float, weights: dict[str, flo
                  riccati: Riccati = care) -> tuple[float, float, Matrix, Matrix]:
     """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): the green steady turn, LQR on
     :func:`lqr_problem` (``K = R^-1 B_a^T X``, ``X = riccati(A_a, B_a, Q, R)``) in the
-    law's coordinates (:func:`speed_coordinates`) and :func:`feedforward`. Raises ValueError where no design exists."""
+    law's coordinates (:func:`speed_coordinates`) and :func:`feedforward`. Raises
+    ValueError where no design exists."""
     thd, psid = steady_turn_at_speed(model, phi, v)
     Aa, Ba, Q, R = lqr_problem(model, (phi, 0.0, thd, psid), weights)
     X = [[float(x) for x in row] for row in riccati(Aa, Ba, Q, R)]
