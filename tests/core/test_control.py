@@ -56,15 +56,6 @@ def augmented(wheel, phi, v, weights=None):
     return (thd, psid, *(np.array(m) for m in mats))
 
 
-def measured(Aa):
-    """``T`` with ``e' = T e``: the law's errors ``(dphi, dphi_dot, dv, dpsi_dot, z_phi, z_v)``
-    from the LQR state's (row 2, the pitch rate error, replaced by ``dv = C_v dx``, the speed
-    row of ``A_a``); the closed loop of the law's gains ``K'`` is ``A_a - B_a K' T``."""
-    T = np.eye(6)
-    T[2] = Aa[5]
-    return T
-
-
 @pytest.fixture(scope="module")
 def turn(wheel):
     """The green steady turn at 18 deg, 135 deg/s: (psi_dot, speed)."""
@@ -124,7 +115,7 @@ def test_open_loop_unstable_and_lqr_stabilizes_it(wheel, turn):
     assert control.stabilizability_margin(Aa, Ba) > 1e-4  # stabilizable, with castor 0
     _, _, K, _ = control_design.design_point(wheel, PHI18, v,
                                              dataclasses.asdict(control_design.DesignWeights()))
-    K = np.array(K) @ measured(Aa)  # the law's gains on the speed error, as LQR gains
+    K = np.array(K)
     assert np.all(np.linalg.eigvals(Aa - Ba @ K).real < -0.1)
     # the gains are those of the Riccati solution: K = R^-1 B^T P with P >= 0 (scipy)
     import scipy.linalg
@@ -133,21 +124,6 @@ def test_open_loop_unstable_and_lqr_stabilizes_it(wheel, turn):
     assert np.min(np.linalg.eigvalsh(0.5 * (P + P.T))) > 0.0
     with pytest.raises(ValueError, match="not stabilizable"):  # the cross-check's PBH test
         control.scipy_riccati([[1.0, 0.0], [0.0, -1.0]], [[0.0], [1.0]], np.eye(2), [[1.0]])
-
-
-def test_speed_coordinates_are_the_same_linear_law(wheel, turn):
-    """The gains written for the speed error give the LQR's torques for every error: ``K' T
-    e = K e`` (T from the speed gradient), so on the design's wheel the law is unchanged."""
-    _, v = turn
-    _, _, Aa, _, _, _ = augmented(wheel, PHI18, v)
-    rng = np.random.default_rng(3)
-    K = rng.normal(0.0, 100.0, (2, 6))
-    Kv = np.array(control_design.speed_coordinates(K.tolist(), list(Aa[5])))
-    for e in rng.normal(0.0, 0.1, (5, 6)):
-        assert Kv @ (measured(Aa) @ e) == pytest.approx(K @ e, rel=1e-12, abs=1e-9)
-    assert Kv[:, 2] == pytest.approx(K[:, 2] / Aa[5][2], rel=1e-15)
-    with pytest.raises(ValueError, match="pitch rate"):
-        control_design.speed_coordinates(K.tolist(), [0.1, 0.0, 0.0, 0.2])
 
 
 def test_steer_torque_reaches_roll_only_through_the_coupling(wheel, turn):
@@ -174,8 +150,8 @@ def test_schedule_gains_vary_with_speed_and_roll(wheel, schedule):
             if abs(phi) > schedule["phi_max"][i] + 1e-12:
                 continue  # a repeated neighbour's design: never used there
             _, _, Aa, Ba, _, _ = augmented(wheel, phi, v)
-            K = np.array(schedule["K"][i][j]) @ measured(Aa)
-            abscissa.append(np.max(np.linalg.eigvals(Aa - Ba @ K).real))
+            abscissa.append(np.max(np.linalg.eigvals(Aa - Ba @ np.array(schedule["K"][i][j]))
+                                   .real))
     assert len(abscissa) > 300 and max(abscissa) < 0.0
 
 
@@ -314,7 +290,7 @@ def test_zero_torque_at_a_scheduled_operating_point(wheel, schedule):
     tau_st, tau_dr = law.output(PHI18, 0.0, psid, wheel.speed(PHI18, thd, psid))
     assert abs(tau_st) < 1e-8 and abs(tau_dr) < 1e-8
     # off the operating point the law pushes back (roll too large -> nonzero steer)
-    assert abs(law.output(PHI18 + DEG, 0.0, psid, v)[0]) > 0.1
+    assert abs(law.output(PHI18 + DEG, 0.0, psid, wheel.speed(PHI18 + DEG, thd, psid))[0]) > 0.1
 
 
 def test_malformed_schedules_are_refused(schedule):
@@ -458,7 +434,7 @@ def test_reference_filter_survives_absurdly_long_steps():
 
 
 class _BilinearEquilibrium(GainSchedule):
-    """The operating point interpolated bilinearly (kinks at every node)."""
+    """The old law: the operating point interpolated bilinearly (kinks at every node)."""
 
     def lookup(self, phi_ref, v_ref):
         from torus_fmu.core.control_law import _locate
@@ -474,32 +450,15 @@ class _BilinearEquilibrium(GainSchedule):
         return blend(self.theta_dot), blend(self.psi_dot), K, F
 
 
-class _NearestEquilibrium(GainSchedule):
-    """The operating point of the nearest roll node (a jump at every mid-cell): the
-    test's negative control."""
-
-    def lookup(self, phi_ref, v_ref):
-        from torus_fmu.core.control_law import _locate
-
-        thd, _, K, F = super().lookup(phi_ref, v_ref)
-        j, wp = _locate(self.phi_grid, phi_ref)
-        node = self.phi_grid[j + (wp >= 0.5)]
-        return thd, super().lookup(node, v_ref)[1], K, F
-
-
 @pytest.mark.parametrize("schedule_class, smooth", [(GainSchedule, True),
-                                                     (_BilinearEquilibrium, True),
-                                                     (_NearestEquilibrium, False)])
+                                                     (_BilinearEquilibrium, False)])
 def test_slalom_torques_do_not_jump_at_the_schedule_nodes(wheel, schedule_class, smooth):
     """The slalom (15 deg sine roll reference, 4 s period, 1.5 m/s, 5 ms steps) crosses a
     2 deg roll node of the schedule every ~0.1 s. The torques must be smooth there: the
     largest change of tau_drive from one step to the next, and its second difference
-    (which a jump or kink shows and a smooth trend does not). Measured over 3 s: 0.0029
-    and 5.4e-5 N m with the operating point interpolated by cubic Hermite polynomials,
-    0.0029 and 5.7e-5 with it interpolated bilinearly: the law feeds back the speed error,
-    not ``theta_dot - theta_dot*`` (whose bilinear kinks, times gains of hundreds of N m
-    per rad/s, made 0.089 and 0.098 N m in the law of schedule format 1); the negative
-    control, the nearest node's yaw rate, jumps: 0.23 and 0.27 N m."""
+    (which a jump or kink shows and a smooth trend does not). Measured: 0.0031 and 0.0001
+    N m over 9 s of this slalom; with the operating point interpolated bilinearly (the old
+    law) 0.089 and 0.098."""
     v = 1.5
     law = SteeringLaw(schedule_class(control_law_packaged()), defaults.TAU_STEER_MAX,
                       defaults.TAU_DRIVE_MAX)

@@ -192,13 +192,12 @@ def test_a_missing_or_non_file_resource_location_fails_instantiate(native_fmu, u
 
 
 @pytest.mark.parametrize("kind", ["directory", "fifo", "huge counts", "too large",
-                                  "format 1"])
+                                  "another format"])
 def test_hostile_schedule_files_are_refused_with_a_message(native_fmu, tmp_path, kind):
     """Before: the schedule as a directory gave malloc(2^63) (ftell unchecked), as a FIFO a
     blocking fopen and fread(..., SIZE_MAX); a 158-byte file whose counts promise 10^8
-    values requested 7.98 GB before the data was checked. A schedule of format 1 (its K
-    columns had the pitch rate error where format 2 has the speed error) would be misread:
-    its first word is checked."""
+    values requested 7.98 GB before the data was checked. A schedule of another format
+    would be misread: its first word is checked."""
     dest = _controller_dir(native_fmu, tmp_path)
     sched = dest / "resources" / "gain_schedule.txt"
     text = sched.read_text()
@@ -208,10 +207,10 @@ def test_hostile_schedule_files_are_refused_with_a_message(native_fmu, tmp_path,
     elif kind == "fifo":
         os.mkfifo(sched)
     elif kind == "huge counts":
-        sched.write_text("torus_fmu.gain_schedule/2\nparams 7 1 1 1 1 1 1 1\nphi_grid 9999 0\n"
+        sched.write_text("torus_fmu.gain_schedule/1\nparams 7 1 1 1 1 1 1 1\nphi_grid 9999 0\n"
                          "speed_grid 9999 0\n")
-    elif kind == "format 1":
-        sched.write_text(text.replace("torus_fmu.gain_schedule/2", "torus_fmu.gain_schedule/1"))
+    elif kind == "another format":
+        sched.write_text(text.replace("torus_fmu.gain_schedule/1", "torus_fmu.gain_schedule/0"))
     else:
         with open(sched, "wb") as fh:
             fh.truncate(17 << 20)  # sparse: 17 MB of zeros
@@ -236,7 +235,7 @@ def test_hostile_schedule_files_are_refused_with_a_message(native_fmu, tmp_path,
     expected = {"directory": "not a regular file", "fifo": "not a regular file",
                 "huge counts": "promise more values than the file holds",
                 "too large": "is larger than",
-                "format 1": "not a torus_fmu.gain_schedule/2 file"}[kind]
+                "another format": "not a torus_fmu.gain_schedule/1 file"}[kind]
     assert any(expected in m for m in log), log
     assert text  # (the packaged schedule was there)
 

@@ -21,15 +21,9 @@ and ``z_v = int (v - v_ref)`` (``dv = C_v dx``, :func:`torus_fmu.core.steady.spe
 Gains. Continuous LQR on ``(A_a, B_a)`` (:func:`lqr_problem`) with Bryson-style weights
 (:class:`DesignWeights`): ``Q = diag(1/e_max^2)`` on roll, roll rate, the two integrals,
 plus ``C_v^T C_v / v_err_max^2`` for the speed error and a small weight on the yaw rate;
-``R = diag(1/tau_max^2)``. The gains are then written in the coordinates the law measures
-(:func:`speed_coordinates`): the speed error ``v - v_ref`` takes the place of the pitch
-rate error ``theta_dot - theta_dot*``. On the design's wheel this is the same linear law
-(a change of coordinates, ``dv = C_v dx``); on another wheel it is not: ``theta_dot*`` is
-the pitch rate at which the *design's* wheel runs at ``v_ref`` (``v = -theta_dot (r + rho)``
-upright), so feeding back ``theta_dot - theta_dot*`` drove a wheel of other radii towards
-another speed, and only the slow speed integrator pulled it back (measured: 1.4 % off at
-6 s for rho x 0.7); the measured speed error has the same target on every wheel. The
-Riccati equation is solved by :func:`care` (matrix sign
+``R = diag(1/tau_max^2)``. (At run time the law measures the pitch rate error through
+the speed: :class:`torus_fmu.core.control_law.SteeringLaw`.) The Riccati equation is
+solved by :func:`care` (matrix sign
 function); :func:`torus_fmu.analysis.controller_check.scipy_riccati` is its numpy/scipy
 cross-check (PBH
 test, scipy's solver, closed loop eigenvalues), pluggable as ``riccati=``. That one lives
@@ -72,7 +66,7 @@ from .steady import jacobians, slowest_turn, speed_gradient, steady_turn_at_spee
 
 __all__ = ["DesignWeights", "Riccati", "care", "default_grids", "default_schedule",
            "design_point", "design_schedule", "feedforward", "lqr_problem",
-           "speed_coordinates", "wheel_parameters"]
+           "wheel_parameters"]
 
 
 @dataclass(frozen=True)
@@ -277,33 +271,13 @@ Riccati = Any
 def design_point(model: TorusModel, phi: float, v: float, weights: dict[str, float],
                  riccati: Riccati = care) -> tuple[float, float, Matrix, Matrix]:
     """``(theta_dot*, psi_dot*, K 2x6, F 4x4)`` at (phi, v): the green steady turn, LQR on
-    :func:`lqr_problem` (``K = R^-1 B_a^T X``, ``X = riccati(A_a, B_a, Q, R)``) in the
-    law's coordinates (:func:`speed_coordinates`) and :func:`feedforward`. Raises
-    ValueError where no design exists."""
+    :func:`lqr_problem` (``K = R^-1 B_a^T X``, ``X = riccati(A_a, B_a, Q, R)``) and
+    :func:`feedforward`. Raises ValueError where no design exists."""
     thd, psid = steady_turn_at_speed(model, phi, v)
     Aa, Ba, Q, R = lqr_problem(model, (phi, 0.0, thd, psid), weights)
     X = [[float(x) for x in row] for row in riccati(Aa, Ba, Q, R)]
     K = _matmul(_matmul(_inverse(R), _transpose(Ba)), X)
-    return thd, psid, speed_coordinates(K, Aa[5]), feedforward(model, phi, v, Aa, Ba)
-
-
-def speed_coordinates(K: Matrix, cv: list[float]) -> Matrix:
-    """The gains ``K`` (rows ``tau_drive, tau_steer``) of the LQR state ``(dphi, dphi_dot,
-    dtheta_dot, dpsi_dot, z_phi, z_v)`` written for the state the law measures, ``(dphi,
-    dphi_dot, dv, dpsi_dot, z_phi, z_v)``, with ``dv = C_v dx`` (``cv = C_v``, the speed
-    gradient of (7) at the operating point; ``dv/dphi_dot = 0``): ``K' = K T^-1``,
-    ``dtheta_dot = (dv - cv0 dphi - cv3 dpsi_dot) / cv2``, so ``K' e' = K e`` for every
-    error (the same linear law). Raises ValueError when ``cv2 = dv/dtheta_dot`` is 0."""
-    if cv[1] != 0.0:
-        raise ValueError("the speed gradient has a roll-rate component")
-    c0, c2, c3 = cv[0], cv[2], cv[3]
-    if c2 == 0.0 or not math.isfinite(c2):
-        raise ValueError("the speed does not depend on the pitch rate here")
-    out = []
-    for k in K:
-        kv = k[2] / c2
-        out.append([k[0] - kv * c0, k[1], kv, k[3] - kv * c3, k[4], k[5]])
-    return out
+    return thd, psid, K, feedforward(model, phi, v, Aa, Ba)
 
 
 def design_schedule(model: TorusModel, phi_grid: list[float], speed_grid: list[float],
@@ -332,7 +306,7 @@ def design_schedule(model: TorusModel, phi_grid: list[float], speed_grid: list[f
             "LQR gain schedule of the rolling-torus steering controller, designed by "
             "torus_fmu.core.control_design on the linearization of (6) at green-branch steady "
             "turns (10); K rows (tau_drive, tau_steer), columns (phi - phi_ref, phi_dot, "
-            "v - v_ref, psi_dot - psi_dot*, int(phi - phi_ref), int(v - v_ref)); "
+            "theta_dot - theta_dot*, psi_dot - psi_dot*, int(phi - phi_ref), int(v - v_ref)); "
             "F rows (d theta_dot, d psi_dot, tau_drive, tau_steer), columns (phi_dot_r, "
             "phi_ddot_r, phi_dddot_r, v_dot_r)"),
         "params": wheel_parameters(model), "weights": w, "phi_grid": phi_grid,

@@ -1,34 +1,45 @@
 """Run-time steering/drive control law of the rolling torus (standard library only).
 
 The SteeringController FMU carries a copy of this file (and of the packaged gain schedule,
-``gain_schedule.json`` beside it): it imports only the standard library and
-:mod:`torus_fmu.core.defaults`. Everything is plain floats.
+``gain_schedule.json`` beside it): it imports only the standard library and the core's
+:mod:`~torus_fmu.core.defaults`, :mod:`~torus_fmu.core.dynamics` and
+:mod:`~torus_fmu.core.profiles`. Everything is plain floats.
 
 The design (:mod:`torus_fmu.core.control_design`) linearizes the paper's reduced 4-state system
 (6), ``x = (phi, phi_dot, theta_dot, psi_dot)``, ``u = (tau_drive, tau_steer)``, at the
 steady turn (10) that has the reference roll angle ``phi_ref`` and the reference forward
 speed ``v_ref = psi_dot c2 - theta_dot c4`` (7) on the usual ("green") branch, augments it
 with the integrals of the roll error and of the speed error, and solves an LQR problem
-there, the gains written for the speed error in place of the pitch rate error
-(:func:`torus_fmu.core.control_design.speed_coordinates`). It stores, on a grid of
-``(v_ref, phi_ref)``, the equilibrium ``(theta_dot*, psi_dot*)``, the 2x6 gain matrix
-``K`` and the 4x4 feedforward map ``F``.
+there. It stores, on a grid of ``(v_ref, phi_ref)``, the equilibrium
+``(theta_dot*, psi_dot*)``, the 2x6 gain matrix ``K`` and the 4x4 feedforward map ``F``.
 This module interpolates that table (:class:`GainSchedule`) and applies, with ``phi_f``,
 ``v_f`` the references after third-order filters (a roll step becomes a smooth path
 through steady turns) and ``d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f)``::
 
     (dthd, dpsid, tau_dr_ff, tau_st_ff) = F d
-    e = (phi - phi_f, phi_dot - phi_dot_f, speed - v_f,
+    theta_dot_v = (psi_dot c2(phi) - speed) / c4(phi)      (7) solved for theta_dot
+    e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot_v - theta_dot* - dthd,
          psi_dot - psi_dot* - dpsid, z_phi, z_v)
     (tau_drive, tau_steer) = sat((tau_dr_ff, tau_st_ff) - K e)
     dz_phi/dt = phi - phi_f,   dz_v/dt = speed - v_f   (frozen while saturated)
 
-with ``(psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``. The speed is measured (the
-plant's output ``v = psi_dot c2 - theta_dot c4`` (7)), so its error has the same target on
-every wheel; the pitch rate offset ``dthd`` of the feedforward changes no speed (``C_v
-(dthd, dpsid) = 0`` by construction) and the pitch rate is not needed. (Schedule format 1's
-law fed back ``theta_dot - theta_dot* - dthd``: the design wheel's pitch rate at ``v_ref``,
-another speed on a wheel of other radii, corrected only by the slow integrator.)
+with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)`` and ``c2``, ``c4``
+those of the schedule's wheel (the design's) at the measured roll angle.
+
+**The speed loop measures the pitch rate through the speed.** ``theta_dot_v`` is the pitch
+rate at which the design's wheel has the measured speed at the measured roll and yaw rate.
+On that wheel it is the measured pitch rate (the plant's speed output is (7)), so the law
+is the LQR design's; on a wheel of other radii it is not: the pitch rate the design's
+wheel needs for ``v_ref`` (``theta_dot*``; upright ``-v_ref / (r + rho)``) is another speed
+on that wheel, and the law fed back ``theta_dot - theta_dot*`` until this change, which
+drove such a wheel towards the wrong speed while only the slow speed integrator pulled it
+back: 1.0-1.4 % off at 6 s for rho x 0.7 in ``sweep robustness``, every miss of the
+10^5-plant study on the speed. With ``theta_dot_v`` the proportional speed feedback has the
+reference speed as its target on every wheel. (Feeding back ``speed - v_f`` with the gains
+rewritten for it, ``K[:, 2] / (dv/dtheta_dot)``, the same law to first order, was tried:
+it holds the speed as well, but on the design's wheel the nonlinear terms of (7) in a
+large roll kick cost 24 of the 247 kicks of ``sweep basin`` at zero speed kick.) The
+measured pitch rate is not read.
 
 At the equilibrium the control is zero, as it must be: a steady motion of (6) needs
 ``u = 0`` (with ``theta_st = 0``: rows 2-3 of (6) at ``phi_dot = 0``).
@@ -42,15 +53,19 @@ from pathlib import Path
 from typing import Any
 
 from .defaults import ROLL_OMEGA, SPEED_OMEGA
+from .dynamics import TorusModel, TorusParameters
+from .profiles import StandardTorus
 
-__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "SCHEDULE_FILE",
-           "SCHEDULE_FORMAT", "packaged_schedule"]
+__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "PHI_GEOMETRY",
+           "SCHEDULE_FILE", "SCHEDULE_FORMAT", "packaged_schedule"]
 
 #: size of the LQR state (4 rate states of (6) + two integrators)
 N_STATES = 6
-#: version 2: the K columns are ``(phi, phi_dot, v, psi_dot, z_phi, z_v)`` errors (version 1
-#: had the pitch rate error in place of the speed error)
-SCHEDULE_FORMAT = "torus_fmu.gain_schedule/2"
+SCHEDULE_FORMAT = "torus_fmu.gain_schedule/1"
+#: the largest |phi| (rad) at which :class:`~torus_fmu.core.dynamics.TorusModel` checks
+#: ``c4 > 0`` (``TorusParameters.problems``' default): the law's geometry clamps the
+#: measured roll angle to it
+PHI_GEOMETRY = 0.5 * math.pi - 1e-6
 #: the packaged schedule (the paper's wheel), a data file beside this module; the FMU
 #: build copies it beside the FMU's copy of this module (in the FMU's resources)
 SCHEDULE_FILE = Path(__file__).with_name("gain_schedule.json")
@@ -169,6 +184,17 @@ class GainSchedule:
         values += [g for tab in (self.K, self.F) for r in tab for k in r for kr in k for g in kr]
         if not all(math.isfinite(v) for v in values):
             raise ScheduleError("gain schedule contains non-finite values")
+        params = self.params
+        try:
+            #: ``(rho, c2, c3, c4)`` of the schedule's wheel at a roll angle
+            #: (:meth:`torus_fmu.core.dynamics.TorusModel.geometry`)
+            self.geometry = TorusModel(TorusParameters(
+                m=params["m"], Ix=params["Ix"], Iy=params["Iy"], g=params["g"],
+                castor_angle=params["castor_angle"],
+                profile=StandardTorus(params["r"], params["rho"]))).geometry
+        except (KeyError, ValueError) as exc:
+            raise ScheduleError(f"the gain schedule's wheel is not a standard torus the "
+                                f"model accepts: {exc}") from exc
         #: the largest magnitude in the tables (bounds what the law can multiply)
         self.magnitude = max(abs(v) for v in values)
         self._lookup_cache: tuple = (None, None)
@@ -353,7 +379,7 @@ class SteeringLaw:
     def _raw_uncached(self, phi: float, phi_dot: float, psi_dot: float,
                       speed: float) -> tuple[float, float]:
         phi_r, v_r = self.set_point
-        psid_eq, K, F = self.schedule.lookup(phi_r, v_r)[1:]
+        thd_eq, psid_eq, K, F = self.schedule.lookup(phi_r, v_r)
         # d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f); the third derivative of the
         # filtered roll reference from the filter's own equation. The products are written
         # out (the same sums in the same order as sum(f * x for ...), bit for bit), with the
@@ -362,10 +388,16 @@ class SteeringLaw:
         d0, d1, d3 = self.phi_dot_f, self.phi_ddot_f, self.v_dot_f
         phi_t = self.targets[0]
         d2 = w * w * w * (phi_t - self.phi_f) - 3.0 * w * w * d0 - 3.0 * w * d1
-        f1, f2, f3 = F[1:]
+        f0, f1, f2, f3 = F
         e0 = phi - phi_r
         e1 = phi_dot - d0
-        e2 = speed - v_r  # the rate offsets of F[0], F[1] change no speed (module doc)
+        # the geometry at the roll angle clamped to where the model guarantees c4 > 0
+        # (a fallen wheel's |phi| > pi/2 gives no division by zero)
+        pg = phi if -PHI_GEOMETRY <= phi <= PHI_GEOMETRY else (
+            PHI_GEOMETRY if phi > PHI_GEOMETRY else -PHI_GEOMETRY if phi < -PHI_GEOMETRY else phi)
+        _, c2, _, c4 = self.schedule.geometry(pg)
+        e2 = ((psi_dot * c2 - speed) / c4 - thd_eq
+              - (f0[0] * d0 + f0[1] * d1 + f0[2] * d2 + f0[3] * d3))
         e3 = psi_dot - psid_eq - (f1[0] * d0 + f1[1] * d1 + f1[2] * d2 + f1[3] * d3)
         e4, e5 = self.z_phi, self.z_v
         k0, k1 = K

@@ -57,9 +57,8 @@ def schedule_resource(wheel: Mapping[str, float] | None = None) -> str:
     s = GainSchedule(schedule_data(wheel))  # validates shapes and finiteness
     flat = lambda tab: [x for row in tab for x in row]  # noqa: E731
     lines = [
-        f"{SCHEDULE_FORMAT} (native text form; K rows tau_drive, tau_steer, columns the "
-        "errors of phi, phi_dot, v, psi_dot, z_phi, z_v; F rows d theta_dot, d psi_dot, "
-        "tau_drive, tau_steer)",
+        f"{SCHEDULE_FORMAT} (native text form; K rows tau_drive, tau_steer; F rows "
+        "d theta_dot, d psi_dot, tau_drive, tau_steer)",
         _line("params", [s.params[k] for k in WHEEL_ORDER]),
         _line("phi_grid", s.phi_grid),
         _line("speed_grid", s.speed_grid),

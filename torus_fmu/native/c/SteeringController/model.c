@@ -189,6 +189,22 @@ static void lookup_memo(ModelCache *c, double phi_r, double v_r, double *thd, do
     memcpy(F, c->memo_F, sizeof c->memo_F);
 }
 
+/* the largest |phi| at which the model checks c4 > 0 (control_law.PHI_GEOMETRY) */
+#define PHI_GEOMETRY (0.5 * 3.14159265358979323846 - 1e-6)
+
+/* control_law: the pitch rate at which the design's wheel (the FMU's wheel parameters, the
+ * schedule's) has the measured speed, (7) solved for theta_dot, with the standard torus's
+ * c2, c3 (profiles.StandardTorus.geometry) and c4 (dynamics.TorusModel.geometry) at the
+ * roll angle clamped to +-PHI_GEOMETRY */
+static double design_pitch_rate(Instance *in, double phi, double psid, double v) {
+    double r = V(r), rho = V(rho);
+    double pg = (-PHI_GEOMETRY <= phi && phi <= PHI_GEOMETRY) ? phi
+        : (phi > PHI_GEOMETRY ? PHI_GEOMETRY : phi < -PHI_GEOMETRY ? -PHI_GEOMETRY : phi);
+    double c2 = -r * sin(pg), c3 = rho + r * cos(pg);
+    double c4 = cos(pg) * c3 - sin(pg) * c2;
+    return (psid * c2 - v) / c4;
+}
+
 /* SteeringLaw._raw_uncached: unsaturated (tau_drive, tau_steer) */
 static void raw(Instance *in, const Refs *r, double *u_dr, double *u_st) {
     double thd_eq, psid_eq, K[12], F[16];
@@ -199,10 +215,9 @@ static void raw(Instance *in, const Refs *r, double *u_dr, double *u_st) {
         for (int k = 0; k < 4; k++) s += F[4 * i + k] * d[k];
         ff[i] = s;
     }
-    /* the speed error, not the pitch rate's: the gains are written for it (the rate offset
-     * ff[0] changes no speed), see control_law.py */
-    (void)thd_eq;
-    double e[6] = {V(phi) - r->phi_r, V(phi_dot) - V(phi_dot_f), V(speed) - r->v_r,
+    /* the pitch rate error measured through the speed (control_law.py) */
+    double thd_v = design_pitch_rate(in, V(phi), V(psi_dot), V(speed));
+    double e[6] = {V(phi) - r->phi_r, V(phi_dot) - V(phi_dot_f), thd_v - thd_eq - ff[0],
                    V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
     double s0 = 0.0, s1 = 0.0;
     for (int k = 0; k < 6; k++) s0 += K[k] * e[k];
@@ -523,6 +538,23 @@ static double phi_dddot_f_d(Instance *in, const double *dv, double *dd) {
     return w * w * w * a - 3.0 * w * w * V(phi_dot_f) - 3.0 * w * V(phi_ddot_f);
 }
 
+/* design_pitch_rate at the measurements and its derivative (the wheel parameters are not
+ * knowns) */
+static double design_pitch_rate_d(Instance *in, const double *dv, double *dthd_v) {
+    double r = V(r), rho = V(rho), phi = V(phi);
+    int inside = -PHI_GEOMETRY <= phi && phi <= PHI_GEOMETRY;
+    double pg = inside ? phi
+        : (phi > PHI_GEOMETRY ? PHI_GEOMETRY : phi < -PHI_GEOMETRY ? -PHI_GEOMETRY : phi);
+    double dpg = inside ? D(phi) : 0.0;
+    double s = sin(pg), c = cos(pg);
+    double c2 = -r * s, c3 = rho + r * c, c4 = c * c3 - s * c2;
+    double dc2 = -r * c * dpg, dc3 = -r * s * dpg;
+    double dc4 = -s * dpg * c3 + c * dc3 - c * dpg * c2 - s * dc2;
+    double thd_v = (V(psi_dot) * c2 - V(speed)) / c4;
+    *dthd_v = (D(psi_dot) * c2 + V(psi_dot) * dc2 - D(speed) - thd_v * dc4) / c4;
+    return design_pitch_rate(in, phi, V(psi_dot), V(speed));
+}
+
 /* raw's (u_dr, u_st) and their derivatives */
 static void raw_d(Instance *in, const double *dv, double *u_dr, double *u_st, double *du_dr,
                   double *du_st) {
@@ -544,11 +576,10 @@ static void raw_d(Instance *in, const double *dv, double *u_dr, double *u_st, do
         ff[r] = s;
         dff[r] = ds;
     }
-    (void)thd_eq;
-    (void)dthd;
-    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), V(speed) - v_r,
+    double dthd_v, thd_v = design_pitch_rate_d(in, dv, &dthd_v);
+    double e[6] = {V(phi) - phi_r, V(phi_dot) - V(phi_dot_f), thd_v - thd_eq - ff[0],
                    V(psi_dot) - psid_eq - ff[1], V(z_phi), V(z_v)};
-    double de[6] = {D(phi) - dphi_r, D(phi_dot) - D(phi_dot_f), D(speed) - dv_r,
+    double de[6] = {D(phi) - dphi_r, D(phi_dot) - D(phi_dot_f), dthd_v - dthd - dff[0],
                     D(psi_dot) - dpsid - dff[1], D(z_phi), D(z_v)};
     double s0 = 0.0, s1 = 0.0, ds0 = 0.0, ds1 = 0.0;
     for (int k = 0; k < 6; k++) {

@@ -7,9 +7,8 @@
 #include "model.h"
 
 /* the first word of the file: the schedule format (control_law.SCHEDULE_FORMAT; a test ties
- * the two); version 2 has the speed error where version 1 had the pitch rate error, so a
- * file of another version is refused, not misread */
-#define SCHEDULE_FORMAT "torus_fmu.gain_schedule/2"
+ * the two), so that a file of another format is refused, not misread */
+#define SCHEDULE_FORMAT "torus_fmu.gain_schedule/1"
 
 /* the largest schedule file read (bytes): the packaged one has about 230 kB */
 #define SCHEDULE_MAX_BYTES (16L << 20)
