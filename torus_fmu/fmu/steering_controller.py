@@ -12,9 +12,10 @@ packaged schedule, initialization redesigns it with
 Inputs are the measured RollingTorus outputs it needs, named as those outputs
 (``phi``, ``phi_dot``, ``theta_dot``, ``psi_dot``, ``speed``), and the references
 ``phi_ref`` and ``speed_ref`` (their start values serve as constant references). The law
-reads the speed, not the pitch rate (its gains are designed for the speed error, which
-has the same target on every wheel); ``theta_dot`` stays an input so that every system
-connects the controller as before, and nothing depends on it.
+measures the pitch rate through the speed (the pitch rate at which the design's wheel has
+the measured speed, so that a wheel of other radii is driven to the reference speed);
+``theta_dot`` stays an input so that every system connects the controller as before, and
+nothing depends on it.
 Outputs ``tau_steer`` and ``tau_drive`` have direct feedthrough from the inputs
 (a master sets the measurements, reads the torques, then steps). Over a communication
 step the inputs are held; ``do_step`` advances the reference filters and integrators.
@@ -110,7 +111,7 @@ class SteeringController(FmuSlaveBase):
         _meas("phi", "rad", 0.0, "roll angle", vr=0),
         _meas("phi_dot", "rad/s", 0.0, "roll rate", vr=1),
         _meas("theta_dot", "rad/s", _DEFAULT_THETA_DOT, "pitch rate (negative forward); "
-              "not read by the law, which feeds back the speed", vr=2),
+              "not read: the law measures it through the speed", vr=2),
         _meas("psi_dot", "rad/s", 0.0, "yaw rate", vr=3),
         _meas("speed", "m/s", _DEFAULT_SPEED, "forward speed of the centre of mass", vr=4),
         Var("phi_ref", "input", "rad", "Roll angle reference (its start value is the constant "
@@ -158,12 +159,13 @@ the reference; the gains bilinearly); references outside the grid (or rolls with
 steady turn that slow) are clamped.</p>
 <p>Run time (<code>torus_fmu.core.control_law</code>, standard library only): the references
 pass through third-order filters; <code>(tau_drive, tau_steer) = sat(u_ff - K e)</code>,
-<code>e = (phi - phi_f, phi_dot - phi_dot_f, speed - v_f, psi_dot - psi_dot*,
-int(phi - phi_f), int(speed - v_f))</code> (the gains of the LQR design written for the
-measured speed error in place of the pitch rate error, so that a wheel of other radii is
-driven to the reference speed, not to the design wheel's pitch rate); the integrators are
-frozen while a torque saturates. The torques have direct feedthrough from the measured
-inputs (the pitch rate input is not read).</p>
+<code>e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot_v - theta_dot*, psi_dot - psi_dot*,
+int(phi - phi_f), int(speed - v_f))</code> with <code>theta_dot_v = (psi_dot c2 - speed) /
+c4</code>, equation (7) solved for the pitch rate with the design wheel's c2, c4 at the
+measured roll angle: on the design's wheel the measured pitch rate, on a wheel of other
+radii the one that drives it to the reference speed (not to the design wheel's pitch rate
+there, another speed); the integrators are frozen while a torque saturates. The torques
+have direct feedthrough from the measured inputs (the pitch rate input is not read).</p>
 <h2>Wheel parameters</h2>
 <p>The schedule shipped in this FMU (resources, <code>gain_schedule.json</code>) was
 designed for the

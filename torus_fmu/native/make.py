@@ -78,8 +78,8 @@ def controller_dependencies() -> dict[str, tuple[str, ...]]:
       targets the references ``(phi_ref, speed_ref)`` clamped alike;
     - the torques: the set point, the feedforward of ``(phi_dot_f, phi_ddot_f,
       phi_dddot_f, v_dot_f)`` (``phi_dddot_f`` on the roll target), the errors of ``phi,
-      phi_dot, speed, psi_dot`` and the integrators -- not ``theta_dot`` (the law feeds back
-      the speed in its place) or ``v_ddot_f``;
+      phi_dot, speed, psi_dot`` and the integrators -- not ``theta_dot`` (the law measures the
+      pitch rate through the speed) or ``v_ddot_f``;
     - the integrators' derivatives ``phi - phi_r`` and ``speed - v_r``, frozen while a
       torque saturates: that switch makes them depend on everything the torques do (a
       jump, where the partial derivatives are zero), listed so that no tool takes them for
