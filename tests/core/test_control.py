@@ -482,3 +482,23 @@ def control_law_packaged():
     from torus_fmu.core.control_law import packaged_schedule
 
     return packaged_schedule()
+
+
+def test_the_speed_loop_measures_the_pitch_rate_through_the_speed(wheel, schedule, turn):
+    """On the design's wheel the law's torques are those of the measured pitch rate: the
+    same torques when the speed is that of a perturbed pitch rate, and a speed off by dv
+    acts as a pitch rate off by -dv / c4. A fallen wheel's roll angle (|phi| > pi/2, where
+    the geometry is clamped) gives finite, saturated torques."""
+    psid, v = turn
+    law = law_on(schedule)
+    law.reset(PHI18, v)
+    thd = steady.steady_turn_at_speed(wheel, PHI18, v)[0]
+    c4 = wheel.geometry(PHI18)[3]
+    base = law.output(PHI18, 0.0, psid, wheel.speed(PHI18, thd, psid))
+    off = law.output(PHI18, 0.0, psid, wheel.speed(PHI18, thd + 0.01, psid))
+    assert off[1] == pytest.approx(base[1] - 0.01 * np.array(GainSchedule(schedule).lookup(
+        PHI18, v)[2])[0][2], rel=1e-9)
+    assert off == pytest.approx(law.output(PHI18, 0.0, psid, v - 0.01 * c4), rel=1e-12)
+    for phi in (10.0, -10.0, 1e300):
+        tau_st, tau_dr = law.output(phi, 0.0, psid, v)
+        assert abs(tau_st) == defaults.TAU_STEER_MAX and abs(tau_dr) == defaults.TAU_DRIVE_MAX
