@@ -21,7 +21,9 @@ and ``z_v = int (v - v_ref)`` (``dv = C_v dx``, :func:`torus_fmu.core.steady.spe
 Gains. Continuous LQR on ``(A_a, B_a)`` (:func:`lqr_problem`) with Bryson-style weights
 (:class:`DesignWeights`): ``Q = diag(1/e_max^2)`` on roll, roll rate, the two integrals,
 plus ``C_v^T C_v / v_err_max^2`` for the speed error and a small weight on the yaw rate;
-``R = diag(1/tau_max^2)``. The Riccati equation is solved by :func:`care` (matrix sign
+``R = diag(1/tau_max^2)``. (At run time the law measures the pitch rate error through
+the speed: :class:`torus_fmu.core.control_law.SteeringLaw`.) The Riccati equation is
+solved by :func:`care` (matrix sign
 function); :func:`torus_fmu.analysis.controller_check.scipy_riccati` is its numpy/scipy
 cross-check (PBH
 test, scipy's solver, closed loop eigenvalues), pluggable as ``riccati=``. That one lives

@@ -1,8 +1,9 @@
 """Run-time steering/drive control law of the rolling torus (standard library only).
 
 The SteeringController FMU carries a copy of this file (and of the packaged gain schedule,
-``gain_schedule.json`` beside it): it imports only the standard library and
-:mod:`torus_fmu.core.defaults`. Everything is plain floats.
+``gain_schedule.json`` beside it): it imports only the standard library and the core's
+:mod:`~torus_fmu.core.defaults`, :mod:`~torus_fmu.core.dynamics` and
+:mod:`~torus_fmu.core.profiles`. Everything is plain floats.
 
 The design (:mod:`torus_fmu.core.control_design`) linearizes the paper's reduced 4-state system
 (6), ``x = (phi, phi_dot, theta_dot, psi_dot)``, ``u = (tau_drive, tau_steer)``, at the
@@ -16,12 +17,29 @@ This module interpolates that table (:class:`GainSchedule`) and applies, with ``
 through steady turns) and ``d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f)``::
 
     (dthd, dpsid, tau_dr_ff, tau_st_ff) = F d
-    e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot - theta_dot* - dthd,
+    theta_dot_v = (psi_dot c2(phi) - speed) / c4(phi)      (7) solved for theta_dot
+    e = (phi - phi_f, phi_dot - phi_dot_f, theta_dot_v - theta_dot* - dthd,
          psi_dot - psi_dot* - dpsid, z_phi, z_v)
     (tau_drive, tau_steer) = sat((tau_dr_ff, tau_st_ff) - K e)
     dz_phi/dt = phi - phi_f,   dz_v/dt = speed - v_f   (frozen while saturated)
 
-with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)``.
+with ``(theta_dot*, psi_dot*, K, F)`` interpolated at ``(phi_f, v_f)`` and ``c2``, ``c4``
+those of the schedule's wheel (the design's) at the measured roll angle.
+
+**The speed loop measures the pitch rate through the speed.** ``theta_dot_v`` is the pitch
+rate at which the design's wheel has the measured speed at the measured roll and yaw rate.
+On that wheel it is the measured pitch rate (the plant's speed output is (7)), so the law
+is the LQR design's; on a wheel of other radii it is not: the pitch rate the design's
+wheel needs for ``v_ref`` (``theta_dot*``; upright ``-v_ref / (r + rho)``) is another speed
+on that wheel, and the law fed back ``theta_dot - theta_dot*`` until this change, which
+drove such a wheel towards the wrong speed while only the slow speed integrator pulled it
+back: 1.0-1.4 % off at 6 s for rho x 0.7 in ``sweep robustness``, every miss of the
+10^5-plant study on the speed. With ``theta_dot_v`` the proportional speed feedback has the
+reference speed as its target on every wheel. (Feeding back ``speed - v_f`` with the gains
+rewritten for it, ``K[:, 2] / (dv/dtheta_dot)``, the same law to first order, was tried:
+it holds the speed as well, but on the design's wheel the nonlinear terms of (7) in a
+large roll kick cost 24 of the 247 kicks of ``sweep basin`` at zero speed kick.) The
+measured pitch rate is not read.
 
 At the equilibrium the control is zero, as it must be: a steady motion of (6) needs
 ``u = 0`` (with ``theta_st = 0``: rows 2-3 of (6) at ``phi_dot = 0``).
@@ -35,13 +53,19 @@ from pathlib import Path
 from typing import Any
 
 from .defaults import ROLL_OMEGA, SPEED_OMEGA
+from .dynamics import TorusModel, TorusParameters
+from .profiles import StandardTorus
 
-__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "SCHEDULE_FILE",
-           "SCHEDULE_FORMAT", "packaged_schedule"]
+__all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "PHI_GEOMETRY",
+           "SCHEDULE_FILE", "SCHEDULE_FORMAT", "packaged_schedule"]
 
 #: size of the LQR state (4 rate states of (6) + two integrators)
 N_STATES = 6
 SCHEDULE_FORMAT = "torus_fmu.gain_schedule/1"
+#: the largest |phi| (rad) at which :class:`~torus_fmu.core.dynamics.TorusModel` checks
+#: ``c4 > 0`` (``TorusParameters.problems``' default): the law's geometry clamps the
+#: measured roll angle to it
+PHI_GEOMETRY = 0.5 * math.pi - 1e-6
 #: the packaged schedule (the paper's wheel), a data file beside this module; the FMU
 #: build copies it beside the FMU's copy of this module (in the FMU's resources)
 SCHEDULE_FILE = Path(__file__).with_name("gain_schedule.json")
@@ -160,6 +184,17 @@ class GainSchedule:
         values += [g for tab in (self.K, self.F) for r in tab for k in r for kr in k for g in kr]
         if not all(math.isfinite(v) for v in values):
             raise ScheduleError("gain schedule contains non-finite values")
+        params = self.params
+        try:
+            #: ``(rho, c2, c3, c4)`` of the schedule's wheel at a roll angle
+            #: (:meth:`torus_fmu.core.dynamics.TorusModel.geometry`)
+            self.geometry = TorusModel(TorusParameters(
+                m=params["m"], Ix=params["Ix"], Iy=params["Iy"], g=params["g"],
+                castor_angle=params["castor_angle"],
+                profile=StandardTorus(params["r"], params["rho"]))).geometry
+        except (KeyError, ValueError) as exc:
+            raise ScheduleError(f"the gain schedule's wheel is not a standard torus the "
+                                f"model accepts: {exc}") from exc
         #: the largest magnitude in the tables (bounds what the law can multiply)
         self.magnitude = max(abs(v) for v in values)
         self._lookup_cache: tuple = (None, None)
@@ -325,8 +360,8 @@ class SteeringLaw:
         self.z_phi = self.z_v = 0.0
         self._raw_key = None
 
-    def _raw(self, phi: float, phi_dot: float, theta_dot: float,
-             psi_dot: float) -> tuple[float, float]:
+    def _raw(self, phi: float, phi_dot: float, psi_dot: float,
+             speed: float) -> tuple[float, float]:
         """Unsaturated ``(tau_drive, tau_steer)`` at the filtered references.
 
         A pure function of the measurements and the internal state: a co-simulation step
@@ -334,15 +369,15 @@ class SteeringLaw:
         set, then :meth:`advance`'s anti-windup test), so the last result is kept until the
         measurements or the state change (every method that changes the state clears it).
         """
-        key = (phi, phi_dot, theta_dot, psi_dot)
+        key = (phi, phi_dot, psi_dot, speed)
         if key == self._raw_key:
             return self._raw_val
-        self._raw_val = val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
+        self._raw_val = val = self._raw_uncached(phi, phi_dot, psi_dot, speed)
         self._raw_key = key
         return val
 
-    def _raw_uncached(self, phi: float, phi_dot: float, theta_dot: float,
-                      psi_dot: float) -> tuple[float, float]:
+    def _raw_uncached(self, phi: float, phi_dot: float, psi_dot: float,
+                      speed: float) -> tuple[float, float]:
         phi_r, v_r = self.set_point
         thd_eq, psid_eq, K, F = self.schedule.lookup(phi_r, v_r)
         # d = (phi_dot_f, phi_ddot_f, phi_dddot_f, v_dot_f); the third derivative of the
@@ -356,7 +391,13 @@ class SteeringLaw:
         f0, f1, f2, f3 = F
         e0 = phi - phi_r
         e1 = phi_dot - d0
-        e2 = theta_dot - thd_eq - (f0[0] * d0 + f0[1] * d1 + f0[2] * d2 + f0[3] * d3)
+        # the geometry at the roll angle clamped to where the model guarantees c4 > 0
+        # (a fallen wheel's |phi| > pi/2 gives no division by zero)
+        pg = phi if -PHI_GEOMETRY <= phi <= PHI_GEOMETRY else (
+            PHI_GEOMETRY if phi > PHI_GEOMETRY else -PHI_GEOMETRY if phi < -PHI_GEOMETRY else phi)
+        _, c2, _, c4 = self.schedule.geometry(pg)
+        e2 = ((psi_dot * c2 - speed) / c4 - thd_eq
+              - (f0[0] * d0 + f0[1] * d1 + f0[2] * d2 + f0[3] * d3))
         e3 = psi_dot - psid_eq - (f1[0] * d0 + f1[1] * d1 + f1[2] * d2 + f1[3] * d3)
         e4, e5 = self.z_phi, self.z_v
         k0, k1 = K
@@ -365,12 +406,13 @@ class SteeringLaw:
                 (f3[0] * d0 + f3[1] * d1 + f3[2] * d2 + f3[3] * d3)
                 - (k1[0] * e0 + k1[1] * e1 + k1[2] * e2 + k1[3] * e3 + k1[4] * e4 + k1[5] * e5))
 
-    def output(self, phi: float, phi_dot: float, theta_dot: float,
-               psi_dot: float) -> tuple[float, float]:
-        """``(tau_steer, tau_drive)`` (N m), each saturated at its limit."""
-        key = (phi, phi_dot, theta_dot, psi_dot)  # the cache of _raw, inline (one call less)
+    def output(self, phi: float, phi_dot: float, psi_dot: float,
+               speed: float) -> tuple[float, float]:
+        """``(tau_steer, tau_drive)`` (N m), each saturated at its limit, from the measured
+        roll angle, roll rate, yaw rate and forward speed."""
+        key = (phi, phi_dot, psi_dot, speed)  # the cache of _raw, inline (one call less)
         if key != self._raw_key:
-            self._raw_val = self._raw_uncached(phi, phi_dot, theta_dot, psi_dot)
+            self._raw_val = self._raw_uncached(phi, phi_dot, psi_dot, speed)
             self._raw_key = key
         u_dr, u_st = self._raw_val
         m_st, m_dr = self.tau_steer_max, self.tau_drive_max
@@ -381,12 +423,12 @@ class SteeringLaw:
                 u_dr if -m_dr <= u_dr <= m_dr else
                 (m_dr if u_dr > m_dr else -m_dr if u_dr < -m_dr else u_dr))
 
-    def saturated(self, phi: float, phi_dot: float, theta_dot: float, psi_dot: float) -> bool:
+    def saturated(self, phi: float, phi_dot: float, psi_dot: float, speed: float) -> bool:
         """True when either torque is at its limit."""
-        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)
+        u_dr, u_st = self._raw(phi, phi_dot, psi_dot, speed)
         return abs(u_st) >= self.tau_steer_max or abs(u_dr) >= self.tau_drive_max
 
-    def advance(self, dt: float, phi: float, phi_dot: float, theta_dot: float, psi_dot: float,
+    def advance(self, dt: float, phi: float, phi_dot: float, psi_dot: float,
                 speed: float) -> None:
         """Move the internal state over ``dt`` with the inputs (and references) held.
 
@@ -394,7 +436,7 @@ class SteeringLaw:
         frozen while a torque is saturated (conditional-integration anti-windup); the
         filters step exactly towards the clamped references.
         """
-        u_dr, u_st = self._raw(phi, phi_dot, theta_dot, psi_dot)  # (see saturated)
+        u_dr, u_st = self._raw(phi, phi_dot, psi_dot, speed)  # (see saturated)
         if not (abs(u_st) >= self.tau_steer_max or abs(u_dr) >= self.tau_drive_max):
             phi_r, v_r = self.set_point
             self.z_phi += dt * (phi - phi_r)

@@ -6,6 +6,10 @@
 
 #include "model.h"
 
+/* the first word of the file: the schedule format (control_law.SCHEDULE_FORMAT; a test ties
+ * the two), so that a file of another format is refused, not misread */
+#define SCHEDULE_FORMAT "torus_fmu.gain_schedule/1"
+
 /* the largest schedule file read (bytes): the packaged one has about 230 kB */
 #define SCHEDULE_MAX_BYTES (16L << 20)
 
