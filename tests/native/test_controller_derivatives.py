@@ -25,6 +25,15 @@ reset at the references). Also: FMI 3.0's directional and adjoint derivatives ag
 FMI 2.0's; the
 ModelStructure lists the derivatives' non-zeros (plus the saturation switch's
 dependencies of the integrators); bad calls are answered with an error and a message.
+
+The knowns are read from the Var table, never listed by hand: the law's states, the inputs
+and the parameters declared ``differentiable`` (the same list the C code's columns are
+generated from, ``DPARAM_VRS``); every parameter of the controller is either one of those
+or a wheel parameter (which selects the gain schedule), and each differentiable one must
+have its random range in :data:`RANGES`. With the derivatives, the FMU's values are
+compared with the Python law's (the reference here), so a parameter the reference does
+not pass to the law fails too: a new parameter of the law in Python and in the C primal
+but without its tangent code fails the derivatives, not silently.
 """
 
 from __future__ import annotations
@@ -38,15 +47,32 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from torus_fmu.core.control_law import GainSchedule, SteeringLaw, _locate, packaged_schedule
-from torus_fmu.core.defaults import ROLL_OMEGA, SPEED_OMEGA, TAU_DRIVE_MAX, TAU_STEER_MAX
 from torus_fmu.cosim.linearization import FMULinearizer
-from torus_fmu.native.make import CONTROLLER_STATES, controller_dependencies
+from torus_fmu.fmu.steering_controller import (
+    WHEEL_PARAMETERS,
+    SteeringController,
+    law_arguments,
+)
+from torus_fmu.native.make import (
+    CONTROLLER_STATES,
+    controller_dependencies,
+    differentiable_parameters,
+)
 
 STATES = CONTROLLER_STATES
-INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed", "phi_ref", "speed_ref")
-PARAMS = ("tau_steer_max", "tau_drive_max", "roll_ref_omega", "speed_ref_omega")
+INPUTS = tuple(v.name for v in SteeringController.VARIABLES if v.causality == "input")
+#: the parameters of the derivatives (Var.differentiable, as DPARAM_VRS in C)
+PARAMS = differentiable_parameters(SteeringController)
+START = {v.name: v.start for v in SteeringController.VARIABLES}
+#: each differentiable parameter's random range, as factors of its start value (a range
+#: where it matters: the limits reached, the poles fast and slow; the derivative test
+#: checks that each acts in 5 % of the cases at least)
+RANGES = {"tau_steer_max": (0.3, 2.0), "tau_drive_max": (0.3, 2.0),
+          "roll_ref_omega": (0.3, 3.0), "speed_ref_omega": (0.3, 3.0)}
 KNOWNS = (*STATES, *INPUTS, *PARAMS)
-OUTPUTS = ("tau_steer", "tau_drive", "phi_ref_filtered", "speed_ref_filtered")
+#: the unknowns besides the derivatives: the Real outputs declared differentiable (DOUT_VRS)
+OUTPUTS = tuple(v.name for v in SteeringController.VARIABLES
+                if v.causality == "output" and v.differentiable)
 ROWS = (*(f"der({s})" for s in STATES), *OUTPUTS)
 N_CASES = 1000
 N_GROUPS = 10  # parameter sets (an FMU instance each)
@@ -58,8 +84,7 @@ SCHEDULE = GainSchedule(packaged_schedule())
 
 def _law(z):
     s = dict(zip(KNOWNS, z))
-    law = SteeringLaw(SCHEDULE, s["tau_steer_max"], s["tau_drive_max"], s["roll_ref_omega"],
-                      s["speed_ref_omega"])
+    law = SteeringLaw(SCHEDULE, **law_arguments(s))  # as the FMU's own law
     law.set_state({**{n: s[n] for n in STATES}, "phi_target": s["phi_ref"],
                    "v_target": s["speed_ref"]})
     return s, law
@@ -129,11 +154,22 @@ def _differences(z, evaluate=None, branches=None):
     return np.array(cols).T
 
 
+def test_every_parameter_is_differentiable_or_the_wheel():
+    """The law is differentiable in each of its parameters: a parameter of the controller
+    that is not a wheel parameter (those select the gain schedule: refused as knowns) is
+    declared ``differentiable``, so that the derivative tests below draw it and the C code
+    gives its column; and each has a random range."""
+    params = [v.name for v in SteeringController.VARIABLES if v.causality == "parameter"]
+    neither = [n for n in params if n not in PARAMS and n not in WHEEL_PARAMETERS]
+    assert not neither, (f"{neither}: declare differentiable=True in "
+                         "SteeringController.VARIABLES (or make it a wheel parameter)")
+    assert set(RANGES) == set(PARAMS), (
+        f"random ranges for {sorted(set(PARAMS) - set(RANGES))} missing in RANGES "
+        f"(and not parameters: {sorted(set(RANGES) - set(PARAMS))})")
+
+
 def _random_params(rng):
-    return {"tau_steer_max": TAU_STEER_MAX * rng.uniform(0.3, 2.0),
-            "tau_drive_max": TAU_DRIVE_MAX * rng.uniform(0.3, 2.0),
-            "roll_ref_omega": ROLL_OMEGA * rng.uniform(0.3, 3.0),
-            "speed_ref_omega": SPEED_OMEGA * rng.uniform(0.3, 3.0)}
+    return {n: START[n] * rng.uniform(*RANGES[n]) for n in PARAMS}
 
 
 def _random_point(rng, params):
@@ -155,6 +191,12 @@ def _random_point(rng, params):
     return x, u, [*x, *u, *(params[n] for n in PARAMS)]
 
 
+def _values(lin, x, u):
+    """The FMU's values of ROWS at (x, u): its derivatives and outputs."""
+    dx, y = lin.evaluate(np.array(x), np.array(u))
+    return np.concatenate([dx, y])
+
+
 def _jacobian(lin, x, u):
     """The FMU's exact derivatives of ROWS with respect to KNOWNS at (x, u)."""
     lin.evaluate(np.array(x), np.array(u))
@@ -174,6 +216,7 @@ def test_directional_derivatives_match_the_python_law(native_fmu, rng):
     """10^3 random cases, FMI 2.0: the worst per-row relative error <= TOL."""
     path = native_fmu("SteeringController", 2)
     worst, n, saturated, clamped, skipped = 0.0, 0, 0, 0, 0
+    mattered = dict.fromkeys(PARAMS, 0)  # cases where the parameter moves a row
     for _ in range(N_GROUPS):
         params = _random_params(rng)
         with FMULinearizer(path, parameters=params, outputs=OUTPUTS) as lin:
@@ -185,12 +228,20 @@ def test_directional_derivatives_match_the_python_law(native_fmu, rng):
                 if fd is None:
                     skipped += 1
                     continue
+                ref = _reference(z)
+                # the reference is the FMU's law (its parameters passed): same values
+                np.testing.assert_allclose(_values(lin, x, u), ref, rtol=1e-12,
+                                           atol=1e-12 * max(1.0, np.abs(ref).max()),
+                                           err_msg=f"{params} {x} {u}")
                 jc = _jacobian(lin, x, u)
-                value = np.abs(_reference(z))
+                value = np.abs(ref)
                 scale = np.maximum(np.abs(fd).max(axis=1), value)
                 err = np.abs(jc - fd).max(axis=1) / np.where(scale > 0, scale, 1.0)
                 worst = max(worst, float(err.max()))
                 assert err.max() <= TOL, (params, x, u, ROWS[int(err.argmax())], err.max())
+                for i, name in enumerate(PARAMS):
+                    col = np.abs(fd[:, len(STATES) + len(INPUTS) + i])
+                    mattered[name] += bool((col > 1e-6 * np.maximum(scale, 1e-300)).any())
                 b = _branches(z)
                 saturated += any(b[-4:])
                 clamped += any(b[3:6]) or any(b[10:13])
@@ -198,6 +249,12 @@ def test_directional_derivatives_match_the_python_law(native_fmu, rng):
                 n += 1
     assert n == N_CASES
     assert saturated > 50 and n - saturated > 500 and clamped > 50, (saturated, clamped)
+    # each parameter's column was tested where it is not zero: a range of RANGES where
+    # the parameter never acts (a clamp never reached) would test nothing
+    idle = {k: c for k, c in mattered.items() if c < N_CASES // 20}
+    assert not idle, (f"parameters that changed no row in at least 5 % of the {n} cases "
+                      f"(widen their RANGES so they act): {idle}")
+    print(f"parameters acting: {mattered}")
     print(f"{n} cases ({saturated} saturated, {clamped} with clamped references, {skipped} "
           f"redrawn at a kink): worst per-row relative error {worst:.2e}")
 
@@ -242,8 +299,7 @@ def test_model_structure_is_the_derivatives_sparsity(native_fmu, rng):
         assert el.get("providesDirectionalDerivatives") == "true"
         assert el.get("providesAdjointDerivatives") == "true"
     nonzero: dict[str, set] = {r: set() for r in ROWS}
-    params = {n: v for n, v in zip(PARAMS, (TAU_STEER_MAX, TAU_DRIVE_MAX, ROLL_OMEGA,
-                                            SPEED_OMEGA))}
+    params = {n: START[n] for n in PARAMS}
     with FMULinearizer(path, parameters=params, outputs=OUTPUTS) as lin:
         for _ in range(300):
             x, u, _ = _random_point(rng, params)

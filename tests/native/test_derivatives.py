@@ -10,13 +10,18 @@ parameter may be set), at 1e-8 relative (per row, to the row's largest entry). A
 FMI 3.0's directional and adjoint derivatives agree with FMI 2.0's; the model
 description's ModelStructure lists exactly the derivatives' non-zeros; the capability
 flags; bad calls are answered with an error status and a message.
+
+The rows are every Real output of the built model description that the Var table
+declares differentiable (``Var.differentiable``; the others are refused) and the
+derivatives -- read from the FMU, not from the generator's own list -- and the complex
+step runs the core on the ``math`` of :mod:`torus_fmu.core.formula_functions` (the
+functions a core formula may use, the same names the sympy trace provides).
 """
 
 from __future__ import annotations
 
 import cmath
 import math
-import types
 import xml.etree.ElementTree as ET
 import zipfile
 from unittest import mock
@@ -28,10 +33,10 @@ from fmpy.fmi1 import FMICallException
 
 from torus_fmu.core import dynamics, profiles
 from torus_fmu.core.dynamics import TorusModel, TorusParameters
+from torus_fmu.core.formula_functions import namespace
 from torus_fmu.core.profiles import ProfileError, profile_from_parameters
 from torus_fmu.cosim.fmi_driver import extracted
-from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS, STATE_OUTPUTS
-from torus_fmu.native.exact_derivatives import ROWS
+from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
 
 KNOWNS = (*STATE_OUTPUTS, "tau_drive", "tau_steer")
 N_CASES = 10_000
@@ -73,26 +78,44 @@ class _Cx(complex):
         return _Cx(-complex(self))
 
 
-_CMATH = types.SimpleNamespace(sin=cmath.sin, cos=cmath.cos, inf=math.inf, pi=math.pi)
+_CMATH = namespace("the complex-step reference of tests/native/test_derivatives.py",
+                   sin=cmath.sin, cos=cmath.cos, inf=math.inf, pi=math.pi,
+                   hypot=lambda a, b: cmath.sqrt(a * a + b * b))
+_DIFFERENTIABLE = {v.name for v in RollingTorus.VARIABLES if v.differentiable}
+
+
+def _rows(md):
+    """The unknowns with derivatives, from a built model description: der(state) of each
+    state, then the Real outputs the table declares differentiable but the states."""
+    ders = [d.variable.name for d in md.derivatives]
+    outs = [v.name for v in md.modelVariables if v.causality == "output"
+            and v.type in ("Real", "Float64") and v.name in _DIFFERENTIABLE
+            and v.name not in STATE_OUTPUTS]
+    return tuple(ders + outs)
+
+
+_DIFFERENTIABLE_PARAMETERS = tuple(v.name for v in RollingTorus.VARIABLES
+                                   if v.causality == "parameter" and v.differentiable)
 _H = 1e-30  # complex step: no subtractive cancellation, so any small step is exact
 
 
-def _reference(model, z):
-    """d(der, outputs)/d(state, inputs) of the Python core by the complex step
+def _reference(model, z, rows):
+    """d(rows)/d(state, inputs) of the Python core by the complex step
     ``Im f(z + i h e_j) / h`` (exact to round-off; the core's own code on complex
-    numbers: its ``math`` is ``cmath`` for the call)."""
+    numbers: its ``math`` is the complex one of the allowed functions for the call)."""
     cols = []
+    # (_mu's ``if fn > 0`` cannot compare a complex number: its smooth branch, as the
+    # trace takes it; the complex hypot is the namespace's)
     with mock.patch.object(dynamics, "math", _CMATH), \
             mock.patch.object(profiles, "math", _CMATH), \
-            mock.patch.object(dynamics, "_mu",
-                              lambda fl, ft, fn: cmath.sqrt(fl * fl + ft * ft) / fn):
+            mock.patch.object(dynamics, "_mu", lambda fl, ft, fn: _CMATH.hypot(fl, ft) / fn):
         rhs = model.make_rhs()
         for j in range(10):
             zz = [_Cx(v) for v in z]
             zz[j] = _Cx(z[j], _H)
             y = zz[:8]
             out = model.outputs(y, zz[8], zz[9])
-            f = list(rhs(y, zz[8], zz[9])) + [out[n] for n in ROWS[8:]]
+            f = list(rhs(y, zz[8], zz[9])) + [out[n] for n in rows[8:]]
             cols.append([complex(v).imag / _H for v in f])
     return np.array(cols).T
 
@@ -111,7 +134,8 @@ class InitFMU:
             self.f.enterInitializationMode()
         else:
             self.f.enterInitializationMode(startTime=0.0)
-        self.unknowns = [self.vr[n] for n in ROWS]
+        self.rows = _rows(md)
+        self.unknowns = [self.vr[n] for n in self.rows]
         self.knowns = [self.vr[n + "_start"] for n in STATE_OUTPUTS] + [
             self.vr["tau_drive"], self.vr["tau_steer"]]
 
@@ -141,10 +165,10 @@ def _random_point(rng):
 
 def test_directional_derivatives_match_the_python_core(native_fmu):
     """10^4 random cases, FMI 2.0: the worst per-row relative error <= 1e-8."""
-    # every derived output of the FMU has its row (a new one must be added to ROWS)
-    assert set(ROWS[8:]) == set(DERIVED_OUTPUTS)
     rng = np.random.default_rng(24)
     fmu = InitFMU(native_fmu("RollingTorus", 2))
+    rows = fmu.rows
+    assert len(rows) > 8 and "energy" in rows, rows
     worst, n, kinds = 0.0, 0, set()
     try:
         for _ in range(N_GROUPS):
@@ -160,11 +184,11 @@ def test_directional_derivatives_match_the_python_core(native_fmu):
                     continue  # mu_required = inf there (its derivative is set to 0)
                 fmu.set({**{n + "_start": v for n, v in zip(STATE_OUTPUTS, z[:8])},
                          "tau_drive": z[8], "tau_steer": z[9]})
-                jc, jp = fmu.jacobian(), _reference(model, z)
+                jc, jp = fmu.jacobian(), _reference(model, z, rows)
                 scale = np.abs(jp).max(axis=1)
                 err = np.abs(jc - jp).max(axis=1) / np.where(scale > 0, scale, 1.0)
                 worst = max(worst, float(err.max()))
-                assert err.max() <= 1e-8, (params, z, ROWS[int(err.argmax())], err.max())
+                assert err.max() <= 1e-8, (params, z, rows[int(err.argmax())], err.max())
                 done += 1
                 n += 1
     finally:
@@ -207,8 +231,10 @@ def test_fmi3_directional_and_adjoint_agree_with_fmi2(native_fmu):
 
 
 def test_parameter_derivatives(native_fmu):
-    """m, Ix, Iy, g, castor_angle, and r, rho of a standard torus, against central
-    differences of the FMU's own derivatives and outputs (Initialization Mode)."""
+    """The differentiable parameters of the Var table (m, Ix, Iy, g, castor_angle, and r,
+    rho of a standard torus), against central differences of the FMU's own derivatives
+    and outputs (Initialization Mode); the other parameters but the initial state, the
+    profile's k2, k4 and the Boolean give a zero column or are refused."""
     fmu = InitFMU(native_fmu("RollingTorus", 2))
     rng = np.random.default_rng(5)
     try:
@@ -219,7 +245,7 @@ def test_parameter_derivatives(native_fmu):
             base = {**params, **{n + "_start": v for n, v in zip(STATE_OUTPUTS, z[:8])},
                     "tau_drive": z[8], "tau_steer": z[9]}
             fmu.set(base)
-            for name in ("m", "Ix", "Iy", "g", "castor_angle", "r", "rho"):
+            for name in _DIFFERENTIABLE_PARAMETERS:
                 fmu.set(base)
                 dd = fmu.column(fmu.vr[name])
                 h = 1e-4 * max(abs(params[name]), 1e-2)

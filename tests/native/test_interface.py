@@ -80,7 +80,14 @@ def test_c_model_implements_every_var(name):
     ``V(<name>)`` accessor or a generated list's ``<PREFIX><name>`` index, e.g.
     ``out[OUT_energy]``, appears in the model's C sources, or a generated value-reference
     list holding it does, e.g. ``START_VRS``): a Var added in Python without C support
-    fails here by name instead of becoming a silently ignored native variable."""
+    fails here by name instead of becoming a silently ignored native variable. The lists
+    marked ``per_name`` (``CTable.per_name``: RollingTorus's derived outputs, whose
+    ``DERIVED_VRS`` copies every ``out[]`` back whatever ``torus_outputs`` wrote, its
+    parameter key, the controller's differentiable parameters) hold every name of their
+    kind, so they count as no use: the C model must name each variable itself -- a new
+    derived output without its ``out[OUT_<name>] = ...`` line in ``torus.c`` fails here.
+    (That the C value is the Python one: tests/native/test_core.py; that each parameter
+    changes what the model computes: tests/fmu/test_parameters_are_read.py.)"""
     import re
 
     from torus_fmu.native.generate import c_name, native_variables, tables
@@ -93,8 +100,24 @@ def test_c_model_implements_every_var(name):
         for n in table.names:
             if re.search(rf"\b{table.prefix}{c_name(n)}\b", text):
                 used.add(c_name(n))
-        for macro, template in table.arrays.items():
+        for macro, template in () if table.per_name else table.arrays.items():
             if re.search(rf"\b{macro}\b", text):
                 used.update(c_name(template.format(n)) for n in table.names)
     lacking = tuple(v.name for v in model.cls.VARIABLES if c_name(v.name) not in used)
     assert lacking == (), f"the native {name} lacks these Vars of the Python FMU: {lacking}"
+
+
+def test_derived_outputs_are_each_written():
+    """Each derived output of RollingTorus has its own assignment ``out[OUT_<name>] =`` in
+    ``torus_outputs`` (torus.c): the list's ``DERIVED_VRS`` copies ``out[]`` whatever was
+    written, so an output the C code does not compute would read an unset slot."""
+    import re
+
+    from torus_fmu.fmu.rolling_torus import DERIVED_OUTPUTS
+    from torus_fmu.native.make import C_DIR
+
+    text = (C_DIR / "RollingTorus" / "torus.c").read_text()
+    written = set(re.findall(r"\bout\[OUT_(\w+)\]\s*=[^=]", text))
+    assert DERIVED_OUTPUTS, "no derived outputs in the table"
+    missing = [n for n in DERIVED_OUTPUTS if n not in written]
+    assert not missing, f"torus.c's torus_outputs does not write out[OUT_<name>] for {missing}"

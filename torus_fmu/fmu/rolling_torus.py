@@ -113,15 +113,20 @@ _STATE_OF = dict(zip(START_PARAMETERS, STATE_OUTPUTS))
 
 
 def _param(name: str, unit: str, start: float, description: str, check=None,
-           min: float | None = None, max: float | None = None, *, vr: int) -> Var:
+           min: float | None = None, max: float | None = None, *, vr: int,
+           differentiable: bool = False) -> Var:
+    """A parameter; ``differentiable``: the native FMU's exact derivatives have its column
+    (``jacobian.c``; the trace's arguments must have it: see
+    :mod:`torus_fmu.native.exact_derivatives`)."""
     return Var(name, "parameter", unit, description, start, check=check, min=min, max=max,
-               vr=vr)
+               vr=vr, differentiable=differentiable)
 
 
 def _state(name: str, unit: str, start: float, description: str, *, vr: int) -> Var:
-    """A state output: calculated; until the first step it equals ``<name>_start``."""
+    """A state output: calculated; until the first step it equals ``<name>_start``; its
+    derivatives are the identity's (``jacobian.c``)."""
     return Var(name, "output", unit, f"{description} (initial value: parameter {name}_start)",
-               start, vr=vr)
+               start, vr=vr, differentiable=True)
 
 
 def _start(name: str, unit: str, start: float, description: str, check=None,
@@ -136,11 +141,13 @@ def _roll_start(value: float) -> str | None:
 
 
 def _derived(name: str, unit: str, description: str, feedthrough: bool = False, *,
-             vr: int) -> Var:
+             vr: int, differentiable: bool = True) -> Var:
     """A derived output: computed on demand by ``TorusModel.outputs`` (the dict key of the
-    same name) -- in C by ``torus_outputs`` (``out[OUT_<name>]``)."""
+    same name) -- in C by ``torus_outputs`` (``out[OUT_<name>]``). Differentiable by
+    default: a row of the native FMU's exact Jacobian, traced from ``TorusModel.outputs``
+    (:data:`torus_fmu.native.exact_derivatives.ROWS`)."""
     return Var(name, "output", unit, description, 0.0, lazy=True,
-               depends_on_inputs=feedthrough, vr=vr)
+               depends_on_inputs=feedthrough, vr=vr, differentiable=differentiable)
 
 
 class RollingTorus(FmuSlaveBase):
@@ -159,18 +166,21 @@ class RollingTorus(FmuSlaveBase):
         Var("tau_steer", "input", "N.m", "Steer torque about the steer axis", 0.0, vr=1),
         _param("r", "m", _WHEEL["r"],
                "Tube-centre radius r of the torus (wheel-plane radius r + rho)",
-               non_negative, min=0.0, vr=2),
+               non_negative, min=0.0, vr=2, differentiable=True),
         _param("rho", "m", _WHEEL["rho"],
                "Tube (crown curvature) radius rho of the tire profile", non_negative, min=0.0,
-               vr=3),
-        _param("m", "kg", _WHEEL["m"], "Mass of the wheel", positive, min=0.0, vr=4),
+               vr=3, differentiable=True),
+        _param("m", "kg", _WHEEL["m"], "Mass of the wheel", positive, min=0.0, vr=4,
+               differentiable=True),
         _param("Ix", "kg.m2", _WHEEL["Ix"],
-               "Diametral moment of inertia about the centre of mass", positive, min=0.0, vr=5),
+               "Diametral moment of inertia about the centre of mass", positive, min=0.0, vr=5,
+               differentiable=True),
         _param("Iy", "kg.m2", _WHEEL["Iy"], "Moment of inertia about the axle", positive,
-               min=0.0, vr=6),
-        _param("g", "m/s2", _WHEEL["g"], "Gravitational acceleration", non_negative, min=0.0, vr=7),
+               min=0.0, vr=6, differentiable=True),
+        _param("g", "m/s2", _WHEEL["g"], "Gravitational acceleration", non_negative, min=0.0, vr=7,
+               differentiable=True),
         _param("castor_angle", "rad", _WHEEL["castor_angle"],
-               "Castor angle theta_st of the steer axis", _castor, vr=8),
+               "Castor angle theta_st of the steer axis", _castor, vr=8, differentiable=True),
         _param("k2", "1", K2, "Profile coefficient (per rad^2): "
                "rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)", vr=9),
         _param("k4", "1", K4, "Profile coefficient (per rad^4): "

@@ -40,10 +40,12 @@ from torus_fmu.core.dynamics import TorusModel, TorusParameters
 from torus_fmu.core.profiles import StandardTorus
 from torus_fmu.fmu.base import INITIALIZATION, FmuSlaveBase, Var, non_negative, positive
 
-__all__ = ["SteeringController", "WHEEL_PARAMETERS"]
+__all__ = ["SteeringController", "WHEEL_PARAMETERS", "law_arguments"]
 
 #: the wheel parameters the schedule was designed for (names as in RollingTorus)
 WHEEL_PARAMETERS = ("r", "rho", "m", "Ix", "Iy", "g", "castor_angle")
+#: the law's keyword where it is not the parameter's name (``SteeringLaw(roll_omega=...)``)
+_LAW_KEYWORD = {"roll_ref_omega": "roll_omega", "speed_ref_omega": "speed_omega"}
 
 _WHEEL_TEXT = ", ".join(f"{k} = {v!r}" for k, v in PAPER_WHEEL.items())
 #: default operating point: RollingTorus's default start (straight running)
@@ -71,9 +73,26 @@ def _castor(value: float) -> str | None:
     return None if abs(value) < 0.5 * math.pi else "must satisfy |castor_angle| < pi/2"
 
 
+def law_arguments(values) -> dict[str, float]:
+    """The keyword arguments of :class:`SteeringLaw` (after the schedule) from the values of
+    the controller's parameters (an object with them as attributes, or a mapping): one for
+    each parameter the Var table declares ``differentiable`` -- the law's parameters are
+    exactly those, so a new one is passed to the law (and drawn by the derivative tests)
+    once declared, never by a second list."""
+    get = values.__getitem__ if isinstance(values, dict) else values.__getattribute__
+    return {_LAW_KEYWORD.get(v.name, v.name): float(get(v.name))
+            for v in SteeringController.VARIABLES
+            if v.causality == "parameter" and v.differentiable}
+
+
 def _param(name: str, unit: str, start: float, description: str, check=None, *,
-           vr: int) -> Var:
-    return Var(name, "parameter", unit, description, start, check=check, vr=vr)
+           vr: int, differentiable: bool = False) -> Var:
+    """A parameter; ``differentiable``: a known of the native FMU's exact derivatives (the
+    tangent code of ``SteeringController/model.c``; its columns are ``config.h``'s
+    ``DPARAM_VRS``) and an argument of :class:`SteeringLaw` (:func:`law_arguments`). Every
+    parameter of the law is; the wheel's are not (they select the gain schedule)."""
+    return Var(name, "parameter", unit, description, start, check=check, vr=vr,
+               differentiable=differentiable)
 
 
 def _wheel(name: str, unit: str, description: str, check, *, vr: int) -> Var:
@@ -88,7 +107,7 @@ def _meas(name: str, unit: str, start: float, description: str, *, vr: int) -> V
 
 def _torque(name: str, description: str, *, vr: int) -> Var:
     return Var(name, "output", "N.m", description, 0.0, lazy=True, depends_on_inputs=True,
-               vr=vr)
+               vr=vr, differentiable=True)
 
 
 class SteeringController(FmuSlaveBase):
@@ -117,18 +136,20 @@ class SteeringController(FmuSlaveBase):
         _torque("tau_steer", "Steer torque command (connect to RollingTorus tau_steer)", vr=7),
         _torque("tau_drive", "Drive torque command (connect to RollingTorus tau_drive)", vr=8),
         Var("phi_ref_filtered", "output", "rad", "Roll reference after the reference filter "
-            "and clamping (the set point the law regulates to)", 0.0, lazy=True, vr=9),
+            "and clamping (the set point the law regulates to)", 0.0, lazy=True, vr=9,
+            differentiable=True),
         Var("speed_ref_filtered", "output", "m/s", "Speed reference after the reference filter "
-            "and clamping", _DEFAULT_SPEED, lazy=True, vr=10),
+            "and clamping", _DEFAULT_SPEED, lazy=True, vr=10, differentiable=True),
         _param("tau_steer_max", "N.m", TAU_STEER_MAX,
-               "Steer torque limit (|tau_steer| <= it)", positive, vr=11),
+               "Steer torque limit (|tau_steer| <= it)", positive, vr=11, differentiable=True),
         _param("tau_drive_max", "N.m", TAU_DRIVE_MAX,
-               "Drive torque limit (|tau_drive| <= it)", positive, vr=12),
+               "Drive torque limit (|tau_drive| <= it)", positive, vr=12, differentiable=True),
         _param("roll_ref_omega", "1/s", ROLL_OMEGA, "Pole of the third-order roll "
                "reference filter omega^3/(s + omega)^3 (2 % settling of the filter alone: "
-               "7.5/omega)", positive, vr=13),
+               "7.5/omega)", positive, vr=13, differentiable=True),
         _param("speed_ref_omega", "1/s", SPEED_OMEGA,
-               "Pole of the third-order speed reference filter", positive, vr=14),
+               "Pole of the third-order speed reference filter", positive, vr=14,
+               differentiable=True),
         _wheel("r", "m", "tube-centre radius r", non_negative, vr=15),
         _wheel("rho", "m", "tube radius rho", non_negative, vr=16),
         _wheel("m", "kg", "mass", positive, vr=17),
@@ -211,8 +232,7 @@ fails with a logged error and every step is discarded.</p>
                                + ", ".join(wrong) + "): gain schedule redesigned at "
                                "initialization")
         try:
-            self.law = SteeringLaw(sched, self.tau_steer_max, self.tau_drive_max,
-                                   self.roll_ref_omega, self.speed_ref_omega)
+            self.law = SteeringLaw(sched, **law_arguments(self))
         except ValueError as exc:
             return [str(exc)]
         self._check_all = not max(sched.magnitude, self.tau_steer_max, self.tau_drive_max,

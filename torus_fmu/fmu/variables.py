@@ -79,6 +79,15 @@ class Var:
         in the table. A new variable takes the next free number (:func:`next_free_vr`
         says which; the native FMUs' own variables count too). A table without any ``vr``
         numbers its variables by position (fine for a private test slave only).
+    differentiable:
+        the native FMU gives this variable's exact directional derivatives: an output
+        with a row of the Jacobian (an unknown of ``fmi2GetDirectionalDerivative``), a
+        parameter with a column (a known). Every list of the derivative code is read from
+        this flag, never written by hand: RollingTorus's Jacobian rows and their value
+        references (:data:`torus_fmu.native.exact_derivatives.ROWS`, ``JAC_ROW_VRS`` of
+        the generated ``torus_jacobian.h``) and its parameter columns, the controller's
+        differentiable parameters (``DPARAM_VRS``, ``N_DPARAMS`` of ``config.h``), and
+        the tests' lists of unknowns and knowns.
     """
 
     name: str
@@ -95,6 +104,7 @@ class Var:
     min: float | None = None
     max: float | None = None
     vr: int | None = None
+    differentiable: bool = False
 
     @property
     def fmi_variability(self) -> str:

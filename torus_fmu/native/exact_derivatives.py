@@ -10,7 +10,9 @@ the floats, differentiates the expressions symbolically and writes them as C
 second time: a change to ``dynamics.py`` changes the generated derivatives.
 
 How the trace works: ``dynamics`` calls :mod:`math` at call time, so for the trace its
-``math`` is a namespace whose ``sin``/``cos``/``hypot`` are sympy's, the parameters are
+``math`` is a namespace whose functions are sympy's -- one for each name of
+:data:`torus_fmu.core.formula_functions.NAMES`, the functions a core formula may use (a
+formula calling another fails the trace with a message naming it) --, the parameters are
 symbols, and the profile's ``geometry(phi)`` returns the symbols ``RHO, C2, C3`` (the
 profile is a table in C: its derivatives ``(rho', c2', c3')`` are taken in
 ``jacobian.c`` from the same cubic Hermite pieces the C model evaluates). The generated
@@ -37,7 +39,11 @@ from importlib import metadata
 from pathlib import Path
 from unittest import mock
 
-__all__ = ["ARGUMENTS", "ROWS", "generated_sources", "jacobian_c", "parameter_sparsity",
+from torus_fmu.core.formula_functions import namespace
+from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
+
+__all__ = ["ARGUMENTS", "PARAMETER_COLUMNS", "ROWS", "generated_sources", "jacobian_c",
+           "parameter_sparsity",
            "sparsity"]
 
 #: the arguments of the generated function, in the order of its ``a[]`` array: the full
@@ -45,12 +51,22 @@ __all__ = ["ARGUMENTS", "ROWS", "generated_sources", "jacobian_c", "parameter_sp
 ARGUMENTS = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot",
              "tau_drive", "tau_steer", "m", "Ix", "Iy", "g", "castor_angle",
              "RHO", "C2", "C3")
-#: the rows of the Jacobian: der(state) for the 8 states, then the derived outputs
-#: (torus_fmu.fmu.rolling_torus.DERIVED_OUTPUTS order; mu_required's row is jacobian.c's)
-ROWS = ("der(phi)", "der(theta)", "der(psi)", "der(x)", "der(y)", "der(phi_dot)",
-        "der(theta_dot)", "der(psi_dot)", "z", "speed", "x_contact", "y_contact",
-        "F_long", "F_lat", "F_normal", "mu_required", "energy", "power")
+#: the rows of the Jacobian, read from the Var table (never listed by hand): der(state)
+#: for the 8 states, then every differentiable output that is not a state (``Var.
+#: differentiable``: the derived outputs, in the table's order), each a key of
+#: ``TorusModel.outputs``; the header gives their value references (``JAC_ROW_VRS``),
+#: so a new output has its row in C with no C edit. The state outputs' rows (the
+#: identity) are jacobian.c's.
+ROWS = (*(f"der({s})" for s in STATE_OUTPUTS),
+        *(v.name for v in RollingTorus.VARIABLES
+          if v.causality == "output" and v.differentiable and v.name not in STATE_OUTPUTS))
+#: rows jacobian.c computes from the traced ones (mu_required: its ``if`` and ``hypot``,
+#: from the three force rows)
 _UNTRACED = ("mu_required",)
+#: the parameters with a column: the trace's (ARGUMENTS) and the standard torus's r, rho
+#: (jacobian.c's chain rule) -- the differentiable parameters of the Var table must be
+#: exactly these (checked when the header is generated)
+PARAMETER_COLUMNS = ("m", "Ix", "Iy", "g", "castor_angle", "r", "rho")
 
 
 @functools.cache
@@ -61,9 +77,11 @@ def _jacobian():
     from torus_fmu.core import dynamics
     from torus_fmu.core.dynamics import TorusModel
 
+    _check_parameters()
     sym = {n: sp.Symbol(n, real=True) for n in ARGUMENTS}
-    traced_math = types.SimpleNamespace(sin=sp.sin, cos=sp.cos, inf=sp.oo, pi=sp.pi,
-                                        hypot=lambda a, b: sp.sqrt(a * a + b * b))
+    traced_math = namespace("the sympy trace of the exact derivatives", sin=sp.sin,
+                            cos=sp.cos, inf=sp.oo, pi=sp.pi,
+                            hypot=lambda a, b: sp.sqrt(a * a + b * b))
     geometry = types.SimpleNamespace(
         geometry=lambda phi: (sym["RHO"], sym["C2"], sym["C3"]))
     model = object.__new__(TorusModel)  # the core's own methods on symbolic parameters
@@ -79,10 +97,32 @@ def _jacobian():
         model.accelerations = TorusModel._make_accelerations(model)
         f = TorusModel.make_rhs(model)(y, *tau)
         out = TorusModel.outputs(model, y, *tau)
+    missing = [n for n in ROWS[8:] if n not in out]
+    if missing:
+        raise ValueError(f"differentiable outputs of RollingTorus.VARIABLES that "
+                         f"TorusModel.outputs does not compute: {', '.join(missing)}")
     exprs = list(f) + [out[n] for n in ROWS[8:]]
     args = [sym[n] for n in ARGUMENTS]
     jac = sp.Matrix(exprs).jacobian(args)
     return jac, sym
+
+
+def _check_parameters() -> None:
+    """The differentiable parameters of the Var table are the ones with a column."""
+    declared = {v.name for v in RollingTorus.VARIABLES
+                if v.causality == "parameter" and v.differentiable}
+    if declared != set(PARAMETER_COLUMNS):
+        extra = sorted(declared - set(PARAMETER_COLUMNS))
+        lost = sorted(set(PARAMETER_COLUMNS) - declared)
+        raise ValueError(
+            "RollingTorus's differentiable parameters (Var.differentiable) are not the "
+            "columns of the exact Jacobian (exact_derivatives.PARAMETER_COLUMNS): "
+            + (f"declared without a column: {', '.join(extra)} (add it to the trace's "
+               "ARGUMENTS and to jacobian.c's columns, or drop differentiable=True)"
+               if extra else "")
+            + ("; " if extra and lost else "")
+            + (f"a column but not declared differentiable: {', '.join(lost)}"
+               if lost else ""))
 
 
 def _sparsity() -> dict[str, tuple[str, ...]]:
@@ -153,6 +193,8 @@ def _jacobian_c() -> str:
              "#ifndef TORUS_JACOBIAN_H", "#define TORUS_JACOBIAN_H", "",
              f"#define JAC_ROWS {nr}", f"#define JAC_ARGS {nc}", ""]
     lines += [f"#define JAC_ROW_{_c(n)} {i}" for i, n in enumerate(ROWS)]
+    lines += ["/* the value references of the rows (config.h's VR_<name>), in row order */",
+              "#define JAC_ROW_VRS {" + ", ".join(f"VR_{_c(n)}" for n in ROWS) + "}"]
     lines += [f"#define JAC_ARG_{_c(n)} {j}" for j, n in enumerate(ARGUMENTS)]
     lines += ["",
               "/* a[]: the JAC_ARGS arguments (JAC_ARG_*); t[]: sin and cos of phi, psi and",
@@ -184,13 +226,16 @@ def _c(name: str) -> str:
 @functools.cache
 def _products() -> dict:
     """The generated header and the sparsity, cached on disk (with the native build's
-    objects) by the content of ``dynamics.py``, of this module and sympy's version: the
-    trace and the simplification take seconds, and change only with those."""
+    objects) by the content of ``dynamics.py``, of this module, the rows and parameter
+    columns of the Var table and sympy's version: the trace and the simplification take
+    seconds, and change only with those."""
     from torus_fmu.core import dynamics
 
     from .cache import cached_object, store_object
 
+    _check_parameters()
     key = hashlib.sha256(Path(dynamics.__file__).read_bytes() + Path(__file__).read_bytes()
+                         + repr((ROWS, ARGUMENTS, PARAMETER_COLUMNS)).encode()
                          + metadata.version("sympy").encode()).hexdigest()
     key = "jacobian-" + key
     cached = cached_object(key)

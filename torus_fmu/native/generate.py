@@ -85,7 +85,11 @@ class CTable:
     list) and, for each ``arrays`` entry ``MACRO: template``, ``#define MACRO {VR_...}``:
     the value references of ``template.format(name)`` in list order (an initializer:
     ``static const unsigned STATE_VR[N_STATES] = STATE_VRS;``). With ``names_macro`` the
-    names as a C string-array initializer too."""
+    names as a C string-array initializer too, with ``list_macro`` as one C string
+    (``"a, b, c"``, for messages). ``per_name``: the C model must use each
+    variable of the list by its own name (``out[OUT_energy] = ...``, ``V(m)``); the
+    arrays hold every name whatever the model does with it (``DERIVED_VRS`` copies
+    ``out[]`` back), so ``tests/native/test_interface.py`` does not count them as a use."""
 
     count: str
     prefix: str
@@ -93,6 +97,8 @@ class CTable:
     arrays: dict[str, str] = field(default_factory=dict)
     doc: str = ""
     names_macro: str | None = None
+    per_name: bool = False
+    list_macro: str | None = None
 
 
 @dataclass(frozen=True)
@@ -308,6 +314,8 @@ def _table_lines(table: CTable, vr_of: dict[str, int]) -> list[str]:
     if table.names_macro and table.names:
         lines.append(f"#define {table.names_macro} "
                      f"{{{', '.join(_c_string(n) for n in table.names)}}}")
+    if table.list_macro:
+        lines.append(f"#define {table.list_macro} {_c_string(', '.join(table.names))}")
     return lines + [""]
 
 

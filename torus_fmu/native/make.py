@@ -33,8 +33,9 @@ from . import generate as gen
 from .cache import cached_object, store_object
 
 __all__ = ["C_DIR", "MODELS", "build_native", "build_native_fmu", "compiler",
-           "controller_dependencies", "controller_initial_states", "fmi_headers",
-           "mingw_compiler", "native_dir", "next_vr", "torus_dependencies"]
+           "controller_dependencies", "controller_initial_states",
+           "differentiable_parameters", "fmi_headers", "mingw_compiler", "native_dir",
+           "next_vr", "torus_dependencies"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -129,6 +130,14 @@ def torus_dependencies() -> dict[str, tuple[str, ...]]:
             "slip_margin": tuple(sorted(force, key=order.index))}
 
 
+def differentiable_parameters(cls: type) -> tuple[str, ...]:
+    """The parameters of a slave class's Var table with ``differentiable=True``, in table
+    order: the knowns of the native FMU's exact derivatives besides its states and inputs
+    (the SteeringController's ``DPARAM_VRS``)."""
+    return tuple(v.name for v in cls.VARIABLES
+                 if v.causality == "parameter" and v.differentiable)
+
+
 def _models() -> dict[str, gen.NativeModel]:
     from torus_fmu.fmu import rolling_torus as rt
     from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
@@ -162,10 +171,11 @@ def _models() -> dict[str, gen.NativeModel]:
                        "phi_margin": 51, "slip_margin": 52, "time": 53},
             tables=(gen.CTable("TORUS_N_DERIVED", "OUT_", rt.DERIVED_OUTPUTS,
                                {"DERIVED_VRS": "{}"}, "derived outputs (torus_outputs' out[], "
-                               "RollingTorus.DERIVED_OUTPUTS)"),
+                               "RollingTorus.DERIVED_OUTPUTS)", per_name=True),
                     gen.CTable("N_MODEL_PARAMETERS", "PAR_", rt.PARAMETER_NAMES,
                                {"MODEL_PARAMETER_VRS": "{}"}, "the parameters the torus is "
-                               "built from (RollingTorus.PARAMETER_NAMES): the cache key"))),
+                               "built from (RollingTorus.PARAMETER_NAMES): the cache key",
+                               per_name=True))),
         "SteeringController": gen.NativeModel(
             name="SteeringController", cls=SteeringController,
             description=SteeringController.DESCRIPTION + " (native C FMU, no Python needed)",
@@ -187,7 +197,18 @@ def _models() -> dict[str, gen.NativeModel]:
                        "time": 38},
             tables=(gen.CTable("N_WHEEL", "WHEEL_", WHEEL_ORDER, {"WHEEL_VRS": "{}"},
                                "the wheel of the gain schedule (schedule.WHEEL_ORDER)",
-                               names_macro="WHEEL_NAMES"),)),
+                               names_macro="WHEEL_NAMES"),
+                    gen.CTable("N_DPARAMS", "DPAR_", differentiable_parameters(
+                        SteeringController), {"DPARAM_VRS": "{}"}, "the parameters the "
+                        "exact derivatives are taken with respect to (Var.differentiable): "
+                        "columns of model_directional after the states and the inputs",
+                        per_name=True, list_macro="DPARAM_LIST"),
+                    gen.CTable("N_DOUTS", "DOUT_", tuple(
+                        v.name for v in SteeringController.VARIABLES
+                        if v.causality == "output" and v.differentiable), {"DOUT_VRS": "{}"},
+                        "the outputs with exact derivatives (Var.differentiable): rows of "
+                        "model_directional after the derivatives (tangent's out[N_STATES + "
+                        "DOUT_<name>])", per_name=True))),
         # the benchmark's floor (not part of the build): one input, one state = output
         "BenchTrivial": gen.NativeModel(
             name="BenchTrivial", cls=BenchTrivial, description=BenchTrivial.DESCRIPTION,

@@ -37,17 +37,20 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from torus_fmu.cosim.fmi_driver import Slave, cleanup_extracted
+from torus_fmu.fmu.rolling_torus import RollingTorus
+from torus_fmu.fmu.steering_controller import SteeringController
 
 from ..cli.arguments import ArgumentParser
 from .timing import START, interleaved_medians, median_time
 
 __all__ = ["main", "run_benchmarks"]
 
-ROLLING_TORUS_OUTPUTS = (
-    "phi", "theta", "psi", "phi_dot", "theta_dot", "psi_dot", "x", "y", "z", "speed",
-    "x_contact", "y_contact", "F_long", "F_lat", "F_normal", "mu_required", "energy", "power",
-)
-INPUTS = ("tau_drive", "tau_steer")
+#: what the bench sets and reads each step: every Real input and output of RollingTorus,
+#: from its Var table (a new output is read too, as a master reading all would)
+ROLLING_TORUS_OUTPUTS = tuple(v.name for v in RollingTorus.VARIABLES
+                              if v.causality == "output" and v.type == "Real")
+INPUTS = tuple(v.name for v in RollingTorus.VARIABLES
+               if v.causality == "input" and v.type == "Real")
 
 # The empty slaves derive from the project's CompatSlave (its pythonfmu_compat module is
 # copied into them): the floor pays pythonfmu's own doStep/set/get and nothing of ours, and
@@ -183,13 +186,14 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
 
 
 CONTROLLER_INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
-CONTROLLER_OUTPUTS = ("tau_steer", "tau_drive", "phi_ref_filtered", "speed_ref_filtered")
+CONTROLLER_OUTPUTS = tuple(v.name for v in SteeringController.VARIABLES
+                           if v.causality == "output" and v.type == "Real")
 
 
 def bench_controller(fmu_dir: Path, size: dict, report: Callable[[str], None]) -> dict:
     """Microseconds per doStep of the SteeringController at 1 ms against its empty twin
     (:func:`build_empty_slave` ``like=``), both with the controller's set/get pattern in a
-    closed loop (the five measurements set, the four outputs read); interleaved rounds,
+    closed loop (the five measurements set, the Real outputs read); interleaved rounds,
     medians (as :func:`bench_floor`)."""
     from torus_fmu.cosim import systems as C
 

@@ -38,10 +38,9 @@ static const unsigned STATE_VR[8] = {VR_phi, VR_theta, VR_psi, VR_x, VR_y,
 static const unsigned START_VR[8] = {VR_phi_start, VR_theta_start, VR_psi_start, VR_x_start,
                                      VR_y_start, VR_phi_dot_start, VR_theta_dot_start,
                                      VR_psi_dot_start};
-static const unsigned ROW_VR[JAC_ROWS] = {
-    VR_der_phi, VR_der_theta, VR_der_psi, VR_der_x, VR_der_y, VR_der_phi_dot,
-    VR_der_theta_dot, VR_der_psi_dot, VR_z, VR_speed, VR_x_contact, VR_y_contact, VR_F_long,
-    VR_F_lat, VR_F_normal, VR_mu_required, VR_energy, VR_power};
+/* the generated rows' value references (exact_derivatives.ROWS: the derivatives, then the
+ * differentiable outputs of the Var table) */
+static const unsigned ROW_VR[JAC_ROWS] = JAC_ROW_VRS;
 static const unsigned PARAM_VR[5] = {VR_m, VR_Ix, VR_Iy, VR_g, VR_castor_angle};
 
 /* (rho', c2', c3') at phi: the derivative of what torus_geometry evaluates */

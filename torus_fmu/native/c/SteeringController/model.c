@@ -457,21 +457,23 @@ Status model_event(Instance *in, int *terminate) {
  * bilinear gains and the saturation switch, where it is one of the one-sided ones). The
  * primal code is not touched: the outputs stay bit for bit what they were.
  *
- * Knowns (columns): the 8 law states, the 7 inputs, and the parameters tau_steer_max,
- * tau_drive_max, roll_ref_omega, speed_ref_omega; the wheel parameters select the gain
- * schedule (a mismatch fails initialization) and are refused. Unknowns (rows): the 8
- * derivatives and the 4 Real outputs (and the law's states: the identity). In
+ * Knowns (columns): the 8 law states, the 7 inputs, and the differentiable parameters
+ * (DPARAM_VRS, generated from the Var table's differentiable=True: tau_steer_max,
+ * tau_drive_max, roll_ref_omega, speed_ref_omega -- a new one is a column here at once,
+ * and its tangent code is this file's to write: the derivative tests fail until it is);
+ * the wheel parameters select the gain schedule (a mismatch fails initialization) and
+ * are refused. Unknowns (rows): the 8
+ * derivatives and the differentiable Real outputs (DOUT_VRS: each written by tangent
+ * as out[N_STATES + DOUT_<name>]) (and the law's states: the identity). In
  * Initialization Mode the law's states are initial unknowns, calculated from the
  * references (reset_law), not knowns: their derivatives are those of the reset.
  * tests/native/test_controller_derivatives.py ties them to control_law.py by central
  * differences. */
-enum { N_DCOLS = N_STATES + N_INPUTS + 4, N_DROWS = N_STATES + 4 };
+enum { N_DCOLS = N_STATES + N_INPUTS + N_DPARAMS, N_DROWS = N_STATES + N_DOUTS };
 typedef char jacobian_fits_the_layer[N_DROWS + N_STATES <= LAYER_MAX_JACOBIAN
                                      && N_DCOLS <= LAYER_MAX_JACOBIAN ? 1 : -1];
-static const unsigned DPARAM_VR[4] = {VR_tau_steer_max, VR_tau_drive_max, VR_roll_ref_omega,
-                                      VR_speed_ref_omega};
-static const unsigned DOUT_VR[4] = {VR_tau_steer, VR_tau_drive, VR_phi_ref_filtered,
-                                    VR_speed_ref_filtered};
+static const unsigned DPARAM_VR[N_DPARAMS] = DPARAM_VRS;
+static const unsigned DOUT_VR[N_DOUTS] = DOUT_VRS;
 static const unsigned DIN_VR[N_INPUTS] = INPUT_VRS;
 
 /* the direction: the derivative of every variable along it (indexed by value reference) */
@@ -621,10 +623,10 @@ static void tangent(Instance *in, const double *dv, double *out) {
         out[ST_z_phi] = D(phi) - dphi_r;
         out[ST_z_v] = D(speed) - dv_r;
     }
-    out[N_STATES + 0] = clamp_d(u_st, V(tau_steer_max), du_st, D(tau_steer_max));
-    out[N_STATES + 1] = clamp_d(u_dr, V(tau_drive_max), du_dr, D(tau_drive_max));
-    out[N_STATES + 2] = dphi_r;
-    out[N_STATES + 3] = dv_r;
+    out[N_STATES + DOUT_tau_steer] = clamp_d(u_st, V(tau_steer_max), du_st, D(tau_steer_max));
+    out[N_STATES + DOUT_tau_drive] = clamp_d(u_dr, V(tau_drive_max), du_dr, D(tau_drive_max));
+    out[N_STATES + DOUT_phi_ref_filtered] = dphi_r;
+    out[N_STATES + DOUT_speed_ref_filtered] = dv_r;
 }
 
 /* the value reference of column k */
@@ -646,7 +648,7 @@ static int dcolumn_of(unsigned vr, int init) {
  * initial unknowns of Initialization Mode; the identity after it) */
 static int drow_of(unsigned vr) {
     for (int i = 0; i < N_STATES; i++) if (DER_VR[i] == vr) return i;
-    for (int i = 0; i < 4; i++) if (DOUT_VR[i] == vr) return N_STATES + i;
+    for (int i = 0; i < N_DOUTS; i++) if (DOUT_VR[i] == vr) return N_STATES + i;
     for (int i = 0; i < N_STATES; i++) if (STATE_VR[i] == vr) return N_DROWS + i;
     return -1;
 }
@@ -695,9 +697,9 @@ Status model_directional(Instance *in, const char *function, const unsigned unkn
         }
         if (col < 0) {
             layer_log(in, S_ERROR, LOG_ERROR, "%s: value reference %u is not a known (%s"
-                      "an input, tau_steer_max, tau_drive_max, roll_ref_omega or "
-                      "speed_ref_omega)", function, knowns[j], init ? "in initialization "
-                      "mode, where the law's states are calculated: " : "a state of the law, ");
+                      "an input or a parameter of the law: %s)", function, knowns[j],
+                      init ? "in initialization mode, where the law's states are calculated: "
+                      : "a state of the law, ", DPARAM_LIST);
             return S_ERROR;
         }
     }
