@@ -8,8 +8,8 @@ outputs, the statuses, the step where a run ended) must differ. A parameter decl
 Python but ignored by a model (the law not passed the value, the C model never reading
 ``V(<name>)``) fails here by name. A parameter is changed to the first value of
 :func:`_candidates` that its own check accepts and that changes what is seen: halved,
-doubled, a hundredth, a hundred times, 0.1, 1 (a clamp's limit reaches the signal at one
-of them); a Boolean is negated.
+doubled, a hundredth, a hundred times, a ten-thousandth, 0.1, 1, 0.01, 10 (a clamp's
+limit reaches the signal at one of them); a Boolean is negated.
 
 The scenario makes each parameter act: a leaned, turning wheel with both torques, whose
 friction need crosses ``mu_road`` during the run (so the monitor's flag and
@@ -116,7 +116,8 @@ def _candidates(var) -> list:
         return [not var.start]
     start = float(var.start)
     out = []
-    for x in (start * 0.5, start * 2.0, start * 0.01, start * 100.0, 0.1, 1.0):
+    for x in (start * 0.5, start * 2.0, start * 0.01, start * 100.0, start * 1e-4, 0.1,
+              1.0, 0.01, 10.0):
         if x == start or x in out:
             continue
         if var.check is not None and var.check(x) is not None:

@@ -169,6 +169,9 @@ def test_every_parameter_is_differentiable_or_the_wheel():
 
 
 def _random_params(rng):
+    lacking = [n for n in PARAMS if n not in RANGES]
+    if lacking:
+        pytest.fail(f"no random range in RANGES for the differentiable parameters {lacking}")
     return {n: START[n] * rng.uniform(*RANGES[n]) for n in PARAMS}
 
 

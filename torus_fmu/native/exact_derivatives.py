@@ -107,6 +107,15 @@ def _jacobian():
     return jac, sym
 
 
+def _traced_parameters() -> tuple[str, ...]:
+    """The parameters of the Var table among :data:`ARGUMENTS` (consecutive there: C
+    indexes them from the first)."""
+    params = {v.name for v in RollingTorus.VARIABLES if v.causality == "parameter"}
+    idx = [i for i, n in enumerate(ARGUMENTS) if n in params]
+    assert idx == list(range(idx[0], idx[0] + len(idx))), "traced parameters not consecutive"
+    return tuple(ARGUMENTS[i] for i in idx)
+
+
 def _check_parameters() -> None:
     """The differentiable parameters of the Var table are the ones with a column."""
     declared = {v.name for v in RollingTorus.VARIABLES
@@ -195,6 +204,11 @@ def _jacobian_c() -> str:
     lines += [f"#define JAC_ROW_{_c(n)} {i}" for i, n in enumerate(ROWS)]
     lines += ["/* the value references of the rows (config.h's VR_<name>), in row order */",
               "#define JAC_ROW_VRS {" + ", ".join(f"VR_{_c(n)}" for n in ROWS) + "}"]
+    traced = _traced_parameters()
+    lines += ["/* the parameters among the arguments (a[JAC_ARG_" + _c(traced[0])
+              + " + k] is the k-th), their value references */",
+              f"#define JAC_N_PARAMS {len(traced)}",
+              "#define JAC_PARAM_VRS {" + ", ".join(f"VR_{_c(n)}" for n in traced) + "}"]
     lines += [f"#define JAC_ARG_{_c(n)} {j}" for j, n in enumerate(ARGUMENTS)]
     lines += ["",
               "/* a[]: the JAC_ARGS arguments (JAC_ARG_*); t[]: sin and cos of phi, psi and",

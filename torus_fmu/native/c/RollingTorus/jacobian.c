@@ -41,7 +41,7 @@ static const unsigned START_VR[8] = {VR_phi_start, VR_theta_start, VR_psi_start,
 /* the generated rows' value references (exact_derivatives.ROWS: the derivatives, then the
  * differentiable outputs of the Var table) */
 static const unsigned ROW_VR[JAC_ROWS] = JAC_ROW_VRS;
-static const unsigned PARAM_VR[5] = {VR_m, VR_Ix, VR_Iy, VR_g, VR_castor_angle};
+static const unsigned PARAM_VR[JAC_N_PARAMS] = JAC_PARAM_VRS;  /* generated */
 
 /* (rho', c2', c3') at phi: the derivative of what torus_geometry evaluates */
 static void geometry_derivative(const Torus *t, double phi, double *d) {
@@ -74,7 +74,7 @@ static void jacobian(Instance *in, const Torus *t, const double *y, const double
     for (int k = 0; k < 8; k++) a[k] = y[k];
     a[JAC_ARG_tau_drive] = v[VR_tau_drive];
     a[JAC_ARG_tau_steer] = v[VR_tau_steer];
-    for (int k = 0; k < 5; k++) a[JAC_ARG_m + k] = v[PARAM_VR[k]];
+    for (int k = 0; k < JAC_N_PARAMS; k++) a[JAC_ARG_m + k] = v[PARAM_VR[k]];
     torus_geometry(t, y[0], &a[JAC_ARG_RHO], &a[JAC_ARG_C2], &a[JAC_ARG_C3]);
     tr[0] = sin(y[0]); tr[1] = cos(y[0]); tr[2] = sin(y[2]); tr[3] = cos(y[2]);
     tr[4] = t->sst; tr[5] = t->cst;
@@ -117,7 +117,7 @@ static int column_of(Instance *in, const Torus *t, unsigned vr) {
     for (int k = 0; k < 8; k++) if (states[k] == vr) return k;
     if (vr == VR_tau_drive) return JAC_ARG_tau_drive;
     if (vr == VR_tau_steer) return JAC_ARG_tau_steer;
-    for (int k = 0; k < 5; k++) if (PARAM_VR[k] == vr) return JAC_ARG_m + k;
+    for (int k = 0; k < JAC_N_PARAMS; k++) if (PARAM_VR[k] == vr) return JAC_ARG_m + k;
     if (vr == VR_r || vr == VR_rho) return t->curvature ? -2 : (vr == VR_r ? COL_R : COL_RHO);
     if (vr == VR_k2 || vr == VR_k4) return -2;
     if (vr == VR_phi_max || vr == VR_tolerance || vr == VR_max_step || vr == VR_mu_road)
