@@ -70,7 +70,6 @@ START = {v.name: v.start for v in SteeringController.VARIABLES}
 RANGES = {"tau_steer_max": (0.3, 2.0), "tau_drive_max": (0.3, 2.0),
           "roll_ref_omega": (0.3, 3.0), "speed_ref_omega": (0.3, 3.0)}
 KNOWNS = (*STATES, *INPUTS, *PARAMS)
-N_STATE_INPUTS = len(STATES) + len(INPUTS)  # the knowns before the parameters
 #: the unknowns besides the derivatives: the Real outputs declared differentiable (DOUT_VRS)
 OUTPUTS = tuple(v.name for v in SteeringController.VARIABLES
                 if v.causality == "output" and v.differentiable)
@@ -140,9 +139,9 @@ def _differences(z, evaluate=None, branches=None):
     base = branches(z)
     cols = []
     for j in range(len(z)):
-        # a parameter (a positive scale, a limit) relative to its value: the stencil
-        # stays on its side of zero whatever its size
-        h = STEP * (abs(z[j]) if j >= N_STATE_INPUTS else max(1.0, abs(z[j])))
+        # a parameter (z ends with them: a positive scale, a limit) relative to its
+        # value: the stencil stays on its side of zero whatever its size
+        h = STEP * (abs(z[j]) if j >= len(z) - len(PARAMS) else max(1.0, abs(z[j])))
         col = 0.0
         for k, weight in _STENCIL:
             vals = []
