@@ -185,7 +185,10 @@ def bench_floor(torus: Path, empty: Path, size: dict, report: Callable[[str], No
     return out
 
 
-CONTROLLER_INPUTS = ("phi", "phi_dot", "theta_dot", "psi_dot", "speed")
+#: the controller's measured inputs (those named as RollingTorus outputs: the references
+#: are held) and its Real outputs, from the Var tables
+CONTROLLER_INPUTS = tuple(v.name for v in SteeringController.VARIABLES
+                          if v.causality == "input" and v.name in ROLLING_TORUS_OUTPUTS)
 CONTROLLER_OUTPUTS = tuple(v.name for v in SteeringController.VARIABLES
                            if v.causality == "output" and v.type == "Real")
 
