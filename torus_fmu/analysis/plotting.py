@@ -104,3 +104,14 @@ def clip_transient(ax: Any, t_after: float, bounds: tuple[float, float, float, f
     inset.tick_params(labelsize=6)
     inset.grid(True, lw=0.4)
     return inset
+
+
+def fig3_axes(ax: Any, ylabel: str) -> None:
+    """The axes of the paper's Fig. 3 (signed natural frequency against |theta_dot|): the
+    zero line, the paper's ranges, the axis labels; shared by the sweep's Fig. 3 by
+    simulation and the plan's effort atlas."""
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_ylim(-5.0, 12.0)
+    ax.set_xlim(0.0, 350.0)
+    ax.set_xlabel(r"$|\dot\theta|$ (deg/s)")
+    ax.set_ylabel(ylabel)

@@ -116,6 +116,7 @@ def plot_atlas(table: Any, out_dir: Path, name: str) -> list[Path]:
     from matplotlib.colors import LogNorm
 
     from torus_fmu import paper_wheel
+    from torus_fmu.analysis import plotting
     from torus_fmu.analysis import stability as analysis
 
     phis = sorted(table["phi_deg"].unique())
@@ -126,12 +127,8 @@ def plot_atlas(table: Any, out_dir: Path, name: str) -> list[Path]:
     for i in range(n):
         ax.plot(chart.speeds_deg, chart.frequency["green"][i], lw=0.8,
                 color=cmap(i / max(n - 1, 1)))
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylim(-5.0, 12.0)
-    ax.set_xlim(0.0, 350.0)
-    ax.set_xlabel(r"$|\dot\theta|$ (deg/s)")
-    ax.set_ylabel("signed natural frequency (rad/s), green branch\n"
-                  r"$\omega>0$: stable;  $-|\lambda|$: unstable")
+    plotting.fig3_axes(ax, "signed natural frequency (rad/s), green branch\n"
+                       r"$\omega>0$: stable;  $-|\lambda|$: unstable")
     ax.set_title(f"Fig. 3, green branch (roll {phis[0]:g}..{phis[-1]:g} deg, colour)",
                  fontsize=9)
     ax.grid(True, lw=0.3)

@@ -232,6 +232,7 @@ def plot_fig3(table: Any, out_dir: Path, name: str) -> list[Path]:
     import numpy as np
 
     from torus_fmu import paper_wheel
+    from torus_fmu.analysis import plotting
     from torus_fmu.analysis import stability as analysis
 
     plt = _plt()
@@ -255,12 +256,8 @@ def plot_fig3(table: Any, out_dir: Path, name: str) -> list[Path]:
         ax2.semilogy(d["boundary_distance_deg_s"][near], diff[near], "o", ms=3, mfc="none",
                      color=colours[branch], label=f"{branch}, near a boundary")
     ax.plot([], [], color="gray", lw=0.7, label="linearization (lines, paper Fig. 3)")
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylim(-5.0, 12.0)
-    ax.set_xlim(0.0, 350.0)
-    ax.set_xlabel(r"$|\dot\theta|$ (deg/s)")
-    ax.set_ylabel("signed natural frequency (rad/s)\n"
-                  r"$\omega>0$: stable pair $\pm i\omega$;  $-|\lambda|$: unstable")
+    plotting.fig3_axes(ax, "signed natural frequency (rad/s)\n"
+                       r"$\omega>0$: stable pair $\pm i\omega$;  $-|\lambda|$: unstable")
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(True, lw=0.3)
     ax.set_title(f"Fig. 3 by simulation: {len(ok)} steady turns, roll {phis[0]:g}..{phis[-1]:g}"
