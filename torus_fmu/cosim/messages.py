@@ -25,6 +25,9 @@ From an fmpy script::
     log = MessageLog(echo=print)           # prints errors, warnings and events as they come
     res = simulate_fmu("dist/RollingTorus.fmu", stop_time=5, start_values={"m": -1},
                        debug_logging=True, logger=log.logger)
+
+(an FMI 3.0 FMU, ``dist/native/fmi3/``, takes ``logger=log.logger_for(model_description)``:
+FMI 3's ``logMessage`` has another signature.)
     print(run_end(log, res["time"][-1], 5.0).sentence)
 """
 
@@ -124,6 +127,26 @@ class MessageLog:
                category: bytes | None, message: bytes | None) -> None:
         """An fmpy / FMI 2 logger (``simulate_fmu(..., logger=log.logger)``)."""
         self.add(_decode(instance) or "?", status, _decode(category), _decode(message))
+
+    def fmi3_logger(self, instance: str) -> Callable[[Any, int, bytes | None, bytes | None],
+                                                       None]:
+        """An fmpy / FMI 3 ``logMessage`` callback (``instanceEnvironment, status, category,
+        message``: FMI 3 passes no instance name, so the messages are filed under
+        ``instance``). The FMI 3 status values are those of FMI 2."""
+        def log_message(env: Any, status: int, category: bytes | None,
+                        message: bytes | None) -> None:
+            self.add(instance, status, _decode(category), _decode(message))
+
+        return log_message
+
+    def logger_for(self, model_description: Any) -> Callable[..., None]:
+        """The logger fmpy's ``simulate_fmu(..., logger=...)`` needs for this FMU: the
+        FMI 2 signature, or the FMI 3 one filed under the model identifier."""
+        if str(model_description.fmiVersion).startswith("3"):
+            iface = model_description.coSimulation or model_description.modelExchange
+            name = iface.modelIdentifier if iface is not None else model_description.modelName
+            return self.fmi3_logger(name)
+        return self.logger
 
     def add_lines(self, lines: Iterable[str]) -> MessageLog:
         """Record ``"<instance>: [STATUS] text"`` lines (the co-simulation master's log)."""

@@ -258,6 +258,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from torus_fmu.cosim.messages import MessageLog, run_end
 
     fmu = Path(args.fmu) if args.fmu else _fmu_path(Path(args.dist), "RollingTorus")
+    out = Path(args.out)
+    # this run's files, or none: a failed run never leaves an earlier run's result behind
+    csv_path, png = out / f"{fmu.stem}_simulate.csv", out / f"{fmu.stem}_simulate.png"
+    for old in (csv_path, results.sidecar_path(csv_path), png):
+        old.unlink(missing_ok=True)
     md = _read_model(fmu)
     variables = {v.name: v for v in md.modelVariables}
     start = _start_values(args, md, variables, fmu)
@@ -265,9 +270,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     record = _recorded(args, variables, fmu)
 
     t0 = time.perf_counter()
-    last = {"wall": t0}
+    last = {"wall": t0, "t": 0.0}
 
     def step_finished(time_: float, recorder: object) -> bool:
+        last["t"] = time_
         now = time.perf_counter()
         if now - last["wall"] > 2.0:  # progress every 2 s of wall time
             last["wall"] = now
@@ -280,18 +286,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _progress(f"simulating {fmu.name} for {args.stop_time:g} s, communication step "
               f"{args.step:g} s")
     try:
+        # FMI 3.0: early return allowed, so a terminal event ends the step at the event
+        # with fmi3OK (as FMI 2.0's Discard + fmi2Terminated does), not as a failed call
         result = simulate_fmu(
             str(fmu), stop_time=args.stop_time, output_interval=args.step, start_values=start,
             input=signal, step_finished=step_finished, output=record,
-            debug_logging=True, logger=log.logger,
+            debug_logging=True, logger=log.logger_for(md), early_return_allowed=True,
         )
     except Exception as err:  # noqa: BLE001 - fmpy raises plain Exceptions
-        raise CLIError(f"the simulation could not run: {err}") from None
-    t_last = float(result["time"][-1]) if len(result) else 0.0
-    end = run_end(log, t_last, args.stop_time)
+        end = run_end(log, 0.0, args.stop_time)
+        if end.status != "failed":  # the FMU said nothing: fmpy's own words
+            raise CLIError(f"the simulation could not run: {err}") from None
+        if last["t"] > 0.0:  # a call failed mid-run: fmpy returns no rows then
+            raise CLIError(f"the run failed after t = {last['t']:g} s, nothing was "
+                           f"written: {end.cause}") from None
+    else:
+        t_last = float(result["time"][-1]) if len(result) else 0.0
+        end = run_end(log, t_last, args.stop_time)
     wall = time.perf_counter() - t0
     if end.status == "failed" and end.end_time <= 0.0:
-        if "fmi2DoStep" in end.cause and "invalid configuration" not in end.cause:
+        if "DoStep" in end.cause and "invalid configuration" not in end.cause:
             # the set-up was accepted; its first step failed (a huge torque, ...)
             raise CLIError(f"the first step failed (from t = 0 to {args.step:g} s), nothing "
                            f"was recorded: {end.cause}")
@@ -299,14 +313,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     # an importer that stops at a Discard records the last state again, labelled with the
     # step's start: give that row the event's time (results.end_row_at)
     data = results.end_row_at(result, end.end_time if end.status != "completed" else None)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     csv = results.write_result(
-        out / f"{fmu.stem}_simulate.csv", data, model=md.modelName,
+        csv_path, data, model=md.modelName,
         units=results.fmu_units(md), parameters=results.fmu_parameters(md, start),
         start_values=start, inputs=inputs_used, status=end.status, message=end.cause,
         end_time=end.end_time, stop_time=args.stop_time, step=args.step)
-    png = out / f"{fmu.stem}_simulate.png"
     _plot_result(data, png, _title(md.modelName, start, inputs_used, end, variables),
                  variables)
     print(csv)
