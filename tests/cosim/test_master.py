@@ -186,3 +186,39 @@ def test_unconnected_inputs_warn_or_are_refused(loop_fmus):
         with pytest.raises(ValueError, match="plant.u"):
             m.simulate(0.2)
         assert m.simulate(0.2, inputs={"plant.u": 0.0}).ok
+
+
+def test_a_misspelled_start_value_is_named_not_called_a_loose_input(built_fmus):
+    """``Master(strict=True)`` with the controller's ``phi_reff`` for ``phi_ref`` (issue 32):
+    the unknown name, with the one meant, not "controller.phi_ref is not connected"."""
+    from torus_fmu.cosim import UnknownVariableError
+
+    torus = Unit("torus", built_fmus["RollingTorus"].fmu)
+    units = [torus, Unit("controller", built_fmus["SteeringController"].fmu,
+                         {"phi_reff": 0.3, "speed_ref": 2.0})]
+    with pytest.raises(UnknownVariableError) as err:
+        Master(units, "by_name", 0.01, strict=True)
+    text = str(err.value)
+    assert text == ("start value(s) 'phi_reff' (did you mean phi_ref or phi_ref_filtered?) "
+                    "of unit 'controller': "
+                    "no such variable in SteeringController.fmu"), text
+    assert isinstance(err.value, KeyError) and isinstance(err.value, ValueError)
+    # the same name given per run
+    with Master([torus], [], 0.01, strict=True) as m, \
+            pytest.raises(UnknownVariableError, match="'phi_strat' \\(did you mean phi_start"):
+        m.simulate(0.05, start_values={"torus": {"phi_strat": 0.1}},
+                   inputs={"torus.tau_drive": 0.0, "torus.tau_steer": 0.0})
+
+
+def test_an_fmi3_fmu_is_refused_in_one_line_naming_the_fmi2_build(built_fmus):
+    from torus_fmu.native import compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler found (set CC or install gcc): native FMUs not built")
+    native = built_fmus["RollingTorus"].fmu.parent / "native"
+    fmi3 = native / "fmi3" / "RollingTorus.fmu"
+    with pytest.raises(ValueError) as err:
+        Master([Unit("torus", fmi3)], [], 0.01)
+    text = str(err.value)
+    assert "\n" not in text and text.startswith(f"{fmi3} is FMI 3.0: the master runs FMI 2.0")
+    assert f"use {native / 'fmi2' / 'RollingTorus.fmu'}" in text, text

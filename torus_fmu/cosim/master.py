@@ -71,8 +71,8 @@ from . import results
 from .messages import MessageLog, RunEnd, run_end
 
 __all__ = ["CoSimResult", "ClosedOnExit", "FMUNotFoundError", "Master", "ORDERINGS", "Unit",
-           "UnconnectedInputWarning", "connect_by_name", "describe_inputs", "find_fmu",
-           "run_metadata", "run_steps", "split_name"]
+           "UnconnectedInputWarning", "UnknownVariableError", "connect_by_name",
+           "describe_inputs", "find_fmu", "run_metadata", "run_steps", "split_name"]
 
 #: the supported step orderings of :class:`Master`
 ORDERINGS = ("gauss-seidel", "jacobi")
@@ -83,6 +83,14 @@ _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 class FMUNotFoundError(FileNotFoundError):
     """An FMU the co-simulation needs has not been built."""
+
+
+class UnknownVariableError(KeyError, ValueError):
+    """A name that is no variable of the unit's FMU (a ``KeyError`` and a ``ValueError``;
+    its text is the plain message)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
 
 
 class UnconnectedInputWarning(UserWarning):
@@ -258,6 +266,33 @@ def connect_by_name(*units: Unit) -> list[tuple[str, str]]:
             if srcs:
                 conns.append((f"{srcs[0]}.{v}", f"{dst.name}.{v}"))
     return conns
+
+
+def _not_fmi2(path: Path, version: str) -> str:
+    """One line for an FMU the master cannot run, naming the FMI 2.0 build to use."""
+    fmi2 = path.parent.parent / "fmi2" / path.name if path.parent.name == "fmi3" else None
+    where = (f"use {fmi2}" if fmi2 is not None and fmi2.is_file() else
+             f"use the FMI 2.0 build of it (torus-fmu build writes "
+             f"dist/native/fmi2/{path.name} beside dist/native/fmi3/, and dist/{path.name})")
+    return (f"{path} is FMI {version}: the master runs FMI 2.0 Co-Simulation FMUs; {where} "
+            "(FMI 3.0 FMUs run in torus-fmu simulate, linearize and fmpy)")
+
+
+def _check_start_names(unit: str, fmu: str | os.PathLike, names: Iterable[str],
+                       variables: Mapping[str, Any]) -> None:
+    """:class:`UnknownVariableError` naming start values that are no variable of the unit's
+    FMU (with the closest names), before anything runs."""
+    import difflib
+
+    unknown = [n for n in names if n not in variables]
+    if not unknown:
+        return
+    hints = []
+    for n in unknown:
+        close = difflib.get_close_matches(n, list(variables), n=3, cutoff=0.6)
+        hints.append(f"{n!r}" + (f" (did you mean {' or '.join(close)}?)" if close else ""))
+    raise UnknownVariableError(f"start value(s) {', '.join(hints)} of unit {unit!r}: no such "
+                               f"variable in {Path(str(fmu)).name}")
 
 
 class _StepFailed(Exception):
@@ -526,9 +561,11 @@ class Master(ClosedOnExit):
                 if md.coSimulation is None:
                     raise ValueError(f"{path} does not support co-simulation")
                 if md.fmiVersion != "2.0":
-                    raise ValueError(f"{path} is FMI {md.fmiVersion}; the master runs FMI 2.0")
+                    raise ValueError(_not_fmi2(Path(path), md.fmiVersion))
                 self._md[path] = md
                 self._extracted[path] = extract(path)
+        for u in self.units:
+            _check_start_names(u.name, u.fmu, u.start_values, self._vars(u.name))
         if isinstance(connections, str):
             if connections != "by_name":
                 raise ValueError(f"connections must be pairs or 'by_name', got {connections!r}")
@@ -607,6 +644,8 @@ class Master(ClosedOnExit):
         unknown = set(start_values) - {u.name for u in self.units}
         if unknown:
             raise KeyError(f"start_values for unknown units {sorted(unknown)}")
+        for u in self.units:  # a misspelled name is named, before it looks like a loose input
+            _check_start_names(u.name, u.fmu, start_values.get(u.name, {}), self._vars(u.name))
         self._check_unconnected(inputs, start_values)
 
         insts, index = self._wire(inputs)
