@@ -154,6 +154,28 @@ def test_cli(native_fmu, tmp_path, capsys):
     assert "no steady turn" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_cli_a_roll_angle_in_rad_beyond_90_deg_asks_for_deg(native_fmu, capsys, version,
+                                                             tmp_path):
+    """``--phi 18`` is 18 rad: the reason (no roll angle of a rolling wheel) and the hint
+    ``18deg``, not "below the critical pitch rate" (issue 32); FMI 3.0 as FMI 2.0."""
+    fmu = native_fmu("RollingTorus", version)
+    assert main(["linearize", str(fmu), "--phi", "18", "--speed", "135deg/s",
+                 "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("torus-fmu linearize: error: --phi 18: 18 rad = 1031.32 deg is no roll "
+                   "angle of a steady turn (below 90 deg in magnitude); a number without a "
+                   "unit is in rad: for degrees write --phi 18deg"), err
+    assert "critical" not in err
+    with FMULinearizer(fmu) as lin, pytest.raises(ValueError, match="below 90 deg"):
+        lin.steady_turn(18.0, theta_dot=THD)
+    # the help counts the states of (6)
+    with pytest.raises(SystemExit):
+        main(["linearize", "--help"])
+    assert "four states of the paper's reduced dynamics, eq. (6)" in " ".join(
+        capsys.readouterr().out.split())
+
+
 def test_closed_loop_from_the_two_fmus_is_the_design(native_fmu, wheel):
     """torus + SteeringController at the flagship turn, each linearized through its FMU
     (both by their exact directional derivatives) and connected by name: the loop's

@@ -345,6 +345,10 @@ class FMULinearizer:
         return (rp + rm - 2.0 * r0) / (2.0 * scale * scale), (rp - rm) / (2.0 * scale), r0
 
     def _turn(self, phi: float, thd: float, branch: str, tol: float) -> dict[str, float]:
+        if not abs(phi) < 0.5 * math.pi:
+            raise ValueError(f"no steady turn at phi = {phi!r} rad ({math.degrees(phi):.6g} "
+                             "deg): a rolling wheel's roll angle is below 90 deg in "
+                             "magnitude (at 90 deg it lies on the ground)")
         a, b, r0 = self.turn_quadratic(phi, thd)
         if a == 0.0:  # upright: straight running (at rest too, where b = c = 0)
             roots = [-r0 / b] if b != 0.0 else [0.0] if r0 == 0.0 else []

@@ -54,8 +54,8 @@ def add_linearize(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argum
     p.add_argument("--step", type=positive, default=LINEARIZE_STEP,
                    help=f"relative step of the central differences ({LINEARIZE_STEP:g})")
     p.add_argument("--reduced", action="store_true",
-                   help="print and write only the paper's states (6): phi, phi_dot, "
-                        "theta_dot, psi_dot")
+                   help="print and write only the four states of the paper's reduced "
+                        "dynamics, eq. (6): phi, phi_dot, theta_dot, psi_dot")
     p.add_argument("--out", default=str(Path("results") / "linearize"),
                    help="output folder (results/linearize)")
     return p
@@ -109,6 +109,11 @@ def cmd_linearize(args: argparse.Namespace) -> int:
             phi, unit = _number(args.phi, "--phi")
             if unit not in ("", "rad", "deg"):
                 raise CLIError(f"--phi '{args.phi}': give rad or deg")
+            if unit == "" and not abs(phi) < 0.5 * math.pi:  # 18 meant as degrees?
+                raise CLIError(f"--phi {args.phi}: {phi:g} rad = {math.degrees(phi):.6g} deg "
+                               "is no roll angle of a steady turn (below 90 deg in "
+                               f"magnitude); a number without a unit is in rad: for "
+                               f"degrees write --phi {args.phi}deg")
             phi = math.radians(phi) if unit == "deg" else phi
             value, unit = _number(args.speed, "--speed")
             try:
