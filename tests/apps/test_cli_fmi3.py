@@ -81,3 +81,18 @@ def test_a_refused_set_up_says_why_and_leaves_no_earlier_result(work, fmu):
     assert "r = -0.2" in last and "must be >= 0" in last, last
     # the earlier run's result is gone: nothing in results/ poses as this run's
     assert not list((work / out).glob("RollingTorus_simulate*")), list((work / out).iterdir())
+
+
+def test_build_lists_and_counts_every_fmu_it_built(tmp_path):
+    """``torus-fmu build``: stdout lists every FMU written (the native FMI 2.0 and 3.0 ones
+    included), and the last line counts exactly those (it said "built 2" after six)."""
+    res = cli("build", "--dist", "dist", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    listed = [Path(line) for line in res.stdout.splitlines()]
+    dist = tmp_path / "dist"  # (dist/RollingTorus/ is the cross-check set, with a copy)
+    on_disk = sorted([*dist.glob("*.fmu"), *dist.glob("native/fmi*/*.fmu")])
+    assert sorted(p if p.is_absolute() else tmp_path / p for p in listed) == on_disk
+    expected = 6 if compiler() is not None else 2  # 2 pythonfmu + 2 models x FMI 2.0, 3.0
+    assert len(on_disk) == expected
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"built {expected} FMU(s) in "), last

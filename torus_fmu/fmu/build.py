@@ -375,9 +375,11 @@ def _rewrite_zip(src: Path, dst: Path, fix_xml: Callable[[bytes], bytes],
 
 
 def build_all(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
-              cross_check: bool = True,
+              cross_check: bool = True, native: bool = True,
               log: Callable[[str], None] | None = None) -> list[BuildResult]:
-    """Build every registered FMU whose slave module exists (or only ``names``)."""
+    """Build every registered FMU whose slave module exists (or only ``names``), and with
+    ``native`` their native C FMUs beside them (:func:`torus_fmu.native.build_native`,
+    whose paths are not in the returned list: call it yourself to have them)."""
     results = []
     for spec in REGISTRY:
         if names is not None and spec.model_name not in names:
@@ -388,9 +390,10 @@ def build_all(dest: str | Path = "dist", *, names: Sequence[str] | None = None,
             continue
         results.append(build_fmu(spec, dest, cross_check=cross_check, log=log))
     # the native C FMUs beside them (dest/native/fmi2, fmi3), when a C compiler is found
-    from torus_fmu.native import build_native
+    if native:
+        from torus_fmu.native import build_native
 
-    build_native(dest, names=[r.spec.model_name for r in results], log=log)
+        build_native(dest, names=[r.spec.model_name for r in results], log=log)
     return results
 
 

@@ -78,12 +78,16 @@ def _version() -> str:
 # --------------------------------------------------------------------- commands
 def cmd_build(args: argparse.Namespace) -> int:
     from torus_fmu.fmu import build
+    from torus_fmu.native import build_native
 
     t0 = time.perf_counter()
-    results = build.build_all(Path(args.dist), log=_progress)
-    for r in results:
-        print(r.fmu)
-    _progress(f"built {len(results)} FMU(s) in {time.perf_counter() - t0:.1f} s")
+    dist = Path(args.dist)
+    results = build.build_all(dist, native=False, log=_progress)
+    paths = [r.fmu for r in results]
+    paths += build_native(dist, names=[r.spec.model_name for r in results], log=_progress)
+    for p in paths:  # every FMU built, the count the last line says
+        print(p)
+    _progress(f"built {len(paths)} FMU(s) in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
