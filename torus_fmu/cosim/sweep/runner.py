@@ -52,8 +52,8 @@ from .cases import Case, case_key, normalize
 from .runtime import FMUSet, Packed, Scenario, run_batch, run_case
 from .store import ResultStore
 
-__all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "local_cluster", "native_fmu_dir",
-           "run_sweep"]
+__all__ = ["CLUSTER_START_S", "Estimate", "Sweep", "SweepRun", "cluster_start_estimate",
+           "estimate_sweep", "local_cluster", "native_fmu_dir", "run_sweep"]
 
 
 
@@ -97,6 +97,12 @@ class SweepRun:
     #: the time spent running the cases and recording their rows (from the first task's
     #: submission to the last row; ``wall_s`` adds the cluster, the merge and the picture)
     stream_s: float = 0.0
+    #: seconds by phase: ``prepare`` (FMUs found, cases, the store), ``cluster_start``
+    #: (cluster and client), ``scatter`` (the FMUs to the workers), ``stream`` (the cases;
+    #: = ``stream_s``), ``shutdown`` (client and cluster closed, beside the picture),
+    #: ``table`` (the merged table written), ``picture``; ``wall_s - stream_s`` is the
+    #: fixed cost of a run, whatever its cases (``torus-fmu bench``, section sweep)
+    phases: dict[str, float] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -157,10 +163,59 @@ def _connect(scheduler: str | None, workers: int | None,
             report(f"waiting for {workers} worker(s) at {address} ...")
             client.wait_for_workers(workers, timeout=300)
         return client, None
-    dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
+    dashboard = _dashboard_address() if importlib.util.find_spec("bokeh") is not None else None
     cluster = local_cluster(workers or os.cpu_count() or 1, dashboard)
     with dask.config.set(CLUSTER_CONFIG):  # the client's own event loop too
         return Client(cluster), cluster
+
+
+#: the dashboard's usual port; taken (another cluster runs), the embedded cluster's
+#: dashboard goes on a free one (the report line names it) instead of dask's warning
+DASHBOARD_PORT = 8787
+
+
+def _dashboard_address() -> str:
+    """``:8787`` when that port is free here, else ``:0`` (a free port)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind(("", DASHBOARD_PORT))
+        except OSError:
+            return ":0"
+    return f":{DASHBOARD_PORT}"
+
+
+def _preload_picture(sweep: Sweep) -> Any:
+    """Import what the table and the picture need (pandas, pyarrow, matplotlib) in a
+    thread while the cases run (this process then mostly waits for its workers, or for a
+    native case's C code); returns the thread."""
+    import threading
+
+    def load() -> None:
+        try:
+            import pandas  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
+
+            if sweep.plot is not None:
+                from .pictures import _plt
+
+                _plt()
+        except Exception:  # noqa: BLE001 - the table or picture will say what is missing
+            pass
+
+    thread = threading.Thread(target=load, name="torus-fmu-preload-picture", daemon=True)
+    thread.start()
+    return thread
+
+
+class _Phases(dict):
+    """Seconds per phase of a run (:attr:`SweepRun.phases`), added up by name."""
+
+    def add(self, name: str, t0: float) -> float:
+        now = time.perf_counter()
+        self[name] = self.get(name, 0.0) + now - t0
+        return now
 
 
 def _failure(index: int, key: str, inputs: Case, message: str) -> dict[str, Any]:
@@ -388,6 +443,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
         def report(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
     t0 = time.perf_counter()
+    phases = _Phases()
+    preload = None  # the picture's imports, in a thread once this process only waits
     fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
     keys = [case_key(i, c) for i, c in enumerate(cases)]
@@ -413,6 +470,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     futures: set[Any] = set()
     notes: list[str] = []
     stream_s = 0.0
+    closing = None
+    here = None
+    t_phase = phases.add("prepare", t0)
 
     def record(row: Mapping[str, Any]) -> None:
         nonlocal n_run, n_failed
@@ -431,7 +491,23 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                 record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
             stream_s = time.perf_counter() - t_stream
         elif todo:
+            embedded = not (scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS"))
+            t_stream = time.perf_counter()
+            bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
+            if native and embedded:  # cheap cases: start in this process (see _start_here)
+                todo, here = _start_here(sweep, fmus, keys, cases, todo, record, workers)
+                notes.append(here.note)
+                if here.here:  # every case here: no cluster; the picture's imports beside
+                    preload = _preload_picture(sweep) if plot else None
+                    for i in todo:  # (a native case runs in C, the interpreter is free)
+                        record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+                    todo = []
+                stream_s = time.perf_counter() - t_stream
+                if not todo:
+                    raise _Done
+            t_phase = time.perf_counter()
             client, cluster = _connect(scheduler, workers, report)
+            t_phase = phases.add("cluster_start", t_phase)
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
             try:
                 dashboard = client.dashboard_link if importlib.util.find_spec("bokeh") else None
@@ -440,13 +516,19 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
             report(f"[{sweep.name}] {len(todo)} case(s) on {n_workers} worker(s) "
                    f"({client.scheduler.address})"
                    + (f"; dashboard {dashboard}" if dashboard else ""))
-            bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
             batches = _Batches(todo, n_workers, batch_seconds)
+            if here is not None:  # batches sized from the cases timed here at once
+                batches.times.extend(here.times)
+            t_scatter = time.perf_counter()
             shared = [client.scatter(fmus, broadcast=True, hash=False)]  # once per sweep
-            t_stream = time.perf_counter()
+            t_cluster = phases.add("scatter", t_scatter)
+            if preload is None and plot:  # this process waits for its workers now
+                preload = _preload_picture(sweep)
             _run_batches(client, sweep, fmus, shared, keys, cases, batches, futures, record)
-            stream_s = time.perf_counter() - t_stream
+            stream_s += time.perf_counter() - t_cluster
             notes.append(batches.describe())
+    except _Done:
+        pass
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -456,20 +538,134 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                 client.cancel(list(futures))
             except Exception:  # noqa: BLE001 - best effort when shutting down
                 pass
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        t_end = time.perf_counter()
+        if client is not None or cluster is not None:  # closed beside the table and picture
+            closing = _Closing(lambda: (client, cluster))
+            closing.thread.start()
+        t_phase = t_end
         table = store.finalize()
+        t_phase = phases.add("table", t_phase)
+        if closing is not None and interrupted:
+            closing.join()
     pictures: list[Path] = []
     if plot and sweep.plot is not None and (table["status"] == "ok").any() and not interrupted:
+        if preload is not None:
+            preload.join()
         pictures = sweep.plot(table, out, sweep.name)
+        t_phase = phases.add("picture", t_phase)
+    if closing is not None:
+        closing.join()
+        phases["shutdown"] = closing.seconds
+    phases["stream"] = stream_s
     run = SweepRun(table=table, path=store.path,
                    csv=store.path.with_suffix(".csv") if csv else None, pictures=pictures,
                    n_cases=len(cases), n_previous=store.n_previous, n_run=n_run,
                    n_failed=n_failed, wall_s=time.perf_counter() - t0,
                    workers=1 if serial else n_workers, dashboard=dashboard,
-                   interrupted=interrupted, notes=notes, stream_s=stream_s)
+                   interrupted=interrupted, notes=notes, stream_s=stream_s,
+                   phases=dict(phases))
     return run
+
+
+class _Done(Exception):
+    """Every case ran in this process (:func:`_start_here`): no cluster to use."""
+
+
+#: the embedded cluster's start (2 worker processes, their imports, the client), measured
+#: by ``torus-fmu bench`` (section sweep, ``fixed_cost``): 2-3 s on an idle 2-core machine,
+#: 5-13 s on the same machine under a load of 12. A native sweep whose cases take less than
+#: this in all runs in this process, without a cluster (:func:`_start_here`)
+CLUSTER_START_S = 3.0
+#: the cases a native sweep times in this process before it decides (s of cases)
+PILOT_S = 0.3
+
+
+def cluster_start_estimate() -> float:
+    """:data:`CLUSTER_START_S` scaled by this machine's load (the 1-minute load average
+    per CPU, when above 1): starting processes slows down as the machine is busier."""
+    try:
+        load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    except (OSError, AttributeError):  # pragma: no cover - no load average (Windows)
+        load = 1.0
+    return CLUSTER_START_S * max(1.0, load)
+
+
+@dataclass
+class _Here:
+    """What :func:`_start_here` did: the cases timed here and a note."""
+
+    times: list[float]
+    note: str
+    #: the rest runs here too (no cluster)
+    here: bool = False
+
+
+def _start_here(sweep: Sweep, fmus: FMUSet, keys: Sequence[str], cases: Sequence[Case],
+                todo: Sequence[int], record: Callable[[Mapping[str, Any]], None],
+                workers: int | None) -> tuple[list[int], _Here]:
+    """A native sweep on an embedded cluster starts in this process: its first cases for
+    :data:`PILOT_S` (the first one loads the FMUs, the others are timed); when what the
+    workers would save on the rest is less than a cluster's start
+    (:func:`cluster_start_estimate`), the rest runs here too, without a cluster
+    (``here``). Returns the cases left and what happened. (Starting the cluster in a thread
+    while cases run here was measured slower: its scheduler lives in this process and
+    holds the interpreter lock while it starts.)"""
+    from collections import deque
+
+    queue = deque(todo)
+    times: list[float] = []
+    t_first = time.perf_counter()
+    i = queue.popleft()  # loads the FMUs in this process
+    record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+    t0 = time.perf_counter()
+    while queue and time.perf_counter() - t0 < PILOT_S:
+        i = queue.popleft()
+        row = run_case(sweep.scenario, fmus, i, keys[i], cases[i])
+        record(row)
+        if row["status"] == "ok":
+            times.append(float(row["wall_s"]))
+    case_s = sorted(times)[len(times) // 2] if times else math.inf
+    work = len(queue) * case_s
+    n = max(1, workers or os.cpu_count() or 1)
+    n_here = len(todo) - len(queue)
+    start_s = cluster_start_estimate()
+    if work * (1.0 - 1.0 / n) < start_s:  # the cluster would not pay
+        estimate = work + time.perf_counter() - t_first
+        return list(queue), _Here(times, f"all {len(todo)} case(s) in this process: about "
+                                  f"{estimate:.1f} s of cases, of which {n} workers would "
+                                  f"save less than a cluster's start (~{start_s:.0f} s on "
+                                  "this machine now)", here=True)
+    return list(queue), _Here(times, f"the first {n_here} case(s) timed in this process")
+
+
+class _Closing:
+    """Closes a client and its embedded cluster in a thread, ``pair() -> (client,
+    cluster)`` called there: the table is merged and the picture drawn meanwhile;
+    :func:`run_sweep` joins before it returns."""
+
+    def __init__(self, pair: Callable[[], tuple[Any, Any]]) -> None:
+        import threading
+
+        self.pair, self.seconds = pair, 0.0
+        self.thread = threading.Thread(target=self._close, name="torus-fmu-close-cluster",
+                                       daemon=True)
+
+    def _close(self) -> None:
+        t0 = time.perf_counter()
+        try:
+            client, cluster = self.pair()
+        except BaseException:  # noqa: BLE001 - a start that failed has nothing to close
+            return
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+            self.seconds = time.perf_counter() - t0
+
+    def join(self) -> None:
+        self.thread.join()
 
 
 @dataclass

@@ -104,8 +104,10 @@ class ResultStore:
                 self.path.unlink()
             shutil.rmtree(self.parts, ignore_errors=True)
         self.parts.mkdir(exist_ok=True)
-        previous = read_table(self.path)
-        self.done: set[str] = set(previous["case_key"]) if len(previous) else set()
+        self.done: set[str] = set()
+        if resume:  # (a fresh table needs no pandas until its first rows are written)
+            previous = read_table(self.path)
+            self.done = set(previous["case_key"]) if len(previous) else set()
         self.n_previous = len(self.done)
         self._buffer: list[dict[str, Any]] = []
         self._last_flush = time.monotonic()
