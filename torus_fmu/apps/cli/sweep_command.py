@@ -1,7 +1,7 @@
 """The ``torus-fmu sweep NAME`` subcommand (its options and what it runs).
 
 ``torus-fmu sweep NAME [--size tiny|full|large] [--scheduler ADDRESS] [--workers N]
-[--out DIR] [--resume] [--csv] [--native] [--serial] [--dry-run]``; ``torus-fmu sweep
+[--out DIR] [--resume] [--csv] [--native] [--serial | --cluster] [--dry-run]``; ``torus-fmu sweep
 --list`` lists the built-in sweeps. Exit status 0 when every case is in the table
 (failed cases included: a failure is a recorded result), 130 when interrupted (rerun
 with ``--resume``); ``--dry-run`` runs nothing but a timed sample and prints the
@@ -33,8 +33,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="LocalCluster size (default: one per CPU); with --scheduler: wait "
                         "until N workers have joined")
-    p.add_argument("--serial", action="store_true",
-                   help="no dask: run every case in this process, in order")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--serial", action="store_const", const=True, default=None,
+                     help="no dask: run every case in this process, in order (default: "
+                          "a --native sweep that would not pay for a cluster's start "
+                          "runs here, any other on the cluster)")
+    how.add_argument("--cluster", dest="serial", action="store_const", const=False,
+                     help="every case on the cluster, however few")
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--resume", action="store_true",
                    help="keep the cases already in OUT/NAME.parquet and run the rest")

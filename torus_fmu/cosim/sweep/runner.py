@@ -14,7 +14,16 @@ Which cluster:
 * ``scheduler="tcp://HOST:PORT"`` (or the environment variable): an existing cluster,
   left running; ``workers=N`` then waits until N workers have joined.
 * ``serial=True``: no dask at all, every case in this process, in order (the reference
-  the distributed runs are compared with).
+  the distributed runs are compared with); ``serial=False``: every case on the cluster;
+* the default, ``serial=None``: a ``native`` sweep on the embedded cluster runs its first
+  cases here (:data:`PILOT_S`) and the rest here too when the workers would save less
+  than a cluster costs to start (:func:`cluster_start_estimate`): a small native sweep
+  costs little more than its cases.
+
+**Fixed cost.** What a run costs besides its cases (:attr:`SweepRun.phases`, measured by
+``torus-fmu bench``, section sweep): the cluster's start, and the table and picture at
+the end, whose imports (pandas, pyarrow, matplotlib) load in a thread while this process
+waits for its workers (or for a native case's C code), the cluster closing beside them.
 
 **Batches.** A task is a batch of cases (:func:`torus_fmu.cosim.sweep.runtime.run_batch`):
 the first tasks hold one case each, then a batch holds as many cases as take about
@@ -424,7 +433,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, shared: list[Any],
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
               scheduler: str | None = None, workers: int | None = None,
-              serial: bool = False, resume: bool = False, csv: bool = False,
+              serial: bool | None = None, resume: bool = False, csv: bool = False,
               native: bool = False, fmu_dir: str | os.PathLike = "dist",
               progress: bool = True, plot: bool = True, flush_every: float = 2.0,
               batch_seconds: float = 1.0, native_loop: bool = True,
@@ -437,7 +446,11 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     each newly recorded row (in this process, in completion order). ``batch_seconds``:
     the run time a task aims at (:class:`_Batches`); ``native_loop`` (with ``native``):
     run each case in the C loop (:mod:`torus_fmu.cosim.native_loop`) rather than the Python
-    master over the native FMUs.
+    master over the native FMUs. ``serial``: True runs every case in this process, False
+    every case on the cluster; None (the default) lets a ``native`` sweep on the embedded
+    cluster start in this process and stay there when the cluster would not pay for its
+    start (:func:`_start_here`; a case that crashed its process would then end the run --
+    the rows recorded until then are kept for ``resume``).
     """
     if report is None:
         def report(msg: str) -> None:
@@ -494,7 +507,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
             embedded = not (scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS"))
             t_stream = time.perf_counter()
             bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
-            if native and embedded:  # cheap cases: start in this process (see _start_here)
+            if native and embedded and serial is None:  # cheap cases: start here first
                 todo, here = _start_here(sweep, fmus, keys, cases, todo, record, workers)
                 notes.append(here.note)
                 if here.here:  # every case here: no cluster; the picture's imports beside
