@@ -25,12 +25,21 @@
   projection of 10^5 cases from the 2-worker rate of the rounds is reported too, said
   so;
 * ``fig3``: the ``fig3-by-simulation`` sweep of that size on all local cores, from
-  cluster start to picture.
+  cluster start to picture;
+* ``fixed_cost``: ``torus-fmu sweep basin --native --workers 2`` (867 cases in
+  ``full``, 8 in ``tiny``) as a user runs it, in a new process: its whole wall time, the
+  cases' share the command reports, and everything besides them (the process's start
+  and imports, the cluster if one starts, the table, the picture; target at most 3 s in
+  ``full``), then the same run in this process for the phases
+  (:attr:`torus_fmu.cosim.sweep.runner.SweepRun.phases`), and the ``--dry-run``
+  estimate of it beside the measured time (with the machine's load: a busy machine
+  slows every part).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import os
 import tempfile
 import time
@@ -302,6 +311,66 @@ def bench_sweep(fmu_dir: Path, size_name: str, report: Callable[[str], None]) ->
                        "wall_s": wall, "workers": fig3.workers}
         report(f"  fig3-by-simulation ({size['fig3']}): {fig3.n_run} cases on {fig3.workers} "
                f"worker(s) in {wall:.1f} s")
+    out["fixed_cost"] = bench_fixed_cost(fmu_dir, size_name, report)
     out["native"] = bench_native_sweep(fmu_dir, size_name, report)
-    out["targets"] = out["native"]["targets"]
+    out["targets"] = dict(out["native"]["targets"])
+    if size_name == "full":
+        out["targets"]["sweep_basin_native_fixed_cost_at_most_3s"] = \
+            out["fixed_cost"]["besides_cases_s"] <= FIXED_COST_TARGET_S
+    return out
+
+
+#: the issue's goal for everything but the cases of ``sweep basin --native`` on 2 workers
+FIXED_COST_TARGET_S = 3.0
+
+
+def _cli(*args: str) -> tuple[float, str, str]:
+    """(wall s, stdout, stderr) of ``torus-fmu ARGS`` in a new process."""
+    import subprocess
+    import sys
+
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", *args],
+                          capture_output=True, text=True, timeout=1800)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"torus-fmu {' '.join(args)} failed: {proc.stderr[-2000:]}")
+    return wall, proc.stdout, proc.stderr
+
+
+def bench_fixed_cost(fmu_dir: Path, size_name: str, report: Callable[[str], None]) -> dict:
+    """``fixed_cost`` (see the module docstring): what a native basin sweep costs besides
+    its cases, through the command line and in this process, and its estimate."""
+    import re
+
+    from torus_fmu.cosim.sweep.runner import cluster_start_estimate, run_sweep
+    from torus_fmu.cosim.sweep.studies import make_sweep
+
+    size = "full" if size_name == "full" else "tiny"
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory(prefix="bench_fixed_") as tmp:
+        args = ["sweep", "basin", "--size", size, "--native", "--workers", "2", "--dist",
+                str(fmu_dir), "--out", str(Path(tmp) / "cli"), "--no-progress"]
+        wall, _, err = _cli(*args)
+        m = re.search(r"in ([0-9.]+) s on (\d+) worker\(s\) \(the cases ([0-9.]+) s", err)
+        if m is None:
+            raise RuntimeError(f"the sweep's summary line changed: {err[-500:]}")
+        cases_s = float(m.group(3))
+        _, est_out, _ = _cli(*args, "--dry-run")
+        est = re.search(r"estimate ([0-9.]+) s", est_out)
+        run = run_sweep(make_sweep("basin", size), Path(tmp) / "here", workers=2,
+                        native=True, fmu_dir=fmu_dir, progress=False, report=lambda m: None)
+    out = {"size": size, "cases": run.n_run, "load_average": load,
+           "cluster_start_estimate_s": cluster_start_estimate(),
+           "cli_wall_s": wall, "cli_workers": int(m.group(2)), "cli_cases_s": cases_s,
+           "besides_cases_s": wall - cases_s,
+           "estimate_s": float(est.group(1)) if est else math.nan,
+           "in_process": {"wall_s": run.wall_s, "workers": run.workers,
+                          "phases": run.phases}}
+    phases = ", ".join(f"{k} {v:.2f} s" for k, v in run.phases.items())
+    report(f"  torus-fmu sweep basin --size {size} --native --workers 2: {wall:.1f} s, of "
+           f"which the {run.n_run} cases {cases_s:.1f} s and everything besides them "
+           f"{wall - cases_s:.1f} s (target <= {FIXED_COST_TARGET_S:g} s in full; load "
+           f"{load:.1f}); --dry-run estimated {out['estimate_s']:.0f} s; in this process: "
+           f"{phases}")
     return out

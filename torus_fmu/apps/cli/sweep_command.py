@@ -80,7 +80,8 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
 
         try:
             print(estimate_sweep(sweep, args.out, workers=args.workers, resume=args.resume,
-                                 native=args.native, fmu_dir=args.dist))
+                                 native=args.native, fmu_dir=args.dist,
+                                 scheduler=args.scheduler, serial=args.serial))
         except (FMUNotFoundError, ValueError) as err:
             raise error(str(err)) from None
         return 0
@@ -94,7 +95,8 @@ def run_command(args: argparse.Namespace, error: type[Exception]) -> int:
     rate = run.n_run / run.wall_s if run.wall_s > 0 else float("nan")
     print(f"[{sweep.name}] {len(run.table)} of {run.n_cases} cases in the table "
           f"({run.n_previous} from before, {run.n_run} run now, {run.n_failed} failed) "
-          f"in {run.wall_s:.1f} s on {run.workers} worker(s): {rate:.2f} cases/s"
+          f"in {run.wall_s:.1f} s on {run.workers} worker(s) (the cases {run.stream_s:.1f} s, "
+          f"besides them {run.wall_s - run.stream_s:.1f} s): {rate:.2f} cases/s"
           + "".join(f"; {n}" for n in run.notes), file=sys.stderr)
     if run.interrupted:
         print(f"[{sweep.name}] interrupted: rerun with --resume to run the "

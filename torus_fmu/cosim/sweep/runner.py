@@ -683,7 +683,9 @@ class _Closing:
 
 @dataclass
 class Estimate:
-    """What :func:`estimate_sweep` found: cases, batches and the time a run will take."""
+    """What :func:`estimate_sweep` found: cases, batches and the time a run will take,
+    its cases' share and the fixed cost beside them (``fixed_s``, by part: what
+    :attr:`SweepRun.phases` will measure)."""
 
     name: str
     n_cases: int
@@ -695,28 +697,47 @@ class Estimate:
     batch: int
     tasks: int
     run_s: float
+    #: the cases' own share of ``run_s``: on the workers (3 % for scheduling and
+    #: recording), or in this process
+    cases_s: float = 0.0
+    #: the rest of ``run_s`` by part: ``cluster_start``, ``loading`` (each worker loads the
+    #: FMUs once, as the sample's first case did here), ``table_and_picture`` (drawn from
+    #: the sample's rows here, its imports included)
+    fixed_s: dict[str, float] = field(default_factory=dict)
+    #: the cases run in this process, without a cluster (see :func:`run_sweep`)
+    in_process: bool = False
 
     def __str__(self) -> str:
+        where = ("in this process (the workers would save less than a cluster's start)"
+                 if self.in_process else f"on {self.workers} worker(s)")
+        parts = ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in self.fixed_s.items())
         return (f"[{self.name}] {self.n_cases} cases, {self.n_todo} to run; a timed sample of "
                 f"{self.sample_cases} in this process: {1e3 * self.case_s:.1f} ms per case "
                 f"(the first {self.warm_up_s:.2f} s: loading); batches of about {self.batch} "
                 f"case(s) (~1 s per task), about {self.tasks} task(s); estimate "
-                f"{self.run_s:.0f} s on {self.workers} worker(s), plus the cluster's start "
-                f"(a few seconds)")
+                f"{self.run_s:.0f} s {where}: the cases {self.cases_s:.1f} s"
+                + (f", besides them {parts}" if parts else ""))
 
 
 def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    workers: int | None = None, resume: bool = False, native: bool = False,
                    fmu_dir: str | os.PathLike = "dist", sample_s: float = 2.0,
                    max_sample: int = 50, batch_seconds: float = 1.0,
-                   native_loop: bool = True) -> Estimate:
+                   native_loop: bool = True, scheduler: str | None = None,
+                   serial: bool | None = None, plot: bool = True) -> Estimate:
     """Time a short sample of the sweep's cases in this process (nothing is recorded) and
     estimate the run: ``--dry-run``. The sample takes cases spread evenly over those to
     run (a case after the first, which pays for loading the FMUs, until ``sample_s`` or
-    ``max_sample`` cases); the estimate is cases x time per case / workers (one worker
-    process per CPU by default) and 3 % for scheduling and recording (``torus-fmu
-    bench``, section sweep, measures that share)."""
-    from .store import read_table
+    ``max_sample`` cases). The estimate is what :func:`run_sweep` will spend: the cases
+    (x time per case / workers, one worker process per CPU by default, and 3 % for
+    scheduling and recording; or all in this process where :func:`run_sweep` would run
+    them here), plus the fixed cost: the cluster's start
+    (:func:`cluster_start_estimate`), the workers' loading (the sample's first case), the
+    table and picture (drawn from the sample's rows, here and now, their imports
+    included). ``torus-fmu bench`` (section sweep) compares an estimate with its run."""
+    import tempfile
+
+    from .store import _frame, read_table
 
     fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
@@ -732,16 +753,36 @@ def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     stride = max(1, len(todo) // max_sample)
     picks = todo[::stride][:max_sample]
     t0 = time.perf_counter()
-    run_case(sweep.scenario, fmus, picks[0], keys[picks[0]], cases[picks[0]])
+    rows = [run_case(sweep.scenario, fmus, picks[0], keys[picks[0]], cases[picks[0]])]
     warm = time.perf_counter() - t0
     times: list[float] = []
     t1 = time.perf_counter()
     for i in picks[1:]:
-        times.append(run_case(sweep.scenario, fmus, i, keys[i], cases[i])["wall_s"])
+        rows.append(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+        times.append(rows[-1]["wall_s"])
         if time.perf_counter() - t1 > sample_s:
             break
     case_s = sum(times) / len(times) if times else warm
     batch = max(1, min(MAX_BATCH, int(batch_seconds / max(case_s, 1e-6))))
-    return Estimate(sweep.name, len(cases), len(todo), n_workers, 1 + len(times), warm,
-                    case_s, batch, math.ceil(len(todo) / batch),
-                    len(todo) * case_s / n_workers * 1.03)
+    embedded = not (scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS"))
+    work = len(todo) * case_s
+    here = bool(serial) or (serial is None and native and embedded and
+                            work * (1.0 - 1.0 / n_workers) < cluster_start_estimate())
+    fixed: dict[str, float] = {}
+    if here:
+        cases_s = warm + work
+    else:
+        cases_s = work / n_workers * 1.03
+        if embedded:
+            fixed["cluster_start"] = cluster_start_estimate()
+        fixed["loading"] = warm
+    if plot and sweep.plot is not None:  # the table and the picture, from the sample
+        t2 = time.perf_counter()
+        table = _frame(rows)
+        if (table["status"] == "ok").any():
+            with tempfile.TemporaryDirectory(prefix="torus_fmu_estimate_") as tmp:
+                sweep.plot(table, Path(tmp), sweep.name)
+        fixed["table_and_picture"] = time.perf_counter() - t2
+    return Estimate(sweep.name, len(cases), len(todo), 1 if here else n_workers,
+                    1 + len(times), warm, case_s, batch, math.ceil(len(todo) / batch),
+                    cases_s + sum(fixed.values()), cases_s, fixed, here)
