@@ -55,6 +55,28 @@ def test_the_first_simulation_of_readme_and_getting_started_runs(built_fmus, tmp
     assert res["time"][-1] == 5.0 and 0.1 < abs(res["speed"][-1]) < 10.0
 
 
+def test_the_first_simulation_with_a_bad_value_says_what_was_wrong(built_fmus, tmp_path):
+    """The README's snippet as a user changes it, ``start_values={"r": -0.2}``, run as a
+    script: the FMU's reason is printed (issue 32: it printed nothing)."""
+    import subprocess
+
+    block = re.findall(r"```python\n(.+?)```", (ROOT / "README.md").read_text(), re.S)[0]
+    start = re.search(r"start_values=\{[^}]*\}", block)
+    assert start, block
+    script = block.replace(start.group(0), 'start_values={"r": -0.2}')
+    script = script.replace('print(res["phi"][-1], res["speed"][-1])',
+                            'print("rows", len(res), "last t", res["time"][-1])')
+    (tmp_path / "dist").mkdir()
+    shutil.copy(built_fmus["RollingTorus"].fmu, tmp_path / "dist" / "RollingTorus.fmu")
+    (tmp_path / "first.py").write_text(script)
+    proc = subprocess.run([sys.executable, "first.py"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert ("[ERROR] fmi2ExitInitializationMode: invalid configuration, the FMU will not "
+            "step: r: value -0.2 must be >= 0") in proc.stdout, proc.stdout
+    assert "last t 0.0" in proc.stdout  # nothing was simulated
+
+
 def test_readme_stays_a_landing_page():
     """Short (the long text lives on the site), and it points into every guide page."""
     text = (ROOT / "README.md").read_text()
