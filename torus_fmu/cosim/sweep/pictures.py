@@ -21,7 +21,7 @@ from typing import Any
 
 from .measure import HOLD_FROM_S
 
-__all__ = ["plot_basin", "plot_fig3", "plot_robustness", "plot_robustness_large",
+__all__ = ["plot_basin", "plot_fig3", "pyplot", "plot_robustness", "plot_robustness_large",
            "summary_basin", "summary_fig3", "summary_robustness"]
 
 #: the inputs of a robustness sweep that describe the plant, in display order
@@ -31,7 +31,8 @@ PLANT_INPUTS = ("m_scale", "Ix_scale", "Iy_scale", "rho_scale", "r_scale", "cast
 NEAR_BOUNDARY_DEG_S = 10.0
 
 
-def _plt() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -45,7 +46,7 @@ def _save(fig: Any, out_dir: Path, name: str) -> list[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    _plt().close(fig)
+    pyplot().close(fig)
     return [path]
 
 
@@ -62,7 +63,7 @@ def _failed_note(table: Any) -> str:
 def plot_basin(table: Any, out_dir: Path, name: str) -> list[Path]:
     import numpy as np
 
-    plt = _plt()
+    plt = pyplot()
     ok = _ok(table)
     levels = sorted(table["speed_kick_rel"].unique())
     fig, axes = plt.subplots(1, len(levels), figsize=(5.0 * len(levels), 4.6), squeeze=False)
@@ -124,7 +125,7 @@ def summary_basin(table: Any) -> str:
 
 # ------------------------------------------------------------------------- robustness
 def plot_robustness(table: Any, out_dir: Path, name: str) -> list[Path]:
-    plt = _plt()
+    plt = pyplot()
     ok = _ok(table)
     names = [c for c in ("m_scale", "Ix_scale", "Iy_scale", "rho_scale") if c in ok.columns]
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
@@ -163,7 +164,7 @@ def plot_robustness_large(table: Any, out_dir: Path, name: str) -> list[Path]:
 
     from .stats import binned_probability, sensitivity, wilson_interval
 
-    plt = _plt()
+    plt = pyplot()
     ok = _ok(table)
     names = _plant_inputs(ok)
     holds = ok["holds_turn"].astype(bool)
@@ -234,7 +235,7 @@ def plot_fig3(table: Any, out_dir: Path, name: str) -> list[Path]:
     from torus_fmu import paper_wheel
     from torus_fmu.analysis import stability as analysis
 
-    plt = _plt()
+    plt = pyplot()
     ok = _ok(table)
     phis = sorted(table["phi_deg"].unique())
     chart = analysis.stability_chart(paper_wheel(), phis_deg=phis, n_speeds=400)

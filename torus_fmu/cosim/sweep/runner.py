@@ -207,9 +207,9 @@ def _preload_picture(sweep: Sweep) -> Any:
             import pyarrow.parquet  # noqa: F401
 
             if sweep.plot is not None:
-                from .pictures import _plt
+                from .pictures import pyplot
 
-                _plt()
+                pyplot()
         except Exception:  # noqa: BLE001 - the table or picture will say what is missing
             pass
 
@@ -737,7 +737,7 @@ def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     included). ``torus-fmu bench`` (section sweep) compares an estimate with its run."""
     import tempfile
 
-    from .store import _frame, read_table
+    from .store import read_table, rows_table
 
     fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
@@ -778,7 +778,7 @@ def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
         fixed["loading"] = warm
     if plot and sweep.plot is not None:  # the table and the picture, from the sample
         t2 = time.perf_counter()
-        table = _frame(rows)
+        table = rows_table(rows)
         if (table["status"] == "ok").any():
             with tempfile.TemporaryDirectory(prefix="torus_fmu_estimate_") as tmp:
                 sweep.plot(table, Path(tmp), sweep.name)

@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ResultStore", "read_table"]
+__all__ = ["ResultStore", "read_table", "rows_table"]
 
 #: columns every row has, in this order, before the inputs and metrics
 FRONT = ("case", "case_key")
@@ -41,7 +41,8 @@ def _parts_dir(path: Path) -> Path:
     return path.with_name(path.name + ".parts")
 
 
-def _frame(rows: list[Mapping[str, Any]]) -> Any:
+def rows_table(rows: list[Mapping[str, Any]]) -> Any:
+    """The rows as a table (a pandas DataFrame), its columns in the store's order."""
     import pandas as pd
 
     df = pd.DataFrame.from_records(list(rows))
@@ -129,7 +130,7 @@ class ResultStore:
         if not self._buffer:
             return
         rows, self._buffer = self._buffer, []
-        _write_parquet(_frame(rows), self.parts / f"part-{time.time_ns():020d}-"
+        _write_parquet(rows_table(rows), self.parts / f"part-{time.time_ns():020d}-"
                        f"{uuid.uuid4().hex[:8]}.parquet")
 
     def finalize(self) -> Any:
