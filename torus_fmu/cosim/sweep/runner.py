@@ -584,10 +584,12 @@ class _Done(Exception):
     """Every case ran in this process (:func:`_start_here`): no cluster to use."""
 
 
-#: the embedded cluster's start (2 worker processes, their imports, the client), measured
-#: by ``torus-fmu bench`` (section sweep, ``fixed_cost``): 2-3 s on an idle 2-core machine,
-#: 5-13 s on the same machine under a load of 12. A native sweep whose cases take less than
-#: this in all runs in this process, without a cluster (:func:`_start_here`)
+#: what an embedded cluster costs before its first case, on the project's quiet 2-core
+#: machine: its start, 0.9-1.6 s, and the workers' warm-up (imports, FMUs written and
+#: loaded), 1.2-1.8 s (``torus-fmu bench``, section sweep; docs/sweeps.md); measured at a
+#: load average of 12 on the same machine: a 2-worker start alone 9.9-13.5 s
+#: (:func:`cluster_start_estimate` scales by the load). A native sweep whose workers would
+#: save less than this runs in this process, without a cluster (:func:`_start_here`)
 CLUSTER_START_S = 3.0
 #: the cases a native sweep times in this process before it decides (s of cases)
 PILOT_S = 0.3
