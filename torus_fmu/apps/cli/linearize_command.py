@@ -14,12 +14,14 @@ import argparse
 import math
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from torus_fmu.core.defaults import LINEARIZE_STEP
 
 from .arguments import Assignment, CLIError, assignments, number_with_unit, positive, value_for
+
+if TYPE_CHECKING:  # numpy is not imported to build the parser (every command's start)
+    import numpy as np
 
 __all__ = ["add_linearize", "cmd_linearize"]
 
