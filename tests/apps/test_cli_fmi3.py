@@ -64,6 +64,9 @@ def test_fmi3_writes_the_rows_fmi2_writes(work):
     for name in d2.dtype.names:
         np.testing.assert_array_equal(d3[name], d2[name], err_msg=name)
     assert m3["status"] == m2["status"] == "ended_early"
+    # the sidecar's parameters in their types (FMI 3.0's Float64 too), the same values
+    assert m3["parameters"] == m2["parameters"]
+    assert m3["parameters"]["r"] == 0.2 and m3["parameters"]["slip_ends_run"] is False
     assert m3["end_time"] == m2["end_time"] == d3["time"][-1]
 
 

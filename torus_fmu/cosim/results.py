@@ -244,8 +244,28 @@ def fmu_parameters(md: Any, start_values: Mapping[str, Any] | None = None) -> di
     for v in _variables(md):
         if v.causality != "parameter":
             continue
-        value = given.get(v.name, v.start)
-        if v.type == "Real" and value is not None:
-            value = float(value)
-        out[v.name] = value
+        out[v.name] = _typed(v.type, given.get(v.name, v.start))
     return out
+
+
+#: FMI 2.0 and 3.0 type names of floating-point and integer variables
+_FLOATS = ("Real", "Float64", "Float32")
+_INTEGERS = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+             "Int64", "UInt64")
+
+
+def _typed(type_: str, value: Any) -> Any:
+    """A start value (fmpy gives the model description's text) in its variable's type:
+    float, int or bool, in FMI 2.0 and 3.0 alike; anything else as it is."""
+    if value is None or not isinstance(value, str):
+        return float(value) if type_ in _FLOATS and value is not None else value
+    try:
+        if type_ in _FLOATS:
+            return float(value)
+        if type_ in _INTEGERS:
+            return int(value)
+        if type_ == "Boolean" and value.strip().lower() in ("true", "false", "1", "0"):
+            return value.strip().lower() in ("true", "1")
+    except ValueError:
+        pass
+    return value
