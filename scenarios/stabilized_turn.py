@@ -31,7 +31,14 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu.cosim import compare_results, run_ssp_libcosim, run_ssp_master, systems, write_ssp
+from torus_fmu.cosim import (
+    compare_results,
+    find_fmu,
+    run_ssp_libcosim,
+    run_ssp_master,
+    systems,
+    write_ssp,
+)
 from torus_fmu.cosim.systems import FLAGSHIP_KICK_DEG, FLAGSHIP_TURN, green_turn
 
 from . import _common as C
@@ -204,6 +211,11 @@ def run(out_dir: str | os.PathLike = "results", fmu_dir: str | os.PathLike = "di
         # libcosimpy ships wheels for x86-64 Linux and Windows only (see pyproject.toml)
         engines = False
         summary["engines"] = "skipped: libcosimpy (OSP libcosim) is not installed"
+    version = C.model_description(find_fmu(fmu_dir, "RollingTorus")).fmiVersion
+    if engines and version != "2.0":  # (the master above runs FMI 3.0 too)
+        engines = False
+        summary["engines"] = (f"skipped: the FMUs are FMI {version}; OSP libcosim and the "
+                              "SSP engines run FMI 2.0 (dist/ or dist/native/fmi2/)")
     if engines:
         t_eng = min(duration, engine_duration if engine_duration is not None else duration)
         ssp = write_flagship_ssp(C.out_path(out_dir, NAME + ".ssp"), fmu_dir, t_eng,

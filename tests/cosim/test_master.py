@@ -210,15 +210,55 @@ def test_a_misspelled_start_value_is_named_not_called_a_loose_input(built_fmus):
                    inputs={"torus.tau_drive": 0.0, "torus.tau_steer": 0.0})
 
 
-def test_an_fmi3_fmu_is_refused_in_one_line_naming_the_fmi2_build(built_fmus):
+@pytest.mark.parametrize("phi_deg, theta_dot", [(17.0, -math.radians(135.0)),  # held
+                                                (20.0, -1.0)])  # too slow: it falls
+def test_fmi3_fmus_run_in_the_master_as_their_fmi2_builds(built_fmus, phi_deg, theta_dot):
+    """The flagship loop of the native FMI 3.0 FMUs gives the FMI 2.0 ones' trajectory bit
+    for bit, the same ending and messages (issue 32: it raised "the master runs FMI 2.0")."""
     from torus_fmu.native import compiler
 
     if compiler() is None:
         pytest.skip("no C compiler found (set CC or install gcc): native FMUs not built")
     native = built_fmus["RollingTorus"].fmu.parent / "native"
-    fmi3 = native / "fmi3" / "RollingTorus.fmu"
+    runs = {}
+    for v in (2, 3):
+        torus = Unit("torus", native / f"fmi{v}" / "RollingTorus.fmu",
+                     {"phi_start": math.radians(phi_deg), "theta_dot_start": theta_dot})
+        ctrl = Unit("controller", native / f"fmi{v}" / "SteeringController.fmu",
+                    {"phi_ref": math.radians(18.0), "speed_ref": 2.0})
+        if theta_dot == -1.0:  # the wheel alone, no torques: it falls over
+            torus.start_values.update(tau_drive=0.0, tau_steer=0.0)
+            with Master([torus], [], 0.005, strict=True) as m:
+                runs[v] = m.simulate(2.0)
+            continue
+        with Master([torus, ctrl], "by_name", 0.005, strict=True) as m:
+            runs[v] = m.simulate(2.0)
+    r2, r3 = runs[2], runs[3]
+    assert r3.data.dtype.names == r2.data.dtype.names and len(r3.data) == len(r2.data)
+    for name in r2.data.dtype.names:
+        np.testing.assert_array_equal(r3[name], r2[name], err_msg=name)
+    assert (r3.status, r3.steps) == (r2.status, r2.steps)
+    assert r3.end.sentence == r2.end.sentence
+    if theta_dot == -1.0:
+        assert r3.status == "discard" and "the wheel fell over" in r3.end.cause
+        assert r3.end.cause.startswith("torus: ")  # the FMI 3 logger files it by instance
+    else:
+        assert r3.status == "ok"
+
+
+def test_an_fmi1_fmu_is_refused_in_one_line(tmp_path):
+    """A version the master does not run (FMI 1.0): one line naming it."""
+    import zipfile
+
+    fmu = tmp_path / "Old.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", (
+            '<?xml version="1.0"?><fmiModelDescription fmiVersion="1.0" modelName="Old" '
+            'modelIdentifier="Old" guid="{x}" numberOfContinuousStates="0" '
+            'numberOfEventIndicators="0"><Implementation><CoSimulation_StandAlone>'
+            '<Capabilities/></CoSimulation_StandAlone></Implementation>'
+            '<ModelVariables/></fmiModelDescription>'))
     with pytest.raises(ValueError) as err:
-        Master([Unit("torus", fmi3)], [], 0.01)
-    text = str(err.value)
-    assert "\n" not in text and text.startswith(f"{fmi3} is FMI 3.0: the master runs FMI 2.0")
-    assert f"use {native / 'fmi2' / 'RollingTorus.fmu'}" in text, text
+        Master([Unit("old", fmu)], [], 0.01)
+    assert str(err.value) == (f"{fmu} is FMI 1.0: the master runs FMI 2.0 and 3.0 "
+                              "Co-Simulation FMUs")

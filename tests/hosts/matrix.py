@@ -197,8 +197,6 @@ def fmu_cell(ctx: Context, row: str, col: str) -> Cell:
         res = run_ssp_fmpy(ctx.single_ssp(kind))
         return error_cell(_result(res), 1e-6, what="turn (SSP of the wheel)")
     if col == "project master":
-        if kind == "fmi3":
-            return na("the master runs FMI 2.0")
         from torus_fmu.cosim import run_ssp_master
 
         res = run_ssp_master(ctx.single_ssp(kind), record=[f"torus.{a}" for a in H.ANGLES])

@@ -19,7 +19,7 @@ NOT_APPLICABLE = {
                                        "libcosimpy", "fmpy.ssp", "project master",
                                        "C host under wine")} | {
     ("native FMI 3.0 CS", c) for c in ("FMU Compliance Checker", "libcosim C library",
-                                       "libcosimpy", "fmpy.ssp", "project master")} | {
+                                       "libcosimpy", "fmpy.ssp")} | {
     ("flagship SSP", c) for c in ("fmpy", "fmusim", "FMU Compliance Checker",
                                   "C host under wine")} | {
     ("pythonfmu FMI 2.0 CS", "C host under wine")}

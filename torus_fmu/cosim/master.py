@@ -1,10 +1,12 @@
-"""A small fixed-step co-simulation master over fmpy's ``FMU2Slave``.
+"""A small fixed-step co-simulation master over fmpy's ``FMU2Slave`` and ``FMU3Slave``.
 
-:class:`Master` runs a system of FMI 2.0 Co-Simulation FMUs (:class:`Unit`) coupled
-output -> input. :meth:`Master.simulate` is four phases:
+:class:`Master` runs a system of FMI 2.0 and 3.0 Co-Simulation FMUs (:class:`Unit`,
+either version or both in one system) coupled output -> input. :meth:`Master.simulate`
+is four phases:
 
-1. **instantiate** every unit, ``setupExperiment``, set the start values (parameters,
-   initial-state parameters, input start values) *before* ``enterInitializationMode``;
+1. **instantiate** every unit, ``setupExperiment`` (FMI 3.0: the start and stop time go
+   to ``enterInitializationMode``), set the start values (parameters, initial-state
+   parameters, input start values) *before* ``enterInitializationMode``;
 2. **initialize** so that no connected input starts at a wrong zero: in initialization
    mode read every output and propagate outputs -> inputs ``len(units)`` times (enough
    for any chain); then, unit by unit in the given order, set the unit's inputs from the
@@ -76,6 +78,8 @@ __all__ = ["CoSimResult", "ClosedOnExit", "FMUNotFoundError", "Master", "ORDERIN
 
 #: the supported step orderings of :class:`Master`
 ORDERINGS = ("gauss-seidel", "jacobi")
+#: the variable types the master connects and records: FMI 2.0's Real, FMI 3.0's Float64
+REAL_TYPES = ("Real", "Float64")
 
 _OK, _WARNING, _DISCARD, _ERROR = 0, 1, 2, 3
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -268,16 +272,6 @@ def connect_by_name(*units: Unit) -> list[tuple[str, str]]:
     return conns
 
 
-def _not_fmi2(path: Path, version: str) -> str:
-    """One line for an FMU the master cannot run, naming the FMI 2.0 build to use."""
-    fmi2 = path.parent.parent / "fmi2" / path.name if path.parent.name == "fmi3" else None
-    where = (f"use {fmi2}" if fmi2 is not None and fmi2.is_file() else
-             f"use the FMI 2.0 build of it (torus-fmu build writes "
-             f"dist/native/fmi2/{path.name} beside dist/native/fmi3/, and dist/{path.name})")
-    return (f"{path} is FMI {version}: the master runs FMI 2.0 Co-Simulation FMUs; {where} "
-            "(FMI 3.0 FMUs run in torus-fmu simulate, linearize and fmpy)")
-
-
 def _check_start_names(unit: str, fmu: str | os.PathLike, names: Iterable[str],
                        variables: Mapping[str, Any]) -> None:
     """:class:`UnknownVariableError` naming start values that are no variable of the unit's
@@ -325,7 +319,7 @@ class _Instance:
         """Column of ``name`` in the buffer read after every step (added on first use)."""
         if name not in self.out_names:
             v = self.var(name)
-            if v.type != "Real":
+            if v.type not in REAL_TYPES:
                 raise TypeError(f"{self.name}.{name} is {v.type}; only Real variables "
                                 "can be connected or recorded")
             self.out_names.append(name)
@@ -336,7 +330,7 @@ class _Instance:
         v = self.var(name)
         if v.causality != "input":
             raise ValueError(f"{self.name}.{name} has causality {v.causality!r}, not input")
-        if v.type != "Real":
+        if v.type not in REAL_TYPES:
             raise TypeError(f"{self.name}.{name} is {v.type}; only Real inputs are supported")
         if name in self.in_names:
             raise ValueError(f"{self.name}.{name} is driven twice")
@@ -355,33 +349,79 @@ class _Instance:
 
     # -------------------------------------------------------------- FMI calls
     def instantiate(self, callbacks: Any, logging_on: bool, t0: float, t1: float,
-                    values: Mapping[str, float | int | bool], kept: Any = None) -> None:
-        """Instantiate (or ``fmi2Reset`` the ``kept`` instance of an earlier run), set up."""
-        from fmpy.fmi2 import FMU2Slave
-
+                    values: Mapping[str, float | int | bool], kept: Any = None,
+                    log: MessageLog | None = None) -> None:
+        """Instantiate (or ``fmi2Reset``/``fmi3Reset`` the ``kept`` instance of an earlier
+        run), set up. FMI 2.0 logs through ``callbacks``, FMI 3.0 into ``log``."""
+        self.fmi3 = self.md.fmiVersion.startswith("3")
+        self.t0, self.t1 = t0, t1
         self.fmu = kept
         if kept is not None:
             kept.reset()
+        elif self.fmi3:
+            from fmpy.fmi3 import FMU3Slave
+
+            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                 instanceName=self.name)
+            self.fmu.instantiate(loggingOn=logging_on, logMessage=(
+                (log or MessageLog()).fmi3_logger(self.name)))
         else:
+            from fmpy.fmi2 import FMU2Slave
+
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=self.md.coSimulation.modelIdentifier,
                                  instanceName=self.name)
             self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
-        self.fmu.setupExperiment(startTime=t0, stopTime=t1)
+        if not self.fmi3:  # (FMI 3.0: start and stop time at initialization)
+            self.fmu.setupExperiment(startTime=t0, stopTime=t1)
+        f = self.fmu
+        setters = ({"Float64": (f.setFloat64, float), "Int32": (f.setInt32, int),
+                    "Int64": (f.setInt64, int), "Enumeration": (f.setInt64, int),
+                    "Boolean": (f.setBoolean, bool), "String": (f.setString, str)}
+                   if self.fmi3 else
+                   {"Real": (f.setReal, float), "Integer": (f.setInteger, int),
+                    "Enumeration": (f.setInteger, int), "Boolean": (f.setBoolean, bool),
+                    "String": (f.setString, str)})
         for name, value in values.items():
             v = self.var(name)
-            setter = {"Real": (self.fmu.setReal, float), "Integer": (self.fmu.setInteger, int),
-                      "Enumeration": (self.fmu.setInteger, int),
-                      "Boolean": (self.fmu.setBoolean, bool),
-                      "String": (self.fmu.setString, str)}.get(v.type)
+            setter = setters.get(v.type)
             if setter is None:  # pragma: no cover
                 raise TypeError(f"{self.name}.{name}: unsupported type {v.type}")
             setter[0]([v.valueReference], [setter[1](value)])
         # the library's own functions (fmpy has set their argtypes): the step loop checks
         # the returned status itself
         dll, self.c = self.fmu.dll, self.fmu.component
-        self.set_real, self.get_real = dll.fmi2SetReal, dll.fmi2GetReal
-        self.do_step = dll.fmi2DoStep
+        if not self.fmi3:
+            self.set_real, self.get_real = dll.fmi2SetReal, dll.fmi2GetReal
+            self.do_step = dll.fmi2DoStep
+            return
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+        set64, get64, step = dll.fmi3SetFloat64, dll.fmi3GetFloat64, dll.fmi3DoStep
+        flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean()]
+        last = fmi3Float64()
+        refs = [ctypes.byref(x) for x in (*flags, last)]
+
+        def set_real(c: Any, vr: Any, n: int, buf: Any) -> int:
+            return set64(c, vr, n, buf, n)
+
+        def get_real(c: Any, vr: Any, n: int, buf: Any) -> int:
+            return get64(c, vr, n, buf, n)
+
+        def do_step(c: Any, t: float, h: float, no_set: int) -> int:
+            # (early return not allowed: a terminal event inside the step is fmi3Discard,
+            # as FMI 2.0's)
+            return step(c, t, h, no_set, *refs)
+
+        self.set_real, self.get_real, self.do_step = set_real, get_real, do_step
+
+    def enter_initialization(self) -> None:
+        """``fmi2EnterInitializationMode``, or FMI 3.0's with the start and stop time."""
+        if self.fmi3:
+            self.fmu.enterInitializationMode(startTime=self.t0, stopTime=self.t1)
+        else:
+            self.fmu.enterInitializationMode()
 
     def fill(self, t: float) -> None:
         """Inputs from the connected outputs' buffers and the signals at ``t``; fmi2SetReal."""
@@ -490,7 +530,9 @@ class ClosedOnExit:
 
 
 class Master(ClosedOnExit):
-    """Fixed-step co-simulation master over fmpy's ``FMU2Slave`` (see the module docstring).
+    """Fixed-step co-simulation master over fmpy's ``FMU2Slave`` and ``FMU3Slave`` (see the
+    module docstring; an FMI 3.0 unit steps without early return, so a terminal event
+    inside a step is fmi3Discard, as FMI 2.0's).
 
     Parameters
     ----------
@@ -560,8 +602,9 @@ class Master(ClosedOnExit):
                 md = read_model_description(path, validate=False)
                 if md.coSimulation is None:
                     raise ValueError(f"{path} does not support co-simulation")
-                if md.fmiVersion != "2.0":
-                    raise ValueError(_not_fmi2(Path(path), md.fmiVersion))
+                if md.fmiVersion != "2.0" and not md.fmiVersion.startswith("3."):
+                    raise ValueError(f"{path} is FMI {md.fmiVersion}: the master runs FMI "
+                                     "2.0 and 3.0 Co-Simulation FMUs")
                 self._md[path] = md
                 self._extracted[path] = extract(path)
         for u in self.units:
@@ -606,7 +649,7 @@ class Master(ClosedOnExit):
     def default_record(self) -> list[str]:
         """Every Real output and input of every unit, as ``"<unit>.<variable>"``."""
         return [f"{u.name}.{v.name}" for u in self.units for v in self._vars(u.name).values()
-                if v.type == "Real" and v.causality in ("output", "input")]
+                if v.type in REAL_TYPES and v.causality in ("output", "input")]
 
     def unconnected_inputs(self, inputs: Iterable[str] = (),
                            start_values: Mapping[str, Mapping[str, Any]] | None = None
@@ -744,13 +787,13 @@ class Master(ClosedOnExit):
         for x in insts:
             x.instantiate(callbacks, self.fmu_logging, t0, t1,
                           {**x.unit.start_values, **start_values.get(x.name, {})},
-                          self._kept.pop(x.name, None))
+                          self._kept.pop(x.name, None), log)
         self._log = log
 
     @staticmethod
     def _initialize(insts: list[_Instance], t0: float) -> None:
         for x in insts:
-            x.fmu.enterInitializationMode()
+            x.enter_initialization()
             x.initialized = True
         for x in insts:
             x.read()

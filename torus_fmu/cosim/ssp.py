@@ -60,8 +60,10 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 _SSD = "SystemStructure.ssd"
+#: the SSP 1.0 parameter type of an FMI 2.0 or 3.0 variable type
 _TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
-          "Boolean": "Boolean", "String": "String"}
+          "Boolean": "Boolean", "String": "String", "Float64": "Real", "Int32": "Integer",
+          "Int64": "Integer"}
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -167,7 +169,7 @@ def write_ssp(path: str | os.PathLike, units: Sequence[Unit],
             conns = ET.SubElement(comp, _q("ssd", "Connectors"))
             for vn, kind in used[u.name].items():
                 c = ET.SubElement(conns, _q("ssd", "Connector"), name=vn, kind=kind)
-                ET.SubElement(c, _q("ssc", variables[u.name][vn].type))
+                ET.SubElement(c, _q("ssc", _TYPES[variables[u.name][vn].type]))
         if typed[u.name]:
             ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")),
                           _q("ssd", "ParameterBinding"), source=f"resources/{u.name}.ssv")
