@@ -99,3 +99,17 @@ def test_build_lists_and_counts_every_fmu_it_built(tmp_path):
     assert len(on_disk) == expected
     last = res.stderr.strip().splitlines()[-1]
     assert last.startswith(f"built {expected} FMU(s) in "), last
+
+
+def test_a_scenario_runs_on_the_fmi3_fmus_as_on_the_fmi2_ones(work):
+    """``torus-fmu scenario NAME --dist dist/native/fmi3``: the master runs FMI 3.0, the
+    result files are those of the FMI 2.0 build, byte for byte."""
+    for v in (2, 3):
+        res = cli("scenario", "free_rolling", "--dist", f"dist/native/fmi{v}", "--out",
+                  f"scenario{v}", cwd=work)
+        assert res.returncode == 0, res.stderr[-2000:]
+    csvs = sorted(p.name for p in (work / "scenario2").glob("*.csv"))
+    assert csvs and csvs == sorted(p.name for p in (work / "scenario3").glob("*.csv"))
+    for name in csvs:
+        assert (work / "scenario3" / name).read_bytes() == \
+            (work / "scenario2" / name).read_bytes(), name

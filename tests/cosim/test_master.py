@@ -242,8 +242,17 @@ def test_fmi3_fmus_run_in_the_master_as_their_fmi2_builds(built_fmus, phi_deg, t
     if theta_dot == -1.0:
         assert r3.status == "discard" and "the wheel fell over" in r3.end.cause
         assert r3.end.cause.startswith("torus: ")  # the FMI 3 logger files it by instance
-    else:
-        assert r3.status == "ok"
+        return
+    assert r3.status == "ok"
+    # both versions in one system: the FMI 3.0 wheel, the FMI 2.0 controller
+    mixed = [Unit("torus", native / "fmi3" / "RollingTorus.fmu",
+                  {"phi_start": math.radians(phi_deg), "theta_dot_start": theta_dot}),
+             Unit("controller", native / "fmi2" / "SteeringController.fmu",
+                  {"phi_ref": math.radians(18.0), "speed_ref": 2.0})]
+    with Master(mixed, "by_name", 0.005, strict=True) as m:
+        both = m.simulate(2.0)
+    for name in r2.data.dtype.names:
+        np.testing.assert_array_equal(both[name], r2[name], err_msg=name)
 
 
 def test_an_fmi1_fmu_is_refused_in_one_line(tmp_path):
