@@ -66,16 +66,22 @@ def test_batches_grow_to_about_a_second_and_even_out_at_the_end():
     assert b.split([7]) and not b.split([7])            # a single case: two attempts
 
 
-def test_dry_run_estimates_without_recording(fmu_dir, tmp_path):
+@pytest.mark.parametrize("where, said", [
+    ([], "in this process (the workers would save less than a cluster's start)"),
+    (["--cluster"], "on 2 worker(s): the cases")])
+def test_dry_run_estimates_without_recording(fmu_dir, tmp_path, where, said):
+    """8 native cases of ~ms run in the command's process (as the run would), or with
+    ``--cluster`` on the workers, the cluster's start counted."""
     proc = subprocess.run([sys.executable, "-m", "torus_fmu.apps.cli.main", "sweep", "basin",
                            "--size",
                            "tiny", "--native", "--dry-run", "--workers", "2", "--dist",
-                           str(fmu_dir), "--out", str(tmp_path)], capture_output=True,
+                           str(fmu_dir), "--out", str(tmp_path), *where], capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = proc.stdout
-    assert "[basin] 8 cases, 8 to run; a timed sample of" in out and "on 2 worker(s)" in out
-    assert "ms per case" in out and "estimate" in out
+    assert "[basin] 8 cases, 8 to run; a timed sample of" in out and said in out, out
+    assert "ms per case" in out and "estimate" in out and "table and picture" in out
+    assert ("cluster start" in out) == bool(where)
     assert not list(tmp_path.glob("*.parquet*"))
 
 
