@@ -243,7 +243,11 @@ def test_bench_smoke_tiny(work):
               timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "MISSED" not in res.stdout and "smoke run" in res.stdout
+    # no raw warning (dask's "Port 8787 is already in use" when another cluster runs)
+    assert "UserWarning" not in res.stderr, res.stderr[-3000:]
     out = json.loads((work / "bench" / "bench_tiny.json").read_text())
+    fixed = out["sweep"]["fixed_cost"]  # the native basin through the command line
+    assert fixed["cases"] == 8 and 0.0 < fixed["cli_cases_s"] < fixed["cli_wall_s"]
     for section in ("floor", "controller", "physics", "accuracy", "coupled", "scaling",
                     "stability_chart", "sweep"):
         assert section in out
