@@ -1,8 +1,9 @@
 """Co-simulation of the project's FMUs: a master, SSP files and three engines.
 
 * :mod:`torus_fmu.cosim.master` -- :class:`Master`, a small fixed-step master over
-  fmpy's ``FMU2Slave`` (Gauss-Seidel or Jacobi, outputs exchanged at initialization,
-  connections by name), its :class:`Unit` and :class:`CoSimResult`;
+  fmpy's ``FMU2Slave`` and ``FMU3Slave`` (FMI 2.0 and 3.0 Co-Simulation; Gauss-Seidel or
+  Jacobi, outputs exchanged at initialization, connections by name), its :class:`Unit`
+  and :class:`CoSimResult`;
 * :mod:`torus_fmu.cosim.ssp` -- standard SSP 1.0 archives written and read with
   ElementTree (:func:`write_ssp`, :func:`read_ssp`, :func:`validate_ssp`);
 * :mod:`torus_fmu.cosim.engines` -- the same SSP in the master, OSP libcosim and
