@@ -186,3 +186,88 @@ def test_unconnected_inputs_warn_or_are_refused(loop_fmus):
         with pytest.raises(ValueError, match="plant.u"):
             m.simulate(0.2)
         assert m.simulate(0.2, inputs={"plant.u": 0.0}).ok
+
+
+def test_a_misspelled_start_value_is_named_not_called_a_loose_input(built_fmus):
+    """``Master(strict=True)`` with the controller's ``phi_reff`` for ``phi_ref`` (issue 32):
+    the unknown name, with the one meant, not "controller.phi_ref is not connected"."""
+    from torus_fmu.cosim import UnknownVariableError
+
+    torus = Unit("torus", built_fmus["RollingTorus"].fmu)
+    units = [torus, Unit("controller", built_fmus["SteeringController"].fmu,
+                         {"phi_reff": 0.3, "speed_ref": 2.0})]
+    with pytest.raises(UnknownVariableError) as err:
+        Master(units, "by_name", 0.01, strict=True)
+    text = str(err.value)
+    assert text == ("start value(s) 'phi_reff' (did you mean phi_ref or phi_ref_filtered?) "
+                    "of unit 'controller': "
+                    "no such variable in SteeringController.fmu"), text
+    assert isinstance(err.value, KeyError) and isinstance(err.value, ValueError)
+    # the same name given per run
+    with Master([torus], [], 0.01, strict=True) as m, \
+            pytest.raises(UnknownVariableError, match="'phi_strat' \\(did you mean phi_start"):
+        m.simulate(0.05, start_values={"torus": {"phi_strat": 0.1}},
+                   inputs={"torus.tau_drive": 0.0, "torus.tau_steer": 0.0})
+
+
+@pytest.mark.parametrize("phi_deg, theta_dot", [(17.0, -math.radians(135.0)),  # held
+                                                (20.0, -1.0)])  # too slow: it falls
+def test_fmi3_fmus_run_in_the_master_as_their_fmi2_builds(built_fmus, phi_deg, theta_dot):
+    """The flagship loop of the native FMI 3.0 FMUs gives the FMI 2.0 ones' trajectory bit
+    for bit, the same ending and messages (issue 32: it raised "the master runs FMI 2.0")."""
+    from torus_fmu.native import compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler found (set CC or install gcc): native FMUs not built")
+    native = built_fmus["RollingTorus"].fmu.parent / "native"
+    runs = {}
+    for v in (2, 3):
+        torus = Unit("torus", native / f"fmi{v}" / "RollingTorus.fmu",
+                     {"phi_start": math.radians(phi_deg), "theta_dot_start": theta_dot})
+        ctrl = Unit("controller", native / f"fmi{v}" / "SteeringController.fmu",
+                    {"phi_ref": math.radians(18.0), "speed_ref": 2.0})
+        if theta_dot == -1.0:  # the wheel alone, no torques: it falls over
+            torus.start_values.update(tau_drive=0.0, tau_steer=0.0)
+            with Master([torus], [], 0.005, strict=True) as m:
+                runs[v] = m.simulate(2.0)
+            continue
+        with Master([torus, ctrl], "by_name", 0.005, strict=True) as m:
+            runs[v] = m.simulate(2.0)
+    r2, r3 = runs[2], runs[3]
+    assert r3.data.dtype.names == r2.data.dtype.names and len(r3.data) == len(r2.data)
+    for name in r2.data.dtype.names:
+        np.testing.assert_array_equal(r3[name], r2[name], err_msg=name)
+    assert (r3.status, r3.steps) == (r2.status, r2.steps)
+    assert r3.end.sentence == r2.end.sentence
+    if theta_dot == -1.0:
+        assert r3.status == "discard" and "the wheel fell over" in r3.end.cause
+        assert r3.end.cause.startswith("torus: ")  # the FMI 3 logger files it by instance
+        return
+    assert r3.status == "ok"
+    # both versions in one system: the FMI 3.0 wheel, the FMI 2.0 controller
+    mixed = [Unit("torus", native / "fmi3" / "RollingTorus.fmu",
+                  {"phi_start": math.radians(phi_deg), "theta_dot_start": theta_dot}),
+             Unit("controller", native / "fmi2" / "SteeringController.fmu",
+                  {"phi_ref": math.radians(18.0), "speed_ref": 2.0})]
+    with Master(mixed, "by_name", 0.005, strict=True) as m:
+        both = m.simulate(2.0)
+    for name in r2.data.dtype.names:
+        np.testing.assert_array_equal(both[name], r2[name], err_msg=name)
+
+
+def test_an_fmi1_fmu_is_refused_in_one_line(tmp_path):
+    """A version the master does not run (FMI 1.0): one line naming it."""
+    import zipfile
+
+    fmu = tmp_path / "Old.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", (
+            '<?xml version="1.0"?><fmiModelDescription fmiVersion="1.0" modelName="Old" '
+            'modelIdentifier="Old" guid="{x}" numberOfContinuousStates="0" '
+            'numberOfEventIndicators="0"><Implementation><CoSimulation_StandAlone>'
+            '<Capabilities/></CoSimulation_StandAlone></Implementation>'
+            '<ModelVariables/></fmiModelDescription>'))
+    with pytest.raises(ValueError) as err:
+        Master([Unit("old", fmu)], [], 0.01)
+    assert str(err.value) == (f"{fmu} is FMI 1.0: the master runs FMI 2.0 and 3.0 "
+                              "Co-Simulation FMUs")

@@ -19,7 +19,7 @@ NOT_APPLICABLE = {
                                        "libcosimpy", "fmpy.ssp", "project master",
                                        "C host under wine")} | {
     ("native FMI 3.0 CS", c) for c in ("FMU Compliance Checker", "libcosim C library",
-                                       "libcosimpy", "fmpy.ssp", "project master")} | {
+                                       "libcosimpy", "fmpy.ssp")} | {
     ("flagship SSP", c) for c in ("fmpy", "fmusim", "FMU Compliance Checker",
                                   "C host under wine")} | {
     ("pythonfmu FMI 2.0 CS", "C host under wine")} | {
@@ -28,8 +28,7 @@ NOT_APPLICABLE = {
     # rows of FMUs other tools make from ours (compiled from sources, containers)
     *((row, "C host under wine") for row in (*M.COMPILED, *M.CONTAINERS)),
     *((row, c) for row, (kind, _) in M.COMPILED.items() if kind == "fmi3"
-      for c in ("FMU Compliance Checker", "libcosim C library", "libcosimpy", "fmpy.ssp",
-                "project master")),
+      for c in ("FMU Compliance Checker", "libcosim C library", "libcosimpy", "fmpy.ssp")),
     ("flagship SSP", M.FMUTOOL)}
 
 

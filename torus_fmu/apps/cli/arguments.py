@@ -197,6 +197,10 @@ def steady_turn_at(phi_text: str, speed_text: str) -> tuple[float, dict[str, flo
     phi, unit = number_with_unit("--phi", Assignment("--phi", phi_text.strip(), phi_text))
     if unit not in ("", "rad", "deg"):
         raise CLIError(f"--phi '{phi_text}': give rad or deg")
+    if unit == "" and not abs(phi) < 0.5 * math.pi:  # 18 meant as degrees?
+        raise CLIError(f"--phi {phi_text}: {phi:g} rad = {math.degrees(phi):.6g} deg is no "
+                       "roll angle of a steady turn (below 90 deg in magnitude); a number "
+                       f"without a unit is in rad: for degrees write --phi {phi_text}deg")
     phi = math.radians(phi) if unit == "deg" else phi
     value, unit = number_with_unit("--speed", Assignment("--speed", speed_text.strip(),
                                                          speed_text))

@@ -14,12 +14,14 @@ import argparse
 import math
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from torus_fmu.core.defaults import LINEARIZE_STEP
 
 from .arguments import CLIError, assignments, positive, steady_turn_at, value_for
+
+if TYPE_CHECKING:  # numpy is not imported to build the parser (every command's start)
+    import numpy as np
 
 __all__ = ["add_linearize", "cmd_linearize"]
 
@@ -54,8 +56,8 @@ def add_linearize(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argum
     p.add_argument("--step", type=positive, default=LINEARIZE_STEP,
                    help=f"relative step of the central differences ({LINEARIZE_STEP:g})")
     p.add_argument("--reduced", action="store_true",
-                   help="print and write only the paper's states (6): phi, phi_dot, "
-                        "theta_dot, psi_dot")
+                   help="print and write only the four states of the paper's reduced "
+                        "dynamics, eq. (6): phi, phi_dot, theta_dot, psi_dot")
     p.add_argument("--out", default=str(Path("results") / "linearize"),
                    help="output folder (results/linearize)")
     return p

@@ -14,7 +14,16 @@ Which cluster:
 * ``scheduler="tcp://HOST:PORT"`` (or the environment variable): an existing cluster,
   left running; ``workers=N`` then waits until N workers have joined.
 * ``serial=True``: no dask at all, every case in this process, in order (the reference
-  the distributed runs are compared with).
+  the distributed runs are compared with); ``serial=False``: every case on the cluster;
+* the default, ``serial=None``: a ``native`` sweep on the embedded cluster runs its first
+  cases here (:data:`PILOT_S`) and the rest here too when the workers would save less
+  than a cluster costs to start (:func:`cluster_start_estimate`): a small native sweep
+  costs little more than its cases.
+
+**Fixed cost.** What a run costs besides its cases (:attr:`SweepRun.phases`, measured by
+``torus-fmu bench``, section sweep): the cluster's start, and the table and picture at
+the end, whose imports (pandas, pyarrow, matplotlib) load in a thread while this process
+waits for its workers (or for a native case's C code), the cluster closing beside them.
 
 **Batches.** A task is a batch of cases (:func:`torus_fmu.cosim.sweep.runtime.run_batch`):
 the first tasks hold one case each, then a batch holds as many cases as take about
@@ -52,8 +61,8 @@ from .cases import Case, case_key, normalize
 from .runtime import FMUSet, Packed, Scenario, run_batch, run_case
 from .store import ResultStore
 
-__all__ = ["Estimate", "Sweep", "SweepRun", "estimate_sweep", "local_cluster", "native_fmu_dir",
-           "run_sweep"]
+__all__ = ["CLUSTER_START_S", "Estimate", "Sweep", "SweepRun", "cluster_start_estimate",
+           "estimate_sweep", "local_cluster", "native_fmu_dir", "run_sweep"]
 
 
 
@@ -97,6 +106,12 @@ class SweepRun:
     #: the time spent running the cases and recording their rows (from the first task's
     #: submission to the last row; ``wall_s`` adds the cluster, the merge and the picture)
     stream_s: float = 0.0
+    #: seconds by phase: ``prepare`` (FMUs found, cases, the store), ``cluster_start``
+    #: (cluster and client), ``scatter`` (the FMUs to the workers), ``stream`` (the cases;
+    #: = ``stream_s``), ``shutdown`` (client and cluster closed, beside the picture),
+    #: ``table`` (the merged table written), ``picture``; ``wall_s - stream_s`` is the
+    #: fixed cost of a run, whatever its cases (``torus-fmu bench``, section sweep)
+    phases: dict[str, float] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -157,10 +172,59 @@ def _connect(scheduler: str | None, workers: int | None,
             report(f"waiting for {workers} worker(s) at {address} ...")
             client.wait_for_workers(workers, timeout=300)
         return client, None
-    dashboard = ":8787" if importlib.util.find_spec("bokeh") is not None else None
+    dashboard = _dashboard_address() if importlib.util.find_spec("bokeh") is not None else None
     cluster = local_cluster(workers or os.cpu_count() or 1, dashboard)
     with dask.config.set(CLUSTER_CONFIG):  # the client's own event loop too
         return Client(cluster), cluster
+
+
+#: the dashboard's usual port; taken (another cluster runs), the embedded cluster's
+#: dashboard goes on a free one (the report line names it) instead of dask's warning
+DASHBOARD_PORT = 8787
+
+
+def _dashboard_address() -> str:
+    """``:8787`` when that port is free here, else ``:0`` (a free port)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind(("", DASHBOARD_PORT))
+        except OSError:
+            return ":0"
+    return f":{DASHBOARD_PORT}"
+
+
+def _preload_picture(sweep: Sweep) -> Any:
+    """Import what the table and the picture need (pandas, pyarrow, matplotlib) in a
+    thread while the cases run (this process then mostly waits for its workers, or for a
+    native case's C code); returns the thread."""
+    import threading
+
+    def load() -> None:
+        try:
+            import pandas  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
+
+            if sweep.plot is not None:
+                from .pictures import pyplot
+
+                pyplot()
+        except Exception:  # noqa: BLE001 - the table or picture will say what is missing
+            pass
+
+    thread = threading.Thread(target=load, name="torus-fmu-preload-picture", daemon=True)
+    thread.start()
+    return thread
+
+
+class _Phases(dict):
+    """Seconds per phase of a run (:attr:`SweepRun.phases`), added up by name."""
+
+    def add(self, name: str, t0: float) -> float:
+        now = time.perf_counter()
+        self[name] = self.get(name, 0.0) + now - t0
+        return now
 
 
 def _failure(index: int, key: str, inputs: Case, message: str) -> dict[str, Any]:
@@ -369,7 +433,7 @@ def _run_batches(client: Any, sweep: Sweep, fmus: FMUSet, shared: list[Any],
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
               scheduler: str | None = None, workers: int | None = None,
-              serial: bool = False, resume: bool = False, csv: bool = False,
+              serial: bool | None = None, resume: bool = False, csv: bool = False,
               native: bool = False, fmu_dir: str | os.PathLike = "dist",
               progress: bool = True, plot: bool = True, flush_every: float = 2.0,
               batch_seconds: float = 1.0, native_loop: bool = True,
@@ -382,12 +446,18 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     each newly recorded row (in this process, in completion order). ``batch_seconds``:
     the run time a task aims at (:class:`_Batches`); ``native_loop`` (with ``native``):
     run each case in the C loop (:mod:`torus_fmu.cosim.native_loop`) rather than the Python
-    master over the native FMUs.
+    master over the native FMUs. ``serial``: True runs every case in this process, False
+    every case on the cluster; None (the default) lets a ``native`` sweep on the embedded
+    cluster start in this process and stay there when the cluster would not pay for its
+    start (:func:`_start_here`; a case that crashed its process would then end the run --
+    the rows recorded until then are kept for ``resume``).
     """
     if report is None:
         def report(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
     t0 = time.perf_counter()
+    phases = _Phases()
+    preload = None  # the picture's imports, in a thread once this process only waits
     fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
     keys = [case_key(i, c) for i, c in enumerate(cases)]
@@ -413,6 +483,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     futures: set[Any] = set()
     notes: list[str] = []
     stream_s = 0.0
+    closing = None
+    here = None
+    t_phase = phases.add("prepare", t0)
 
     def record(row: Mapping[str, Any]) -> None:
         nonlocal n_run, n_failed
@@ -431,7 +504,23 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                 record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
             stream_s = time.perf_counter() - t_stream
         elif todo:
+            embedded = not (scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS"))
+            t_stream = time.perf_counter()
+            bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
+            if native and embedded and serial is None:  # cheap cases: start here first
+                todo, here = _start_here(sweep, fmus, keys, cases, todo, record, workers)
+                notes.append(here.note)
+                if here.here:  # every case here: no cluster; the picture's imports beside
+                    preload = _preload_picture(sweep) if plot else None
+                    for i in todo:  # (a native case runs in C, the interpreter is free)
+                        record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+                    todo = []
+                stream_s = time.perf_counter() - t_stream
+                if not todo:
+                    raise _Done
+            t_phase = time.perf_counter()
             client, cluster = _connect(scheduler, workers, report)
+            t_phase = phases.add("cluster_start", t_phase)
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
             try:
                 dashboard = client.dashboard_link if importlib.util.find_spec("bokeh") else None
@@ -440,13 +529,19 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
             report(f"[{sweep.name}] {len(todo)} case(s) on {n_workers} worker(s) "
                    f"({client.scheduler.address})"
                    + (f"; dashboard {dashboard}" if dashboard else ""))
-            bar = _Progress(progress, len(cases), store.n_previous, sweep.name)
             batches = _Batches(todo, n_workers, batch_seconds)
+            if here is not None:  # batches sized from the cases timed here at once
+                batches.times.extend(here.times)
+            t_scatter = time.perf_counter()
             shared = [client.scatter(fmus, broadcast=True, hash=False)]  # once per sweep
-            t_stream = time.perf_counter()
+            t_cluster = phases.add("scatter", t_scatter)
+            if preload is None and plot:  # this process waits for its workers now
+                preload = _preload_picture(sweep)
             _run_batches(client, sweep, fmus, shared, keys, cases, batches, futures, record)
-            stream_s = time.perf_counter() - t_stream
+            stream_s += time.perf_counter() - t_cluster
             notes.append(batches.describe())
+    except _Done:
+        pass
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -456,25 +551,143 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                 client.cancel(list(futures))
             except Exception:  # noqa: BLE001 - best effort when shutting down
                 pass
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        t_end = time.perf_counter()
+        if client is not None or cluster is not None:  # closed beside the table and picture
+            closing = _Closing(lambda: (client, cluster))
+            closing.thread.start()
+        t_phase = t_end
         table = store.finalize()
+        t_phase = phases.add("table", t_phase)
+        if closing is not None and interrupted:
+            closing.join()
     pictures: list[Path] = []
     if plot and sweep.plot is not None and (table["status"] == "ok").any() and not interrupted:
+        if preload is not None:
+            preload.join()
         pictures = sweep.plot(table, out, sweep.name)
+        t_phase = phases.add("picture", t_phase)
+    if closing is not None:
+        closing.join()
+        phases["shutdown"] = closing.seconds
+    phases["stream"] = stream_s
     run = SweepRun(table=table, path=store.path,
                    csv=store.path.with_suffix(".csv") if csv else None, pictures=pictures,
                    n_cases=len(cases), n_previous=store.n_previous, n_run=n_run,
                    n_failed=n_failed, wall_s=time.perf_counter() - t0,
                    workers=1 if serial else n_workers, dashboard=dashboard,
-                   interrupted=interrupted, notes=notes, stream_s=stream_s)
+                   interrupted=interrupted, notes=notes, stream_s=stream_s,
+                   phases=dict(phases))
     return run
+
+
+class _Done(Exception):
+    """Every case ran in this process (:func:`_start_here`): no cluster to use."""
+
+
+#: what an embedded cluster costs before its first case, on the project's quiet 2-core
+#: machine: its start, 0.9-1.6 s, and the workers' warm-up (imports, FMUs written and
+#: loaded), 1.2-1.8 s (``torus-fmu bench``, section sweep; docs/sweeps.md); measured at a
+#: load average of 12 on the same machine: a 2-worker start alone 9.9-13.5 s
+#: (:func:`cluster_start_estimate` scales by the load). A native sweep whose workers would
+#: save less than this runs in this process, without a cluster (:func:`_start_here`)
+CLUSTER_START_S = 3.0
+#: the cases a native sweep times in this process before it decides (s of cases)
+PILOT_S = 0.3
+
+
+def cluster_start_estimate() -> float:
+    """:data:`CLUSTER_START_S` scaled by this machine's load (the 1-minute load average
+    per CPU, when above 1): starting processes slows down as the machine is busier."""
+    try:
+        load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    except (OSError, AttributeError):  # pragma: no cover - no load average (Windows)
+        load = 1.0
+    return CLUSTER_START_S * max(1.0, load)
+
+
+@dataclass
+class _Here:
+    """What :func:`_start_here` did: the cases timed here and a note."""
+
+    times: list[float]
+    note: str
+    #: the rest runs here too (no cluster)
+    here: bool = False
+
+
+def _start_here(sweep: Sweep, fmus: FMUSet, keys: Sequence[str], cases: Sequence[Case],
+                todo: Sequence[int], record: Callable[[Mapping[str, Any]], None],
+                workers: int | None) -> tuple[list[int], _Here]:
+    """A native sweep on an embedded cluster starts in this process: its first cases for
+    :data:`PILOT_S` (the first one loads the FMUs, the others are timed); when what the
+    workers would save on the rest is less than a cluster's start
+    (:func:`cluster_start_estimate`), the rest runs here too, without a cluster
+    (``here``). Returns the cases left and what happened. (Starting the cluster in a thread
+    while cases run here was measured slower: its scheduler lives in this process and
+    holds the interpreter lock while it starts.)"""
+    from collections import deque
+
+    queue = deque(todo)
+    times: list[float] = []
+    t_first = time.perf_counter()
+    i = queue.popleft()  # loads the FMUs in this process
+    record(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+    t0 = time.perf_counter()
+    while queue and time.perf_counter() - t0 < PILOT_S:
+        i = queue.popleft()
+        row = run_case(sweep.scenario, fmus, i, keys[i], cases[i])
+        record(row)
+        if row["status"] == "ok":
+            times.append(float(row["wall_s"]))
+    case_s = sorted(times)[len(times) // 2] if times else math.inf
+    work = len(queue) * case_s
+    n = max(1, workers or os.cpu_count() or 1)
+    n_here = len(todo) - len(queue)
+    start_s = cluster_start_estimate()
+    if work * (1.0 - 1.0 / n) < start_s:  # the cluster would not pay
+        estimate = work + time.perf_counter() - t_first
+        return list(queue), _Here(times, f"all {len(todo)} case(s) in this process: about "
+                                  f"{estimate:.1f} s of cases, of which {n} workers would "
+                                  f"save less than a cluster's start (~{start_s:.0f} s on "
+                                  "this machine now)", here=True)
+    return list(queue), _Here(times, f"the first {n_here} case(s) timed in this process")
+
+
+class _Closing:
+    """Closes a client and its embedded cluster in a thread, ``pair() -> (client,
+    cluster)`` called there: the table is merged and the picture drawn meanwhile;
+    :func:`run_sweep` joins before it returns."""
+
+    def __init__(self, pair: Callable[[], tuple[Any, Any]]) -> None:
+        import threading
+
+        self.pair, self.seconds = pair, 0.0
+        self.thread = threading.Thread(target=self._close, name="torus-fmu-close-cluster",
+                                       daemon=True)
+
+    def _close(self) -> None:
+        t0 = time.perf_counter()
+        try:
+            client, cluster = self.pair()
+        except BaseException:  # noqa: BLE001 - a start that failed has nothing to close
+            return
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+            self.seconds = time.perf_counter() - t0
+
+    def join(self) -> None:
+        self.thread.join()
 
 
 @dataclass
 class Estimate:
-    """What :func:`estimate_sweep` found: cases, batches and the time a run will take."""
+    """What :func:`estimate_sweep` found: cases, batches and the time a run will take,
+    its cases' share and the fixed cost beside them (``fixed_s``, by part: what
+    :attr:`SweepRun.phases` will measure)."""
 
     name: str
     n_cases: int
@@ -486,28 +699,47 @@ class Estimate:
     batch: int
     tasks: int
     run_s: float
+    #: the cases' own share of ``run_s``: on the workers (3 % for scheduling and
+    #: recording), or in this process
+    cases_s: float = 0.0
+    #: the rest of ``run_s`` by part: ``cluster_start``, ``loading`` (each worker loads the
+    #: FMUs once, as the sample's first case did here), ``table_and_picture`` (drawn from
+    #: the sample's rows here, its imports included)
+    fixed_s: dict[str, float] = field(default_factory=dict)
+    #: the cases run in this process, without a cluster (see :func:`run_sweep`)
+    in_process: bool = False
 
     def __str__(self) -> str:
+        where = ("in this process (the workers would save less than a cluster's start)"
+                 if self.in_process else f"on {self.workers} worker(s)")
+        parts = ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in self.fixed_s.items())
         return (f"[{self.name}] {self.n_cases} cases, {self.n_todo} to run; a timed sample of "
                 f"{self.sample_cases} in this process: {1e3 * self.case_s:.1f} ms per case "
                 f"(the first {self.warm_up_s:.2f} s: loading); batches of about {self.batch} "
                 f"case(s) (~1 s per task), about {self.tasks} task(s); estimate "
-                f"{self.run_s:.0f} s on {self.workers} worker(s), plus the cluster's start "
-                f"(a few seconds)")
+                f"{self.run_s:.0f} s {where}: the cases {self.cases_s:.1f} s"
+                + (f", besides them {parts}" if parts else ""))
 
 
 def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
                    workers: int | None = None, resume: bool = False, native: bool = False,
                    fmu_dir: str | os.PathLike = "dist", sample_s: float = 2.0,
                    max_sample: int = 50, batch_seconds: float = 1.0,
-                   native_loop: bool = True) -> Estimate:
+                   native_loop: bool = True, scheduler: str | None = None,
+                   serial: bool | None = None, plot: bool = True) -> Estimate:
     """Time a short sample of the sweep's cases in this process (nothing is recorded) and
     estimate the run: ``--dry-run``. The sample takes cases spread evenly over those to
     run (a case after the first, which pays for loading the FMUs, until ``sample_s`` or
-    ``max_sample`` cases); the estimate is cases x time per case / workers (one worker
-    process per CPU by default) and 3 % for scheduling and recording (``torus-fmu
-    bench``, section sweep, measures that share)."""
-    from .store import read_table
+    ``max_sample`` cases). The estimate is what :func:`run_sweep` will spend: the cases
+    (x time per case / workers, one worker process per CPU by default, and 3 % for
+    scheduling and recording; or all in this process where :func:`run_sweep` would run
+    them here), plus the fixed cost: the cluster's start
+    (:func:`cluster_start_estimate`), the workers' loading (the sample's first case), the
+    table and picture (drawn from the sample's rows, here and now, their imports
+    included). ``torus-fmu bench`` (section sweep) compares an estimate with its run."""
+    import tempfile
+
+    from .store import read_table, rows_table
 
     fmus = _fmu_set(sweep, fmu_dir, native, native_loop)
     cases = [normalize(c) for c in sweep.cases]
@@ -523,16 +755,36 @@ def estimate_sweep(sweep: Sweep, out_dir: str | os.PathLike = "results", *,
     stride = max(1, len(todo) // max_sample)
     picks = todo[::stride][:max_sample]
     t0 = time.perf_counter()
-    run_case(sweep.scenario, fmus, picks[0], keys[picks[0]], cases[picks[0]])
+    rows = [run_case(sweep.scenario, fmus, picks[0], keys[picks[0]], cases[picks[0]])]
     warm = time.perf_counter() - t0
     times: list[float] = []
     t1 = time.perf_counter()
     for i in picks[1:]:
-        times.append(run_case(sweep.scenario, fmus, i, keys[i], cases[i])["wall_s"])
+        rows.append(run_case(sweep.scenario, fmus, i, keys[i], cases[i]))
+        times.append(rows[-1]["wall_s"])
         if time.perf_counter() - t1 > sample_s:
             break
     case_s = sum(times) / len(times) if times else warm
     batch = max(1, min(MAX_BATCH, int(batch_seconds / max(case_s, 1e-6))))
-    return Estimate(sweep.name, len(cases), len(todo), n_workers, 1 + len(times), warm,
-                    case_s, batch, math.ceil(len(todo) / batch),
-                    len(todo) * case_s / n_workers * 1.03)
+    embedded = not (scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS"))
+    work = len(todo) * case_s
+    here = bool(serial) or (serial is None and native and embedded and
+                            work * (1.0 - 1.0 / n_workers) < cluster_start_estimate())
+    fixed: dict[str, float] = {}
+    if here:
+        cases_s = warm + work
+    else:
+        cases_s = work / n_workers * 1.03
+        if embedded:
+            fixed["cluster_start"] = cluster_start_estimate()
+        fixed["loading"] = warm
+    if plot and sweep.plot is not None:  # the table and the picture, from the sample
+        t2 = time.perf_counter()
+        table = rows_table(rows)
+        if (table["status"] == "ok").any():
+            with tempfile.TemporaryDirectory(prefix="torus_fmu_estimate_") as tmp:
+                sweep.plot(table, Path(tmp), sweep.name)
+        fixed["table_and_picture"] = time.perf_counter() - t2
+    return Estimate(sweep.name, len(cases), len(todo), 1 if here else n_workers,
+                    1 + len(times), warm, case_s, batch, math.ceil(len(todo) / batch),
+                    cases_s + sum(fixed.values()), cases_s, fixed, here)
