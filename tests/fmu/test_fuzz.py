@@ -335,7 +335,8 @@ def test_hostile_calls_found_by_fuzzing_neither_hang_nor_report_ok_with_bad_outp
     """Regressions of what the fuzzing found (run in a subprocess with a timeout, so a
     hang fails the test instead of stopping the suite): a huge step or a tiny max_step
     used to make doStep loop for ever (now refused up front, state kept); a huge torque
-    used to return OK with energy = power = inf, and a huge step of the controller (with
+    used to return OK with energy = power = inf, a step at t = 1e300 answered OK without
+    advancing the time (now refused), and a huge step of the controller (with
     speed_ref = 0, found by the fuzzing above) OK with NaN torques (the filter is fixed:
     now OK with finite torques)."""
     import json
@@ -356,7 +357,11 @@ def test_hostile_calls_found_by_fuzzing_neither_hang_nor_report_ok_with_bad_outp
     r = out["rt_huge_torque"]
     assert r["status"] == [DISCARD] and r["finite"] and r["kept"], r
     assert "not finite" in r["errors"][0] and "terminated" in r["errors"][0], r
-    assert out["rt_huge_start_time"]["status"] == [OK] and out["rt_huge_start_time"]["finite"]
+    # at t = 1e300 a step of 0.01 s does not advance the time (t + h == t): refused since
+    # issue 32 (it answered OK and the time stood still), the state kept
+    r = out["rt_huge_start_time"]
+    assert r["status"] == [DISCARD] and r["finite"] and r["kept"], r
+    assert "does not advance the time" in r["errors"][0], r
     if sc:
         # the control law's reference filter used to compute inf * 0 = NaN for such a
         # step (the base layer then discarded it); it now lands on its target: OK, finite

@@ -132,21 +132,24 @@ def test_a_step_that_cannot_advance_time_is_refused(model):
     assert s.time == 1e308
 
 
-def test_a_step_that_takes_the_law_to_inf_is_undone():
-    """As the native FMU (issue 32; before: do_step answered True with z_v = inf): the
-    finite measurement speed = 1e308 over a 100 s step would take the integrator to inf;
-    the step fails (fmi2Discard, logged), the law's state is kept and its FMU state
-    round-trips."""
+def test_a_hostile_measurement_leaves_the_law_finite_and_restorable():
+    """As the native FMU (issue 32): the finite measurement speed = 1e308 over a 100 s step
+    used to take the speed integrator to inf while do_step answered True (the law fed
+    back the pitch rate, so the speed entered only the integrator). Since the speed loop
+    reads the pitch-rate error through the measured speed (issue 34) such a speed
+    saturates the torques, which freezes the integrators: the step answers, the law's
+    state stays finite, and its FMU state round-trips. (The law's not-finite check
+    stays as a guard: a step whose state is not finite fails and is undone.)"""
     from torus_fmu.fmu.steering_controller import SteeringController
 
     s, msgs = _started(SteeringController)
-    before = s.law.get_state()
     s.speed = 1e308
-    assert not s.do_step(0.0, 100.0)
-    assert "the law's state is not finite: z_v" in msgs[-1]
-    assert s.law.get_state() == before
+    ok = s.do_step(0.0, 100.0)
+    state = s.law.get_state()
+    assert all(math.isfinite(v) for v in state.values()), state
+    if not ok:
+        assert "the law's state is not finite" in msgs[-1]
     assert s._fmu_state_from_bytes(s._fmu_state_to_bytes(s._get_fmu_state()))
-
 
 def test_pythonfmu_counts_every_right_hand_side(monkeypatch):
     """The pythonfmu RollingTorus counts every right-hand side of a doStep (event location

@@ -479,17 +479,21 @@ def test_the_instances_own_state_is_accepted_in_every_phase(native_fmu, model, v
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_a_step_that_takes_the_law_to_inf_is_undone(native_fmu, version):
+def test_a_hostile_measurement_leaves_the_law_finite_and_restorable(native_fmu, version):
     """Found by the fuzz targets' rollback check (issue 32; before, at 81f8422): the
     SteeringController accepted the finite measurement speed = 1e308 and DoStep(0, 100)
     answered OK with its integrator z_v = inf, so SetFMUstate then refused the
-    instance's own state (no rollback). Now the step fails with an error naming the
-    state, the law's state is kept at the last communication point and restores."""
+    instance's own state (no rollback). Since the speed loop reads the pitch-rate error
+    through the measured speed (issue 34), such a speed saturates the torques, which
+    freezes the integrators: the step answers OK or fails naming the state, the law's
+    state stays finite and the instance's own state restores. (model.c's not-finite
+    check of the law's state stays as a guard.)"""
     with Native(native_fmu("SteeringController", version)) as f:
         assert f.initialize() == OK
-        before = f.get("z_phi", "z_v", "v_f")
         assert f.set(speed=1e308) == OK
-        assert _timed_step(f, 0.0, 100.0)[0] == ERROR
-        assert "failed: the law's state is not finite (z_v = inf" in f.texts(ERROR)[-1]
-        assert f.get("z_phi", "z_v", "v_f") == before
+        status = _timed_step(f, 0.0, 100.0)[0]
+        assert status in (OK, ERROR)
+        if status == ERROR:
+            assert "the law's state is not finite" in f.texts(ERROR)[-1]
+        assert all(math.isfinite(v) for v in f.get("z_phi", "z_v", "v_f"))
         assert _own_state(f)[0] == OK

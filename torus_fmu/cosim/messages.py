@@ -25,10 +25,10 @@ From an fmpy script::
     log = MessageLog(echo=print)           # prints errors, warnings and events as they come
     res = simulate_fmu("dist/RollingTorus.fmu", stop_time=5, start_values={"m": -1},
                        debug_logging=True, logger=log.logger)
-
-(an FMI 3.0 FMU, ``dist/native/fmi3/``, takes ``logger=log.logger_for(model_description)``:
-FMI 3's ``logMessage`` has another signature.)
     print(run_end(log, res["time"][-1], 5.0).sentence)
+
+An FMI 3.0 FMU (``dist/native/fmi3/``) takes ``logger=log.logger_for(model_description)``:
+FMI 3's ``logMessage`` has another signature.
 """
 
 from __future__ import annotations
