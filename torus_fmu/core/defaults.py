@@ -67,3 +67,18 @@ SPEED_GRID_POINTS = 17
 #: relative step of the central differences where an FMU gives no directional
 #: derivatives: h = LINEARIZE_STEP max(1, |z|)
 LINEARIZE_STEP = 1e-6
+
+# ----------------------------------------------------- the manoeuvre-tracking controller
+#: Bryson's rule of the time-varying LQR along a plan (torus_fmu.analysis.tracking_design):
+#: the largest acceptable deviation of each tracked state (rad, rad/s, m) and torque (N m);
+#: Q = diag(1 / dev^2) over the tracked states, R = diag(1 / dev^2) over the torques
+TRACKING_WEIGHTS = MappingProxyType({
+    "phi": 0.00872664626, "phi_dot": 0.0872664626, "theta_dot": 0.0872664626,
+    "psi_dot": 0.0872664626, "psi": 0.0174532925, "x": 0.5, "y": 0.02,
+    "tau_drive": 5.0, "tau_steer": 5.0})
+#: the time grid the tracking plan is resampled on (s): the gains and the planned states
+#: at every 5 ms (the communication step of the closed loop)
+TRACKING_RESOLUTION = 0.005
+#: time constant (s) of the bumpless handover from the tracking law to the steady-turn law:
+#: the two laws' torque difference at the plan's end decays as exp(-t / TRACKING_BLEND)
+TRACKING_BLEND = 0.05

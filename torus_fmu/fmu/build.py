@@ -57,6 +57,8 @@ __all__ = [
     "build_all",
     "import_closure",
     "build_fmu",
+    "build_manoeuvre_controller",
+    "manoeuvre_spec",
     "spec_by_name",
 ]
 
@@ -94,6 +96,10 @@ class FmuSpec:
     modules (so into the FMU's resources, where the core reads them beside itself).
     ``source``: optional path of the slave source file, overriding the one of
     ``slave_module`` (out-of-tree or modified slaves, e.g. in tests).
+    ``resources``: ``(name, path)`` pairs of files from outside the package copied
+    beside the vendored core as ``name`` (e.g. the ManoeuvreController's plan,
+    ``("core/tracking_plan.json", path)``); like ``data_files`` they enter the content
+    hash, so two FMUs with different plans never share a module name.
     """
 
     model_name: str
@@ -101,6 +107,7 @@ class FmuSpec:
     cross_check: CrossCheck | None = None
     source: Path | None = None
     data_files: tuple[str, ...] = ()
+    resources: tuple[tuple[str, str], ...] = ()
 
     def source_path(self) -> Path:
         """Path of the slave source file."""
@@ -157,6 +164,27 @@ REGISTRY: list[FmuSpec] = [
     FmuSpec("SteeringController", "torus_fmu.fmu.steering_controller", None,
             data_files=("core/gain_schedule.json",)),
 ]
+
+
+def manoeuvre_spec(plan: str | Path) -> FmuSpec:
+    """The ManoeuvreController of one tracking plan (a JSON file of
+    :data:`torus_fmu.core.tracking.PLAN_FORMAT`, :func:`torus_fmu.analysis.tracking_design.
+    design_tracking`): not in :data:`REGISTRY`, an FMU per plan."""
+    from torus_fmu.core.tracking import PLAN_FILE
+
+    return FmuSpec("ManoeuvreController", "torus_fmu.fmu.manoeuvre_controller", None,
+                   data_files=("core/gain_schedule.json",),
+                   resources=((f"core/{PLAN_FILE}", str(Path(plan).resolve())),))
+
+
+def build_manoeuvre_controller(plan: str | Path, dest: str | Path = "dist", *,
+                               log: Callable[[str], None] | None = None) -> BuildResult:
+    """Build ``<dest>/ManoeuvreController.fmu`` carrying the tracking plan file ``plan``
+    (checked first: a plan the FMU would refuse is a build error)."""
+    from torus_fmu.core.tracking import load_plan
+
+    load_plan(plan)
+    return build_fmu(manoeuvre_spec(plan), dest, cross_check=False, log=log)
 
 
 def spec_by_name(name: str) -> FmuSpec:
@@ -231,6 +259,7 @@ def _vendor(spec: FmuSpec, stage: Path) -> tuple[str, str, Path]:
     modules = {m: _module_path(m).read_text(encoding="utf-8")
                for m in import_closure(slave_src)}
     data = {n: (PACKAGE_DIR / n).read_text(encoding="utf-8") for n in spec.data_files}
+    data.update({n: Path(src).read_text(encoding="utf-8") for n, src in spec.resources})
     h = hashlib.sha256()
     for label, src in [("slave", slave_src), *sorted(modules.items()), *sorted(data.items())]:
         h.update(label.encode() + b"\0" + src.encode("utf-8") + b"\0")

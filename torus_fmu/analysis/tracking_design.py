@@ -1,0 +1,223 @@
+"""Design of the manoeuvre-tracking controller: a time-varying LQR along a plan.
+
+A plan (``torus-fmu plan``: the states of (6), (7) at the points of a time grid and the
+torques held over its intervals) is resampled on a fine grid
+(:data:`~torus_fmu.core.defaults.TRACKING_RESOLUTION`): between two plan points the
+state is the cubic Hermite polynomial with the slopes of the model at both ends with the
+interval's torque (the planned motion is a solution of the held-torque dynamics). Along
+it the tracked states' dynamics are linearized, ``A(t) = df/dx``, ``B(t) = df/du``:
+the reduced system (6) by the core's Jacobians (:func:`torus_fmu.analysis.stability.
+jacobians`, Richardson central differences of ``TorusModel.rhs4``), the pose (7) by
+``psi' = psi_dot``, ``x' = v cos psi``, ``y' = v sin psi`` with ``v`` and its gradient
+from the core (:func:`torus_fmu.core.steady.speed_gradient`). The Riccati differential
+equation
+
+    -P' = A^T P + P A - P B R^-1 B^T P + Q,    P(T) = P_T
+
+is integrated backwards by RK4 over the fine grid, ``K(t) = R^-1 B^T P(t)``; ``P_T`` is
+the algebraic Riccati solution at the plan's end (the steady turn's LQR: the gain runs on
+into the handover without a jump), or ``Q`` where that has none. Weights by Bryson's rule
+(:data:`~torus_fmu.core.defaults.TRACKING_WEIGHTS`: the largest acceptable deviation of
+each state and torque).
+
+The result, :func:`design_tracking`, is the JSON object of
+:data:`torus_fmu.core.tracking.PLAN_FORMAT` the ManoeuvreController FMU carries.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from torus_fmu.core import steady
+from torus_fmu.core.defaults import PAPER_WHEEL, TRACKING_RESOLUTION, TRACKING_WEIGHTS
+from torus_fmu.core.dynamics import STATE_NAMES, TorusModel, TorusParameters
+from torus_fmu.core.profiles import StandardTorus
+from torus_fmu.core.tracking import PLAN_FORMAT, REDUCED, TrackingPlan
+
+from .stability import jacobians
+
+__all__ = ["design_tracking", "linearize_along", "tracked_states", "wheel_model"]
+
+
+def wheel_model(wheel: Mapping[str, float] | None = None) -> TorusModel:
+    """The core's model of a standard-torus wheel (names as the FMU parameters)."""
+    p = {**PAPER_WHEEL, **(wheel or {})}
+    return TorusModel(TorusParameters(m=p["m"], Ix=p["Ix"], Iy=p["Iy"], g=p["g"],
+                                      castor_angle=p["castor_angle"],
+                                      profile=StandardTorus(p["r"], p["rho"])))
+
+
+def tracked_states(fixed: Sequence[str] = ()) -> tuple[str, ...]:
+    """The states a tracking law feeds back: the four of (6), and of the pose those the
+    plan fixes (``fixed``: the names of the problem's final conditions), the heading with
+    a position."""
+    pose = [s for s in ("psi", "x", "y") if s in fixed]
+    if ("x" in pose or "y" in pose) and "psi" not in pose:
+        pose.insert(0, "psi")
+    return (*REDUCED, *pose)
+
+
+def linearize_along(model: TorusModel, y: Sequence[float], u: Sequence[float],
+                    tracked: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of the tracked states at the full state ``y`` (STATE_NAMES order) with
+    the torques ``u = (tau_drive, tau_steer)``."""
+    idx = {s: STATE_NAMES.index(s) for s in STATE_NAMES}
+    x4 = tuple(float(y[idx[s]]) for s in REDUCED)
+    a4, b4 = jacobians(model, x4, (float(u[0]), float(u[1])))
+    n = len(tracked)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 2))
+    A[:4, :4] = a4
+    B[:4, :] = b4
+    col = {s: i for i, s in enumerate(tracked)}
+    psi = float(y[idx["psi"]])
+    v = model.speed(x4[0], x4[2], x4[3])
+    gv = steady.speed_gradient(model, x4)
+    for s in tracked[4:]:
+        i = col[s]
+        if s == "psi":
+            A[i, col["psi_dot"]] = 1.0
+            continue
+        c, sn = math.cos(psi), math.sin(psi)
+        along, across = (c, -v * sn) if s == "x" else (sn, v * c)
+        A[i, :4] = along * np.asarray(gv)
+        A[i, col["psi"]] = across
+    return A, B
+
+
+def _hermite(y0: np.ndarray, y1: np.ndarray, f0: np.ndarray, f1: np.ndarray, h: float,
+             s: float) -> np.ndarray:
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * f0
+            + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * h * f1)
+
+
+def _resample(model: TorusModel, times: np.ndarray, states: np.ndarray, torques: np.ndarray,
+              resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plan on a grid of about ``resolution`` (every plan interval cut into equal
+    pieces), the states by cubic Hermite interpolation, the torques held."""
+    rhs = model.make_rhs()
+    t_out, x_out, u_out = [times[0]], [states[0]], []
+    for k in range(len(times) - 1):
+        h = times[k + 1] - times[k]
+        m = max(1, math.ceil(h / resolution - 1e-9))
+        u = torques[k]
+        f0 = np.array(rhs(list(states[k]), u[0], u[1]))
+        f1 = np.array(rhs(list(states[k + 1]), u[0], u[1]))
+        for i in range(1, m + 1):
+            t_out.append(times[k] + h * i / m if i < m else times[k + 1])
+            x_out.append(states[k + 1] if i == m else
+                         _hermite(states[k], states[k + 1], f0, f1, h, i / m))
+            u_out.append(u)
+    return np.array(t_out), np.array(x_out), np.array(u_out)
+
+
+def _riccati(model: TorusModel, times: np.ndarray, states: np.ndarray, torques: np.ndarray,
+             tracked: Sequence[str], Q: np.ndarray, R: np.ndarray
+             ) -> tuple[np.ndarray, str]:
+    """``K`` (n, 2, nt) at the fine grid by RK4 backwards on the Riccati equation; the
+    terminal condition's kind."""
+    Rinv = np.linalg.inv(R)
+    n = len(times)
+
+    def lin(t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+        # the state linear between grid points k, k+1 (the fine grid is fine), interval k
+        t0, t1 = times[k], times[k + 1]
+        w = (t - t0) / (t1 - t0)
+        y = (1 - w) * states[k] + w * states[k + 1]
+        return linearize_along(model, y, torques[k], tracked)
+
+    def dP(P: np.ndarray, AB: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        A, B = AB
+        PB = P @ B
+        return -(A.T @ P + P @ A - PB @ Rinv @ PB.T + Q)
+
+    A_T, B_T = linearize_along(model, states[-1], torques[-1], tracked)
+    try:
+        P = scipy.linalg.solve_continuous_are(A_T, B_T, Q, R)
+        terminal = "the algebraic Riccati solution at the plan's end"
+        if not np.all(np.isfinite(P)):
+            raise np.linalg.LinAlgError("not finite")
+    except (np.linalg.LinAlgError, ValueError):
+        P = Q.copy()
+        terminal = "Q (the plan's end has no algebraic Riccati solution)"
+    K = np.zeros((n, 2, len(tracked)))
+    K[-1] = Rinv @ B_T.T @ P
+    for k in range(n - 2, -1, -1):
+        t0, t1 = times[k], times[k + 1]
+        h = t1 - t0
+        a1 = lin(t1 - 1e-12 * max(1.0, t1), k)  # the end of interval k, its torque
+        am = lin(0.5 * (t0 + t1), k)
+        a0 = lin(t0, k)
+        # backwards in time: dP/d(-t) = -dP/dt
+        k1 = -dP(P, a1)
+        k2 = -dP(P + 0.5 * h * k1, am)
+        k3 = -dP(P + 0.5 * h * k2, am)
+        k4 = -dP(P + h * k3, a0)
+        P = P + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        P = 0.5 * (P + P.T)
+        K[k] = Rinv @ a0[1].T @ P
+    return K, terminal
+
+
+def design_tracking(times: Sequence[float], states: Any, torques: Any,
+                    wheel: Mapping[str, float] | None = None, *,
+                    fixed: Sequence[str] = (), tracked: Sequence[str] | None = None,
+                    weights: Mapping[str, float] | None = None,
+                    resolution: float = TRACKING_RESOLUTION,
+                    tau_max: tuple[float, float] = (20.0, 20.0), name: str = "",
+                    record: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The tracking plan (JSON object of :data:`~torus_fmu.core.tracking.PLAN_FORMAT`) of
+    a plan: ``times`` (N + 1), ``states`` (N + 1, 8; STATE_NAMES order), ``torques`` (N,
+    2; ``(tau_drive, tau_steer)`` held over each interval) of the wheel ``wheel`` (the
+    FMU's parameter names; default the paper's). ``fixed``: the states the plan fixes at
+    its end (the pose among them is tracked, :func:`tracked_states`), or ``tracked``
+    directly; ``weights`` override :data:`TRACKING_WEIGHTS`; ``tau_max``: the torque
+    limits of the plan (and of the controller's saturation); ``record``: anything to keep
+    with it (the plan's problem, solver statistics)."""
+    times = np.asarray(times, dtype=float)
+    states = np.asarray(states, dtype=float)
+    torques = np.asarray(torques, dtype=float)
+    n = len(times)
+    if states.shape != (n, len(STATE_NAMES)) or torques.shape != (n - 1, 2) or n < 2:
+        raise ValueError(f"a plan needs times (N + 1), states (N + 1, {len(STATE_NAMES)}) and "
+                         f"torques (N, 2); got {times.shape}, {states.shape}, {torques.shape}")
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(torques))
+            and np.all(np.diff(times) > 0) and times[0] == 0.0):
+        raise ValueError("the plan's numbers must be finite and its times increase from 0")
+    if not (math.isfinite(resolution) and resolution > 0.0):
+        raise ValueError(f"resolution {resolution!r} must be > 0")
+    tracked = tuple(tracked) if tracked is not None else tracked_states(fixed)
+    w = {**TRACKING_WEIGHTS, **(weights or {})}
+    bad = [k for k in (*tracked, "tau_drive", "tau_steer")
+           if not (math.isfinite(w[k]) and w[k] > 0.0)]
+    if bad:
+        raise ValueError(f"weights of {bad} must be finite and > 0")
+    model = wheel_model(wheel)
+    t_f, x_f, u_f = _resample(model, times, states, torques, resolution)
+    Q = np.diag([1.0 / w[s] ** 2 for s in tracked])
+    R = np.diag([1.0 / w["tau_drive"] ** 2, 1.0 / w["tau_steer"] ** 2])
+    K, terminal = _riccati(model, t_f, x_f, u_f, tracked, Q, R)
+    yT = x_f[-1]
+    phi_T, thd_T, psid_T = yT[0], yT[6], yT[7]
+    p = {**PAPER_WHEEL, **(wheel or {})}
+    data = {
+        "format": PLAN_FORMAT, "name": name,
+        "description": "a planned manoeuvre with the gains of a time-varying LQR along it "
+                       "(torus_fmu.analysis.tracking_design)",
+        "times": t_f.tolist(), "states": x_f.tolist(), "torques": u_f.tolist(),
+        "tracked": list(tracked), "gains": K.tolist(),
+        "final": {"phi": float(phi_T), "speed": float(model.speed(phi_T, thd_T, psid_T))},
+        "wheel": {k: float(p[k]) for k in PAPER_WHEEL},
+        "tau_max": [float(tau_max[0]), float(tau_max[1])],
+        "weights": {k: float(w[k]) for k in (*tracked, "tau_drive", "tau_steer")},
+        "terminal": terminal, "plan_grid": {"intervals": n - 1, "horizon": float(times[-1])},
+        "record": dict(record or {}),
+    }
+    TrackingPlan(data)  # the FMU's own check, here at build time
+    return data
