@@ -636,6 +636,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .plan_command import add_plan
 
     add_plan(add)
+
+    from .track_command import add_track
+
+    add_track(add)
     return parser
 
 
