@@ -21,7 +21,7 @@ into the handover without a jump), or ``Q`` where that has none. Weights by Brys
 each state and torque).
 
 The result, :func:`design_tracking`, is the JSON object of
-:data:`torus_fmu.core.tracking.PLAN_FORMAT` the ManoeuvreController FMU carries.
+:data:`torus_fmu.core.tracking_law.PLAN_FORMAT` the ManoeuvreController FMU carries.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from torus_fmu.core import steady
 from torus_fmu.core.defaults import PAPER_WHEEL, TRACKING_RESOLUTION, TRACKING_WEIGHTS
 from torus_fmu.core.dynamics import STATE_NAMES, TorusModel, TorusParameters
 from torus_fmu.core.profiles import StandardTorus
-from torus_fmu.core.tracking import PLAN_FORMAT, REDUCED, TrackingPlan
+from torus_fmu.core.tracking_law import PLAN_FORMAT, REDUCED, TrackingPlan
 
 from .stability import jacobians
 
@@ -172,7 +172,7 @@ def design_tracking(times: Sequence[float], states: Any, torques: Any,
                     resolution: float = TRACKING_RESOLUTION,
                     tau_max: tuple[float, float] = (20.0, 20.0), name: str = "",
                     record: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """The tracking plan (JSON object of :data:`~torus_fmu.core.tracking.PLAN_FORMAT`) of
+    """The tracking plan (JSON object of :data:`~torus_fmu.core.tracking_law.PLAN_FORMAT`) of
     a plan: ``times`` (N + 1), ``states`` (N + 1, 8; STATE_NAMES order), ``torques`` (N,
     2; ``(tau_drive, tau_steer)`` held over each interval) of the wheel ``wheel`` (the
     FMU's parameter names; default the paper's). ``fixed``: the states the plan fixes at

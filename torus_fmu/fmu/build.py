@@ -168,9 +168,9 @@ REGISTRY: list[FmuSpec] = [
 
 def manoeuvre_spec(plan: str | Path) -> FmuSpec:
     """The ManoeuvreController of one tracking plan (a JSON file of
-    :data:`torus_fmu.core.tracking.PLAN_FORMAT`, :func:`torus_fmu.analysis.tracking_design.
+    :data:`torus_fmu.core.tracking_law.PLAN_FORMAT`, :func:`torus_fmu.analysis.tracking_design.
     design_tracking`): not in :data:`REGISTRY`, an FMU per plan."""
-    from torus_fmu.core.tracking import PLAN_FILE
+    from torus_fmu.core.tracking_law import PLAN_FILE
 
     return FmuSpec("ManoeuvreController", "torus_fmu.fmu.manoeuvre_controller", None,
                    data_files=("core/gain_schedule.json",),
@@ -181,7 +181,7 @@ def build_manoeuvre_controller(plan: str | Path, dest: str | Path = "dist", *,
                                log: Callable[[str], None] | None = None) -> BuildResult:
     """Build ``<dest>/ManoeuvreController.fmu`` carrying the tracking plan file ``plan``
     (checked first: a plan the FMU would refuse is a build error)."""
-    from torus_fmu.core.tracking import load_plan
+    from torus_fmu.core.tracking_law import load_plan
 
     load_plan(plan)
     return build_fmu(manoeuvre_spec(plan), dest, cross_check=False, log=log)

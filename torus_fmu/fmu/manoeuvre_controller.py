@@ -1,6 +1,6 @@
 """ManoeuvreController: tracking of a planned manoeuvre of the rolling torus, FMI 2.0 CS.
 
-The law is :class:`torus_fmu.core.tracking.TrackingLaw`: the planned torques plus a
+The law is :class:`torus_fmu.core.tracking_law.TrackingLaw`: the planned torques plus a
 time-varying LQR on the deviation from the planned states, ``u = u_plan(t) - K(t)
 (x - x_plan(t))``, with ``K(t)`` from the Riccati differential equation along the plan's
 linearization (designed at build time by :mod:`torus_fmu.analysis.tracking_design`);
@@ -36,7 +36,7 @@ from torus_fmu.core.defaults import (
 )
 from torus_fmu.core.dynamics import TorusModel, TorusParameters
 from torus_fmu.core.profiles import StandardTorus
-from torus_fmu.core.tracking import STATES, PlanError, TrackingLaw, TrackingPlan, load_plan
+from torus_fmu.core.tracking_law import STATES, PlanError, TrackingLaw, TrackingPlan, load_plan
 from torus_fmu.fmu.base import INITIALIZATION, FmuSlaveBase, Var, positive
 
 __all__ = ["ManoeuvreController"]

@@ -8,7 +8,7 @@ numbers; designs the time-varying LQR along it
 ManoeuvreController FMU that carries it (``OUT/NAME/ManoeuvreController.fmu``, with the
 resource ``OUT/NAME/tracking_plan.json``); and, unless ``--no-run``, runs RollingTorus +
 ManoeuvreController through the master at 5 ms steps and the same plan open loop
-(:mod:`torus_fmu.cosim.tracking`): ``OUT/NAME/track_closed.csv`` and ``track_open.csv``
+(:mod:`torus_fmu.cosim.tracking_runs`): ``OUT/NAME/track_closed.csv`` and ``track_open.csv``
 (sidecars,
 the plan beside the states as ``<state>_plan`` columns), ``track.json`` (what each run
 holds), ``track.png``. Exit status 0 when the closed loop reached the stop time, 3 when
@@ -228,7 +228,7 @@ def cmd_track(args: argparse.Namespace) -> int:
     if not args.run:
         return 0
 
-    from torus_fmu.cosim.tracking import measure, run_tracking
+    from torus_fmu.cosim.tracking_runs import measure, run_tracking
     from torus_fmu.fmu.build import build_fmu, spec_by_name
 
     dist = Path(args.dist)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from torus_fmu.core.tracking import STATES, TrackingPlan, load_plan
+from torus_fmu.core.tracking_law import STATES, TrackingPlan, load_plan
 
 from .master import CoSimResult, Master, Unit, connect_by_name, find_fmu
 
