@@ -7,9 +7,11 @@ state is the cubic Hermite polynomial with the slopes of the model at both ends 
 interval's torque (the planned motion is a solution of the held-torque dynamics). Along
 it the tracked states' dynamics are linearized, ``A(t) = df/dx``, ``B(t) = df/du``:
 the reduced system (6) by the core's Jacobians (:func:`torus_fmu.analysis.stability.
-jacobians`, Richardson central differences of ``TorusModel.rhs4``), the pose (7) by
-``psi' = psi_dot``, ``x' = v cos psi``, ``y' = v sin psi`` with ``v`` and its gradient
-from the core (:func:`torus_fmu.core.steady.speed_gradient`). The Riccati differential
+jacobians`, Richardson central differences of ``TorusModel.rhs4``), the pose rows
+(heading and the kinematics (7), whose lateral velocity has the roll rate's term
+``c3 phi_dot``) by the same Richardson differences of the core's full right-hand side
+``TorusModel.make_rhs`` (the pose does not act on (6): ``B`` has no pose rows, the
+columns of the pose in the rows of (6) are zero). The Riccati differential
 equation
 
     -P' = A^T P + P A - P B R^-1 B^T P + Q,    P(T) = P_T
@@ -33,7 +35,6 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from torus_fmu.core import steady
 from torus_fmu.core.defaults import PAPER_WHEEL, TRACKING_RESOLUTION, TRACKING_WEIGHTS
 from torus_fmu.core.dynamics import STATE_NAMES, TorusModel, TorusParameters
 from torus_fmu.core.profiles import StandardTorus
@@ -74,19 +75,24 @@ def linearize_along(model: TorusModel, y: Sequence[float], u: Sequence[float],
     B = np.zeros((n, 2))
     A[:4, :4] = a4
     B[:4, :] = b4
-    col = {s: i for i, s in enumerate(tracked)}
-    psi = float(y[idx["psi"]])
-    v = model.speed(x4[0], x4[2], x4[3])
-    gv = steady.speed_gradient(model, x4)
-    for s in tracked[4:]:
-        i = col[s]
-        if s == "psi":
-            A[i, col["psi_dot"]] = 1.0
-            continue
-        c, sn = math.cos(psi), math.sin(psi)
-        along, across = (c, -v * sn) if s == "x" else (sn, v * c)
-        A[i, :4] = along * np.asarray(gv)
-        A[i, col["psi"]] = across
+    pose = tracked[4:]
+    if pose:
+        # the pose rows (7): Richardson central differences of the core's full right-hand
+        # side, as core.steady.jacobians does for (6)
+        rhs = model.make_rhs()
+        rows = [idx[s] for s in pose]
+        y0 = [float(v) for v in y]
+        for j, s in enumerate(tracked):
+            h = 1e-3 * max(1.0, abs(y0[idx[s]]))
+
+            def at(d: float, s: str = s) -> np.ndarray:
+                z = list(y0)
+                z[idx[s]] += d
+                f = rhs(z, float(u[0]), float(u[1]))
+                return np.array([f[r] for r in rows])
+
+            A[4:, j] = (4.0 * (at(0.5 * h) - at(-0.5 * h)) / h
+                        - (at(h) - at(-h)) / (2 * h)) / 3.0
     return A, B
 
 

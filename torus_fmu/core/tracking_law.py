@@ -171,6 +171,8 @@ class TrackingPlan:
         """The planned full state at ``t`` (linear between grid points)."""
         k, w = self.locate(t)
         a, b = self.states[k], self.states[k + 1]
+        if w == 0.0 or w == 1.0:  # a grid point: its numbers, exactly
+            return list(a if w == 0.0 else b)
         return [p + w * (q - p) for p, q in zip(a, b)]
 
     def torque_at(self, t: float) -> tuple[float, float]:
