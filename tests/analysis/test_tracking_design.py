@@ -29,7 +29,7 @@ def integrate(y0, torques, h: float) -> np.ndarray:
     """The states at the grid points of the held torques (scipy, tight tolerances)."""
     out = [np.asarray(y0, dtype=float)]
     for u in torques:
-        sol = scipy.integrate.solve_ivp(lambda t, z: RHS(list(z), u[0], u[1]), (0.0, h),
+        sol = scipy.integrate.solve_ivp(lambda t, z, u=u: RHS(list(z), u[0], u[1]), (0.0, h),
                                         out[-1], rtol=1e-11, atol=1e-12)
         out.append(sol.y[:, -1])
     return np.array(out)

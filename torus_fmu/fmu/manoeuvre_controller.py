@@ -172,13 +172,18 @@ resource fails it with the reason logged, and every step is then refused.</p>
                        f"{plan.final_speed!r} m/s")
         return []
 
+    def _handover_logged(self, was: bool) -> None:
+        law = self.law
+        if law.handed_over and not was:
+            self.log_event(f"t = {law.handover_time!r} s: the plan ended, handed over to the "
+                           "steady-turn regulation (the torques' difference "
+                           f"{law.offset[0]:.6g}, {law.offset[1]:.6g} N m decays)")
+
     def advance(self, t0: float, t1: float) -> str | None:
         law = self.law
         was = law.handed_over
         law.advance(t0, t1 - t0, self._measured(), self.speed)
-        if law.handed_over and not was:
-            self.log_event(f"t = {t0!r} s: the plan ended, handed over to the steady-turn "
-                           "regulation")
+        self._handover_logged(was)
         self.mark_outputs_dirty()
         return None
 
@@ -190,7 +195,9 @@ resource fails it with the reason logged, and every step is then refused.</p>
             return
         t = self.time
         y = self._measured()
+        was = law.handed_over
         self.tau_drive, self.tau_steer = law.output(t, y)
+        self._handover_logged(was)
         for name, value in zip(STATES, law.plan.state_at(t)):
             setattr(self, f"{name}_plan", value)
         self.plan_active = 1.0 if law.on_plan(t) else 0.0

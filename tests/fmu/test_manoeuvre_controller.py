@@ -1,0 +1,167 @@
+"""The ManoeuvreController FMU (pythonfmu, FMI 2.0 CS) through fmpy: it validates, carries
+its plan and nothing of the host, equals the core's tracking law step by step (the
+handover included), and refuses a plan resource someone edited, with the reason."""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+import scipy.integrate
+from fmpy.fmi2 import fmi2Discard
+from fmpy.validation import validate_fmu
+
+from torus_fmu.analysis.tracking_design import design_tracking, wheel_model
+from torus_fmu.core.control_law import GainSchedule, SteeringLaw, packaged_schedule
+from torus_fmu.core.defaults import TAU_DRIVE_MAX, TAU_STEER_MAX
+from torus_fmu.core.dynamics import STATE_NAMES
+from torus_fmu.core.tracking_law import PLAN_FILE, STATES, TrackingLaw, TrackingPlan
+from torus_fmu.cosim.fmi_driver import Slave
+from torus_fmu.fmu.build import build_manoeuvre_controller
+
+INPUTS = ("phi", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot", "speed")
+
+
+def pulse_plan() -> dict:
+    """Straight rolling at 3 m/s with a steer pulse, 0.3 s: the plan's design (pose
+    tracked)."""
+    rhs = wheel_model().make_rhs()
+    n, h = 15, 0.02
+    torques = np.zeros((n, 2))
+    torques[:5, 1] = 0.6
+    torques[5:10, 1] = -0.6
+    y = [0.0] * len(STATE_NAMES)
+    y[STATE_NAMES.index("theta_dot")] = -10.0
+    states = [np.array(y)]
+    for u in torques:
+        sol = scipy.integrate.solve_ivp(lambda t, z, u=u: rhs(list(z), u[0], u[1]), (0.0, h),
+                                        states[-1], rtol=1e-11, atol=1e-12)
+        states.append(sol.y[:, -1])
+    return design_tracking(np.linspace(0.0, n * h, n + 1), np.array(states), torques,
+                           fixed=("psi", "y"), name="pulse")
+
+
+@pytest.fixture(scope="module")
+def plan_data():
+    return pulse_plan()
+
+
+@pytest.fixture(scope="module")
+def ctrl_fmu(plan_data, tmp_path_factory):
+    d = tmp_path_factory.mktemp("manoeuvre")
+    path = d / "pulse.json"
+    path.write_text(json.dumps(plan_data))
+    return build_manoeuvre_controller(path, d / "fmu").fmu
+
+
+def test_validates_clean_and_carries_its_plan(ctrl_fmu, plan_data):
+    assert validate_fmu(str(ctrl_fmu)) == []
+    with zipfile.ZipFile(ctrl_fmu) as z:
+        names = z.namelist()
+        (res,) = [n for n in names if n.endswith("/" + PLAN_FILE)]
+        assert res.startswith("resources/_tfcore_")
+        assert json.loads(z.read(res)) == plan_data
+        sources = {n: z.read(n).decode() for n in names
+                   if n.startswith("resources/") and n.endswith(".py") and "/pythonfmu/" not in n}
+    assert any(n.endswith("/tracking_law.py") for n in sources)
+    for name, src in sources.items():  # standard library only, none of the host's package
+        for node in ast.walk(ast.parse(src)):
+            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                    [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0
+                    else [])
+            for mod in mods:
+                top = mod.split(".")[0]
+                assert top in sys.stdlib_module_names or top == "pythonfmu" or \
+                    top.startswith("_tfcore_"), (name, mod)
+
+
+def test_the_fmu_is_the_core_law_along_the_plan_and_after_the_handover(ctrl_fmu, plan_data,
+                                                                        rng):
+    plan = TrackingPlan(plan_data)
+    steady = SteeringLaw(GainSchedule(packaged_schedule()), TAU_STEER_MAX, TAU_DRIVE_MAX)
+    law = TrackingLaw(plan, TAU_DRIVE_MAX, TAU_STEER_MAX, steady)
+    inst = Slave(ctrl_fmu, "controller")
+    h = 0.005
+    try:
+        inst.initialize()
+        assert not inst.errors(), inst.messages
+        worst = 0.0
+        for k in range(100):  # the plan's 0.3 s, then 0.2 s of the steady-turn law
+            t = k * h
+            y = [float(v) for v in plan.state_at(t)]
+            y = [v + 0.01 * e for v, e in zip(y, rng.normal(size=len(y)))]
+            y[1] = 0.0  # theta: not an input
+            speed = 3.0 + 0.01 * rng.normal()
+            inst.set(**{n: y[STATES.index(n)] for n in INPUTS if n != "speed"}, speed=speed)
+            got = inst.get("tau_drive", "tau_steer", *(f"{s}_plan" for s in STATES),
+                           "plan_active")
+            want = law.output(t, y)
+            assert got[2:10] == pytest.approx(plan.state_at(t), abs=1e-12)
+            assert got[10] == (1.0 if law.on_plan(t) else 0.0)
+            worst = max(worst, abs(got[0] - want[0]), abs(got[1] - want[1]))
+            law.advance(t, h, y, speed)
+            assert inst.step(h) == 0, inst.messages
+        assert worst < 1e-12
+        assert law.handed_over
+        assert any("handed over" in m for m in inst.texts()), inst.messages
+    finally:
+        inst.close()
+
+
+def _edited(ctrl_fmu, tmp_path, edit) -> str:
+    out = tmp_path / "ManoeuvreController.fmu"
+    with zipfile.ZipFile(ctrl_fmu) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename.endswith("/" + PLAN_FILE):
+                data = edit(data)
+                if data is None:
+                    continue
+            dst.writestr(item, data)
+    return str(out)
+
+
+def _nan_gain(data: bytes) -> bytes:
+    plan = json.loads(data)
+    plan["gains"][3][1][0] = math.inf
+    return json.dumps(plan).encode()
+
+
+_HOST = """
+import json, sys
+from fmpy.fmi1 import FMICallException
+from torus_fmu.cosim.fmi_driver import Slave
+inst = Slave(sys.argv[1], "controller")
+inst.initialize()
+try:
+    inst.slave.doStep(0.0, 0.005)
+    step = 0
+except FMICallException as exc:
+    step = exc.status
+print(json.dumps({"errors": inst.errors(), "step": step}))
+inst.close()
+"""
+
+
+@pytest.mark.parametrize("edit, words", [
+    (_nan_gain, "gains[3][1]: every entry must be a finite number"),
+    (lambda data: data[: len(data) // 2], "not valid JSON"),
+    (lambda data: None, "cannot read the plan"),
+], ids=["infinite-gain", "truncated", "missing"])
+def test_an_edited_plan_resource_fails_initialization_with_the_reason(ctrl_fmu, tmp_path,
+                                                                     edit, words):
+    """In a host of its own: the edited FMU has the original's module names (pythonfmu
+    shares the host's modules, the first imported wins), as it would in a user's tool."""
+    fmu = _edited(ctrl_fmu, tmp_path, edit)
+    out = subprocess.run([sys.executable, "-c", _HOST, fmu], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert any("the tracking plan is unusable" in m and words in m for m in res["errors"]), res
+    assert res["step"] == fmi2Discard
