@@ -194,16 +194,25 @@ def cmd_track(args: argparse.Namespace) -> int:
 
     given = Path(args.plan)
     weights = _weights(args.weight)
-    if given.is_file():
-        plan = load_plan_file(given)
-    elif args.plan in PROBLEMS:
-        plan = _solve_builtin(args.plan)
-    else:
+    if not given.is_file() and args.plan not in PROBLEMS:
         raise CLIError(f"{args.plan}: no such file, and not a problem ({', '.join(PROBLEMS)})")
     ratio = args.stop_time / args.step
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         raise CLIError(f"--stop-time {args.stop_time:g} is not a whole number of --step "
                        f"{args.step:g}")
+    params: dict[str, float] = {}
+    dist = Path(args.dist)
+    if args.run:  # the plant's parameters checked before any work
+        from torus_fmu.fmu.build import build_fmu, spec_by_name
+
+        torus = dist / "RollingTorus.fmu"
+        if not torus.is_file():
+            progress(f"building {torus} ...")
+            build_fmu(spec_by_name("RollingTorus"), dist, cross_check=False)
+        params = _plant_parameters(args.param, torus)
+    elif args.param:
+        raise CLIError("--param sets the plant of the runs: it does nothing with --no-run")
+    plan = load_plan_file(given) if given.is_file() else _solve_builtin(args.plan)
     from torus_fmu.analysis.tracking_design import design_tracking
     from torus_fmu.fmu.build import build_manoeuvre_controller
 
@@ -229,14 +238,7 @@ def cmd_track(args: argparse.Namespace) -> int:
         return 0
 
     from torus_fmu.cosim.tracking_runs import measure, run_tracking
-    from torus_fmu.fmu.build import build_fmu, spec_by_name
 
-    dist = Path(args.dist)
-    torus = dist / "RollingTorus.fmu"
-    if not torus.is_file():
-        progress(f"building {torus} ...")
-        build_fmu(spec_by_name("RollingTorus"), dist, cross_check=False)
-    params = _plant_parameters(args.param, torus)
     progress(f"closed loop and open loop to {args.stop_time:g} s at {args.step:g} s steps ...")
     res = run_tracking(plan_json, ctrl, dist, stop_time=args.stop_time,
                        disturbance=args.disturbance, params=params, step_size=args.step)
