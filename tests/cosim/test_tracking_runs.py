@@ -28,7 +28,8 @@ DISTURBANCE_DEG = 1.0
 @pytest.fixture(scope="module")
 def track(built_fmus, tmp_path_factory):
     """``track(name, **options)``: the built-in problem solved (symbolic model, N = 100),
-    its tracking law designed, the ManoeuvreController built, both runs to 6 s."""
+    its tracking law designed, the ManoeuvreController built, both runs to 6 s;
+    ``track.files(name)``: its plan file and controller FMU."""
     from torus_fmu.analysis.tracking_design import design_tracking
     from torus_fmu.fmu.build import build_manoeuvre_controller
     from torus_fmu.plan import problem, solve, symbolic_model
@@ -55,6 +56,7 @@ def track(built_fmus, tmp_path_factory):
                                       disturbance=disturbance, params=params)
         return cache[key]
 
+    get.files = lambda name: (get(name), cache[name])[1]  # (plan file, controller FMU)
     return get
 
 
@@ -113,3 +115,31 @@ def test_the_result_files_carry_the_plan_beside_the_states(track, tmp_path):
     assert data["phi_plan"][0] == res.plan.states[0][0]
     assert data["phi"][0] == pytest.approx(res.plan.states[0][0] + 1.0 * 3.141592653589793
                                            / 180.0)
+
+
+@pytest.mark.parametrize("engine", ["master", "master-gs", "fmpy.ssp", "libcosim"])
+def test_the_closed_loop_ssp_runs_unchanged_in_every_engine(track, built_fmus, tmp_path,
+                                                             engine):
+    """The SSP of the roll-in's closed loop: the roll within 0.2 deg from 1.0 s on in each
+    engine (Jacobi engines read the measurements a step late: larger, still inside)."""
+    import numpy as np
+
+    from torus_fmu.cosim.engines import ENGINES
+    from torus_fmu.cosim.tracking_runs import write_tracking_ssp
+
+    if engine == "libcosim":
+        pytest.importorskip("libcosimpy", reason="libcosimpy is not installed: "
+                            "pip install libcosimpy")
+    plan_file, ctrl = track.files("roll-in")
+    ssp = write_tracking_ssp(tmp_path / "track.ssp", plan_file, ctrl,
+                             built_fmus["RollingTorus"].fmu.parent, stop_time=3.0,
+                             disturbance=DISTURBANCE_DEG)
+    run = ENGINES[engine]
+    res = (run(ssp, record=["torus.phi", "controller.phi_plan"]) if engine == "libcosim"
+           else run(ssp, None, None))
+    assert res.ok, res.message
+    t = res.time
+    assert t[-1] == pytest.approx(3.0)
+    err = np.degrees(np.abs(res["torus.phi"] - res["controller.phi_plan"]))
+    print(engine, "roll error from 1 s (deg):", float(np.max(err[t >= 1.0 - 1e-9])))
+    assert np.max(err[t >= 1.0 - 1e-9]) <= ROLL_TOL_DEG

@@ -26,7 +26,8 @@ from torus_fmu.core.tracking_law import STATES, TrackingPlan, load_plan
 
 from .master import CoSimResult, Master, Unit, connect_by_name, find_fmu
 
-__all__ = ["TRACK_STEP", "TrackResult", "measure", "run_tracking", "start_values"]
+__all__ = ["PLANT_PARAMETERS", "PLANT_TOL_DEG", "TRACK_STEP", "TrackResult", "measure",
+           "plant_study", "run_tracking", "start_values", "write_tracking_ssp"]
 
 #: the communication step of the tracking runs (s)
 TRACK_STEP = 0.005
@@ -125,6 +126,27 @@ def run_tracking(plan_file: str | os.PathLike, controller_fmu: str | os.PathLike
                        closed, opened)
 
 
+def write_tracking_ssp(path: str | os.PathLike, plan_file: str | os.PathLike,
+                       controller_fmu: str | os.PathLike, fmu_dir: str | os.PathLike,
+                       stop_time: float = 6.0, disturbance: float = 0.0,
+                       params: Mapping[str, float] | None = None,
+                       step_size: float = TRACK_STEP) -> Path:
+    """The closed loop as a self-contained SSP 1.0 file (both FMUs, the connections by
+    name, the plant's start state and parameters, the experiment): it runs unchanged in
+    libcosim, fmpy.ssp and the master (:mod:`torus_fmu.cosim.engines`)."""
+    from .ssp import write_ssp
+
+    plan = load_plan(plan_file)
+    torus = Unit("torus", find_fmu(fmu_dir, "RollingTorus"),
+                 start_values(plan, disturbance, params))
+    ctrl = Unit("controller", Path(controller_fmu), {})
+    return write_ssp(path, [torus, ctrl], connect_by_name(torus, ctrl), step_size,
+                     stop_time=stop_time, system_name="TrackedManoeuvre",
+                     description=f"RollingTorus + ManoeuvreController: the plan {plan.name!r} "
+                     f"tracked, the start {disturbance:g} deg off its roll",
+                     outputs=["controller.phi_plan"])
+
+
 def measure(data: np.ndarray, plan: TrackingPlan, roll_from: float = ROLL_FROM
             ) -> dict[str, Any]:
     """What a run holds: the largest roll deviation from the plan (deg) from
@@ -162,3 +184,55 @@ def measure(data: np.ndarray, plan: TrackingPlan, roll_from: float = ROLL_FROM
         "tau_max_abs_N_m": float(np.max(np.abs(np.concatenate(
             [data["tau_drive"], data["tau_steer"]])))),
     }
+
+
+#: the plant parameters a plant study varies (RollingTorus's names)
+PLANT_PARAMETERS = ("m", "Ix", "Iy", "r", "rho")
+#: a plant study's plant tracks the plan when its roll stays within this of the plan (deg)
+PLANT_TOL_DEG = 0.5
+
+
+def plant_study(plan_file: str | os.PathLike, controller_fmu: str | os.PathLike,
+                fmu_dir: str | os.PathLike, n: int, seed: int = 0, spread: float = 0.1,
+                stop_time: float = 6.0, step_size: float = TRACK_STEP,
+                tol_deg: float = PLANT_TOL_DEG, progress=None) -> dict[str, Any]:
+    """The plan tracked on ``n`` plants whose :data:`PLANT_PARAMETERS` each differ by a
+    factor in ``1 +- spread`` from the plan's wheel (a Latin hypercube, scipy's, of
+    ``seed``), no start disturbance: per plant the largest roll deviation from the plan
+    over the whole run; tracked when the run reached ``stop_time`` with it within
+    ``tol_deg``. Returns ``rows`` (the factors, the deviation, how the run ended) and
+    the summary (``tracked``, ``p_tracked``, the ``worst`` plant)."""
+    import time as _time
+
+    from scipy.stats import qmc
+
+    plan = load_plan(plan_file)
+    torus_path = find_fmu(fmu_dir, "RollingTorus")
+    start = start_values(plan, 0.0)
+    torus = Unit("torus", torus_path, start)
+    ctrl = Unit("controller", Path(controller_fmu), {})
+    factors = qmc.scale(qmc.LatinHypercube(d=len(PLANT_PARAMETERS), seed=seed).random(n),
+                        [1.0 - spread] * len(PLANT_PARAMETERS),
+                        [1.0 + spread] * len(PLANT_PARAMETERS))
+    rows = []
+    wall = _time.perf_counter()
+    record = ["torus.phi", "controller.phi_plan"]
+    with Master([torus, ctrl], connect_by_name(torus, ctrl), step_size,
+                reuse_instances=True) as m:
+        for i, f in enumerate(factors):
+            params = {p: float(plan.wheel[p] * k) for p, k in zip(PLANT_PARAMETERS, f)}
+            run = m.simulate(stop_time, record=record, start_values={"torus": params})
+            err = float(np.degrees(np.max(np.abs(run["torus.phi"]
+                                                 - run["controller.phi_plan"]))))
+            rows.append({**{f"{p}_factor": float(k) for p, k in zip(PLANT_PARAMETERS, f)},
+                         "roll_error_max_deg": err, "end_time": float(run.time[-1]),
+                         "status": run.status,
+                         "tracked": bool(run.ok and err <= tol_deg)})
+            if progress is not None:
+                progress(i + 1, n)
+    worst = max(rows, key=lambda r: (not r["status"] == "ok", r["roll_error_max_deg"]))
+    tracked = sum(r["tracked"] for r in rows)
+    return {"plants": n, "seed": seed, "spread": spread, "tol_deg": tol_deg,
+            "parameters": list(PLANT_PARAMETERS), "tracked": tracked,
+            "p_tracked": tracked / n if n else None, "worst": worst,
+            "wall_time_s": _time.perf_counter() - wall, "rows": rows}

@@ -8,11 +8,12 @@ numbers; designs the time-varying LQR along it
 ManoeuvreController FMU that carries it (``OUT/NAME/ManoeuvreController.fmu``, with the
 resource ``OUT/NAME/tracking_plan.json``); and, unless ``--no-run``, runs RollingTorus +
 ManoeuvreController through the master at 5 ms steps and the same plan open loop
-(:mod:`torus_fmu.cosim.tracking_runs`): ``OUT/NAME/track_closed.csv`` and ``track_open.csv``
-(sidecars,
-the plan beside the states as ``<state>_plan`` columns), ``track.json`` (what each run
-holds), ``track.png``. Exit status 0 when the closed loop reached the stop time, 3 when
-it did not, 2 for a bad argument.
+(:mod:`torus_fmu.cosim.tracking_runs`): ``OUT/NAME/track_closed.csv`` and
+``track_open.csv`` (sidecars, the plan beside the states as ``<state>_plan`` columns),
+``track.json`` (what each run holds), ``track.png``, ``track.ssp`` (the closed loop as an
+SSP); with ``--plants N`` the plan tracked on N plants of other parameters too
+(``plants.csv``). Exit status 0 when the closed loop reached the stop time, 3 when it did
+not, 2 for a bad argument.
 
 Kept free of heavy imports: ``torus-fmu --help`` imports this module.
 """
@@ -20,13 +21,14 @@ Kept free of heavy imports: ``torus-fmu --help`` imports this module.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .arguments import CLIError, assignment, assignments, finite, positive, progress
+from .arguments import CLIError, assignment, assignments, count, finite, positive, progress
 
 __all__ = ["add_track", "cmd_track", "load_plan_file", "plot_track"]
 
@@ -52,6 +54,12 @@ def add_track(add: Callable[..., argparse.ArgumentParser]) -> argparse.ArgumentP
                    help="Bryson weight: the largest acceptable deviation of a tracked state "
                         "(rad, rad/s, m) or torque (N m), e.g. phi=0.01 (repeatable; the "
                         "defaults are core.defaults.TRACKING_WEIGHTS)")
+    p.add_argument("--plants", type=count(1), metavar="N",
+                   help="also track the plan, without the disturbance, on N plants whose m, "
+                        "Ix, Iy, r, rho each differ by a factor in 0.9..1.1 from the plan's "
+                        "wheel (a Latin hypercube): OUT/NAME/plants.csv, P(tracked) and the "
+                        "worst plant in track.json")
+    p.add_argument("--seed", type=int, default=0, help="the Latin hypercube's seed (0)")
     p.add_argument("--no-run", dest="run", action="store_false",
                    help="only design the law and build the FMU")
     p.add_argument("--out", default=str(Path("results") / "track"),
@@ -210,8 +218,9 @@ def cmd_track(args: argparse.Namespace) -> int:
             progress(f"building {torus} ...")
             build_fmu(spec_by_name("RollingTorus"), dist, cross_check=False)
         params = _plant_parameters(args.param, torus)
-    elif args.param:
-        raise CLIError("--param sets the plant of the runs: it does nothing with --no-run")
+    elif args.param or args.plants:
+        raise CLIError(f"{'--param' if args.param else '--plants'} sets the plants of the runs:"
+                       " it does nothing with --no-run")
     plan = load_plan_file(given) if given.is_file() else _solve_builtin(args.plan)
     from torus_fmu.analysis.tracking_design import design_tracking
     from torus_fmu.fmu.build import build_manoeuvre_controller
@@ -249,6 +258,11 @@ def cmd_track(args: argparse.Namespace) -> int:
                "open": {**measure(res.open, res.plan), "status": res.open_run.status,
                         "message": res.open_run.message}}
     closed_csv, open_csv = res.write(out, "track")
+    from torus_fmu.cosim.tracking_runs import write_tracking_ssp
+
+    ssp = write_tracking_ssp(out / "track.ssp", plan_json, ctrl, dist, stop_time=args.stop_time,
+                             disturbance=args.disturbance, params=params,
+                             step_size=args.step)
     (out / "track.json").write_text(json.dumps(summary, indent=1) + "\n")
     png = plot_track(res.closed, res.open, out / "track.png",
                      f"{name}: disturbance {args.disturbance:g} deg")
@@ -261,5 +275,25 @@ def cmd_track(args: argparse.Namespace) -> int:
               + ("-" if frm is None else f"{frm:.4g}") + " deg, after the plan "
               + ("-" if aft is None else f"{aft:.4g}") + " deg; lateral error at the plan's "
               f"end {s['lateral_error_at_plan_end_m']:.4g} m")
-    print(f"wrote {closed_csv}, {open_csv}, {out / 'track.json'}, {png}")
+    if args.plants:
+        from torus_fmu.cosim.tracking_runs import PLANT_TOL_DEG, plant_study
+
+        progress(f"{args.plants} plants (m, Ix, Iy, r, rho x 0.9..1.1), no disturbance ...")
+        study = plant_study(plan_json, ctrl, dist, args.plants, seed=args.seed,
+                            stop_time=args.stop_time, step_size=args.step)
+        rows = study.pop("rows")
+        with open(out / "plants.csv", "w", newline="") as fh:  # one row per plant
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        summary["plants"] = study
+        (out / "track.json").write_text(json.dumps(summary, indent=1) + "\n")
+        w = study["worst"]
+        print(f"plants: {study['tracked']} of {study['plants']} tracked (roll within "
+              f"{PLANT_TOL_DEG:g} deg of the plan throughout, to {args.stop_time:g} s): "
+              f"P = {study['p_tracked']:.4g}; the worst {w['roll_error_max_deg']:.4g} deg at "
+              + ", ".join(f"{p} x {w[p + '_factor']:.4f}" for p in study["parameters"])
+              + f" ({study['wall_time_s']:.1f} s)")
+    print(f"wrote {closed_csv}, {open_csv}, {out / 'track.json'}, {png}, {ssp} (the closed "
+          "loop as an SSP: libcosim, fmpy.ssp)")
     return 0 if res.closed_run.ok else 3
