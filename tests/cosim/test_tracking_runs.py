@@ -56,6 +56,7 @@ def track(built_fmus, tmp_path_factory):
                                       disturbance=disturbance, params=params)
         return cache[key]
 
+    get.fmu_dir = fmu_dir
     get.files = lambda name: (get(name), cache[name])[1]  # (plan file, controller FMU)
     return get
 
@@ -143,3 +144,26 @@ def test_the_closed_loop_ssp_runs_unchanged_in_every_engine(track, built_fmus, t
     err = np.degrees(np.abs(res["torus.phi"] - res["controller.phi_plan"]))
     print(engine, "roll error from 1 s (deg):", float(np.max(err[t >= 1.0 - 1e-9])))
     assert np.max(err[t >= 1.0 - 1e-9]) <= ROLL_TOL_DEG
+
+
+def test_a_plant_study_varies_each_parameter_over_its_strata(track):
+    """Four plants of a Latin hypercube (m, Ix, Iy, r, rho x 0.9..1.1), no disturbance:
+    one factor per quarter of the range in each parameter; the roll-in tracked on each."""
+    import numpy as np
+
+    from torus_fmu.cosim.tracking_runs import PLANT_PARAMETERS, plant_study
+
+    plan_file, ctrl = track.files("roll-in")
+    fmu_dir = track.fmu_dir
+    study = plant_study(plan_file, ctrl, fmu_dir, 4, seed=3, stop_time=3.0)
+    rows = study["rows"]
+    assert study["plants"] == len(rows) == 4
+    for p in PLANT_PARAMETERS:
+        f = np.array([r[f"{p}_factor"] for r in rows])
+        assert sorted(np.floor((f - 0.9) / 0.05).astype(int)) == [0, 1, 2, 3], (p, f)
+    print({k: v for k, v in study.items() if k != "rows"})
+    assert all(r["status"] == "ok" and r["end_time"] == pytest.approx(3.0) for r in rows)
+    assert study["tracked"] == sum(r["tracked"] for r in rows)
+    assert study["worst"]["roll_error_max_deg"] == max(r["roll_error_max_deg"] for r in rows)
+    again = plant_study(plan_file, ctrl, fmu_dir, 4, seed=3, stop_time=3.0)["rows"]
+    assert again == rows  # the seed decides the plants, the runs are deterministic

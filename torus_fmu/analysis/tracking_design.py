@@ -16,7 +16,9 @@ equation
 
     -P' = A^T P + P A - P B R^-1 B^T P + Q,    P(T) = P_T
 
-is integrated backwards by RK4 over the fine grid, ``K(t) = R^-1 B^T P(t)``; ``P_T`` is
+is integrated backwards (scipy's LSODA: stiff where the gains are high) over each interval
+of the plan's held torque, ``A``, ``B`` linear between the fine grid's points,
+``K(t) = R^-1 B^T P(t)``; ``P_T`` is
 the algebraic Riccati solution at the plan's end (the steady turn's LQR: the gain runs on
 into the handover without a jump), or ``Q`` where that has none. Weights by Bryson's rule
 (:data:`~torus_fmu.core.defaults.TRACKING_WEIGHTS`: the largest acceptable deviation of
@@ -33,6 +35,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg
 
 from torus_fmu.core.defaults import PAPER_WHEEL, TRACKING_RESOLUTION, TRACKING_WEIGHTS
@@ -126,23 +129,12 @@ def _resample(model: TorusModel, times: np.ndarray, states: np.ndarray, torques:
 def _riccati(model: TorusModel, times: np.ndarray, states: np.ndarray, torques: np.ndarray,
              tracked: Sequence[str], Q: np.ndarray, R: np.ndarray
              ) -> tuple[np.ndarray, str]:
-    """``K`` (n, 2, nt) at the fine grid by RK4 backwards on the Riccati equation; the
-    terminal condition's kind."""
+    """``K`` (n, 2, nt) at the fine grid, the Riccati equation integrated backwards by
+    scipy's LSODA (stiff where the gains are high: a fixed 5 ms RK4 step diverged for
+    deviations of 0.25 deg in roll and 1 deg/s in pitch rate), interval of constant torque by interval, ``A``, ``B``
+    linear between the fine grid's points; the terminal condition's kind."""
     Rinv = np.linalg.inv(R)
-    n = len(times)
-
-    def lin(t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
-        # the state linear between grid points k, k+1 (the fine grid is fine), interval k
-        t0, t1 = times[k], times[k + 1]
-        w = (t - t0) / (t1 - t0)
-        y = (1 - w) * states[k] + w * states[k + 1]
-        return linearize_along(model, y, torques[k], tracked)
-
-    def dP(P: np.ndarray, AB: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        A, B = AB
-        PB = P @ B
-        return -(A.T @ P + P @ A - PB @ Rinv @ PB.T + Q)
-
+    n, m = len(times), len(tracked)
     A_T, B_T = linearize_along(model, states[-1], torques[-1], tracked)
     try:
         P = scipy.linalg.solve_continuous_are(A_T, B_T, Q, R)
@@ -152,22 +144,39 @@ def _riccati(model: TorusModel, times: np.ndarray, states: np.ndarray, torques: 
     except (np.linalg.LinAlgError, ValueError):
         P = Q.copy()
         terminal = "Q (the plan's end has no algebraic Riccati solution)"
-    K = np.zeros((n, 2, len(tracked)))
+    K = np.zeros((n, 2, m))
     K[-1] = Rinv @ B_T.T @ P
-    for k in range(n - 2, -1, -1):
-        t0, t1 = times[k], times[k + 1]
-        h = t1 - t0
-        a1 = lin(t1 - 1e-12 * max(1.0, t1), k)  # the end of interval k, its torque
-        am = lin(0.5 * (t0 + t1), k)
-        a0 = lin(t0, k)
-        # backwards in time: dP/d(-t) = -dP/dt
-        k1 = -dP(P, a1)
-        k2 = -dP(P + 0.5 * h * k1, am)
-        k3 = -dP(P + 0.5 * h * k2, am)
-        k4 = -dP(P + h * k3, a0)
-        P = P + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        P = 0.5 * (P + P.T)
-        K[k] = Rinv @ a0[1].T @ P
+    # the segments of constant torque (the plan's intervals): [start, end] fine indices
+    ends = [k for k in range(1, n - 1) if not np.array_equal(torques[k], torques[k - 1])]
+    bounds = [0, *ends, n - 1]
+    scale = max(1.0, float(np.max(np.abs(P))))
+    for a, b in reversed(list(zip(bounds[:-1], bounds[1:]))):
+        u = torques[a]
+        ts = times[a:b + 1]
+        AB = [linearize_along(model, states[k], u, tracked) for k in range(a, b + 1)]
+        As = np.array([x[0] for x in AB])
+        Bs = np.array([x[1] for x in AB])
+
+        def rhs(t: float, p: np.ndarray, ts=ts, As=As, Bs=Bs) -> np.ndarray:
+            j = min(max(int(np.searchsorted(ts, t, side="right")) - 1, 0), len(ts) - 2)
+            w = (t - ts[j]) / (ts[j + 1] - ts[j])
+            A = (1.0 - w) * As[j] + w * As[j + 1]
+            B = (1.0 - w) * Bs[j] + w * Bs[j + 1]
+            P = p.reshape(m, m)
+            PB = P @ B
+            return -(A.T @ P + P @ A - PB @ Rinv @ PB.T + Q).ravel()
+
+        sol = scipy.integrate.solve_ivp(rhs, (ts[-1], ts[0]), P.ravel(), method="LSODA",
+                                        t_eval=ts[::-1], rtol=1e-9, atol=1e-9 * scale)
+        if not sol.success or not np.all(np.isfinite(sol.y)):
+            raise ValueError(f"the Riccati equation could not be integrated over "
+                             f"[{ts[0]:g}, {ts[-1]:g}] s: {sol.message}")
+        for i, k in enumerate(range(b, a - 1, -1)):
+            Pk = sol.y[:, i].reshape(m, m)
+            Pk = 0.5 * (Pk + Pk.T)
+            if k < b:  # (the end point is the next segment's start, or P(T))
+                K[k] = Rinv @ Bs[k - a].T @ Pk
+        P = 0.5 * (sol.y[:, -1].reshape(m, m) + sol.y[:, -1].reshape(m, m).T)
     return K, terminal
 
 

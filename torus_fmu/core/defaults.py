@@ -71,9 +71,12 @@ LINEARIZE_STEP = 1e-6
 # ----------------------------------------------------- the manoeuvre-tracking controller
 #: Bryson's rule of the time-varying LQR along a plan (torus_fmu.analysis.tracking_design):
 #: the largest acceptable deviation of each tracked state (rad, rad/s, m) and torque (N m);
-#: Q = diag(1 / dev^2) over the tracked states, R = diag(1 / dev^2) over the torques
+#: Q = diag(1 / dev^2) over the tracked states, R = diag(1 / dev^2) over the torques.
+#: Roll 0.25 deg and pitch rate 3 deg/s (chosen over 0.5 deg and 5 deg/s, with which 5 % of
+#: 20 plants of m, Ix, Iy, r, rho x 0.9..1.1 left the roll-in's roll by over 0.5 deg: none,
+#: the worst 0.34 deg; the 1 deg start disturbance then saturates the steer torque briefly)
 TRACKING_WEIGHTS = MappingProxyType({
-    "phi": 0.00872664626, "phi_dot": 0.0872664626, "theta_dot": 0.0872664626,
+    "phi": 0.00436332313, "phi_dot": 0.0872664626, "theta_dot": 0.0523598776,
     "psi_dot": 0.0872664626, "psi": 0.0174532925, "x": 0.5, "y": 0.02,
     "tau_drive": 5.0, "tau_steer": 5.0})
 #: the time grid the tracking plan is resampled on (s): the gains and the planned states
