@@ -131,8 +131,9 @@ def _riccati(model: TorusModel, times: np.ndarray, states: np.ndarray, torques: 
              ) -> tuple[np.ndarray, str]:
     """``K`` (n, 2, nt) at the fine grid, the Riccati equation integrated backwards by
     scipy's LSODA (stiff where the gains are high: a fixed 5 ms RK4 step diverged for
-    deviations of 0.25 deg in roll and 1 deg/s in pitch rate), interval of constant torque by interval, ``A``, ``B``
-    linear between the fine grid's points; the terminal condition's kind."""
+    deviations of 0.25 deg in roll and 1 deg/s in pitch rate), interval of constant torque
+    by interval, ``A``, ``B`` linear between the fine grid's points; the terminal
+    condition's kind."""
     Rinv = np.linalg.inv(R)
     n, m = len(times), len(tracked)
     A_T, B_T = linearize_along(model, states[-1], torques[-1], tracked)
