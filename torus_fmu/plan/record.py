@@ -7,9 +7,11 @@
   ``t_k`` holds from ``t_k`` to ``t_(k+1)``; the last row repeats the last interval's
   torque (it holds nothing). The states are the plan's at the grid points (between them:
   the model integrated with the held torque, not a straight line). The sidecar
-  ``NAME.meta.json`` says so (``inputs``, ``torque_hold``, ``grid``).
+  ``NAME.meta.json`` says so (``inputs``, ``torque_hold``, ``grid``) and carries the
+  solve's summary (``cost``, ``ipopt_status``, ``iterations``, ``solve_time`` and
+  ``solve_cpu_time`` in s, ``hessian``; the whole record is ``NAME.json``).
 * ``NAME.json`` (:func:`plan_record`): the problem, the model, the cost, IPOPT's status,
-  iterations, solve time (IPOPT's wall clock, the solve itself) and where it went, the
+  iterations, solve time (the solve itself: wall clock and CPU time) and where it went, the
   largest constraint violation, the checks when they were run.
 * ``NAME.png`` (:func:`plot_plan`): roll, rates, torques (as held), ``mu_required``
   against ``mu_road``, ``F_normal``, the ground track.
@@ -81,6 +83,7 @@ def plan_record(plan: Plan, checks: Mapping[str, Any] | None = None) -> dict[str
         "success": plan.success,
         "iterations": plan.iterations,
         "solve_time": plan.solve_time,
+        "solve_cpu_time": plan.solve_cpu_time,
         "build_time": plan.build_time,
         "timing": plan.timing,
         "max_violation": plan.max_violation,
@@ -154,7 +157,9 @@ def write_plan(plan: Plan, out_dir: str | os.PathLike, name: str | None = None,
         message="" if plan.success else f"IPOPT: {plan.status}",
         torque_hold="zero-order hold", grid={"intervals": plan.intervals,
                                              "horizon": plan.horizon},
-        plan=f"{name}.json")
+        plan=f"{name}.json", cost=plan.cost, ipopt_status=plan.status,
+        iterations=plan.iterations, solve_time=plan.solve_time,
+        solve_cpu_time=plan.solve_cpu_time, hessian=plan.hessian)
     paths = {"csv": csv, "sidecar": csv.with_name(f"{name}.meta.json")}
     record = plan_record(plan, checks)
     js = out / f"{name}.json"

@@ -51,7 +51,8 @@ class Plan:
     status: str
     success: bool
     iterations: int
-    solve_time: float          # s, IPOPT's wall time (the solve itself)
+    solve_time: float          # s, the solve itself (wall clock)
+    solve_cpu_time: float      # s, the solve's CPU time (this process)
     build_time: float          # s, building the NLP
     max_violation: float       # the largest violation of a constraint or bound
     hessian: str
@@ -156,15 +157,23 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
     forces = model.forces
     if model.second_derivatives:  # all SX inside: one flat expression graph
         step = step.expand()
-    Xend = step.map(N)(X[:, :-1], U, ca.repmat(h, 1, N))
+
+    def each(f, n: int, *args):
+        """``f`` over the columns of ``args``: one mapped call (symbolic model) or one
+        call per column (an FMU: CasADi 3.8.2's Map of a DaeBuilder function gives a wrong
+        Jacobian, its columns mixed by ~1e-3; the calls one by one give the exact one)."""
+        if model.second_derivatives:
+            return f.map(n)(*args)
+        return ca.horzcat(*[f(*[a[:, k] for a in args]) for k in range(n)])
+
+    Xend = each(step, N, X[:, :-1], U, ca.repmat(h, 1, N))
     gaps = ca.vec(X[:, 1:] - Xend)
     g = [gaps]
     lbg = [np.zeros(nx * N)]
     ubg = [np.zeros(nx * N)]
     if problem.no_slip or problem.contact:
         # both ends of every interval, with its torque
-        fmap = forces.map(2 * N)
-        F = fmap(ca.horzcat(X[:, :-1], X[:, 1:]), ca.horzcat(U, U)) / mg
+        F = each(forces, 2 * N, ca.horzcat(X[:, :-1], X[:, 1:]), ca.horzcat(U, U)) / mg
         fl, ft, fn = F[0, :], F[1, :], F[2, :]
         if problem.no_slip:
             mu = p["mu_road"]
@@ -227,10 +236,10 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
         [np.ravel(a) for a in ubx])
     lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
     build_time = _time.perf_counter() - t_build
-    t0 = _time.perf_counter()
+    t0, c0 = _time.perf_counter(), _time.process_time()
     sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=lbx, ubx=ubx,
                  lbg=lbg, ubg=ubg)
-    wall = _time.perf_counter() - t0
+    wall, cpu = _time.perf_counter() - t0, _time.process_time() - c0
     stats = solver.stats()
     wopt = np.asarray(sol["x"]).ravel()
     gopt = np.asarray(sol["g"]).ravel()
@@ -241,11 +250,12 @@ def solve(problem: Problem, model: PlanModel, intervals: int = 100, steps: int =
     To = float(wopt[-1]) if free else float(problem.time)
     Fo = np.asarray(forces.map(N + 1)(Xo.T, np.vstack([Uo, Uo[-1:]]).T)).T
     timing = {k: float(v) for k, v in stats.items()
-              if k.startswith("t_wall_") and isinstance(v, (int, float))}
+              if k.startswith(("t_wall_", "t_proc_")) and isinstance(v, (int, float))}
+    timing.update(t_wall_total=wall, t_proc_total=cpu)
     return Plan(problem=problem, model=model.name, source=model.source,
                 times=np.linspace(0.0, To, N + 1), states=Xo, torques=Uo,
                 cost=float(sol["f"]), status=str(stats.get("return_status")),
                 success=bool(stats.get("success")), iterations=int(stats.get("iter_count", -1)),
-                solve_time=float(stats.get("t_wall_total", wall)), build_time=build_time,
+                solve_time=wall, solve_cpu_time=cpu, build_time=build_time,
                 max_violation=violation, hessian=hessian, intervals=N, steps=steps,
                 forces=Fo, parameters=dict(p), units=dict(model.units), timing=timing)
