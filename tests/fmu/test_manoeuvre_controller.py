@@ -165,3 +165,40 @@ def test_an_edited_plan_resource_fails_initialization_with_the_reason(ctrl_fmu, 
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert any("the tracking plan is unusable" in m and words in m for m in res["errors"]), res
     assert res["step"] == fmi2Discard
+
+
+def _run(inst, k0: int, n: int, h: float = 0.005) -> list[list[float]]:
+    rows = []
+    for k in range(k0, k0 + n):
+        inst.set(phi=0.001 * k, psi=0.002, x=3.0 * k * h, y=0.001, phi_dot=0.01,
+                 theta_dot=-10.0 + 0.001 * k, psi_dot=0.02, speed=3.0 + 0.0003 * k)
+        rows.append(inst.get("tau_drive", "tau_steer", "phi_plan", "plan_active"))
+        inst.slave.doStep(k * h, h)
+    return rows
+
+
+@pytest.mark.parametrize("k0", [55, 62], ids=["before-the-handover", "after-it"])
+def test_state_get_set_and_serialize_continue_bit_for_bit(ctrl_fmu, k0):
+    """A state saved on the plan, 5 steps before its end (0.3 s), or 2 steps after the
+    handover (the torques' difference decaying): the continuation is the same after
+    restoring it, in the instance and in a fresh one."""
+    inst = Slave(ctrl_fmu, "controller")
+    fresh = Slave(ctrl_fmu, "fresh")
+    try:
+        inst.initialize()
+        _run(inst, 0, k0)
+        state = inst.slave.getFMUstate()
+        blob = inst.slave.serializeFMUstate(state)
+        first = _run(inst, k0, 20)
+        assert first[-1][3] == 0.0 and (first[0][3] == 1.0) == (k0 < 60)
+        inst.slave.setFMUstate(state)
+        assert _run(inst, k0, 20) == first
+        fresh.initialize()
+        restored = fresh.slave.deSerializeFMUstate(blob)
+        fresh.slave.setFMUstate(restored)
+        fresh.slave.freeFMUstate(restored)
+        assert _run(fresh, k0, 20) == first
+        inst.slave.freeFMUstate(state)
+    finally:
+        inst.close()
+        fresh.close()

@@ -44,10 +44,12 @@ __all__ = ["MAX_PLAN_BYTES", "PLAN_FILE", "PLAN_FORMAT", "PlanError", "TRACKABLE
 PLAN_FORMAT = "torus_fmu.tracking_plan/1"
 #: the resource's file name, beside this module in the FMU's vendored core
 PLAN_FILE = "tracking_plan.json"
-#: a plan file larger than this is refused unread (a 6 s plan at 5 ms is about 0.3 MB)
-MAX_PLAN_BYTES = 32 << 20
+#: a plan file larger than this is refused unread: initialization parses and checks it
+#: (measured: the lane change's 0.38 MB in 0.05 s, 19 MB in 3.3 s: 4 MB, about 40 s of
+#: plan at 5 ms, in about 0.7 s)
+MAX_PLAN_BYTES = 4 << 20
 #: most grid points a plan may have
-MAX_POINTS = 200_000
+MAX_POINTS = 20_000
 #: the full state of the plan (core.dynamics.STATE_NAMES, repeated: the FMU imports
 #: nothing but this module and the law)
 STATES = ("phi", "theta", "psi", "x", "y", "phi_dot", "theta_dot", "psi_dot")
