@@ -202,3 +202,55 @@ def test_state_get_set_and_serialize_continue_bit_for_bit(ctrl_fmu, k0):
     finally:
         inst.close()
         fresh.close()
+
+
+@pytest.mark.parametrize("name", ["phi", "y", "theta_dot", "speed"])
+def test_a_non_finite_input_is_refused_and_the_run_continues(ctrl_fmu, name):
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    ref_inst = Slave(ctrl_fmu, "reference")
+    try:
+        ref_inst.initialize()
+        ref = _run(ref_inst, 0, 80)
+    finally:
+        ref_inst.close()
+    inst = Slave(ctrl_fmu, "controller")
+    try:
+        inst.initialize()
+        rows = _run(inst, 0, 40)
+        inst.set(**{name: math.nan})
+        errors = inst.texts(status=fmi2Error)
+        assert any(name in m and "finite" in m for m in errors), inst.messages
+        assert all(math.isfinite(x) for x in inst.get("tau_drive", "tau_steer"))
+        with pytest.raises(FMICallException) as info:
+            inst.slave.doStep(40 * 0.005, 0.005)
+        assert info.value.status == fmi2Discard
+        rows += _run(inst, 40, 40)  # valid inputs again: as if nothing happened
+        assert rows == ref
+    finally:
+        inst.close()
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"tau_steer_max": -1.0}, "must be > 0"),
+    ({"handover_blend": 0.0}, "must be > 0"),
+    ({"roll_ref_omega": -5.0}, "must be > 0"),
+])
+def test_invalid_parameters_are_refused(ctrl_fmu, values, words):
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    inst = Slave(ctrl_fmu, "controller")
+    try:
+        try:
+            inst.initialize(**values)
+        except FMICallException:
+            pass  # refused at the set call or at initialization: either says why
+        errors = inst.texts(status=fmi2Error)
+        assert any(words in m and next(iter(values)) in m for m in errors), inst.messages
+        with pytest.raises(FMICallException) as info:
+            inst.slave.doStep(0.0, 0.005)
+        assert info.value.status in (fmi2Discard, fmi2Error)
+    finally:
+        inst.close()
