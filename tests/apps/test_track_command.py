@@ -4,6 +4,7 @@ its one-line errors."""
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import shutil
@@ -45,11 +46,12 @@ def plan_csv(work):
 @needs_casadi
 def test_track_a_plan_file_closed_and_open_loop(work, plan_csv):
     res = cli("track", str(plan_csv), "--disturbance", "1", "--stop-time", "3",
-              "--out", "res", cwd=work)
+              "--plants", "2", "--out", "res", cwd=work)
     assert res.returncode == 0, res.stderr
     out = work / "res" / "roll-in"
     for name in ("ManoeuvreController.fmu", "tracking_plan.json", "track_closed.csv",
-                 "track_closed.meta.json", "track_open.csv", "track.json", "track.png"):
+                 "track_closed.meta.json", "track_open.csv", "track.json", "track.png",
+                 "track.ssp", "plants.csv"):
         assert (out / name).is_file(), name
     summary = json.loads((out / "track.json").read_text())
     assert summary["disturbance_deg"] == 1.0
@@ -60,6 +62,11 @@ def test_track_a_plan_file_closed_and_open_loop(work, plan_csv):
     assert {"phi", "phi_plan", "tau_steer", "y_plan"} <= set(closed.dtype.names)
     assert "closed loop: ran to 3 s (ok)" in res.stdout
     assert "open   loop:" in res.stdout
+    assert summary["plants"]["plants"] == 2 and "rows" not in summary["plants"]
+    with open(out / "plants.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 and {"m_factor", "roll_error_max_deg", "tracked"} <= set(rows[0])
+    assert "plants: " in res.stdout and " of 2 tracked" in res.stdout
 
 
 @needs_casadi

@@ -199,8 +199,9 @@ def plant_study(plan_file: str | os.PathLike, controller_fmu: str | os.PathLike,
     """The plan tracked on ``n`` plants whose :data:`PLANT_PARAMETERS` each differ by a
     factor in ``1 +- spread`` from the plan's wheel (a Latin hypercube, scipy's, of
     ``seed``), no start disturbance: per plant the largest roll deviation from the plan
-    over the whole run; tracked when the run reached ``stop_time`` with it within
-    ``tol_deg``. Returns ``rows`` (the factors, the deviation, how the run ended) and
+    over the whole run (and the lateral deviation at the plan's end); tracked when the run
+    reached ``stop_time`` with the roll within ``tol_deg``. Returns ``rows`` (the factors,
+    the deviations, how the run ended) and
     the summary (``tracked``, ``p_tracked``, the ``worst`` plant)."""
     import time as _time
 
@@ -216,7 +217,8 @@ def plant_study(plan_file: str | os.PathLike, controller_fmu: str | os.PathLike,
                         [1.0 + spread] * len(PLANT_PARAMETERS))
     rows = []
     wall = _time.perf_counter()
-    record = ["torus.phi", "controller.phi_plan"]
+    record = ["torus.phi", "torus.x", "torus.y", "controller.phi_plan",
+              "controller.x_plan", "controller.y_plan", "controller.psi_plan"]
     with Master([torus, ctrl], connect_by_name(torus, ctrl), step_size,
                 reuse_instances=True) as m:
         for i, f in enumerate(factors):
@@ -224,8 +226,14 @@ def plant_study(plan_file: str | os.PathLike, controller_fmu: str | os.PathLike,
             run = m.simulate(stop_time, record=record, start_values={"torus": params})
             err = float(np.degrees(np.max(np.abs(run["torus.phi"]
                                                  - run["controller.phi_plan"]))))
+            t = run.time
+            j = int(np.argmin(np.abs(t - plan.horizon)))
+            psi_p = run["controller.psi_plan"][j]
+            lateral = float(-np.sin(psi_p) * (run["torus.x"][j] - run["controller.x_plan"][j])
+                            + np.cos(psi_p) * (run["torus.y"][j] - run["controller.y_plan"][j]))
             rows.append({**{f"{p}_factor": float(k) for p, k in zip(PLANT_PARAMETERS, f)},
-                         "roll_error_max_deg": err, "end_time": float(run.time[-1]),
+                         "roll_error_max_deg": err, "lateral_error_at_plan_end_m": lateral,
+                         "end_time": float(t[-1]),
                          "status": run.status,
                          "tracked": bool(run.ok and err <= tol_deg)})
             if progress is not None:
