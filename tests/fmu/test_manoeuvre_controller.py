@@ -254,3 +254,23 @@ def test_invalid_parameters_are_refused(ctrl_fmu, values, words):
         assert info.value.status in (fmi2Discard, fmi2Error)
     finally:
         inst.close()
+
+
+def test_a_plan_ending_outside_the_steady_schedule_is_warned_of(tmp_path):
+    """A plan that ends at 5 m/s (the schedule reaches 4 m/s): initialization says what the
+    handover will hold instead."""
+    from fmpy.fmi2 import fmi2Warning
+
+    data = pulse_plan()
+    data["final"] = {"phi": 0.0, "speed": 5.0}
+    path = tmp_path / "fast.json"
+    path.write_text(json.dumps(data))
+    fmu = build_manoeuvre_controller(path, tmp_path / "fmu").fmu
+    inst = Slave(fmu, "controller")
+    try:
+        inst.initialize()
+        warnings = inst.texts(status=fmi2Warning)
+        assert any("outside the steady-turn law's schedule" in m and "speed = 4.0" in m
+                   for m in warnings), inst.messages
+    finally:
+        inst.close()

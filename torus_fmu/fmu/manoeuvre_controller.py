@@ -166,6 +166,12 @@ resource fails it with the reason logged, and every step is then refused.</p>
         if problems:
             return problems
         plan = self.law.plan
+        held = self.law.steady.references(plan.final_phi, plan.final_speed)
+        if held != (plan.final_phi, plan.final_speed):
+            self.log_warning(f"the plan ends at phi = {plan.final_phi!r} rad, speed = "
+                             f"{plan.final_speed!r} m/s, outside the steady-turn law's "
+                             f"schedule: after the plan it holds phi = {held[0]!r} rad, "
+                             f"speed = {held[1]!r} m/s")
         self.log_event(f"initialized at t = {start_time!r} s: plan {plan.name!r} over "
                        f"{plan.horizon!r} s ({plan.n} points, tracking {', '.join(plan.tracked)}),"
                        f" then the turn at phi = {plan.final_phi!r} rad, speed = "
