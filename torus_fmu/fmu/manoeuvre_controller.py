@@ -22,7 +22,6 @@ FMU's own content-hashed copy (standard library only at run time).
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 from torus_fmu.core.control_design import design_schedule
@@ -194,8 +193,9 @@ resource fails it with the reason logged, and every step is then refused.</p>
         return None
 
     def compute_outputs(self) -> None:
-        if self.phase == INITIALIZATION and self.law is None and self._build_law():
+        if self.phase == INITIALIZATION and self._build_law():
             return  # invalid configuration: exit_initialization_mode reports it
+        # (rebuilt at each evaluation there: the parameters may have changed since)
         law = self.law
         if law is None:
             return
@@ -207,8 +207,6 @@ resource fails it with the reason logged, and every step is then refused.</p>
         for name, value in zip(STATES, law.plan.state_at(t)):
             setattr(self, f"{name}_plan", value)
         self.plan_active = 1.0 if law.on_plan(t) else 0.0
-        if not (math.isfinite(self.tau_drive) and math.isfinite(self.tau_steer)):
-            self.tau_drive = self.tau_steer = math.nan
 
     def get_model_state(self) -> dict:
         return {"law": None if self.law is None else self.law.get_state()}
