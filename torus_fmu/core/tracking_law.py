@@ -20,8 +20,9 @@ two laws' torques at that instant, ``d``, is added and decays,
 ``u = u_steady + d exp(-(t - T) / blend)`` (``blend``,
 :data:`~torus_fmu.core.defaults.TRACKING_BLEND`). (Setting the steady law's integrators
 so that its torque matched instead loaded them with the plan's last held torque, whose
-unwinding rolled the lane change's end 0.19 deg off in a first version; the decaying
-difference 0.064 deg, both measured through the FMUs with the 1 deg start disturbance.)
+unwinding rolled the lane change's end 0.19 deg off, against 0.064 deg with the decaying
+difference, both measured through the FMUs with the 1 deg start disturbance in a first
+version of the design.)
 
 The plan file comes from outside the FMU (anyone may unzip and edit it):
 :func:`parse_plan` checks everything the law reads -- the format, the sizes, that every
