@@ -66,14 +66,14 @@ def test_the_law_is_the_planned_torque_minus_the_gain_times_the_deviation(rng):
         K = (1 - w) * np.array(data["gains"][k]) + w * np.array(data["gains"][k + 1])
         e = (y - np.array(plan.state_at(t)))[cols]
         expected = np.array(data["torques"][k]) - K @ e
-        np.testing.assert_allclose(law.output(t, list(y)), expected, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(law.output(t, list(y), 3.0), expected, rtol=1e-9, atol=1e-9)
 
 
 def test_torques_saturate_at_the_limits(rng):
     plan = TrackingPlan(plan_data(rng))
     law = TrackingLaw(plan, 0.5, 0.25, None)
     y = (10.0 * rng.normal(size=len(STATES))).tolist()
-    dr, st = law.output(0.3, y)
+    dr, st = law.output(0.3, y, 3.0)
     assert abs(dr) <= 0.5 and abs(st) <= 0.25
 
 
@@ -89,22 +89,23 @@ def test_the_handover_is_bumpless_and_its_difference_decays(rng):
     plan = TrackingPlan(data)
     law = TrackingLaw(plan, TAU_DRIVE_MAX, TAU_STEER_MAX, _steady_law())
     y = [0.01, 0.0, 0.0, 0.0, 0.0, 0.02, -10.05, 0.01]
-    before = law.output(1.0 - 1e-7, y)  # the tracking law an instant before the end
+    v = 3.015  # the forward speed of theta_dot = -10.05 rad/s upright
+    before = law.output(1.0 - 1e-7, y, v)  # the tracking law an instant before the end
     assert law.on_plan(1.0 - 1e-7) and not law.handed_over
-    at = law.output(1.0, y)
+    at = law.output(1.0, y, v)
     assert law.handed_over and law.handover_time == 1.0
     assert at == pytest.approx(before, abs=1e-5)  # no bump (the gains move by 1e-6 of a step)
     # the difference to the steady-turn law decays with the blend time constant
     fresh = _steady_law()
     fresh.reset(plan.final_phi, plan.final_speed)
-    st, dr = fresh.output(y[0], y[5], y[6], y[7])
-    later = law.output(1.0 + 3 * TRACKING_BLEND, y)
+    st, dr = fresh.output(y[0], y[5], y[7], v)
+    later = law.output(1.0 + 3 * TRACKING_BLEND, y, v)
     for a, b, c in zip(at, (dr, st), later):
         assert abs(c - b) == pytest.approx(abs(a - b) * math.exp(-3.0), rel=1e-9, abs=1e-12)
     state = law.get_state()
     law2 = TrackingLaw(plan, TAU_DRIVE_MAX, TAU_STEER_MAX, _steady_law())
     law2.set_state(json.loads(json.dumps(state)))
-    assert law2.output(1.0 + 3 * TRACKING_BLEND, y) == later
+    assert law2.output(1.0 + 3 * TRACKING_BLEND, y, v) == later
 
 
 def _broken(rng, change) -> str:

@@ -101,7 +101,7 @@ def test_the_fmu_is_the_core_law_along_the_plan_and_after_the_handover(ctrl_fmu,
             inst.set(**{n: y[STATES.index(n)] for n in INPUTS if n != "speed"}, speed=speed)
             got = inst.get("tau_drive", "tau_steer", *(f"{s}_plan" for s in STATES),
                            "plan_active")
-            want = law.output(t, y)
+            want = law.output(t, y, speed)
             assert got[2:10] == pytest.approx(plan.state_at(t), abs=1e-12)
             assert got[10] == (1.0 if law.on_plan(t) else 0.0)
             worst = max(worst, abs(got[0] - want[0]), abs(got[1] - want[1]))

@@ -259,7 +259,7 @@ class TrackingLaw:
             s_st += (v * ga[1][i] + w * gb[1][i]) * e
         return u[0] - s_dr, u[1] - s_st
 
-    def _hand_over(self, t: float, y: list[float]) -> None:
+    def _hand_over(self, t: float, y: list[float], speed: float) -> None:
         """Start the steady-turn law (filters at rest on the final turn, integrators at
         zero) and keep the difference of the two laws' torques now, which decays."""
         self.handed_over = True
@@ -269,17 +269,19 @@ class TrackingLaw:
             return
         law.reset(self.plan.final_phi, self.plan.final_speed)
         target = self.tracking(t, y)
-        r0 = law._raw_uncached(y[0], y[5], y[6], y[7])
+        r0 = law._raw_uncached(y[0], y[5], y[7], speed)
         self.offset = (target[0] - r0[0], target[1] - r0[1])
 
-    def output(self, t: float, y: list[float]) -> tuple[float, float]:
-        """``(tau_drive, tau_steer)`` (N m) at ``t``, each saturated at its limit."""
+    def output(self, t: float, y: list[float], speed: float) -> tuple[float, float]:
+        """``(tau_drive, tau_steer)`` (N m) at ``t``, each saturated at its limit, from the
+        measured states ``y`` (in the order of :data:`STATES`) and the forward speed (m/s:
+        the steady-turn law after the handover measures its pitch-rate error through it)."""
         if self.on_plan(t) or self.steady is None:
             u_dr, u_st = self.tracking(t, y)
         else:
             if not self.handed_over:
-                self._hand_over(t, y)
-            u_st, u_dr = self.steady.output(y[0], y[5], y[6], y[7])
+                self._hand_over(t, y, speed)
+            u_st, u_dr = self.steady.output(y[0], y[5], y[7], speed)
             f = math.exp(-(t - self.handover_time) / self.blend)
             u_dr += f * self.offset[0]
             u_st += f * self.offset[1]
@@ -291,8 +293,8 @@ class TrackingLaw:
         """Move the internal state over ``[t0, t0 + dt]`` with the inputs held."""
         if self.steady is not None and not self.on_plan(t0):
             if not self.handed_over:
-                self._hand_over(t0, y)
-            self.steady.advance(dt, y[0], y[5], y[6], y[7], speed)
+                self._hand_over(t0, y, speed)
+            self.steady.advance(dt, y[0], y[5], y[7], speed)
 
     def get_state(self) -> dict[str, Any]:
         """The internal state (JSON-safe)."""

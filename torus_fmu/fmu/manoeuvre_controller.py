@@ -202,7 +202,7 @@ resource fails it with the reason logged, and every step is then refused.</p>
         t = self.time
         y = self._measured()
         was = law.handed_over
-        self.tau_drive, self.tau_steer = law.output(t, y)
+        self.tau_drive, self.tau_steer = law.output(t, y, self.speed)
         self._handover_logged(was)
         for name, value in zip(STATES, law.plan.state_at(t)):
             setattr(self, f"{name}_plan", value)
