@@ -41,8 +41,8 @@ def _text(page: Path) -> str:
     return html.unescape(re.sub(r"<[^>]+>", " ", page.read_text(encoding="utf-8")))
 
 
-def test_there_are_five_example_notebooks():
-    assert len(NOTEBOOKS) == 5, NOTEBOOKS
+def test_there_are_six_example_notebooks():
+    assert len(NOTEBOOKS) == 6, NOTEBOOKS
 
 
 def test_every_page_of_the_toctree_is_built(site):
