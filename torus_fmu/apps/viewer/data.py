@@ -15,7 +15,7 @@ centre height ``z = -c3(phi)`` and the contact point ``x + Rz(psi) c_h(phi)``
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +26,8 @@ from torus_fmu.core.dynamics import TorusModel, TorusParameters
 from torus_fmu.core.profiles import profile_from_parameters
 from torus_fmu.cosim.results import read_result
 
-__all__ = ["POSE", "ResultError", "Run", "load_run", "read_table", "wheel_units"]
+__all__ = ["POSE", "ResultError", "Run", "default_labels", "load_run", "read_table", "span",
+           "wheel_units"]
 
 #: the columns the viewer needs for the pose (per unit)
 POSE = ("phi", "theta", "psi", "x", "y")
@@ -89,10 +90,12 @@ class Run:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] | None = None
     param_source: str = "defaults"
+    #: the name drawn beside the wheel (``--label``); by default the file's stem and unit
+    name: str = ""
 
     @property
     def label(self) -> str:
-        return self.source.stem + (f" [{self.unit}]" if self.unit else "")
+        return self.name or (self.source.stem + (f" [{self.unit}]" if self.unit else ""))
 
     @property
     def status(self) -> str:
@@ -226,3 +229,19 @@ def frame_times(t0: float, t1: float, fps: float, speed: float) -> np.ndarray:
         raise ResultError("fps and speed must be positive")
     n = int(math.floor((t1 - t0) * fps / speed + 1e-9)) + 1
     return t0 + np.arange(n) * (speed / fps)
+
+
+def span(runs: Sequence[Run]) -> tuple[float, float]:
+    """The one time axis of several runs drawn together: from the earliest first sample
+    to the latest last one (a run that ended earlier holds its last pose after it)."""
+    return min(float(r.t[0]) for r in runs), max(float(r.t[-1]) for r in runs)
+
+
+def default_labels(runs: Sequence[Run]) -> list[str]:
+    """Each run's label (file stem and unit), with its folder when two would read the
+    same (``a/track_closed`` beside ``b/track_closed``)."""
+    labels = [r.label for r in runs]
+    if len(set(labels)) < len(labels):
+        labels = [f"{r.source.parent.name}/{lab}" if labels.count(lab) > 1 else lab
+                  for r, lab in zip(runs, labels)]
+    return labels
