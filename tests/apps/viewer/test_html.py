@@ -90,7 +90,7 @@ def test_viewer_in_headless_chromium(viewer_html, turn_csv):
         b = _scene_shot(driver)
         changed = np.any(np.abs(a - b) > 30, axis=2).mean()
         assert changed > 0.002, changed  # the wheel moved (and spun) on the screen
-        t_k = driver.execute_script("return D.pose.t[arguments[0]]", k)
+        t_k = driver.execute_script("return D.t[arguments[0]]", k)
         cursor = driver.execute_script(
             "const g = document.getElementById('panels'), s = document.getElementById('view3d');"
             "const c = [...g.querySelectorAll('.cursor')], box = g.getBoundingClientRect();"
@@ -105,7 +105,7 @@ def test_viewer_in_headless_chromium(viewer_html, turn_csv):
         # the page's R = Rz(psi) Rx(phi) Ry(theta) against the physics core's pose
         run = load_run(turn_csv)
         p = run.at(np.array([t_k]))
-        body = np.array(driver.execute_script("return D.body")).reshape(-1, 3)
+        body = np.array(driver.execute_script("return D.wheels[0].body")).reshape(-1, 3)
         w = driver.execute_script("return window.torusViewer.wheelAt(arguments[0])", k)
         centre = run.centre(p["phi"][0], p["x"][0], p["y"][0])
         want = pose_points(body, centre, p["phi"][0], p["theta"][0], p["psi"][0])

@@ -1,4 +1,5 @@
-"""``torus-fmu animate RESULT.csv``: a video (MP4 or GIF) or an interactive HTML viewer.
+"""``torus-fmu animate RESULT.csv [MORE.csv ...]``: a video (MP4 or GIF) or an interactive
+HTML viewer; several CSVs are drawn in one scene on one time axis (``--label`` names them).
 
 Kept free of heavy imports: ``torus-fmu --help`` imports this module.
 """
@@ -37,17 +38,25 @@ def add_animate(add: Callable[..., argparse.ArgumentParser]) -> argparse.Argumen
     """Register the ``animate`` subcommand through the CLI's ``add(name, func, help)``."""
     p = add("animate", cmd_animate,
             "draw a result CSV as a 3-D video of the wheel (MP4 beside the CSV; --gif) or "
-            "an interactive viewer (--html)")
-    p.add_argument("csv", help="result CSV (any the project writes: simulate, a scenario, "
-                               "a co-simulation)")
-    p.add_argument("--out", help="output file (default: beside the CSV, NAME.mp4/.gif/.html)")
+            "an interactive viewer (--html); several CSVs side by side in one scene")
+    p.add_argument("csv", nargs="+",
+                   help="result CSV (any the project writes: simulate, a scenario, a "
+                        "co-simulation); several are drawn in one scene on one time axis (a "
+                        "run that ended early stays at its last pose, marked as ended)")
+    p.add_argument("--label", action="append", metavar="TEXT",
+                   help="the name drawn beside a CSV's wheel, once per CSV in their order "
+                        "(default: the file's name)")
+    p.add_argument("--out", help="output file (default: beside the (first) CSV, NAME.mp4/.gif/"
+                                 ".html; for several CSVs A_vs_B.mp4 ...)")
     p.add_argument("--gif", action="store_true", help="write a GIF instead of an MP4")
     p.add_argument("--html", action="store_true",
                    help="write a self-contained interactive HTML viewer instead of a video")
-    p.add_argument("--unit", help="which wheel in a multi-FMU CSV (the prefix of torus.phi)")
+    p.add_argument("--unit", help="which wheel in a multi-FMU CSV (the prefix of torus.phi; "
+                                  "of every CSV given)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
                    type=assignment("--param"),
-                   help="wheel parameter overriding the sidecar's, e.g. r=0.25 (repeatable)")
+                   help="wheel parameter overriding the sidecar's, e.g. r=0.25 (repeatable; "
+                        "of every CSV given)")
     p.add_argument("--fps", type=positive, help="frames per second (MP4 30, GIF 15)")
     p.add_argument("--speed", type=positive, default=1.0,
                    help="simulated seconds per second of video (1 = real time)")
@@ -100,9 +109,19 @@ def cmd_animate(args: argparse.Namespace) -> int:
             raise CLIError(f"--param '{a.item}': give the wheel parameter as a plain number "
                            "in SI units (m, kg, kg m^2, rad)")
         params[name] = value
+    csvs = list(args.csv)
+    labels = args.label or []
+    if labels and len(labels) != len(csvs):
+        raise CLIError(f"--label: give one per CSV ({len(csvs)} CSVs, {len(labels)} labels)")
     try:
-        run = load_run(args.csv, unit=args.unit, params=params)
-        path = render(run, args, out=args.out)
+        runs = [load_run(csv, unit=args.unit, params=params) for csv in csvs]
+        if len(runs) > 1:
+            from ..viewer.data import default_labels
+
+            labels = labels or default_labels(runs)
+        for run, text in zip(runs, labels):
+            run.name = text
+        path = render(runs[0] if len(runs) == 1 else runs, args, out=args.out)
     except ResultError as err:
         raise CLIError(str(err)) from None
     print(path)
@@ -110,15 +129,22 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
 
 def render(run, args: argparse.Namespace, out: str | None = None) -> Path:
-    """Write the video or HTML viewer ``args`` asks for; return its path."""
-    csv = Path(run.source)
-    stem = csv.stem + (f"_{run.unit}" if getattr(args, "unit_suffix", False) and run.unit else "")
+    """Write the video or HTML viewer ``args`` asks for of one run, or of several (a list)
+    in one scene; return its path."""
+    runs = run if isinstance(run, list) else [run]
+    csv = Path(runs[0].source)
+    stem = csv.stem + (f"_{runs[0].unit}" if getattr(args, "unit_suffix", False)
+                       and runs[0].unit else "")
+    if len(runs) > 1:
+        stem = "_vs_".join(Path(r.source).stem + (f"_{r.unit}" if r.unit else "")
+                           for r in runs)
+    label = " and ".join(r.label for r in runs)
     t0 = time.perf_counter()
     if args.html:
         from ..viewer.html import write_html
 
         path = Path(out) if out else csv.with_name(stem + ".html")
-        _log(f"writing the HTML viewer of {run.label} ...")
+        _log(f"writing the HTML viewer of {label} ...")
         info = write_html(run, path)
         _log(f"wrote {path} ({info['bytes'] / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")
         return path
@@ -136,9 +162,9 @@ def render(run, args: argparse.Namespace, out: str | None = None) -> Path:
                    t_end=getattr(args, "end", None), hold=getattr(args, "hold", 0.0), gif=gif)
     path = Path(out) if out else csv.with_name(stem + (".gif" if gif else ".mp4"))
     n = frame_count(run, opts)
-    _log(f"rendering {run.label}: {n} frames at {opts.fps:g} frames/s, "
+    _log(f"rendering {label}: {n} frames at {opts.fps:g} frames/s, "
          f"{opts.width}x{opts.height}, {opts.speed:g}x real time (wheel from "
-         f"{run.param_source}) ...")
+         f"{', '.join(dict.fromkeys(r.param_source for r in runs))}) ...")
     info = render_video(run, path, opts, progress=_log, workers=getattr(args, "workers", None))
     _log(f"wrote {path}: {info['frames']} frames, {info['bytes'] / 1e6:.2f} MB in "
          f"{info['wall_s']:.1f} s")

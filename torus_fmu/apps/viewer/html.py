@@ -17,12 +17,13 @@ from __future__ import annotations
 import html as _html
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .data import Run
-from .mesh import wheel_mesh
+from .data import Run, span
+from .mesh import RUN_COLOURS, wheel_mesh
 
 __all__ = ["write_html"]
 
@@ -80,13 +81,20 @@ _VIEWER_JS = r"""
   const button = document.getElementById("play");
   const follow = document.getElementById("follow");
   const timing = window.torusTiming;
-  const n = D.pose.t.length;
+  const T = Float64Array.from(D.t);     // the one time axis of every wheel
+  const n = T.length;
   slider.max = n - 1;
   follow.checked = D.follow;
-  const P = {};                           // pose samples (SI, NED), typed arrays
-  for (const name in D.pose) P[name] = Float64Array.from(D.pose[name]);
-  const V = D.body;                       // body-fixed vertices (NED), flat x, y, z
-  const nv = V.length / 3;
+  // per wheel: pose samples (SI, NED) as typed arrays, body-fixed vertices (NED, flat
+  // x, y, z); a run that ended before the others holds its last pose
+  const W = D.wheels.map(function (w) {
+    const P = {};
+    for (const name in w.pose) P[name] = Float64Array.from(w.pose[name]);
+    return {P: P, V: w.body, nv: w.body.length / 3, label: w.label, end: w.end,
+            colour: w.colour};
+  });
+  const P = W[0].P;
+  const multi = W.length > 1;
 
   // R = Rz(psi) Rx(phi) Ry(theta), body -> NED (EQUATIONS.md, "Frames")
   function rotation(phi, th, psi) {
@@ -100,8 +108,9 @@ _VIEWER_JS = r"""
     return mul(mul(rz, rx), ry);
   }
 
-  // world mesh at sample k in display axes (east, north, up)
-  function wheelAt(k) {
+  // world mesh of wheel j (0: the first) at sample k in display axes (east, north, up)
+  function wheelAt(k, j) {
+    const w = W[j || 0], P = w.P, V = w.V, nv = w.nv;
     const R = rotation(P.phi[k], P.theta[k], P.psi[k]);
     const cx = P.x[k], cy = P.y[k], cz = P.z[k];
     const e = new Array(nv), nn = new Array(nv), u = new Array(nv);
@@ -118,7 +127,10 @@ _VIEWER_JS = r"""
   // range redraws the axes, so it is not done at every pose)
   let win = null;
   function followRanges(k) {
-    const h = D.window, e = P.y[k], nn = P.x[k];
+    // the middle of the wheels (the wheel itself when there is one)
+    const es = W.map((w) => w.P.y[k]), ns = W.map((w) => w.P.x[k]);
+    const h = D.window, e = 0.5 * (Math.min(...es) + Math.max(...es)),
+      nn = 0.5 * (Math.min(...ns) + Math.max(...ns));
     if (win && Math.abs(e - win[0]) < 0.35 * h && Math.abs(nn - win[1]) < 0.35 * h) return null;
     win = [e, nn];
     return {"scene.xaxis.range": [e - h, e + h], "scene.yaxis.range": [nn - h, nn + h]};
@@ -126,12 +138,24 @@ _VIEWER_JS = r"""
 
   let current = 0, busy = false, pending = null, followed = false;
   function fmt(v, d) { return (v >= 0 ? " " : "") + v.toFixed(d); }
-  // the moving traces at sample k: wheel, contact point, centre-of-mass ground track
+  // the moving traces at sample k, wheel by wheel: wheel, contact point, centre-of-mass
+  // ground track (and with several wheels its label, and its label once it ended)
   function traceData(k) {
-    const w = wheelAt(k);
-    return {x: [w.x, [P.yc[k]], P.y.subarray(0, k + 1)],
-            y: [w.y, [P.xc[k]], P.x.subarray(0, k + 1)],
-            z: [w.z, [0], new Float64Array(k + 1)]};
+    const out = {x: [], y: [], z: []};
+    W.forEach(function (wh, j) {
+      const w = wheelAt(k, j), P = wh.P;
+      out.x.push(w.x, [P.yc[k]], P.y.subarray(0, k + 1));
+      out.y.push(w.y, [P.xc[k]], P.x.subarray(0, k + 1));
+      out.z.push(w.z, [0], new Float64Array(k + 1));
+      if (multi) {
+        // the label not shown goes below the ground, out of the scene's fixed range
+        const ended = T[k] > wh.end + 1e-9, up = -P.z[k] + D.label_height, off = -10 * up;
+        out.x.push([P.y[k]], [P.y[k]]);
+        out.y.push([P.x[k]], [P.x[k]]);
+        out.z.push([ended ? off : up], [ended ? up : off]);
+      }
+    });
+    return out;
   }
   // the time cursor of the roll and speed panels: a line over each panel, placed from the
   // panels' layout (margins, domains, the time axis's current range), so that moving it
@@ -155,10 +179,23 @@ _VIEWER_JS = r"""
     });
   }
   function label(k) {
-    placeCursor(P.t[k]);
+    placeCursor(T[k]);
     slider.value = k;
-    clock.textContent = "t =" + fmt(P.t[k], 2) + " s   roll =" +
-      fmt(P.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(P.speed[k], 3) + " m/s";
+    if (!multi) {
+      clock.textContent = "t =" + fmt(T[k], 2) + " s   roll =" +
+        fmt(P.phi[k] * 180 / Math.PI, 2) + " deg   speed =" + fmt(P.speed[k], 3) + " m/s";
+      return;
+    }
+    clock.textContent = "t =" + fmt(T[k], 2) + " s";
+    W.forEach(function (w) {
+      const s = document.createElement("span");
+      s.style.color = w.colour;
+      s.className = "wheel";
+      s.textContent = "   " + w.label + ": roll =" + fmt(w.P.phi[k] * 180 / Math.PI, 2) +
+        " deg" + (T[k] > w.end + 1e-9 ? ", ended at " + w.end.toFixed(2) + " s"
+                  : ", speed =" + fmt(w.P.speed[k], 3) + " m/s");
+      clock.appendChild(s);
+    });
   }
   function show(k) {
     k = Math.max(0, Math.min(n - 1, Math.round(k)));
@@ -189,9 +226,9 @@ _VIEWER_JS = r"""
     const rate = parseFloat(document.getElementById("speed").value);
     simTime += (now - lastWall) / 1000 * rate;
     lastWall = now;
-    if (simTime > P.t[n - 1]) { simTime = P.t[n - 1]; setPlaying(false); }
+    if (simTime > T[n - 1]) { simTime = T[n - 1]; setPlaying(false); }
     let k = current;
-    while (k < n - 1 && P.t[k + 1] <= simTime) k++;
+    while (k < n - 1 && T[k + 1] <= simTime) k++;
     const done = k !== current ? show(k) : Promise.resolve();
     done.then(function () { requestAnimationFrame(tick); });
   }
@@ -200,7 +237,7 @@ _VIEWER_JS = r"""
     button.innerHTML = on ? "&#10074;&#10074; pause" : "&#9654; play";
     if (on) {
       if (current >= n - 1) { current = 0; }
-      simTime = P.t[current];
+      simTime = T[current];
       lastWall = performance.now();
       requestAnimationFrame(tick);
     }
@@ -212,7 +249,7 @@ _VIEWER_JS = r"""
     if (ev.code === "Space") { ev.preventDefault(); setPlaying(!playing); }
   });
   window.torusViewer = {show: show, wheelAt: wheelAt, play: setPlaying, n: n, frames: 0,
-                        pose: P, ready: false, timing: timing,
+                        pose: P, wheels: W, ready: false, timing: timing,
                         get current() { return current; },
                         get playing() { return playing; }};
   // the first draw already shows the pose at t0 (no second redraw before it is ready)
@@ -231,9 +268,9 @@ _VIEWER_JS = r"""
   Promise.all([Plotly.newPlot(g3, SCENE.data, SCENE.layout, config),
                Plotly.newPlot(g2, PANELS.data, PANELS.layout, config)])
     .then(function () {
-      placeCursor(P.t[current]);
-      g2.on("plotly_relayout", function () { placeCursor(P.t[current]); });
-      window.addEventListener("resize", function () { placeCursor(P.t[current]); });
+      placeCursor(T[current]);
+      g2.on("plotly_relayout", function () { placeCursor(T[current]); });
+      window.addEventListener("resize", function () { placeCursor(T[current]); });
       timing.ready = performance.now();
       window.torusViewer.ready = true;
     });
@@ -245,51 +282,39 @@ def _round(a: np.ndarray, digits: int = 5) -> list[float]:
     return [float(v) for v in np.round(np.asarray(a, float), digits)]
 
 
-def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
+def write_html(run: Run | Sequence[Run], out: str | Path, sample_rate: float = 25.0,
                n_spin: int = 36) -> dict:
     """Write the viewer of ``run`` to ``out``; poses sampled at ``sample_rate`` per
-    simulated second (the slider's steps). Returns ``{"path", "bytes", "samples"}``."""
+    simulated second (the slider's steps). Several runs (a list) share one scene and one
+    time axis, from the earliest start to the latest end; a run that ended earlier holds
+    its last pose, its label and the clock saying when it ended. Returns ``{"path",
+    "bytes", "samples"}``."""
     import plotly.graph_objects as go
     import plotly.offline
     from plotly.subplots import make_subplots
 
+    runs = [run] if isinstance(run, Run) else list(run)
+    multi = len(runs) > 1
+    colours = RUN_COLOURS if multi else ["#444"]
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    t0, t1 = float(run.t[0]), float(run.t[-1])
+    t0, t1 = span(runs)
     n = max(2, int(math.floor((t1 - t0) * sample_rate + 1e-9)) + 1)
     times = np.linspace(t0, t1, n) if t1 > t0 else np.array([t0])
-    pose = run.at(times)
-    centre_z = np.array([run.model.height(p) for p in pose["phi"]])
-    contact = np.array([run.contact(p, s, x, y) for p, s, x, y in
-                        zip(pose["phi"], pose["psi"], pose["x"], pose["y"])])
-    speed_full = run.speed()
-    speed = np.interp(times, run.t, speed_full) if speed_full is not None else \
-        np.full(len(times), np.nan)
-
-    prof = run.model.params.profile
-    h0 = prof.h0
-    mesh = wheel_mesh(prof, n_spin=n_spin, n_tread=max(8, n_spin // 3),
-                      n_inner=max(4, n_spin // 6))
-    quads = mesh.quads
-    tri = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-    # face colours as numbers on a discrete colour scale (no colour strings to parse at
-    # every redraw): index of the face's colour among the mesh's few colours
-    palette, index = np.unique(np.round(np.concatenate([mesh.colors, mesh.colors]), 4),
-                               axis=0, return_inverse=True)
-    index = index.ravel()
-    rgb = [f"rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})" for r, g, b in palette]
-    top_index = max(1, len(palette) - 1)
-    colorscale = [[i / top_index, c] for i, c in enumerate(rgb)] if len(rgb) > 1 else \
-        [[0.0, rgb[0]], [1.0, rgb[0]]]
+    h0 = max(r.model.params.profile.h0 for r in runs)
 
     # the 3-D scene (its own plot: a pose redraws only it)
-    lo = np.array([run.x.min(), run.y.min()]) - 3.0 * h0
-    hi = np.array([run.x.max(), run.y.max()]) + 3.0 * h0
+    lo = np.array([min(r.x.min() for r in runs), min(r.y.min() for r in runs)]) - 3.0 * h0
+    hi = np.array([max(r.x.max() for r in runs), max(r.y.max() for r in runs)]) + 3.0 * h0
     half = 0.5 * float(max(hi - lo))
     mid = 0.5 * (lo + hi)
     rx = [float(mid[1] - half), float(mid[1] + half)]  # east
     ry = [float(mid[0] - half), float(mid[0] + half)]  # north
+    poses = [r.at(times) for r in runs]  # np.interp: held at the last sample after the end
     window = 4.0 * h0
+    if multi:  # the followed window keeps every wheel in view
+        apart = max(float(np.max(np.ptp([p[c] for p in poses], axis=0))) for c in ("x", "y"))
+        window = max(window, 0.5 * apart + 2.0 * h0)
     follow = half > 2.5 * window
     g_lo = lo - (window if follow else 0.0)
     g_hi = hi + (window if follow else 0.0)
@@ -299,31 +324,86 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
                               i=[0, 0], j=[1, 2], k=[2, 3], color="rgb(214,220,208)",
                               flatshading=True, hoverinfo="skip", name="ground",
                               lighting=dict(ambient=1.0, diffuse=0.0, specular=0.0)))
-    every = max(1, len(run.t) // 1000)  # every redraw of the scene rebuilds this line
-    cont_all = np.array([run.contact(p, s, x, y) for p, s, x, y in
-                         zip(run.phi[::every], run.psi[::every], run.x[::every],
-                             run.y[::every])])
-    scene.add_trace(go.Scatter3d(x=_round(cont_all[:, 1]), y=_round(cont_all[:, 0]),
-                                 z=[0.0] * len(cont_all), mode="lines",
-                                 line=dict(color="#d62728", width=4), name="contact path",
-                                 hoverinfo="skip"))
-    w0 = mesh.vertices
-    scene.add_trace(go.Mesh3d(x=_round(w0[:, 1]), y=_round(w0[:, 0]), z=_round(-w0[:, 2]),
-                              i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
-                              intensity=index.astype(float), intensitymode="cell",
-                              colorscale=colorscale, cmin=0.0, cmax=float(top_index),
-                              showscale=False, flatshading=True, name="wheel",
-                              hoverinfo="skip",
-                              lighting=dict(ambient=0.55, diffuse=0.8, specular=0.15,
-                                            roughness=0.6),
-                              lightposition=dict(x=-5e4, y=-5e4, z=1e5)))
-    scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="markers",
-                                 marker=dict(color="#d62728", size=5,
-                                             line=dict(color="white", width=1)),
-                                 name="contact point", hoverinfo="skip"))
-    scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="lines",
-                                 line=dict(color="#1f77b4", width=3),
-                                 name="centre of mass (ground track)", hoverinfo="skip"))
+    wheels, traces = [], []
+    panels = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.12,
+                           subplot_titles=("roll angle (deg)", "speed (m/s)"))
+    for j, (r, pose) in enumerate(zip(runs, poses)):
+        colour = colours[j % len(colours)]
+        prefix = f"{r.label}: " if multi else ""
+        centre_z = np.array([r.model.height(p) for p in pose["phi"]])
+        contact = np.array([r.contact(p, s, x, y) for p, s, x, y in
+                            zip(pose["phi"], pose["psi"], pose["x"], pose["y"])])
+        speed_full = r.speed()
+        speed = np.interp(times, r.t, speed_full) if speed_full is not None else \
+            np.full(len(times), np.nan)
+        mesh = wheel_mesh(r.model.params.profile, n_spin=n_spin, n_tread=max(8, n_spin // 3),
+                          n_inner=max(4, n_spin // 6))
+        quads = mesh.quads
+        tri = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+        # face colours as numbers on a discrete colour scale (no colour strings to parse at
+        # every redraw): index of the face's colour among the mesh's few colours
+        palette, index = np.unique(np.round(np.concatenate([mesh.colors, mesh.colors]), 4),
+                                   axis=0, return_inverse=True)
+        index = index.ravel()
+        rgb = [f"rgb({int(255 * a)},{int(255 * g)},{int(255 * b)})" for a, g, b in palette]
+        top_index = max(1, len(palette) - 1)
+        colorscale = [[i / top_index, c] for i, c in enumerate(rgb)] if len(rgb) > 1 else \
+            [[0.0, rgb[0]], [1.0, rgb[0]]]
+        every = max(1, len(r.t) // 1000)  # every redraw of the scene rebuilds this line
+        cont_all = np.array([r.contact(p, s, x, y) for p, s, x, y in
+                             zip(r.phi[::every], r.psi[::every], r.x[::every],
+                                 r.y[::every])])
+        scene.add_trace(go.Scatter3d(x=_round(cont_all[:, 1]), y=_round(cont_all[:, 0]),
+                                     z=[0.0] * len(cont_all), mode="lines",
+                                     line=dict(color="#d62728" if not multi else colour,
+                                               width=4),
+                                     name=prefix + "contact path", hoverinfo="skip"))
+        first = len(scene.data)
+        w0 = mesh.vertices
+        scene.add_trace(go.Mesh3d(x=_round(w0[:, 1]), y=_round(w0[:, 0]), z=_round(-w0[:, 2]),
+                                  i=tri[:, 0], j=tri[:, 1], k=tri[:, 2],
+                                  intensity=index.astype(float), intensitymode="cell",
+                                  colorscale=colorscale, cmin=0.0, cmax=float(top_index),
+                                  showscale=False, flatshading=True, name=prefix + "wheel",
+                                  hoverinfo="skip",
+                                  lighting=dict(ambient=0.55, diffuse=0.8, specular=0.15,
+                                                roughness=0.6),
+                                  lightposition=dict(x=-5e4, y=-5e4, z=1e5)))
+        scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="markers",
+                                     marker=dict(color="#d62728" if not multi else colour,
+                                                 size=5, line=dict(color="white", width=1)),
+                                     name=prefix + "contact point", hoverinfo="skip"))
+        scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="lines",
+                                     line=dict(color="#1f77b4" if not multi else colour,
+                                               width=3),
+                                     name=prefix + "centre of mass (ground track)",
+                                     hoverinfo="skip"))
+        if multi:  # the wheel's name above it; another once it ended (one is hidden)
+            for text in (r.label, f"{r.label} (ended at {r.t[-1]:.2f} s)"):
+                scene.add_trace(go.Scatter3d(x=[0.0], y=[0.0], z=[0.0], mode="text",
+                                             text=[text], textfont=dict(color=colour, size=13),
+                                             showlegend=False, hoverinfo="skip"))
+        traces += list(range(first, len(scene.data)))
+        wheels.append({
+            "pose": {"x": _round(pose["x"]), "y": _round(pose["y"]),
+                     "z": _round(centre_z), "phi": _round(pose["phi"], 6),
+                     "theta": _round(pose["theta"], 6), "psi": _round(pose["psi"], 6),
+                     "xc": _round(contact[:, 0]), "yc": _round(contact[:, 1]),
+                     "speed": _round(np.nan_to_num(speed), 5)},
+            "body": _round(mesh.vertices.ravel(), 6), "label": r.label,
+            "end": float(r.t[-1]), "colour": colour})
+        # roll and speed over time (the page draws the cursor at the slider's time)
+        every = max(1, len(r.t) // 2000)
+        tt = r.t[::every]
+        panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(np.degrees(r.phi[::every]), 4),
+                                    mode="lines", line=dict(color=colour),
+                                    name=r.label if multi else "roll", legendgroup=str(j),
+                                    showlegend=multi), row=1, col=1)
+        if speed_full is not None:
+            panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
+                                        mode="lines", line=dict(color=colour),
+                                        name=r.label if multi else "speed",
+                                        legendgroup=str(j), showlegend=False), row=2, col=1)
     top = 2.2 * h0
     scene.update_layout(
         scene=dict(xaxis=dict(title="east y (m)", range=rx),
@@ -334,41 +414,27 @@ def write_html(run: Run, out: str | Path, sample_rate: float = 25.0,
                    camera=dict(eye=dict(x=-0.95, y=-0.95, z=0.55))),
         legend=dict(x=0.0, y=1.0, bgcolor="rgba(255,255,255,0.7)"),
         margin=dict(l=0, r=0, t=10, b=10), paper_bgcolor="#f4f6f8", uirevision="keep")
-
-    # roll and speed over time (the page draws the cursor at the slider's time)
-    panels = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.12,
-                           subplot_titles=("roll angle (deg)", "speed (m/s)"))
-    every = max(1, len(run.t) // 2000)
-    tt = run.t[::every]
-    panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(np.degrees(run.phi[::every]), 4),
-                                mode="lines", line=dict(color="#444"), name="roll",
-                                showlegend=False), row=1, col=1)
-    if speed_full is not None:
-        panels.add_trace(go.Scatter(x=_round(tt, 4), y=_round(speed_full[::every], 5),
-                                    mode="lines", line=dict(color="#444"), name="speed",
-                                    showlegend=False), row=2, col=1)
     panels.update_layout(margin=dict(l=50, r=20, t=50, b=40), paper_bgcolor="#f4f6f8",
                          uirevision="keep")
+    if multi:
+        panels.update_layout(legend=dict(orientation="h", x=0.0, y=-0.12))
     panels.update_xaxes(range=[t0, t1] if t1 > t0 else None)
     panels.update_xaxes(title_text="time (s)", row=2, col=1)
-    data = {
-        "pose": {"t": _round(times, 4), "x": _round(pose["x"]), "y": _round(pose["y"]),
-                 "z": _round(centre_z), "phi": _round(pose["phi"], 6),
-                 "theta": _round(pose["theta"], 6), "psi": _round(pose["psi"], 6),
-                 "xc": _round(contact[:, 0]), "yc": _round(contact[:, 1]),
-                 "speed": _round(np.nan_to_num(speed), 5)},
-        "body": _round(mesh.vertices.ravel(), 6),
-        "traces": [2, 3, 4], "window": window, "follow": bool(follow),
-        "range": {"x": rx, "y": ry},
-    }
-    subtitle = f"{run.label}; wheel from {run.param_source}; drag to orbit, scroll to zoom"
-    if run.status and run.status != "completed":
-        subtitle += f"; run {run.status.replace('_', ' ')}: {run.message}"
+    data = {"t": _round(times, 4), "wheels": wheels, "traces": traces, "window": window,
+            "follow": bool(follow), "range": {"x": rx, "y": ry}, "label_height": 1.15 * h0}
+    label = " vs ".join(r.label for r in runs)
+    sources = ", ".join(dict.fromkeys(r.param_source for r in runs))
+    subtitle = f"{label}; wheel{'s' if multi else ''} from {sources}; drag to orbit, scroll " \
+               "to zoom"
+    for r in runs:
+        if r.status and r.status != "completed":
+            subtitle += f"; {r.label + ': ' if multi else ''}run {r.status.replace('_', ' ')}" \
+                        f": {r.message}"
 
     def as_json(x: object) -> str:
         return json.dumps(x, cls=_Encoder, separators=(",", ":"))
 
-    page = (_TEMPLATE.replace("__TITLE__", _html.escape(run.label))
+    page = (_TEMPLATE.replace("__TITLE__", _html.escape(label))
             .replace("__SUBTITLE__", _html.escape(subtitle))
             .replace("__SCENE__", as_json(scene.to_plotly_json()))
             .replace("__PANELS__", as_json(panels.to_plotly_json()))

@@ -34,6 +34,9 @@ TIRE_LIGHT = (0.30, 0.34, 0.40)
 TIRE_DARK = (0.14, 0.16, 0.20)
 TIRE_MARK = (0.85, 0.18, 0.12)
 SPOKE = (0.80, 0.62, 0.20)
+#: each wheel's colour (its tracks, contact point, label) when several runs share a scene;
+#: not the force arrows' green and orange
+RUN_COLOURS = ("#1f77b4", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 
 
 def profile_curve(profile: Profile, n_tread: int = 24, n_inner: int = 12

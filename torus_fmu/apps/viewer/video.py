@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .data import ResultError, Run, frame_times, span
-from .mesh import WheelMesh, pose_points, wheel_mesh
+from .mesh import RUN_COLOURS, WheelMesh, pose_points, wheel_mesh
 
 __all__ = ["Camera", "Options", "Renderer", "frame_count", "render_video"]
 
@@ -34,8 +34,6 @@ GROUND = (0.86, 0.88, 0.84)
 GRID = (0.66, 0.69, 0.63)
 CONTACT = "#d62728"
 COM = "#1f77b4"
-#: each wheel's colour when several runs share the scene (not the force arrows' green, orange)
-RUN_COLOURS = ("#1f77b4", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 LIGHT = np.array([-0.35, -0.55, -0.76])  # towards the light: from above, north-west
 LIGHT = LIGHT / np.linalg.norm(LIGHT)
 
