@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shlex
 import shutil
 
 import pytest
@@ -46,7 +47,7 @@ def plan_csv(work):
 @needs_casadi
 def test_track_a_plan_file_closed_and_open_loop(work, plan_csv):
     res = cli("track", str(plan_csv), "--disturbance", "1", "--stop-time", "3",
-              "--plants", "2", "--out", "res", cwd=work)
+              "--plants", "2", "--html", "--out", "res", cwd=work)
     assert res.returncode == 0, res.stderr
     out = work / "res" / "roll-in"
     for name in ("ManoeuvreController.fmu", "tracking_plan.json", "track_closed.csv",
@@ -67,6 +68,18 @@ def test_track_a_plan_file_closed_and_open_loop(work, plan_csv):
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 and {"m_factor", "roll_error_max_deg", "tracked"} <= set(rows[0])
     assert "plants: " in res.stdout and " of 2 tracked" in res.stdout
+    # the pair in one viewer (--html), and the animate command of the pair, printed, runs
+    page = (out / "track.html").read_text()
+    assert "closed loop vs open loop" in page and '"wheels"' in page
+    line = [ln for ln in res.stdout.splitlines() if ln.startswith("both runs in one 3-D")]
+    assert len(line) == 1, res.stdout
+    words = shlex.split(line[0].split(": ", 1)[1])
+    assert words[:2] == ["torus-fmu", "animate"] and words[4:] == [
+        "--label", "closed loop", "--label", "open loop"]
+    shown = cli(*words[1:], "--gif", "--fps", "2", "--size", "160x90", "--out", "pair.gif",
+                cwd=work)
+    assert shown.returncode == 0, shown.stderr
+    assert "rendering closed loop and open loop: 7 frames" in shown.stderr  # 3 s at 2/s
 
 
 @needs_casadi
@@ -89,6 +102,7 @@ def test_no_run_builds_the_controller_only(work, plan_csv):
     (("roll-in", "--param", "bogus=1"), "RollingTorus has no parameter 'bogus'"),
     (("roll-in", "--param", "phi_start=0.1"), "the start state is the plan's"),
     (("roll-in", "--stop-time", "1.0025", "--step", "0.005"), "whole number"),
+    (("roll-in", "--no-run", "--animate"), "there are none with --no-run"),
 ])
 def test_bad_arguments_are_one_line_errors(work, args, words):
     res = cli("track", *args, "--out", "bad", cwd=work)

@@ -136,8 +136,7 @@ def render(run, args: argparse.Namespace, out: str | None = None) -> Path:
     stem = csv.stem + (f"_{runs[0].unit}" if getattr(args, "unit_suffix", False)
                        and runs[0].unit else "")
     if len(runs) > 1:
-        stem = "_vs_".join(Path(r.source).stem + (f"_{r.unit}" if r.unit else "")
-                           for r in runs)
+        stem = "_vs_".join(Path(r.source).stem for r in runs)
     label = " and ".join(r.label for r in runs)
     t0 = time.perf_counter()
     if args.html:

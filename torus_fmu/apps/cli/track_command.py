@@ -12,7 +12,9 @@ ManoeuvreController through the master at 5 ms steps and the same plan open loop
 ``track_open.csv`` (sidecars, the plan beside the states as ``<state>_plan`` columns),
 ``track.json`` (what each run holds), ``track.png``, ``track.ssp`` (the closed loop as an
 SSP); with ``--plants N`` the plan tracked on N plants of other parameters too
-(``plants.csv``). Exit status 0 when the closed loop reached the stop time, 3 when it did
+(``plants.csv``); it prints the ``torus-fmu animate`` command that draws both runs in one
+scene, and ``--animate`` / ``--html`` write that video / viewer (``track.mp4``,
+``track.html``). Exit status 0 when the closed loop reached the stop time, 3 when it did
 not, 2 for a bad argument.
 
 Kept free of heavy imports: ``torus-fmu --help`` imports this module.
@@ -30,7 +32,7 @@ from typing import Any
 
 from .arguments import CLIError, assignment, assignments, count, finite, positive, progress
 
-__all__ = ["add_track", "cmd_track", "load_plan_file", "plot_track"]
+__all__ = ["add_track", "animate_command", "cmd_track", "load_plan_file", "plot_track"]
 
 
 def add_track(add: Callable[..., argparse.ArgumentParser]) -> argparse.ArgumentParser:
@@ -62,6 +64,11 @@ def add_track(add: Callable[..., argparse.ArgumentParser]) -> argparse.ArgumentP
     p.add_argument("--seed", type=int, default=0, help="the Latin hypercube's seed (0)")
     p.add_argument("--no-run", dest="run", action="store_false",
                    help="only design the law and build the FMU")
+    p.add_argument("--animate", action="store_true",
+                   help="also write OUT/NAME/track.mp4: the closed and the open loop side by "
+                        "side in one 3-D scene (torus-fmu animate of the pair)")
+    p.add_argument("--html", action="store_true",
+                   help="also write OUT/NAME/track.html: the pair in the interactive viewer")
     p.add_argument("--out", default=str(Path("results") / "track"),
                    help="output folder (results/track); the files go to OUT/NAME/")
     return p
@@ -221,6 +228,13 @@ def cmd_track(args: argparse.Namespace) -> int:
     elif args.param or args.plants:
         raise CLIError(f"{'--param' if args.param else '--plants'} sets the plants of the runs:"
                        " it does nothing with --no-run")
+    elif args.animate or args.html:
+        raise CLIError(f"{'--animate' if args.animate else '--html'} draws the runs: there are "
+                       "none with --no-run")
+    if args.animate or args.html:
+        from .animate_command import require_views
+
+        require_views(video=args.animate, html=args.html)
     plan = load_plan_file(given) if given.is_file() else _solve_builtin(args.plan)
     from torus_fmu.analysis.tracking_design import design_tracking
     from torus_fmu.fmu.build import build_manoeuvre_controller
@@ -296,4 +310,40 @@ def cmd_track(args: argparse.Namespace) -> int:
               + f" ({study['wall_time_s']:.1f} s)")
     print(f"wrote {closed_csv}, {open_csv}, {out / 'track.json'}, {png}, {ssp} (the closed "
           "loop as an SSP: libcosim, fmpy.ssp)")
+    for path in _views(closed_csv, open_csv, out, args.animate, args.html):
+        print(f"wrote {path}")
+    print("both runs in one 3-D scene: " + animate_command(closed_csv, open_csv))
     return 0 if res.closed_run.ok else 3
+
+
+#: the names of the two runs when they are drawn together
+PAIR_LABELS = ("closed loop", "open loop")
+
+
+def animate_command(closed_csv: Path, open_csv: Path, *extra: str) -> str:
+    """The ``torus-fmu animate`` command line that draws the closed and the open loop side
+    by side (quoted for a POSIX shell)."""
+    import shlex
+
+    return shlex.join(["torus-fmu", "animate", str(closed_csv), str(open_csv),
+                       "--label", PAIR_LABELS[0], "--label", PAIR_LABELS[1], *extra])
+
+
+def _views(closed_csv: Path, open_csv: Path, out: Path, video: bool, html: bool) -> list[Path]:
+    """``OUT/NAME/track.mp4`` and/or ``track.html``: the pair in one scene."""
+    if not (video or html):
+        return []
+    from ..viewer.data import ResultError, load_run
+    from .animate_command import render
+
+    try:
+        runs = [load_run(closed_csv), load_run(open_csv)]
+    except ResultError as err:
+        raise CLIError(str(err)) from None
+    for run, label in zip(runs, PAIR_LABELS):
+        run.name = label
+    done = []
+    for kind in (["mp4"] if video else []) + (["html"] if html else []):
+        done.append(render(runs, argparse.Namespace(html=kind == "html"),
+                           out=str(out / f"track.{kind}")))
+    return done
