@@ -5,8 +5,12 @@
 * :func:`render_video` draws it frame by frame (MP4 or GIF through imageio-ffmpeg);
 * :func:`write_html` writes one self-contained interactive HTML page (plotly).
 
-The command line is ``torus-fmu animate RESULT.csv`` (``--gif``, ``--html``, ``--forces``,
-``--camera fixed``, ``--speed``, ...) and ``--animate`` / ``--html`` on every scenario.
+Both take a list of runs too: several wheels in one scene, on one time axis (a run that
+ended earlier holds its last pose, marked as ended).
+
+The command line is ``torus-fmu animate RESULT.csv [MORE.csv ...]`` (``--label``, ``--gif``,
+``--html``, ``--forces``, ``--camera fixed``, ``--speed``, ...) and ``--animate`` /
+``--html`` on every scenario and on ``torus-fmu track``.
 Needs the ``viewer`` extra (plotly, imageio, imageio-ffmpeg).
 """
 
