@@ -61,11 +61,12 @@ from .defaults import (
     TAU_DRIVE_MAX,
     TAU_STEER_MAX,
 )
-from .dynamics import TorusModel, paper_wheel
+from .dynamics import TorusModel, TorusParameters, paper_wheel
+from .profiles import StandardTorus
 from .steady import jacobians, slowest_turn, speed_gradient, steady_turn_at_speed
 
 __all__ = ["DesignWeights", "Riccati", "care", "default_grids", "default_schedule",
-           "design_point", "design_schedule", "feedforward", "lqr_problem",
+           "design_for_wheel", "design_point", "design_schedule", "feedforward", "lqr_problem",
            "wheel_parameters"]
 
 
@@ -328,6 +329,23 @@ def design_schedule(model: TorusModel, phi_grid: list[float], speed_grid: list[f
         for key, k in (("theta_dot", 0), ("psi_dot", 1), ("K", 2), ("F", 3)):
             out[key].append([p[k] for p in pts])
     return out
+
+
+def design_for_wheel(wheel: dict[str, float], phi_grid: list[float],
+                     speed_grid: list[float], weights: DesignWeights | dict[str, float],
+                     description: str) -> dict[str, Any]:
+    """The packaged design (its grids and weights) redone for a standard torus ``wheel``
+    (``m, Ix, Iy, g, castor_angle, r, rho``): what a controller FMU does at initialization
+    when its wheel parameters differ from the packaged schedule's. Raises ValueError with
+    the parameters' problems, or when the design fails."""
+    params = TorusParameters(m=wheel["m"], Ix=wheel["Ix"], Iy=wheel["Iy"], g=wheel["g"],
+                             castor_angle=wheel["castor_angle"],
+                             profile=StandardTorus(wheel["r"], wheel["rho"]))
+    problems = params.problems()
+    if problems:
+        raise ValueError("; ".join(problems))
+    return design_schedule(TorusModel(params), phi_grid, speed_grid, weights,
+                           description=description)
 
 
 def default_schedule(model: TorusModel | None = None,

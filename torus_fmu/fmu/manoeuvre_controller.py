@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from torus_fmu.core.control_design import design_schedule
+from torus_fmu.core.control_design import design_for_wheel
 from torus_fmu.core.control_law import GainSchedule, SteeringLaw, packaged_schedule
 from torus_fmu.core.defaults import (
     ROLL_OMEGA,
@@ -33,8 +33,6 @@ from torus_fmu.core.defaults import (
     TAU_STEER_MAX,
     TRACKING_BLEND,
 )
-from torus_fmu.core.dynamics import TorusModel, TorusParameters
-from torus_fmu.core.profiles import StandardTorus
 from torus_fmu.core.tracking_law import STATES, PlanError, TrackingLaw, TrackingPlan, load_plan
 from torus_fmu.fmu.base import INITIALIZATION, FmuSlaveBase, Var, positive
 
@@ -56,15 +54,9 @@ def _schedule(wheel: dict[str, float]) -> GainSchedule:
     if key not in _SCHEDULES:
         sched = GainSchedule(packaged_schedule())
         if sched.mismatch(wheel):
-            params = TorusParameters(m=wheel["m"], Ix=wheel["Ix"], Iy=wheel["Iy"],
-                                     g=wheel["g"], castor_angle=wheel["castor_angle"],
-                                     profile=StandardTorus(wheel["r"], wheel["rho"]))
-            problems = params.problems()
-            if problems:
-                raise ValueError("; ".join(problems))
-            sched = GainSchedule(design_schedule(
-                TorusModel(params), sched.phi_grid, sched.speed_grid, sched.weights,
-                description="redesigned for the plan's wheel (ManoeuvreController)"))
+            sched = GainSchedule(design_for_wheel(
+                wheel, sched.phi_grid, sched.speed_grid, sched.weights,
+                "redesigned for the plan's wheel (ManoeuvreController)"))
         _SCHEDULES[key] = sched
     return _SCHEDULES[key]
 

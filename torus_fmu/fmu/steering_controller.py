@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-from torus_fmu.core.control_design import design_schedule
+from torus_fmu.core.control_design import design_for_wheel
 from torus_fmu.core.control_law import GainSchedule, ScheduleError, SteeringLaw, packaged_schedule
 from torus_fmu.core.defaults import (
     PAPER_WHEEL,
@@ -40,8 +40,6 @@ from torus_fmu.core.defaults import (
     TAU_STEER_MAX,
     THETA_DOT_START,
 )
-from torus_fmu.core.dynamics import TorusModel, TorusParameters
-from torus_fmu.core.profiles import StandardTorus
 from torus_fmu.fmu.base import INITIALIZATION, FmuSlaveBase, Var, non_negative, positive
 
 __all__ = ["SteeringController", "WHEEL_PARAMETERS", "law_arguments"]
@@ -212,16 +210,9 @@ fails with a logged error and every step is discarded.</p>
         wheel = self._wheel()
         key = tuple(sorted(wheel.items()))
         if key not in _REDESIGNED:
-            params = TorusParameters(m=wheel["m"], Ix=wheel["Ix"], Iy=wheel["Iy"],
-                                     g=wheel["g"], castor_angle=wheel["castor_angle"],
-                                     profile=StandardTorus(wheel["r"], wheel["rho"]))
-            problems = params.problems()
-            if problems:
-                raise ValueError("; ".join(problems))
-            data = design_schedule(TorusModel(params), packaged.phi_grid, packaged.speed_grid,
-                                   packaged.weights, description="redesigned at "
-                                   "initialization for this wheel (SteeringController)")
-            _REDESIGNED[key] = GainSchedule(data)
+            _REDESIGNED[key] = GainSchedule(design_for_wheel(
+                wheel, packaged.phi_grid, packaged.speed_grid, packaged.weights,
+                "redesigned at initialization for this wheel (SteeringController)"))
         return _REDESIGNED[key]
 
     def _build_law(self, quiet: bool = False) -> list[str]:
