@@ -23,8 +23,9 @@ from torus_fmu.native.fuzz import CHECKS, TARGETS, build_targets, clang, run_che
 from torus_fmu.native.make import compiler
 
 CORPUS = Path(__file__).resolve().parent / "fuzz_corpus"
-#: seconds per target: default run (7 targets: about a minute with the builds) and -m slow
-SHORT, LONG = 6, 300
+#: seconds per target: default run (7 targets: the committed seeds replayed, then a short
+#: search; about 40 s with the builds) and -m slow (the campaign)
+SHORT, LONG = 3, 300
 
 pytestmark = pytest.mark.skipif(
     clang() is None or compiler() is None,
