@@ -49,10 +49,11 @@ from __future__ import annotations
 
 import json
 import math
+from bisect import bisect_right
 from pathlib import Path
 from typing import Any
 
-from .defaults import ROLL_OMEGA, SPEED_OMEGA
+from .defaults import PHI_GEOMETRY, ROLL_OMEGA, SPEED_OMEGA
 from .dynamics import TorusModel, TorusParameters
 from .profiles import StandardTorus
 
@@ -62,10 +63,6 @@ __all__ = ["GainSchedule", "ScheduleError", "SteeringLaw", "N_STATES", "PHI_GEOM
 #: size of the LQR state (4 rate states of (6) + two integrators)
 N_STATES = 6
 SCHEDULE_FORMAT = "torus_fmu.gain_schedule/1"
-#: the largest |phi| (rad) at which :class:`~torus_fmu.core.dynamics.TorusModel` checks
-#: ``c4 > 0`` (``TorusParameters.problems``' default): the law's geometry clamps the
-#: measured roll angle to it
-PHI_GEOMETRY = 0.5 * math.pi - 1e-6
 #: the packaged schedule (the paper's wheel), a data file beside this module; the FMU
 #: build copies it beside the FMU's copy of this module (in the FMU's resources)
 SCHEDULE_FILE = Path(__file__).with_name("gain_schedule.json")
@@ -91,13 +88,7 @@ def _locate(grid: list[float], x: float) -> tuple[int, float]:
         return 0, 0.0
     if x >= grid[-1]:
         return n - 2, 1.0
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if grid[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
+    lo = bisect_right(grid, x) - 1  # grid[lo] <= x < grid[lo + 1]
     return lo, (x - grid[lo]) / (grid[lo + 1] - grid[lo])
 
 

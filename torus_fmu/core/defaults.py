@@ -9,6 +9,7 @@ read their defaults from here; nothing else types these numbers. SI units.
 
 from __future__ import annotations
 
+import math
 from types import MappingProxyType
 
 # ----------------------------------------------------------------- the paper's wheel
@@ -21,6 +22,11 @@ PAPER_WHEEL = MappingProxyType({"r": 0.2, "rho": 0.1, "m": 14.7, "Ix": 0.38, "Iy
 #: profile coefficients of ``rho(phi) = rho (1 + k2 phi^2 + k4 phi^4)``: 0 = standard torus
 K2 = 0.0
 K4 = 0.0
+#: the largest |phi| (rad) at which the model's geometry is checked (``c4 > 0``, the
+#: profile's radius positive: ``TorusParameters.problems``, ``Profile.problems``); the
+#: steering law clamps the measured roll angle to it (the native controller takes it
+#: through config.h)
+PHI_GEOMETRY = 0.5 * math.pi - 1e-6
 
 # ----------------------------------------------------------------- the default start
 #: initial pitch rate (rad/s): straight upright rolling forward, well above the upright

@@ -46,7 +46,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .defaults import PAPER_WHEEL
+from .defaults import PAPER_WHEEL, PHI_GEOMETRY
 from .profiles import Profile, ProfileError, StandardTorus
 
 __all__ = [
@@ -76,7 +76,7 @@ class TorusParameters:
     profile: Profile = field(
         default_factory=lambda: StandardTorus(PAPER_WHEEL["r"], PAPER_WHEEL["rho"]))
 
-    def problems(self, phi_max: float = 0.5 * math.pi - 1e-6) -> list[str]:
+    def problems(self, phi_max: float = PHI_GEOMETRY) -> list[str]:
         """List what is wrong with these parameters (empty when valid)."""
         out = []
         for name in ("m", "Ix", "Iy"):
@@ -168,7 +168,7 @@ class TorusModel:
 
     def __init__(self, params: TorusParameters | None = None, phi_max: float | None = None):
         self.params = params if params is not None else TorusParameters()
-        found = self.params.problems(phi_max if phi_max is not None else 0.5 * math.pi - 1e-6)
+        found = self.params.problems(phi_max if phi_max is not None else PHI_GEOMETRY)
         if found:
             raise ProfileError("invalid torus parameters: " + "; ".join(found))
         self._sst = math.sin(self.params.castor_angle)

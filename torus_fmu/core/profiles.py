@@ -41,6 +41,8 @@ import math
 from bisect import bisect_right as _bisect_right
 from collections.abc import Callable, Sequence
 
+from .defaults import PHI_GEOMETRY
+
 HALF_PI = 0.5 * math.pi
 
 __all__ = [
@@ -80,7 +82,7 @@ class Profile:
         _, c2, c3 = self.geometry(phi)
         return math.cos(phi) * c3 - math.sin(phi) * c2
 
-    def problems(self, phi_max: float = 0.5 * math.pi - 1e-6, n: int = 400) -> list[str]:
+    def problems(self, phi_max: float = PHI_GEOMETRY, n: int = 400) -> list[str]:
         """List the ways the profile breaks the paper's assumptions on ``|phi| <= phi_max``.
 
         Checked on ``n + 1`` uniformly spaced roll angles: rho >= 0 and c4 > 0
@@ -101,7 +103,7 @@ class Profile:
                 break
         return out
 
-    def check(self, phi_max: float = 0.5 * math.pi - 1e-6) -> None:
+    def check(self, phi_max: float = PHI_GEOMETRY) -> None:
         """Raise :class:`ProfileError` if :meth:`problems` finds any."""
         found = self.problems(phi_max)
         if found:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import math
+from bisect import bisect_right
 from pathlib import Path
 from typing import Any
 
@@ -157,14 +158,7 @@ class TrackingPlan:
             return last, 1.0
         k = self._k
         if not times[k] <= t < times[k + 1]:
-            lo, hi = 0, self.n - 1
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if times[mid] <= t:
-                    lo = mid
-                else:
-                    hi = mid
-            k = self._k = lo
+            k = self._k = bisect_right(times, t) - 1  # times[k] <= t < times[k + 1]
         t0, t1 = times[k], times[k + 1]
         if t1 - t <= 1e-9 * max(1.0, t1):
             return (k + 1, 0.0) if k < last else (k, 1.0)

@@ -289,6 +289,20 @@ def _check_start_names(unit: str, fmu: str | os.PathLike, names: Iterable[str],
                                f"variable in {Path(str(fmu)).name}")
 
 
+def check_system(units: Sequence[Unit], step_size: float, ordering: str) -> None:
+    """The checks every master makes of its system before it loads an FMU (the Python
+    :class:`Master` and the C loop's :class:`~torus_fmu.cosim.native_loop.NativeMaster`):
+    a known ordering, a finite positive step, unique non-empty unit names. Raises
+    ValueError."""
+    if ordering not in ORDERINGS:
+        raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
+    if not (math.isfinite(step_size) and step_size > 0.0):
+        raise ValueError(f"step_size must be finite and > 0, got {step_size!r}")
+    names = [u.name for u in units]
+    if len(set(names)) != len(names) or not names:
+        raise ValueError(f"unit names must be unique and non-empty: {names}")
+
+
 class _StepFailed(Exception):
     def __init__(self, unit: str, status: int, t: float, detail: str) -> None:
         super().__init__(detail)
@@ -573,14 +587,9 @@ class Master(ClosedOnExit):
                  reuse_instances: bool = False, messages: MessageLog | None = None) -> None:
         from fmpy import extract, read_model_description
 
-        if ordering not in ORDERINGS:
-            raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            raise ValueError(f"step_size must be finite and > 0, got {step_size!r}")
-        names = [u.name for u in units]
-        if len(set(names)) != len(names) or not names:
-            raise ValueError(f"unit names must be unique and non-empty: {names}")
+        check_system(units, step_size, ordering)
         self.units = list(units)
+        names = [u.name for u in self.units]
         self.step_size = float(step_size)
         self.ordering = ordering
         self.fmu_logging = bool(fmu_logging)

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import math
 import os
 import platform
 import shutil
@@ -45,11 +44,11 @@ import numpy as np
 from torus_fmu.native.make import compiler, fmi_headers, native_dir
 
 from .master import (
-    ORDERINGS,
     ClosedOnExit,
     CoSimResult,
     FMUNotFoundError,
     Unit,
+    check_system,
     connect_by_name,
     run_steps,
     split_name,
@@ -145,13 +144,7 @@ class LoopMaster(ClosedOnExit):
                  ordering: str = "gauss-seidel", fmu_logging: bool = True) -> None:
         from fmpy import extract, read_model_description
 
-        if ordering not in ORDERINGS:
-            raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            raise ValueError(f"step_size must be finite and > 0, got {step_size!r}")
-        names = [u.name for u in units]
-        if len(set(names)) != len(names) or not names:
-            raise ValueError(f"unit names must be unique and non-empty: {names}")
+        check_system(units, step_size, ordering)
         self.units, self.step_size, self.ordering = list(units), float(step_size), ordering
         self._lib = load_library(library)
         self._index = {u.name: i for i, u in enumerate(self.units)}

@@ -140,6 +140,7 @@ def differentiable_parameters(cls: type) -> tuple[str, ...]:
 
 
 def _models() -> dict[str, gen.NativeModel]:
+    from torus_fmu.core.defaults import PHI_GEOMETRY
     from torus_fmu.fmu import rolling_torus as rt
     from torus_fmu.fmu.rolling_torus import STATE_OUTPUTS, RollingTorus
     from torus_fmu.fmu.steering_controller import SteeringController
@@ -193,6 +194,7 @@ def _models() -> dict[str, gen.NativeModel]:
             sources=("model.c", "schedule.c"), headers=("model.h", "schedule.h"),
             directional_derivatives=True, dependencies=controller_dependencies,
             initial_states=controller_initial_states,
+            constants={"PHI_GEOMETRY": PHI_GEOMETRY},
             local_vrs={**{n: 22 + i for i, n in enumerate(CONTROLLER_STATES)},
                        **{f"der({n})": 30 + i for i, n in enumerate(CONTROLLER_STATES)},
                        "time": 38},

@@ -189,8 +189,12 @@ static void lookup_memo(ModelCache *c, double phi_r, double v_r, double *thd, do
     memcpy(F, c->memo_F, sizeof c->memo_F);
 }
 
-/* the largest |phi| at which the model checks c4 > 0 (control_law.PHI_GEOMETRY) */
-#define PHI_GEOMETRY (0.5 * 3.14159265358979323846 - 1e-6)
+/* the roll angle clamped to +-PHI_GEOMETRY (config.h, from core.defaults), where the model
+ * checks c4 > 0; NaN passes through (as in control_law) */
+static double geometry_roll(double phi) {
+    return (-PHI_GEOMETRY <= phi && phi <= PHI_GEOMETRY) ? phi
+        : (phi > PHI_GEOMETRY ? PHI_GEOMETRY : phi < -PHI_GEOMETRY ? -PHI_GEOMETRY : phi);
+}
 
 /* control_law: the pitch rate at which the design's wheel (the FMU's wheel parameters, the
  * schedule's) has the measured speed, (7) solved for theta_dot, with the standard torus's
@@ -198,8 +202,7 @@ static void lookup_memo(ModelCache *c, double phi_r, double v_r, double *thd, do
  * roll angle clamped to +-PHI_GEOMETRY */
 static double design_pitch_rate(Instance *in, double phi, double psid, double v) {
     double r = V(r), rho = V(rho);
-    double pg = (-PHI_GEOMETRY <= phi && phi <= PHI_GEOMETRY) ? phi
-        : (phi > PHI_GEOMETRY ? PHI_GEOMETRY : phi < -PHI_GEOMETRY ? -PHI_GEOMETRY : phi);
+    double pg = geometry_roll(phi);
     double c2 = -r * sin(pg), c3 = rho + r * cos(pg);
     double c4 = cos(pg) * c3 - sin(pg) * c2;
     return (psid * c2 - v) / c4;
@@ -576,17 +579,15 @@ static double phi_dddot_f_d(Instance *in, const double *dv, double *dd) {
  * knowns) */
 static double design_pitch_rate_d(Instance *in, const double *dv, double *dthd_v) {
     double r = V(r), rho = V(rho), phi = V(phi);
-    int inside = -PHI_GEOMETRY <= phi && phi <= PHI_GEOMETRY;
-    double pg = inside ? phi
-        : (phi > PHI_GEOMETRY ? PHI_GEOMETRY : phi < -PHI_GEOMETRY ? -PHI_GEOMETRY : phi);
-    double dpg = inside ? D(phi) : 0.0;
+    double pg = geometry_roll(phi);
+    double dpg = -PHI_GEOMETRY <= phi && phi <= PHI_GEOMETRY ? D(phi) : 0.0;
     double s = sin(pg), c = cos(pg);
     double c2 = -r * s, c3 = rho + r * c, c4 = c * c3 - s * c2;
     double dc2 = -r * c * dpg, dc3 = -r * s * dpg;
     double dc4 = -s * dpg * c3 + c * dc3 - c * dpg * c2 - s * dc2;
     double thd_v = (V(psi_dot) * c2 - V(speed)) / c4;
     *dthd_v = (D(psi_dot) * c2 + V(psi_dot) * dc2 - D(speed) - thd_v * dc4) / c4;
-    return design_pitch_rate(in, phi, V(psi_dot), V(speed));
+    return thd_v;  /* design_pitch_rate's value, the same operations */
 }
 
 /* raw's (u_dr, u_st) and their derivatives */
