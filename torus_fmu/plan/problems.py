@@ -26,13 +26,13 @@ from typing import Any
 
 from torus_fmu.core.dynamics import STATE_NAMES, TorusModel
 from torus_fmu.core.steady import steady_turn_at_speed, steady_yaw_rates
+from torus_fmu.cosim.systems import FLAGSHIP_TURN
 
 __all__ = ["PROBLEMS", "Problem", "lane_change", "min_time_roll_in", "problem", "roll_in",
            "steady_turn", "turn_reversal"]
 
-#: the flagship turn: roll 18 deg at |theta_dot| = 135 deg/s
-PHI_TURN = math.radians(18.0)
-THETA_DOT_TURN = -math.radians(135.0)
+#: the flagship turn: roll 18 deg at |theta_dot| = 135 deg/s (cosim.systems)
+PHI_TURN, THETA_DOT_TURN = FLAGSHIP_TURN
 
 
 @dataclass(frozen=True)
