@@ -291,7 +291,7 @@ def _check_start_names(unit: str, fmu: str | os.PathLike, names: Iterable[str],
 
 def check_system(units: Sequence[Unit], step_size: float, ordering: str) -> None:
     """The checks every master makes of its system before it loads an FMU (the Python
-    :class:`Master` and the C loop's :class:`~torus_fmu.cosim.native_loop.NativeMaster`):
+    :class:`Master` and the C loop's :class:`~torus_fmu.cosim.native_loop.LoopMaster`):
     a known ordering, a finite positive step, unique non-empty unit names. Raises
     ValueError."""
     if ordering not in ORDERINGS:
